@@ -1,0 +1,114 @@
+"""Goals: where the worker may be heading, read from YAML."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from .._errors import GoalError
+from .._validation import read_yaml, validate
+
+if TYPE_CHECKING:
+    from ..maps import Layout
+
+__all__ = ["Goal", "load_goals", "goals_from_data"]
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal location.
+
+    Parameters
+    ----------
+    id : str
+        Unique name, used as the goal's node id and in every output.
+    x, y : float
+        Position, metres.
+    added_at, removed_at : float or None
+        When the goal becomes known / stops being a goal, seconds (None: always).
+    """
+
+    id: str
+    x: float
+    y: float
+    added_at: float | None = None
+    removed_at: float | None = None
+
+    def active(self, t: float) -> bool:
+        """Whether the goal is a hypothesis at time ``t`` (seconds)."""
+        if self.added_at is not None and t < self.added_at:
+            return False
+        return not (self.removed_at is not None and t >= self.removed_at)
+
+
+class _GoalIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    id: str
+    x: float | None = None
+    y: float | None = None
+    node: str | None = None
+    added_at: float | None = None
+    removed_at: float | None = None
+
+    @field_validator("id", "node", mode="before")
+    @classmethod
+    def _str(cls, v: object) -> object:
+        return str(v) if isinstance(v, int) else v
+
+    @model_validator(mode="after")
+    def _where(self) -> _GoalIn:
+        has_xy = self.x is not None and self.y is not None
+        if has_xy == (self.node is not None):
+            raise ValueError(f"goal {self.id!r} needs either x and y, or node")
+        for name in ("x", "y", "added_at", "removed_at"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"goal {self.id!r}: {name} must be finite")
+        if self.added_at is not None and self.removed_at is not None and self.removed_at <= self.added_at:
+            raise ValueError(f"goal {self.id!r}: removed_at must come after added_at")
+        return self
+
+
+class _GoalsIn(BaseModel):
+    model_config = ConfigDict(extra="ignore")
+    goals: list[_GoalIn] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _unique(self) -> _GoalsIn:
+        ids = [g.id for g in self.goals]
+        for i in ids:
+            if ids.count(i) > 1:
+                raise ValueError(f"duplicate goal id {i!r}")
+        return self
+
+
+def goals_from_data(data: object, where: str, layout: Layout | None = None) -> tuple[Goal, ...]:
+    """Validate goal data (the YAML structure) and resolve ``node`` references."""
+    if isinstance(data, list):
+        data = {"goals": data}
+    parsed = validate(_GoalsIn, data, where, GoalError)
+    out = []
+    for g in parsed.goals:
+        if g.node is not None:
+            if layout is None:
+                raise GoalError(f"{where}: goal {g.id!r} names node {g.node!r}, but the map has no node network")
+            try:
+                n = layout.node(g.node)
+            except KeyError:
+                raise GoalError(f"{where}: goal {g.id!r} names node {g.node!r}, which the layout does not have") from None
+            x, y = n.x, n.y
+        else:
+            assert g.x is not None and g.y is not None
+            x, y = g.x, g.y
+        out.append(Goal(g.id, float(x), float(y), g.added_at, g.removed_at))
+    return tuple(out)
+
+
+def load_goals(path: str | Path, layout: Layout | None = None) -> tuple[Goal, ...]:
+    """Read goals from YAML: ``goals: [{id, x, y} | {id, node}, ...]`` with optional
+    ``added_at`` / ``removed_at`` in seconds."""
+    return goals_from_data(read_yaml(path, GoalError), str(path), layout)

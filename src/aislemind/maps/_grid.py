@@ -1,0 +1,173 @@
+"""The occupancy grid and its world <-> cell conversions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage as ndi
+
+from .._errors import MapError
+
+__all__ = ["OccupancyGrid"]
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """A walkable/not-walkable raster of the floor in world coordinates.
+
+    Row 0 of the arrays is the *bottom* row of the map (the row that contains
+    ``origin``), as in ROS ``nav_msgs/OccupancyGrid``; images are flipped when
+    loaded. Cell ``(row, col)`` covers the square whose lower-left corner is
+    ``origin + R(yaw) @ (col, row) * resolution``.
+
+    Parameters
+    ----------
+    free : (rows, cols) ndarray of bool
+        True where a person can walk. Unknown cells are not free.
+    resolution : float
+        Cell edge length, metres.
+    origin : (x, y, yaw)
+        World pose of the lower-left corner of cell (0, 0): metres, metres, radians.
+    unknown : (rows, cols) ndarray of bool, optional
+        Cells whose occupancy is unknown (only for drawing; they are not free).
+    source : str
+        Where the grid came from, used in messages.
+    """
+
+    free: NDArray[np.bool_]
+    resolution: float
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    unknown: NDArray[np.bool_] | None = None
+    source: str = "<grid>"
+    _cos: float = field(init=False, repr=False)
+    _sin: float = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        free = np.asarray(self.free, dtype=bool)
+        if free.ndim != 2 or free.size == 0:
+            raise MapError(f"{self.source}: the occupancy grid must be a non-empty 2-D array")
+        if not np.isfinite(self.resolution) or self.resolution <= 0:
+            raise MapError(f"{self.source}: resolution must be a positive number of metres (got {self.resolution})")
+        if not free.any():
+            raise MapError(f"{self.source}: the map has no free cell")
+        free.setflags(write=False)
+        object.__setattr__(self, "free", free)
+        if self.unknown is not None:
+            unk = np.asarray(self.unknown, dtype=bool)
+            unk.setflags(write=False)
+            object.__setattr__(self, "unknown", unk)
+        ox, oy, yaw = (float(v) for v in self.origin)
+        object.__setattr__(self, "origin", (ox, oy, yaw))
+        object.__setattr__(self, "_cos", float(np.cos(yaw)))
+        object.__setattr__(self, "_sin", float(np.sin(yaw)))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) of the grid."""
+        return self.free.shape  # type: ignore[return-value]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the grid in world metres (yaw = 0 only)."""
+        rows, cols = self.shape
+        ox, oy, _ = self.origin
+        return (ox, ox + cols * self.resolution, oy, oy + rows * self.resolution)
+
+    # -- conversions ---------------------------------------------------------
+    def world_to_continuous(self, xy: ArrayLike) -> NDArray[np.float64]:
+        """World points (..., 2) in metres to continuous (row, col) cell coordinates.
+
+        Cell ``(r, c)`` spans ``[r, r + 1) x [c, c + 1)``; its centre is at ``r + 0.5``.
+        """
+        p = np.asarray(xy, dtype=float)
+        ox, oy, _ = self.origin
+        dx = p[..., 0] - ox
+        dy = p[..., 1] - oy
+        u = (self._cos * dx + self._sin * dy) / self.resolution
+        v = (-self._sin * dx + self._cos * dy) / self.resolution
+        return np.stack([v, u], axis=-1)
+
+    def world_to_cell(self, xy: ArrayLike) -> NDArray[np.int64]:
+        """World points (..., 2) in metres to integer (row, col) cells (may be outside the grid)."""
+        return np.floor(self.world_to_continuous(xy)).astype(np.int64)
+
+    def cell_to_world(self, rc: ArrayLike) -> NDArray[np.float64]:
+        """Integer or continuous (row, col) (..., 2) to world metres; integers map to cell centres."""
+        a = np.asarray(rc)
+        q = a.astype(float) + (0.5 if np.issubdtype(a.dtype, np.integer) else 0.0)
+        u = q[..., 1] * self.resolution
+        v = q[..., 0] * self.resolution
+        ox, oy, _ = self.origin
+        x = ox + self._cos * u - self._sin * v
+        y = oy + self._sin * u + self._cos * v
+        return np.stack([x, y], axis=-1)
+
+    def contains(self, xy: ArrayLike) -> NDArray[np.bool_]:
+        """Whether world points (..., 2) lie inside the grid's area."""
+        rc = self.world_to_cell(xy)
+        rows, cols = self.shape
+        return (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
+
+    def is_free(self, xy: ArrayLike) -> NDArray[np.bool_]:
+        """Whether world points (..., 2) lie on a walkable cell (False outside the map)."""
+        rc = self.world_to_cell(xy)
+        rows, cols = self.shape
+        inside = (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
+        out = np.zeros(inside.shape, dtype=bool)
+        out[inside] = self.free[rc[..., 0][inside], rc[..., 1][inside]]
+        return out
+
+    # -- derived rasters (computed once, on first use) ------------------------
+    @cached_property
+    def clearance(self) -> NDArray[np.float64]:
+        """Distance from each free cell centre to the nearest non-free cell centre, metres (0 off the floor)."""
+        # Pad with obstacles so that the map border counts as a wall.
+        padded = np.pad(self.free, 1, constant_values=False)
+        d = ndi.distance_transform_edt(padded)[1:-1, 1:-1] * self.resolution
+        d.setflags(write=False)
+        return d
+
+    @cached_property
+    def _nearest_free(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        dist, idx = ndi.distance_transform_edt(~self.free, return_indices=True)
+        return dist * self.resolution, idx
+
+    def nearest_free(self, xy: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Nearest free cell centre to each world point inside the grid.
+
+        Returns
+        -------
+        points : (..., 2) ndarray, metres
+        distance : (...) ndarray, metres (0 for a point on a free cell)
+        """
+        rc = self.world_to_cell(xy)
+        dist, idx = self._nearest_free
+        r, c = rc[..., 0], rc[..., 1]
+        nr, nc = idx[0][r, c], idx[1][r, c]
+        pts = self.cell_to_world(np.stack([nr, nc], axis=-1))
+        moved = np.where(self.free[r, c], 0.0, np.linalg.norm(pts - np.asarray(xy, float), axis=-1))
+        return pts, moved
+
+    def line_of_sight(self, a: ArrayLike, b: ArrayLike) -> NDArray[np.bool_]:
+        """Whether the straight segments a -> b (broadcast (..., 2), metres) cross only free cells.
+
+        Sampled every half cell, both ends included.
+        """
+        a = np.asarray(a, float)
+        b = np.asarray(b, float)
+        a, b = np.broadcast_arrays(a, b)
+        ca = self.world_to_continuous(a)
+        cb = self.world_to_continuous(b)
+        length = np.max(np.abs(cb - ca), axis=-1)
+        n = int(np.ceil(np.max(length, initial=0.0) * 2)) + 2
+        t = np.linspace(0.0, 1.0, n)
+        pts = ca[..., None, :] + (cb - ca)[..., None, :] * t[:, None]
+        rc = np.floor(pts).astype(np.int64)
+        rows, cols = self.shape
+        inside = (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
+        ok = np.zeros(inside.shape, dtype=bool)
+        ok[inside] = self.free[rc[..., 0][inside], rc[..., 1][inside]]
+        return ok.all(axis=-1)

@@ -1,0 +1,184 @@
+"""Vector floorplans: outline, racks, walls, polygons and a robot network, rasterised."""
+
+from __future__ import annotations
+
+
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from skimage.draw import polygon as draw_polygon
+
+from .._errors import MapError
+from .._validation import read_yaml, validate
+from ._grid import OccupancyGrid
+
+__all__ = ["Layout", "LayoutNode", "Rack", "Wall", "load_layout", "rasterize"]
+
+Point = tuple[float, float]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Rack(_Model):
+    """A rack: a rectangle centred on (x, y), ``width`` along x and ``depth`` along y before ``yaw``."""
+
+    x: float
+    y: float
+    width: float = Field(gt=0)
+    depth: float = Field(gt=0)
+    yaw: float = 0.0
+    id: str | None = None
+
+    def corners(self) -> np.ndarray:
+        """(4, 2) corners in world metres, counter-clockwise."""
+        hw, hd = self.width / 2, self.depth / 2
+        local = np.array([[-hw, -hd], [hw, -hd], [hw, hd], [-hw, hd]])
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return local @ np.array([[c, s], [-s, c]]) + (self.x, self.y)
+
+
+class Wall(_Model):
+    """A wall: a polyline of ``points`` drawn ``thickness`` metres thick."""
+
+    points: list[Point] = Field(min_length=2)
+    thickness: float = Field(default=0.2, gt=0)
+
+
+class LayoutNode(_Model):
+    """A node of the robot network. Kinds: R walkable, S under a rack, P picking station."""
+
+    id: str
+    x: float
+    y: float
+    kind: Literal["R", "S", "P"] = "R"
+
+    @field_validator("id", mode="before")
+    @classmethod
+    def _str_id(cls, v: object) -> object:
+        return str(v) if isinstance(v, int) else v
+
+
+class Network(_Model):
+    nodes: list[LayoutNode] = Field(default_factory=list)
+    edges: list[tuple[str, str]] = Field(default_factory=list)
+
+    @field_validator("edges", mode="before")
+    @classmethod
+    def _str_edges(cls, v: object) -> object:
+        if isinstance(v, list):
+            return [[str(a) for a in e] if isinstance(e, (list, tuple)) else e for e in v]
+        return v
+
+    @model_validator(mode="after")
+    def _check(self) -> Network:
+        ids = [n.id for n in self.nodes]
+        dup = {i for i in ids if ids.count(i) > 1}
+        if dup:
+            raise ValueError(f"duplicate node id {sorted(dup)[0]!r}")
+        known = set(ids)
+        for a, b in self.edges:
+            for end in (a, b):
+                if end not in known:
+                    raise ValueError(f"edge ({a}, {b}) names unknown node {end!r}")
+        return self
+
+
+class Layout(_Model):
+    """A vector floorplan.
+
+    The walkable floor is the inside of ``outline`` minus racks, walls and
+    ``obstacles`` (polygons). Coordinates are metres. ``network`` is the robots'
+    node network (the paper's R/S/P nodes); goals can name its nodes.
+    """
+
+    name: str = "layout"
+    resolution: float = Field(default=0.05, gt=0)
+    outline: list[Point] = Field(min_length=3)
+    racks: list[Rack] = Field(default_factory=list)
+    walls: list[Wall] = Field(default_factory=list)
+    obstacles: list[list[Point]] = Field(default_factory=list)
+    network: Network = Field(default_factory=Network)
+
+    @field_validator("obstacles")
+    @classmethod
+    def _polygons(cls, v: list[list[Point]]) -> list[list[Point]]:
+        for i, poly in enumerate(v):
+            if len(poly) < 3:
+                raise ValueError(f"obstacle {i} needs at least 3 points (got {len(poly)})")
+        return v
+
+    def node(self, node_id: str) -> LayoutNode:
+        """The network node with this id (KeyError if absent)."""
+        for n in self.network.nodes:
+            if n.id == node_id:
+                return n
+        raise KeyError(node_id)
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the outline, metres."""
+        o = np.asarray(self.outline, float)
+        return float(o[:, 0].min()), float(o[:, 1].min()), float(o[:, 0].max()), float(o[:, 1].max())
+
+
+def _segment_quad(a: np.ndarray, b: np.ndarray, half: float) -> np.ndarray:
+    d = b - a
+    # a degenerate segment becomes a square around the point
+    n = np.hypot(*d)
+    t = d / n if n > 0 else np.array([1.0, 0.0])
+    nrm = np.array([-t[1], t[0]]) * half
+    ext = t * half
+    return np.array([a - ext + nrm, b + ext + nrm, b + ext - nrm, a - ext - nrm])
+
+
+def rasterize(layout: Layout, resolution: float | None = None) -> OccupancyGrid:
+    """Rasterise a layout to an :class:`OccupancyGrid` (a cell is free when its centre is).
+
+    The grid covers the outline's bounding box with a one-cell obstacle margin.
+    """
+    res = float(resolution if resolution is not None else layout.resolution)
+    if not np.isfinite(res) or res <= 0:
+        raise MapError(f"{layout.name}: resolution must be positive (got {res})")
+    xmin, ymin, xmax, ymax = layout.bounds()
+    origin = (xmin - res, ymin - res, 0.0)
+    cols = int(np.ceil((xmax - xmin) / res)) + 2
+    rows = int(np.ceil((ymax - ymin) / res)) + 2
+    if rows * cols > 400_000_000:
+        raise MapError(f"{layout.name}: {rows} x {cols} cells at {res} m is too large to rasterise")
+
+    def to_rc(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # skimage.draw.polygon tests integer pixel coordinates, i.e. cell centres
+        c = (poly[:, 0] - origin[0]) / res - 0.5
+        r = (poly[:, 1] - origin[1]) / res - 0.5
+        return r, c
+
+    free = np.zeros((rows, cols), dtype=bool)
+    rr, cc = draw_polygon(*to_rc(np.asarray(layout.outline, float)), shape=free.shape)
+    free[rr, cc] = True
+    blocked: list[np.ndarray] = [r.corners() for r in layout.racks]
+    blocked += [np.asarray(p, float) for p in layout.obstacles]
+    for wall in layout.walls:
+        pts = np.asarray(wall.points, float)
+        blocked += [_segment_quad(pts[i], pts[i + 1], wall.thickness / 2) for i in range(len(pts) - 1)]
+    for poly in blocked:
+        rr, cc = draw_polygon(*to_rc(poly), shape=free.shape)
+        free[rr, cc] = False
+    if not free.any():
+        raise MapError(f"{layout.name}: the layout has no free cell at {res} m resolution")
+    return OccupancyGrid(free=free, resolution=res, origin=origin, source=layout.name)
+
+
+def load_layout(path: str | Path, doc: object | None = None) -> Layout:
+    """Read a vector layout YAML file (see :class:`Layout`)."""
+    path = Path(path)
+    data = read_yaml(path, MapError) if doc is None else doc
+    if isinstance(data, dict) and "layout" in data and isinstance(data["layout"], dict):
+        data = data["layout"]
+    if isinstance(data, dict):
+        data = {"name": path.stem, **data}
+    return validate(Layout, data, str(path), MapError)
+
+

@@ -1,0 +1,195 @@
+"""ROS map_server maps: a YAML description next to a PGM/PNG image."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from PIL import Image, UnidentifiedImageError
+
+from .._errors import MapError
+from ._grid import OccupancyGrid
+
+__all__ = ["load_ros_map", "occupancy_from_image"]
+
+_MODES = ("trinary", "scale", "raw")
+
+
+def occupancy_from_image(
+    pixels: np.ndarray,
+    *,
+    negate: bool = False,
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.196,
+    mode: str = "trinary",
+    has_alpha: bool = False,
+) -> np.ndarray:
+    """Convert image pixels to ROS occupancy values exactly as ROS 1 map_server does.
+
+    Parameters
+    ----------
+    pixels : (rows, cols) or (rows, cols, channels) ndarray of uint8
+        The image as stored: row 0 is the top of the map.
+    has_alpha : bool
+        Whether the last channel is alpha. In ``trinary`` mode map_server averages
+        the alpha channel in with the colour channels (a documented quirk kept for
+        compatibility); in the other modes it is left out of the average, and in
+        ``scale`` mode a fully transparent pixel is unknown.
+
+    Returns
+    -------
+    (rows, cols) ndarray of int16
+        0 free, 100 occupied, -1 unknown, 1..99 intermediate (``scale``); in ``raw``
+        mode the averaged value itself. Row 0 is the *bottom* of the map.
+    """
+    if mode not in _MODES:
+        raise MapError(f"unknown mode {mode!r} (expected one of {', '.join(_MODES)})")
+    px = np.asarray(pixels, dtype=np.float64)
+    if px.ndim == 2:
+        px = px[..., None]
+    n = px.shape[-1]
+    avg_channels = n if (mode == "trinary" or not has_alpha) else n - 1
+    color_avg = px[..., :avg_channels].sum(axis=-1) / avg_channels
+    # map_server stores color_avg in an int in ROS 1's raw branch; keep the float elsewhere
+    alpha = px[..., -1] if n > 1 else np.full(color_avg.shape, 1.0)
+    if negate:
+        color_avg = 255.0 - color_avg
+    if mode == "raw":
+        value = np.floor(color_avg).astype(np.int16)
+        return value[::-1].copy()
+    occ = (255.0 - color_avg) / 255.0
+    value = np.full(occ.shape, -1, dtype=np.int16)
+    occupied = occ > occupied_thresh
+    free = (occ < free_thresh) & ~occupied
+    value[occupied] = 100
+    value[free] = 0
+    if mode == "scale":
+        mid = ~occupied & ~free & (alpha >= 1.0)
+        ratio = (occ[mid] - free_thresh) / (occupied_thresh - free_thresh)
+        value[mid] = (1 + 98 * ratio).astype(np.int16)
+    return value[::-1].copy()
+
+
+def _field(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> Any:
+    if name not in doc:
+        if default is ...:
+            raise MapError(f"{path}: missing field '{name}'")
+        return default
+    return doc[name]
+
+
+def _number(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> float:
+    value = _field(doc, name, path, default)
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise MapError(f"{path}: field '{name}' must be a number (got {value!r})") from None
+    if not np.isfinite(out):
+        raise MapError(f"{path}: field '{name}' must be finite (got {value!r})")
+    return out
+
+
+def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> OccupancyGrid:
+    """Load a ROS map_server map (YAML + PGM/PNG) as an :class:`OccupancyGrid`.
+
+    Follows map_server's conventions: ``image`` is relative to the YAML file, row 0 of
+    the image is the top of the map, ``origin`` is the pose of the lower-left pixel's
+    corner, and a cell is walkable only when it is free (unknown is not walkable; in
+    ``scale`` mode intermediate values are not walkable either; in ``raw`` mode a cell
+    is walkable when its value is at most ``free_thresh * 100``). A nonzero yaw is
+    supported: world <-> cell conversions rotate about ``origin``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+    doc : dict, optional
+        The already parsed YAML (to avoid reading it twice).
+
+    Raises
+    ------
+    MapError
+        Naming the file and the field for any missing or invalid entry.
+    """
+    path = Path(path)
+    if doc is None:
+        try:
+            doc = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise MapError(f"{path}: cannot read map file ({exc.strerror or exc})") from None
+        except yaml.YAMLError as exc:
+            raise MapError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise MapError(f"{path}: a ROS map YAML must be a mapping with 'image' and 'resolution'")
+    image_name = _field(doc, "image", path)
+    if not isinstance(image_name, str) or not image_name:
+        raise MapError(f"{path}: field 'image' must be a file name")
+    resolution = _number(doc, "resolution", path)
+    if resolution <= 0:
+        raise MapError(f"{path}: field 'resolution' must be positive (got {resolution})")
+    origin = _field(doc, "origin", path, [0.0, 0.0, 0.0])
+    if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
+        raise MapError(f"{path}: field 'origin' must be [x, y, yaw] (got {origin!r})")
+    try:
+        origin_t = tuple(float(v) for v in origin) + ((0.0,) if len(origin) == 2 else ())
+    except (TypeError, ValueError):
+        raise MapError(f"{path}: field 'origin' must hold numbers (got {origin!r})") from None
+    if not all(np.isfinite(origin_t)):
+        raise MapError(f"{path}: field 'origin' must be finite (got {origin!r})")
+    negate = _field(doc, "negate", path, 0)
+    if negate not in (0, 1, True, False):
+        raise MapError(f"{path}: field 'negate' must be 0 or 1 (got {negate!r})")
+    occ_th = _number(doc, "occupied_thresh", path, 0.65)
+    free_th = _number(doc, "free_thresh", path, 0.196)
+    if not 0.0 <= free_th <= occ_th <= 1.0:
+        raise MapError(
+            f"{path}: fields 'free_thresh' ({free_th}) and 'occupied_thresh' ({occ_th}) "
+            "must satisfy 0 <= free_thresh <= occupied_thresh <= 1"
+        )
+    mode = _field(doc, "mode", path, "trinary")
+    if not isinstance(mode, str) or mode.lower() not in _MODES:
+        raise MapError(f"{path}: field 'mode' must be one of {', '.join(_MODES)} (got {mode!r})")
+    mode = mode.lower()
+
+    image_path = (path.parent / image_name) if not Path(image_name).is_absolute() else Path(image_name)
+    try:
+        with Image.open(image_path) as img:
+            img.load()
+            pixels, has_alpha = _pixels(img)
+    except FileNotFoundError:
+        raise MapError(f"{path}: field 'image': file {image_path} not found") from None
+    except (UnidentifiedImageError, OSError, ValueError) as exc:
+        raise MapError(f"{path}: field 'image': cannot read {image_path} ({exc})") from None
+
+    value = occupancy_from_image(
+        pixels, negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th, mode=mode, has_alpha=has_alpha
+    )
+    if mode == "raw":
+        free = (value >= 0) & (value <= free_th * 100)
+        unknown = (value < 0) | (value > 100)
+    else:
+        free = value == 0
+        unknown = value == -1
+    if not free.any():
+        raise MapError(f"{path}: the map has no free cell (check 'negate', 'free_thresh' and the image)")
+    return OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
+
+
+def _pixels(img: Image.Image) -> tuple[np.ndarray, bool]:
+    """Image to a uint8 array with channels last, and whether it has an alpha channel."""
+    mode = img.mode
+    if mode in ("I;16", "I;16B", "I;16L", "I"):
+        arr = np.asarray(img, dtype=np.float64)
+        top = 65535.0 if mode.startswith("I;16") or arr.max(initial=0) > 255 else 255.0
+        return np.round(arr * 255.0 / top).astype(np.uint8), False
+    if mode == "1":
+        return np.asarray(img.convert("L")), False
+    if mode == "P":
+        img = img.convert("RGBA" if "transparency" in img.info else "RGB")
+        mode = img.mode
+    if mode not in ("L", "LA", "RGB", "RGBA"):
+        img = img.convert("RGBA" if "A" in mode else "RGB")
+        mode = img.mode
+    return np.asarray(img), mode in ("LA", "RGBA")
