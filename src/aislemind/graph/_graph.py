@@ -284,8 +284,15 @@ class _Builder:
             if pieces < 2:
                 continue
             cum = np.concatenate([[0.0], np.cumsum(seg)])
-            cuts = np.searchsorted(cum, total * np.arange(1, pieces) / pieces)
-            cuts = np.unique(np.clip(cuts, 1, len(poly) - 2))
+            # cuts snap to polyline vertices, which can stretch a piece past ``spacing`` by up
+            # to one vertex step: add pieces until none is longer (simplified lengths are shorter)
+            while True:
+                cuts = np.searchsorted(cum, total * np.arange(1, pieces) / pieces)
+                cuts = np.unique(np.clip(cuts, 1, len(poly) - 2))
+                longest = np.diff(cum[np.concatenate([[0], cuts, [len(poly) - 1]])]).max()
+                if longest <= spacing + 1e-9 or pieces >= len(poly) - 1:
+                    break
+                pieces += 1
             # split from the far end so that earlier vertex indices stay valid
             for at in cuts[::-1]:
                 self.split(k, int(at), "waypoint")

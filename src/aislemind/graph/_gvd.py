@@ -227,8 +227,10 @@ def prune(
     ``clearance`` is in cells. Nodes in ``keep`` are never removed or merged.
     """
     keep = keep or set()
+    # a lone skeleton pixel (a tiny free pocket) is still a place; a tip pruned below is not
+    lone = {k for k, d in enumerate(g.degree()) if d == 0}
     if mode == "none":
-        return _merge_degree2(g, keep)
+        return _drop_isolated(_merge_degree2(g, keep), keep | lone)
     for _ in range(64):
         deg = g.degree()
         drop: set[int] = set()
@@ -246,14 +248,16 @@ def prune(
                         continue
                 by_root.setdefault(root, []).append(k)
         for root, ks in by_root.items():
-            if len(ks) >= deg[root]:  # never strip a junction bare: keep its longest branch
-                ks = sorted(ks, key=lambda k: chain_length(g.rc, g.edges[k][2]))[:-1]
+            if len(ks) >= deg[root]:
+                # only dead ends meet here (a tree-shaped free space): keep the two longest
+                # so that the line through the junction survives, as in a lone corridor
+                ks = sorted(ks, key=lambda k: chain_length(g.rc, g.edges[k][2]))[:-2]
             drop.update(ks)
         if not drop:
             break
         g.edges = [e for k, e in enumerate(g.edges) if k not in drop]
         g = _merge_degree2(g, keep)
-    return _drop_isolated(_merge_degree2(g, keep), keep)
+    return _drop_isolated(_merge_degree2(g, keep), keep | lone)
 
 
 def _merge_degree2(g: PixelGraph, keep: set[int]) -> PixelGraph:
@@ -268,6 +272,8 @@ def _merge_degree2(g: PixelGraph, keep: set[int]) -> PixelGraph:
         ks = incident.get(node, set())
         if len(ks) != 2 or node in keep:
             continue  # a self-loop alone (an isolated ring) also keeps its node
+        if any(edges[k][0] == edges[k][1] for k in ks):
+            continue  # a self-loop plus one branch is degree 3, not 2: a real junction
         k1, k2 = ks
         (u1, v1, p1), (u2, v2, p2) = edges.pop(k1), edges.pop(k2)
         a, pa = (u1, p1) if v1 == node else (v1, p1[::-1])  # pa ends at node
@@ -285,8 +291,6 @@ def _merge_degree2(g: PixelGraph, keep: set[int]) -> PixelGraph:
 def _drop_isolated(g: PixelGraph, keep: set[int]) -> PixelGraph:
     """Renumber nodes, dropping those no edge uses (except kept ones)."""
     used = {u for u, _, _ in g.edges} | {v for _, v, _ in g.edges} | set(keep)
-    # a lone skeleton pixel (a tiny free pocket) is still a place: keep isolated ends too
-    used |= {k for k, kind in enumerate(g.node_kind) if kind == "end" and g.degree()[k] == 0}
     old = sorted(used)
     remap = {o: i for i, o in enumerate(old)}
     out = PixelGraph(rc=g.rc)
