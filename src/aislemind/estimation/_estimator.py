@@ -1,0 +1,343 @@
+"""The online intention estimator: trigger, association, alternatives, validation, HMM."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import deque
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from .._errors import GoalError
+from .._warnings import AislemindWarning
+from ..graph import Goal, PathDistances, VoronoiGraph, segment_point_distance
+from ..io._report import SkipReport
+from ._estimate import Estimate
+from ._hmm import IntentionHMM
+from ._kernels import association, emission, modulated_distance, validation, wrap_angle
+from ._params import Params
+
+__all__ = ["Estimator"]
+
+_WARN_GOALS = 5  # the paper found more goals rarely useful
+
+
+class Estimator:
+    """Online estimate of where a worker is heading (GUIDE steps 6–14).
+
+    Parameters
+    ----------
+    graph : VoronoiGraph
+        The floorplan's graph with every goal that may ever be active. Goals with
+        ``added_at`` / ``removed_at`` join and leave at those times.
+    params : Params, optional
+        Default: ``Params.preset('default')``.
+
+    Notes
+    -----
+    Bad poses never raise: a non-finite value, time not after the previous pose, a
+    pose outside the map or deep inside an obstacle is skipped; a pose slightly
+    inside an obstacle (localisation noise) is moved to the nearest free cell. Each
+    is counted in :attr:`report`.
+
+    Examples
+    --------
+    >>> import aislemind as am
+    >>> fp = am.load_map("example")
+    >>> graph = am.build_graph(fp.grid, am.load_goals_builtin("example"), node_spacing=1.0)
+    >>> est = am.Estimator(graph)
+    >>> for t in range(20):
+    ...     e = est.update(0.2 * t, 1.5, 3.0 + 0.25 * t, math.pi / 2)
+    >>> e.state in e.probabilities
+    True
+    """
+
+    def __init__(self, graph: VoronoiGraph, params: Params | None = None) -> None:
+        self.params = params or Params()
+        self.report = SkipReport("poses")
+        self._set_graph(graph)
+        self._hmm: IntentionHMM | None = None
+        self._last_xy: NDArray[np.float64] | None = None  # last accepted pose (for headings from motion)
+        self._last_t: float | None = None
+        self._heading = 0.0
+        self._ref: tuple[float, NDArray[np.float64], float, tuple[int, int]] | None = None  # t, l', θ', cell at the last update
+        self._vf: dict[str, float] = {}
+        self._window: deque[tuple[float, dict[str, float]]] = deque()
+        self._robots = np.zeros((0, 2))
+        self._manual_off: set[str] = set()
+        self.updates = 0
+
+    # -- goals -----------------------------------------------------------------------
+    def _set_graph(self, graph: VoronoiGraph) -> None:
+        self.graph = graph
+        self._dist = PathDistances(graph, self.params.robot_radius)
+        self._tree = cKDTree(graph.node_xy)
+        self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
+        self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
+
+    @property
+    def active_goals(self) -> tuple[str, ...]:
+        """Goals currently in the model, in the order of ``Estimate.p_goals``."""
+        return tuple(self._hmm.goal_ids) if self._hmm else ()
+
+    def add_goal(self, goal: Goal | str) -> None:
+        """Make a goal active now (GUIDE step 14). A new :class:`Goal` is linked into the graph."""
+        gid = goal if isinstance(goal, str) else goal.id
+        if gid not in self._goal_col:
+            if isinstance(goal, str):
+                raise GoalError(f"goal {gid!r} is not in the graph; pass a Goal with its position")
+            self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))
+            self._dist.update(self._robots)
+        self._manual_off.discard(gid)
+        hmm = self._ensure_hmm(None)
+        hmm.add_goal(gid, self.params.max_goals)
+        if len(hmm.goal_ids) > _WARN_GOALS:
+            warnings.warn(
+                f"{len(hmm.goal_ids)} active goals: the paper found more than {_WARN_GOALS} rarely useful "
+                "(evidence spreads too thin and 'unknown' dominates)",
+                AislemindWarning,
+                stacklevel=2,
+            )
+
+    def remove_goal(self, goal_id: str) -> None:
+        """Drop an active goal; its probability moves to unknown (GUIDE step 14)."""
+        hmm = self._ensure_hmm(None)
+        hmm.remove_goal(goal_id)
+        self._manual_off.add(goal_id)
+        self._vf.pop(goal_id, None)
+
+    def _ensure_hmm(self, t: float | None) -> IntentionHMM:
+        if self._hmm is None:
+            start = [g.id for g in self.graph.goals if t is None or g.active(t)]
+            if len(start) > self.params.max_goals:
+                raise GoalError(f"{len(start)} goals active at once; the model holds at most {self.params.max_goals}")
+            if len(start) > _WARN_GOALS:
+                warnings.warn(
+                    f"{len(start)} active goals: the paper found more than {_WARN_GOALS} rarely useful",
+                    AislemindWarning,
+                    stacklevel=3,
+                )
+            self._hmm = IntentionHMM(start, self.params.inference, floor=self.params.emission_floor)
+        return self._hmm
+
+    def _apply_schedule(self, t_prev: float | None, t: float) -> None:
+        """Goals whose added_at / removed_at fell in (t_prev, t] join or leave."""
+        hmm = self._ensure_hmm(t)
+        if t_prev is None:
+            return
+        for g in self.graph.goals:
+            if g.removed_at is not None and t_prev < g.removed_at <= t and g.id in hmm.goal_ids:
+                self.remove_goal(g.id)
+            elif g.added_at is not None and t_prev < g.added_at <= t and g.id not in hmm.goal_ids and g.active(t):
+                self.add_goal(g.id)
+
+    # -- the update ------------------------------------------------------------------
+    def update(
+        self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
+    ) -> Estimate | None:
+        """Take one pose; return an estimate, or None when the trigger is not met.
+
+        Parameters
+        ----------
+        t : float
+            Time, seconds; must increase from call to call.
+        x, y : float
+            Worker position, metres.
+        theta : float, optional
+            Heading, radians. None: the direction of motion since the last pose.
+        robots : (k, 2) array_like, optional
+            Robot positions, metres. None keeps the last known positions; an empty
+            array means no robots.
+        """
+        p = self.params
+        try:
+            t, x, y = float(t), float(x), float(y)
+            theta_f = None if theta is None else float(theta)
+        except (TypeError, ValueError):
+            self.report.add("pose with a non-numeric value")
+            return None
+        if not (math.isfinite(t) and math.isfinite(x) and math.isfinite(y)) or (theta_f is not None and not math.isfinite(theta_f)):
+            self.report.add("pose with a NaN or infinite value")
+            return None
+        if self._last_t is not None and t <= self._last_t:
+            self.report.add("pose whose time does not advance")
+            return None
+        if robots is not None:
+            pts = np.asarray(robots, dtype=float).reshape(-1, 2)
+            self._robots = pts[np.isfinite(pts).all(axis=1)]
+            self._dist.update(self._robots)
+        grid = self.graph.grid
+        xy = np.array([x, y])
+        if not grid.contains(xy):
+            self.report.add("pose outside the map")
+            return None
+        if not grid.is_free(xy):
+            q, moved = grid.nearest_free(xy)
+            if moved > p.pose_tolerance:
+                self.report.add("pose deep inside an obstacle")
+                return None
+            self.report.add("pose inside an obstacle (moved to the nearest free cell)")
+            xy = np.asarray(q, float)
+        if theta_f is None:
+            if self._last_xy is not None and np.hypot(*(xy - self._last_xy)) > 1e-6:
+                theta_f = math.atan2(xy[1] - self._last_xy[1], xy[0] - self._last_xy[0])
+            else:
+                theta_f = self._heading
+        theta_f = float(wrap_angle(theta_f))
+        t_prev = self._last_t
+        self._last_t, self._last_xy, self._heading = t, xy, theta_f
+        self._apply_schedule(t_prev, t)
+
+        cell = tuple(int(v) for v in grid.world_to_cell(xy))
+        if self._ref is None:
+            self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+            return None
+        t_ref, l_prev, th_prev, cell_prev = self._ref
+        if cell == cell_prev and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn:
+            return None
+        result = self._validate(xy, theta_f, l_prev)
+        if result is None:
+            self.report.add("pose with no Voronoi node in sight (skipped)")
+            return None
+        v, defined = result
+        self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+        return self._observe(t, t - t_ref, v, defined, float(np.hypot(*(xy - l_prev))))
+
+    # -- motion validation (steps 7-10) -------------------------------------------------
+    def _alternatives(self, l_prev: NDArray[np.float64], r: float) -> NDArray[np.float64]:
+        p = self.params
+        ang = 2.0 * np.pi * np.arange(p.n_positions) / p.n_positions
+        pts = l_prev + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        return pts[self.graph.grid.is_free(pts)]  # impossible alternatives stay out of D
+
+    def _distances(
+        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
+        """Modulated distance (P, H, g) for every position and heading, and which are defined."""
+        p = self.params
+        grid = self.graph.grid
+        P, H = len(positions), len(headings)
+        if p.distance == "euclidean":
+            straight = np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
+            return np.broadcast_to(straight[:, None, :], (P, H, len(cols))), np.ones((P, H), bool)
+        centre = positions.mean(axis=0)
+        spread = float(np.max(np.hypot(*(positions - centre).T)))
+        k = min(p.max_candidates, self.graph.n_nodes)
+        dist, idx = self._tree.query(centre, k=k)
+        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        # nodes much farther than the nearest carry no weight: e^(-12.5) at 5 sigma
+        keep = dist <= dist[0] + 2 * spread + 5.0 * p.sigma
+        idx = idx[keep]
+        node_xy = self.graph.node_xy[idx]
+        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+        if not visible[0].any():
+            # nothing in sight among the nearest: widen the search once before giving up
+            dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
+            idx = np.atleast_1d(idx)
+            node_xy = self.graph.node_xy[idx]
+            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+            if not visible[0].any():
+                return None
+        c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)
+        f = self._dist.matrix[idx][:, cols]
+        approach = None
+        if p.distance in ("approach", "sight"):
+            approach = np.hypot(*(node_xy[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))[:, None, :]
+        d = modulated_distance(c, f, approach)
+        if p.distance == "sight" and len(cols):
+            goals = self._goal_xy[cols]
+            seen = grid.line_of_sight(positions[:, None, :], goals[None, :, :])
+            if len(self._robots):
+                a = positions[:, None, None, :]
+                b = goals[None, :, None, :]
+                rob = self._robots[None, None, :, :]
+                seen &= ~(segment_point_distance(a, b, rob) <= p.robot_radius).any(axis=-1)
+            straight = np.hypot(*(goals[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
+            d = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
+        return d, ok
+
+    def _validate(
+        self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
+        p = self.params
+        hmm = self._ensure_hmm(None)
+        cols = np.array([self._goal_col[g] for g in hmm.goal_ids], dtype=np.intp)
+        r = float(np.hypot(*(xy - l_prev)))
+        alts = self._alternatives(l_prev, r)
+        headings = -np.pi + 2.0 * np.pi * np.arange(p.n_headings) / p.n_headings
+        positions = np.vstack([xy[None, :], alts])
+        # the real pose with its own heading, the alternatives with the 8 headings:
+        # one sight-line computation per position serves all its headings
+        out = self._distances(positions, np.concatenate([[theta], headings]), cols)
+        if out is None:
+            return None
+        d_all, ok = out
+        if not ok[0, 0]:
+            return None
+        d = d_all[0, 0]
+        alt = d_all[1:, 1:][ok[1:, 1:]]
+        return validation(d, alt.reshape(-1, len(cols)))
+
+    # -- HMM (steps 10-13) ---------------------------------------------------------------
+    def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
+        p = self.params
+        hmm = self._ensure_hmm(None)
+        a = p.smoothing(dt)
+        vf = np.full(len(hmm.goal_ids), np.nan)
+        for j, gid in enumerate(hmm.goal_ids):
+            prev = self._vf.get(gid)
+            if defined[j]:
+                self._vf[gid] = float(v[j]) if prev is None else prev + a * (float(v[j]) - prev)
+            # a tie keeps what we had; a goal never validated yet stays undefined (NaN)
+            vf[j] = self._vf.get(gid, np.nan)
+        known = np.isfinite(vf)
+        if known.any():
+            self._window.append((t, {gid: float(x) for gid, x, k in zip(hmm.goal_ids, vf, known) if k}))
+        while self._window and self._window[0][0] < t - p.irrational_window - 1e-9:
+            self._window.popleft()
+        if self._window:
+            phi = 0.0
+            for gid in hmm.goal_ids:
+                vals = [w[gid] for _, w in self._window if gid in w]
+                if vals:
+                    phi = max(phi, float(np.mean(vals)))
+            b = emission(np.where(known, vf, 0.5), phi, p.irrational_threshold)
+            if p.evidence_step is not None:
+                b = b ** min(1.0, moved / p.evidence_step)
+                b /= b.sum()
+            hmm.step(b, *p.per_update(dt))
+        else:
+            # No goal validated yet (every alternative tied): no evidence. Stepping the
+            # transitions alone would drift the belief towards 'irrational' (its
+            # self-transition 1 - delta beats unknown's 1 - g beta - gamma), so hold it.
+            hmm.hold()
+        vf = np.where(known, vf, 0.5)
+        self.updates += 1
+        probs = hmm.probabilities
+        g = len(hmm.goal_ids)
+        return Estimate(
+            t=t,
+            goal_ids=tuple(hmm.goal_ids),
+            p_goals=probs[:g],
+            p_unknown=float(probs[g]),
+            p_irrational=float(probs[g + 1]),
+            state=hmm.most_likely(),
+            v=vf,
+        )
+
+    def most_likely_path(self) -> list[str]:
+        """The most likely state sequence so far, one label per returned estimate (Viterbi)."""
+        return self._ensure_hmm(None).path()
+
+
+def run(estimator: Estimator, poses: Sequence[tuple[float, float, float, float | None]]) -> list[Estimate]:
+    """Feed poses ``(t, x, y, theta)`` and collect the estimates (a convenience for batch use)."""
+    out = []
+    for t, x, y, th in poses:
+        e = estimator.update(t, x, y, th)
+        if e is not None:
+            out.append(e)
+    return out

@@ -1,0 +1,128 @@
+"""The intention HMM's running belief: goals, unknown, irrational; goals that come and go."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+from .._errors import GoalError
+from ._estimate import IRRATIONAL, UNKNOWN
+from ._kernels import forward_step, transition_matrix, viterbi_step
+
+__all__ = ["IntentionHMM"]
+
+
+@dataclass
+class _Step:
+    labels: tuple[str, ...]
+    psi: NDArray[np.intp]  # for each state, the index of its predecessor in the previous step
+    real: bool  # an observation step (False: a goal was added or removed)
+
+
+class IntentionHMM:
+    """Belief over ``[goal_1 … goal_g, unknown, irrational]``, starting in unknown.
+
+    ``mode='viterbi'`` keeps the normalised max-product message δ (the paper's
+    online Viterbi, in log space) with back-pointers; ``mode='forward'`` keeps the
+    filtered posterior (sum-product). Both report normalised probabilities.
+    """
+
+    def __init__(self, goal_ids: tuple[str, ...] | list[str] = (), mode: str = "viterbi", *, floor: float = 1e-9) -> None:
+        if mode not in ("viterbi", "forward"):
+            raise ValueError(f"mode must be 'viterbi' or 'forward' (got {mode!r})")
+        self.mode = mode
+        self.floor = floor
+        self.goal_ids: list[str] = list(goal_ids)
+        g = len(self.goal_ids)
+        self._log = np.full(g + 2, -np.inf)
+        self._log[g] = 0.0
+        self._steps: list[_Step] = []
+
+    # -- reading -------------------------------------------------------------------
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return (*self.goal_ids, UNKNOWN, IRRATIONAL)
+
+    @property
+    def probabilities(self) -> NDArray[np.float64]:
+        """(g + 2,) normalised belief."""
+        p = np.exp(self._log - logsumexp(self._log))
+        return p / p.sum()
+
+    def most_likely(self) -> str:
+        return self.labels[int(np.argmax(self._log))]
+
+    def path(self) -> list[str]:
+        """The most likely state sequence, one label per observation step (Viterbi mode)."""
+        if self.mode != "viterbi":
+            raise ValueError("the most likely state sequence needs inference='viterbi'")
+        state = int(np.argmax(self._log))
+        out: list[str] = []
+        for step in reversed(self._steps):
+            if step.real:
+                out.append(step.labels[state])
+            state = int(step.psi[state])
+        return out[::-1]
+
+    # -- updating ------------------------------------------------------------------
+    def step(self, emission: NDArray[np.float64], alpha: float, beta: float, gamma: float, delta: float) -> None:
+        """Advance one observation with emission row B' and per-update transition probabilities."""
+        g = len(self.goal_ids)
+        t = transition_matrix(g, alpha, beta, gamma, delta)
+        b = np.maximum(np.asarray(emission, float), self.floor)
+        if self.mode == "viterbi":
+            with np.errstate(divide="ignore"):
+                log_t = np.log(t)
+            new, psi = viterbi_step(self._log, log_t, np.log(b))
+        else:
+            p = forward_step(self.probabilities, t, b)
+            with np.errstate(divide="ignore"):
+                new = np.log(p)
+            psi = np.arange(g + 2)
+        top = logsumexp(new)
+        if not np.isfinite(top):
+            raise FloatingPointError("the HMM belief underflowed to zero; raise emission_floor")
+        self._log = new - top
+        self._steps.append(_Step(self.labels, psi, True))
+
+    def hold(self) -> None:
+        """Record an observation step that carries no evidence: the belief stays as it is."""
+        self._steps.append(_Step(self.labels, np.arange(len(self.labels)), True))
+
+    def add_goal(self, goal_id: str, max_goals: int) -> None:
+        """GUIDE step 14: the new goal starts at max(min_i P(G_i), 0.1), then renormalise."""
+        if goal_id in self.goal_ids:
+            raise GoalError(f"goal {goal_id!r} is already active")
+        if len(self.goal_ids) + 1 > max_goals:
+            raise GoalError(
+                f"cannot add goal {goal_id!r}: the model holds at most {max_goals} goals "
+                "(g_max = floor((1 - gamma) / beta))"
+            )
+        p = self.probabilities
+        g = len(self.goal_ids)
+        p_new = max(float(p[:g].min()) if g else 0.0, 0.1)
+        q = np.concatenate([p[:g], [p_new], p[g:]])
+        q /= q.sum()
+        psi = np.concatenate([np.arange(g), [g], [g, g + 1]])  # the newcomer comes from 'unknown'
+        self.goal_ids.append(goal_id)
+        with np.errstate(divide="ignore"):
+            self._log = np.log(q)
+        self._steps.append(_Step(self.labels, psi, False))
+
+    def remove_goal(self, goal_id: str) -> None:
+        """GUIDE step 14: the removed goal's probability moves to unknown."""
+        if goal_id not in self.goal_ids:
+            raise GoalError(f"goal {goal_id!r} is not active")
+        k = self.goal_ids.index(goal_id)
+        p = self.probabilities
+        g = len(self.goal_ids)
+        p[g] += p[k]
+        q = np.delete(p, k)
+        psi = np.delete(np.arange(g + 2), k)
+        self.goal_ids.pop(k)
+        with np.errstate(divide="ignore"):
+            self._log = np.log(q)
+        self._steps.append(_Step(self.labels, psi, False))

@@ -1,0 +1,222 @@
+"""Estimator parameters: one immutable object, named presets, YAML overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Literal
+
+from .._errors import InputError, ParameterError
+from .._validation import read_yaml
+
+__all__ = ["Params", "PRESETS"]
+
+Distance = Literal["paper", "approach", "sight", "euclidean"]
+
+
+@dataclass(frozen=True)
+class Params:
+    """Everything that shapes the estimator. Immutable: derive variants with :meth:`replace`.
+
+    Parameters
+    ----------
+    name : str
+        Preset name this set derives from (for reports).
+    sigma : float
+        Standard deviation of the association Gaussian, metres. The paper's
+        σ² = 0.005 (σ ≈ 0.071 m) is the ``paper`` preset's value.
+    distance : {'paper', 'approach', 'sight', 'euclidean'}
+        Modulated distance to each goal: 'paper' ``c·F`` (GUIDE step 8); 'approach'
+        ``Σ c_i (|p − n_i| + F_ij)``, adding the way to each node; 'sight' as
+        'approach' but the straight distance where the goal is in sight (not hidden
+        by a wall or a robot disc); 'euclidean' the straight distance always (the
+        paper's HMM on straight-line distances, a baseline).
+    use_heading : bool
+        Weigh nodes by the paper's triangular heading function Φ.
+    node_spacing : float or None
+        Waypoint spacing used when aislemind builds the graph for this estimator, metres.
+    robot_radius : float
+        Robot disc radius, metres.
+    trigger_turn : float
+        Update when the heading turned more than this since the last update, radians
+        (or when the worker's grid cell changed).
+    n_positions, n_headings : int
+        Alternative moves: points on the circle around the previous position, and
+        headings at each (the paper's 16 and 8).
+    rates : {'update', 'second'}
+        Units of ``alpha``–``delta``: probabilities per update (the paper), or rates
+        per second, converted for each update as ``1 − exp(−rate · dt)``.
+    alpha, beta, gamma, delta : float
+        Goal → unknown; unknown → each goal; unknown → irrational; irrational → unknown.
+    lowpass : float
+        First-order low-pass filter on v. With ``rates='update'`` the smoothing
+        coefficient per update in (0, 1] (1 = no filtering); with ``rates='second'``
+        a time constant in seconds (0 = no filtering).
+    irrational_window : float
+        φ averages the filtered v over this many seconds of updates (the paper's m:
+        irrational after about 1 s of approaching no goal).
+    irrational_threshold : float
+        φ above it: goal-directed emission; at or below: irrational emission.
+    evidence_step : float or None
+        Metres walked that carry one full update's worth of evidence: the emission
+        of an update is raised to the power ``min(1, moved / evidence_step)``, so a
+        worker standing or turning on the spot gives little evidence and the model
+        behaves the same at any sensor rate. None: every update counts fully (paper).
+    inference : {'viterbi', 'forward'}
+        Online Viterbi (the paper) or forward filtering (sum-product).
+    emission_floor : float
+        Smallest emission probability, so that no state's belief becomes exactly 0
+        and the filter can always recover.
+    max_candidates : int
+        Nodes considered for association: the nearest this many to the worker.
+    pose_tolerance : float
+        A pose inside an obstacle is moved to the nearest free cell when that is at
+        most this far, metres; farther, the pose is skipped.
+    """
+
+    name: str = "default"
+    sigma: float = 0.5
+    distance: Distance = "sight"
+    use_heading: bool = True
+    node_spacing: float | None = 1.0
+    robot_radius: float = 1.0
+    trigger_turn: float = math.pi / 8
+    n_positions: int = 16
+    n_headings: int = 8
+    rates: Literal["update", "second"] = "second"
+    alpha: float = 1.6
+    beta: float = 0.2
+    gamma: float = 0.3
+    delta: float = 1.05
+    lowpass: float = 0.2
+    irrational_window: float = 1.0
+    irrational_threshold: float = 0.5
+    evidence_step: float | None = 0.1
+    inference: Literal["viterbi", "forward"] = "viterbi"
+    emission_floor: float = 1e-9
+    max_candidates: int = 24
+    pose_tolerance: float = 0.5
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, what: str) -> None:
+            if not ok:
+                raise ParameterError(f"parameter {what}")
+
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParameterError(f"parameter '{f.name}' must be finite (got {v})")
+        need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
+        need(self.distance in ("paper", "approach", "sight", "euclidean"),
+             f"'distance' must be paper, approach, sight or euclidean (got {self.distance!r})")
+        need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
+        need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
+        need(0 <= self.trigger_turn <= math.pi, f"'trigger_turn' must be in [0, pi] radians (got {self.trigger_turn})")
+        need(self.n_positions >= 2, f"'n_positions' must be at least 2 (got {self.n_positions})")
+        need(self.n_headings >= 1, f"'n_headings' must be at least 1 (got {self.n_headings})")
+        need(self.rates in ("update", "second"), f"'rates' must be 'update' or 'second' (got {self.rates!r})")
+        for name in ("alpha", "beta", "gamma", "delta"):
+            v = getattr(self, name)
+            if self.rates == "update":
+                need(0 < v < 1, f"'{name}' must be a probability in (0, 1) per update (got {v})")
+            else:
+                need(v > 0, f"'{name}' must be a positive rate per second (got {v})")
+        if self.rates == "update":
+            need(0 < self.lowpass <= 1, f"'lowpass' must be a coefficient in (0, 1] per update (got {self.lowpass})")
+            need(self.beta + self.gamma < 1, "'beta' + 'gamma' must be below 1")
+        else:
+            need(self.lowpass >= 0, f"'lowpass' must be a time constant >= 0 seconds (got {self.lowpass})")
+        need(self.irrational_window >= 0, f"'irrational_window' must be >= 0 seconds (got {self.irrational_window})")
+        need(0 <= self.irrational_threshold < 1, f"'irrational_threshold' must be in [0, 1) (got {self.irrational_threshold})")
+        need(self.evidence_step is None or self.evidence_step > 0, f"'evidence_step' must be positive or null (got {self.evidence_step})")
+        need(self.inference in ("viterbi", "forward"), f"'inference' must be 'viterbi' or 'forward' (got {self.inference!r})")
+        need(0 <= self.emission_floor < 0.01, f"'emission_floor' must be in [0, 0.01) (got {self.emission_floor})")
+        need(self.max_candidates >= 1, f"'max_candidates' must be at least 1 (got {self.max_candidates})")
+        need(self.pose_tolerance >= 0, f"'pose_tolerance' must be >= 0 metres (got {self.pose_tolerance})")
+
+    # -- derived ---------------------------------------------------------------
+    def per_update(self, dt: float) -> tuple[float, float, float, float]:
+        """α, β, γ, δ as probabilities for an update ``dt`` seconds after the last one."""
+        if self.rates == "update":
+            return self.alpha, self.beta, self.gamma, self.delta
+        dt = min(max(dt, 0.0), 1.0)
+        return tuple(-math.expm1(-r * dt) for r in (self.alpha, self.beta, self.gamma, self.delta))  # type: ignore[return-value]
+
+    @property
+    def max_goals(self) -> int:
+        """g_max = ⌊(1 − γ)/β⌋ (for per-second rates, at the 10 Hz reference rate)."""
+        _, b, c, _ = self.per_update(0.1)
+        return int(math.floor((1.0 - c) / b + 1e-9))
+
+    def smoothing(self, dt: float) -> float:
+        """Low-pass coefficient for an update ``dt`` seconds after the last one."""
+        if self.rates == "update":
+            return self.lowpass
+        if self.lowpass == 0:
+            return 1.0
+        return -math.expm1(-max(dt, 0.0) / self.lowpass)
+
+    # -- construction ------------------------------------------------------------
+    def replace(self, **changes: Any) -> Params:
+        """A copy with some fields changed (validated)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(f"unknown parameter {sorted(unknown)[0]!r} (known: {', '.join(f.name for f in fields(self))})")
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def preset(cls, name: str) -> Params:
+        """A named preset: 'default' or 'paper' (see :data:`PRESETS`)."""
+        try:
+            return PRESETS[name]
+        except KeyError:
+            raise ParameterError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, base: Params | None = None) -> Params:
+        """Read overrides from YAML. ``preset: NAME`` picks the base; other keys override it."""
+        doc = read_yaml(path, InputError)
+        if doc is None:
+            doc = {}
+        if not isinstance(doc, dict):
+            raise InputError(f"{path}: a parameters file must be a mapping of names to values")
+        doc = dict(doc)
+        try:
+            p = cls.preset(str(doc.pop("preset"))) if "preset" in doc else (base or PRESETS["default"])
+            kinds = {f.name: f.type for f in fields(cls)}
+            for k, v in doc.items():
+                if k in kinds and isinstance(v, int) and not isinstance(v, bool) and "float" in str(kinds[k]):
+                    doc[k] = float(v)
+                if k in kinds and "float" in str(kinds[k]) and not isinstance(doc[k], (float, type(None))):
+                    raise ParameterError(f"parameter '{k}' must be a number (got {v!r})")
+            return p.replace(**doc)
+        except ParameterError as exc:
+            raise InputError(f"{path}: {exc}") from None
+        except TypeError as exc:
+            raise InputError(f"{path}: {exc}") from None
+
+
+PRESETS: dict[str, Params] = {
+    # Our default: see README "Choosing the default" for the measurements behind each value.
+    "default": Params(),
+    # The paper's model exactly as GUIDE steps 6-14 state it, plus numerical safety only.
+    # The low-pass coefficient and the window are not given numerically in the paper:
+    # 0.5 per update and 1 s are our reading.
+    "paper": Params(
+        name="paper",
+        sigma=math.sqrt(0.005),
+        distance="paper",
+        node_spacing=None,
+        rates="update",
+        alpha=0.5,
+        beta=0.1,
+        gamma=0.05,
+        delta=0.1,
+        lowpass=0.5,
+        irrational_window=1.0,
+        evidence_step=None,
+    ),
+}
+PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
