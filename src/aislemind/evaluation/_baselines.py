@@ -54,7 +54,9 @@ def _posterior(log_w: NDArray[np.float64]) -> NDArray[np.float64]:
     return w / w.sum()
 
 
-def _estimate(t: float, goal_ids: tuple[str, ...], p: NDArray[np.float64], v: NDArray[np.float64], margin: float) -> Estimate:
+def _estimate(
+    t: float, goal_ids: tuple[str, ...], p: NDArray[np.float64], v: NDArray[np.float64], margin: float
+) -> Estimate:
     """An Estimate without unknown/irrational mass: the best goal, or 'unknown' on a near tie."""
     if len(p) == 0:
         state = UNKNOWN
@@ -226,7 +228,9 @@ class CostDifference:
         cd = np.where(np.isinf(optimal) & np.isfinite(remaining), self.travelled + remaining, cd)
         return np.where(np.isnan(cd), np.inf, cd)
 
-    def update(self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None) -> Estimate | None:
+    def update(
+        self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
+    ) -> Estimate | None:
         """Take one pose (metres, seconds; ``theta`` is ignored) and return the estimate."""
         p = np.array([x, y], dtype=float)
         if not (np.isfinite(p).all() and np.isfinite(t)):
@@ -293,7 +297,9 @@ def move_allowed(free: NDArray[np.bool_]) -> NDArray[np.bool_]:
     for a, (dr, dc) in enumerate(MOVES):
         ok = free & _shift(free.astype(float), dr, dc, 0.0).astype(bool)
         if dr and dc:
-            ok &= _shift(free.astype(float), dr, 0, 0.0).astype(bool) & _shift(free.astype(float), 0, dc, 0.0).astype(bool)
+            ok &= _shift(free.astype(float), dr, 0, 0.0).astype(bool) & _shift(free.astype(float), 0, dc, 0.0).astype(
+                bool
+            )
         out[a] = ok
     return out
 
@@ -353,13 +359,21 @@ def value_iteration(
     raise RuntimeError(f"value iteration did not converge in {limit} iterations (tolerance {tol})")
 
 
-def boltzmann_log_policy(V: NDArray[np.float64], allowed: NDArray[np.bool_], cell: float, beta: float) -> NDArray[np.float64]:
+def boltzmann_log_policy(
+    V: NDArray[np.float64], allowed: NDArray[np.bool_], cell: float, beta: float
+) -> NDArray[np.float64]:
     """(g, 8, R, C) log pi_g(a | s) ∝ beta (Q_g(s, a) - V_g(s)) over the allowed moves.
 
     -inf for a disallowed move, and for every move where no allowed move reaches the goal.
     """
     cost = _STEP * cell
-    Q = np.stack([np.where(allowed[a], _shift(V, int(dr), int(dc), -np.inf) - cost[a], -np.inf) for a, (dr, dc) in enumerate(MOVES)], axis=1)
+    Q = np.stack(
+        [
+            np.where(allowed[a], _shift(V, int(dr), int(dc), -np.inf) - cost[a], -np.inf)
+            for a, (dr, dc) in enumerate(MOVES)
+        ],
+        axis=1,
+    )
     with np.errstate(invalid="ignore"):
         z = beta * (Q - V[:, None])
     top = np.max(z, axis=1, keepdims=True)
@@ -441,7 +455,9 @@ class GridValueIteration:
         self.static_free, self._k = coarse_free(grid, cell)
         self.cell = self._k * grid.resolution
         if not self.static_free.any():
-            raise ParameterError(f"no coarse cell of {self.cell} m is entirely free on {grid.source}; use a smaller cell")
+            raise ParameterError(
+                f"no coarse cell of {self.cell} m is entirely free on {grid.source}; use a smaller cell"
+            )
         # nearest free coarse cell of every coarse cell: poses and goals in walls snap to it
         _, self._snap = ndi.distance_transform_edt(~self.static_free, return_indices=True)
         self.goal_ids = graph.goal_ids
@@ -525,7 +541,7 @@ class GridValueIteration:
         out = np.zeros(len(self.goal_ids))
         cells = _line_cells(a, b)
         free = self.free
-        for s, s2 in zip(cells[:-1], cells[1:]):
+        for s, s2 in zip(cells[:-1], cells[1:], strict=True):
             if not free[s[0], s[1]]:
                 continue  # no policy in a blocked cell: no evidence
             move = s2 - s
@@ -533,7 +549,9 @@ class GridValueIteration:
             out += self._log_pi[:, idx, s[0], s[1]]
         return out
 
-    def update(self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None) -> Estimate | None:
+    def update(
+        self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
+    ) -> Estimate | None:
         """Take one pose (metres, seconds; ``theta`` is ignored) and return the estimate."""
         p = np.array([x, y], dtype=float)
         if not (np.isfinite(p).all() and np.isfinite(t)):
