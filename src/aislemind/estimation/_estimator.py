@@ -198,6 +198,10 @@ class Estimator:
         t_ref, l_prev, th_prev, cell_prev = self._ref
         if cell == cell_prev and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn:
             return None
+        if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
+            self.report.add("pose jump faster than max_speed (taken as the new reference)")
+            self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+            return None
         result = self._validate(xy, theta_f, l_prev)
         if result is None:
             self.report.add("pose with no Voronoi node in sight (skipped)")

@@ -75,8 +75,8 @@ class IntentionHMM:
         b = np.maximum(np.asarray(emission, float), self.floor)
         if self.mode == "viterbi":
             with np.errstate(divide="ignore"):
-                log_t = np.log(t)
-            new, psi = viterbi_step(self._log, log_t, np.log(b))
+                log_t, log_b = np.log(t), np.log(b)
+            new, psi = viterbi_step(self._log, log_t, log_b)
         else:
             p = forward_step(self.probabilities, t, b)
             with np.errstate(divide="ignore"):

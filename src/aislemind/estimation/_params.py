@@ -74,6 +74,9 @@ class Params:
     pose_tolerance : float
         A pose inside an obstacle is moved to the nearest free cell when that is at
         most this far, metres; farther, the pose is skipped.
+    max_speed : float
+        A pose that implies a faster move since the last update, m/s, is a tracking
+        jump: it becomes the new reference without validating the move.
     """
 
     name: str = "default"
@@ -98,6 +101,7 @@ class Params:
     emission_floor: float = 1e-9
     max_candidates: int = 24
     pose_tolerance: float = 0.5
+    max_speed: float = 4.0
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -134,6 +138,7 @@ class Params:
         need(self.inference in ("viterbi", "forward"), f"'inference' must be 'viterbi' or 'forward' (got {self.inference!r})")
         need(0 <= self.emission_floor < 0.01, f"'emission_floor' must be in [0, 0.01) (got {self.emission_floor})")
         need(self.max_candidates >= 1, f"'max_candidates' must be at least 1 (got {self.max_candidates})")
+        need(self.max_speed > 0, f"'max_speed' must be positive m/s (got {self.max_speed})")
         need(self.pose_tolerance >= 0, f"'pose_tolerance' must be >= 0 metres (got {self.pose_tolerance})")
 
     # -- derived ---------------------------------------------------------------
