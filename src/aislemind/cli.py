@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Iterator, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 
@@ -121,6 +122,73 @@ def graph(
             png.parent.mkdir(parents=True, exist_ok=True)
             save_graph_png(g, png, robots=robot_xy, robot_radius=robot_radius, blocked=dist.blocked)
             out.print(f"picture -> {png}", markup=False)
+
+
+@app.command()
+def estimate(
+    map: MapOpt,
+    poses: Annotated[Path, typer.Option(help="Poses CSV with header t,x,y[,theta] (s, m, rad).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Estimates to write: .csv or .jsonl.")],
+    goals: Annotated[Optional[str], typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
+    robots: Annotated[Optional[Path], typer.Option(help="Robots JSON Lines file.")] = None,
+    params: Annotated[Optional[Path], typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
+    preset: Annotated[str, typer.Option(help="Parameter preset: default or paper.")] = "default",
+    resolution: Annotated[Optional[float], typer.Option(help="Cell size for vector layouts, metres.")] = None,
+) -> None:
+    """Estimate the worker's intention at every update of a pose file."""
+    with _user_errors():
+        from .estimation import Estimator, Params
+        from .graph import build_graph, load_goals
+        from .io import EstimateWriter, read_poses, read_robots
+        from .maps import load_map
+
+        base = Params.preset(preset)
+        prm = Params.from_yaml(params, base) if params is not None else base
+        fp = load_map(map, resolution=resolution)
+        goals_path = resolve_goals(goals, map)
+        if goals_path is None:
+            raise GoalError(f"{map}: no goals given (use --goals GOALS.yaml)")
+        goal_list = load_goals(goals_path, fp.layout)
+        g = build_graph(fp.grid, goal_list, node_spacing=prm.node_spacing)
+        pose_data, pose_report = read_poses(poses)
+        track = None
+        if robots is not None:
+            track, robot_report = read_robots(robots)
+            if robot_report:
+                err.print(f"aislemind: warning: {robot_report.summary()}", markup=False)
+        est = Estimator(g, prm)
+        output.parent.mkdir(parents=True, exist_ok=True)
+        frame = -2
+        with EstimateWriter(output, [gl.id for gl in g.goals]) as writer:
+            for t, x, y, th in _progress(pose_data.rows(), len(pose_data), "estimating"):
+                rob = None
+                if track is not None:
+                    k = track.frame_index(t) if np.isfinite(t) else frame
+                    if k != frame:
+                        frame, rob = k, track.at(t)
+                e = est.update(t, x, y, th, rob)
+                if e is not None:
+                    writer.write(e)
+        est.report.source = str(poses.name)
+        for rep in (pose_report, est.report):
+            if rep:
+                err.print(f"aislemind: warning: {rep.summary()}", markup=False)
+        out.print(f"estimate: {len(pose_data)} poses, {writer.count} updates -> {output}", markup=False)
+
+
+def _progress(items, total: int, label: str):
+    """Iterate with a progress bar on a terminal (stderr), silently otherwise."""
+    if not err.is_terminal or total < 2000:
+        yield from items
+        return
+    from rich.progress import Progress
+
+    with Progress(console=err, transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        for i, item in enumerate(items):
+            yield item
+            if i % 200 == 0:
+                bar.update(task, completed=i)
 
 
 @app.command()

@@ -1,7 +1,18 @@
 """Reading and writing the files aislemind exchanges: robots, poses, estimates, graphs."""
 
 from ._graph_json import graph_to_json
+from ._poses import EstimateWriter, Poses, read_poses, write_poses
 from ._report import SkipReport
 from ._robots import RobotTrack, read_robots, write_robots
 
-__all__ = ["RobotTrack", "SkipReport", "graph_to_json", "read_robots", "write_robots"]
+__all__ = [
+    "EstimateWriter",
+    "Poses",
+    "RobotTrack",
+    "SkipReport",
+    "graph_to_json",
+    "read_poses",
+    "read_robots",
+    "write_poses",
+    "write_robots",
+]
