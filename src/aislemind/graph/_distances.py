@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 from skimage.measure import approximate_polygon
@@ -32,9 +33,13 @@ class PathDistances:
 
     Robots are discs; an edge whose polyline comes within ``robot_radius`` of a
     robot's centre is cut. :meth:`update` recomputes the distances only when the
-    set of cut edges changed, with one Dijkstra search per goal on the graph
-    (measured faster than an incremental search at these graph sizes: see
-    ``make bench``). A goal cut off from a node is ``inf`` there, never an error.
+    set of cut edges changed, and then only for the goals the change can affect:
+    a goal is searched again (one Dijkstra search on the graph) when a newly cut
+    edge is tight for it (``d_u + w <= d_v`` either way, so it may lie on a shortest
+    path) or a newly freed edge is not strictly slack. Otherwise its column still
+    solves the Bellman equations of the new graph exactly, so the result is
+    bit-for-bit what a fresh Dijkstra gives (tested). A goal cut off from a node is
+    ``inf`` there, never an error.
 
     Parameters
     ----------
@@ -68,7 +73,22 @@ class PathDistances:
             self._owner = np.zeros(0, dtype=np.intp)
         self._half = float(np.max(np.hypot(*(self._b - self._a).T), initial=0.0)) / 2
         self._tree = cKDTree((self._a + self._b) / 2) if len(self._a) else None
+        # the full adjacency once, in CSR form, with the edge behind every stored entry:
+        # a blocked set is then a mask over these arrays instead of a fresh matrix
+        adj = graph.adjacency().tocsr()
+        adj.sort_indices()
+        self._csr_indptr = adj.indptr
+        self._csr_indices = adj.indices
+        self._csr_data = adj.data
+        rows = np.repeat(np.arange(graph.n_nodes), np.diff(adj.indptr))
+        eid = {(int(u), int(v)): e for e, (u, v) in enumerate(graph.edge_nodes)}
+        eid.update({(v, u): e for (u, v), e in list(eid.items())})
+        self._csr_edge = np.array([eid[(int(r), int(c))] for r, c in zip(rows, adj.indices)], dtype=np.intp)
+        self._csr_row = rows
+        w = np.maximum(graph.edge_length, 1e-9)
+        self._w = w
         self._blocked = np.zeros(graph.n_edges, dtype=bool)
+        self._blocked.setflags(write=False)
         self._matrix = self._solve(self._blocked)
         self.recomputations = 0
 
@@ -89,13 +109,14 @@ class PathDistances:
         pts = _robots_array(robots)
         if pts.size == 0 or self._tree is None:
             return out
-        cand = self._tree.query_ball_point(pts, r=self.robot_radius + self._half)
-        for p, idx in zip(pts, cand):
-            if not idx:
-                continue
-            idx = np.asarray(idx)
-            near = segment_point_distance(self._a[idx], self._b[idx], p) <= self.robot_radius
-            out[self._owner[idx[near]]] = True
+        cand = self._tree.query_ball_point(pts, r=self.robot_radius + self._half, return_sorted=False)
+        counts = np.fromiter((len(c) for c in cand), dtype=np.intp, count=len(cand))
+        if counts.sum() == 0:
+            return out
+        seg = np.fromiter((i for c in cand for i in c), dtype=np.intp, count=int(counts.sum()))
+        who = np.repeat(np.arange(len(pts)), counts)
+        near = segment_point_distance(self._a[seg], self._b[seg], pts[who]) <= self.robot_radius
+        out[self._owner[seg[near]]] = True
         return out
 
     def update(self, robots: ArrayLike | None) -> bool:
@@ -104,20 +125,49 @@ class PathDistances:
         Returns whether the cut edges, and so possibly the distances, changed.
         """
         blocked = self.blocked_by(robots)
-        if np.array_equal(blocked, self._blocked):
+        changed = blocked != self._blocked
+        if not changed.any():
             return False
+        cut = np.flatnonzero(changed & blocked)
+        freed = np.flatnonzero(changed & ~blocked)
+        m = self._matrix
+        u, v = self.graph.edge_nodes[:, 0], self.graph.edge_nodes[:, 1]
+        # (k, g): for each changed edge and goal, whether the old distances stay optimal
+        with np.errstate(invalid="ignore"):
+            du, dv, w = m[u[cut]], m[v[cut]], self._w[cut, None]
+            cut_slack = ((du + w > dv) & (dv + w > du)) | (np.isinf(du) & np.isinf(dv))
+            du, dv, w = m[u[freed]], m[v[freed]], self._w[freed, None]
+            freed_slack = ((du + w > dv) & (dv + w > du)) | (np.isinf(du) & np.isinf(dv))
+        stale = ~(cut_slack.all(axis=0) & freed_slack.all(axis=0))
+        blocked.setflags(write=False)
         self._blocked = blocked
-        self._blocked.setflags(write=False)
-        self._matrix = self._solve(blocked)
-        self.recomputations += 1
+        if stale.any():
+            self._matrix = self._solve(blocked, np.flatnonzero(stale))
+            self.recomputations += 1
         return True
 
-    def _solve(self, blocked: NDArray[np.bool_]) -> NDArray[np.float64]:
+    def _adjacency(self, blocked: NDArray[np.bool_]) -> sparse.csr_matrix:
+        """The graph without ``blocked`` edges: a mask over the precomputed CSR arrays."""
+        keep = ~blocked[self._csr_edge]
+        n = self.graph.n_nodes
+        indptr = np.zeros(n + 1, dtype=self._csr_indptr.dtype)
+        np.cumsum(np.bincount(self._csr_row[keep], minlength=n), out=indptr[1:])
+        return sparse.csr_matrix((self._csr_data[keep], self._csr_indices[keep], indptr), shape=(n, n))
+
+    def _solve(self, blocked: NDArray[np.bool_], goals: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
+        """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns) redone."""
         g = self.graph
-        if len(g.goal_nodes) == 0:
-            m = np.zeros((g.n_nodes, 0))
+        if goals is None:
+            m = np.empty((g.n_nodes, len(g.goal_nodes)))
+            goals = np.arange(len(g.goal_nodes))
         else:
-            m = np.ascontiguousarray(dijkstra(g.adjacency(blocked), directed=False, indices=g.goal_nodes).T)
+            m = self._matrix.copy()
+        if len(goals):
+            adj = self._adjacency(blocked)
+            # the stored matrix holds both directions, so a directed search is the undirected
+            # one without scipy symmetrising the matrix; one goal per call measured faster
+            for j in goals:
+                m[:, j] = dijkstra(adj, directed=True, indices=int(g.goal_nodes[j]))
         m.setflags(write=False)
         return m
 

@@ -17,6 +17,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage as ndi
 from scipy import sparse
 from scipy.sparse import csgraph
 from skimage.morphology import skeletonize
@@ -32,7 +33,46 @@ _FWD_DIAG = ((1, 1), (1, -1))
 
 def gvd_mask(free: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """The GVD of a free-space mask: its one-cell-thin, topology-preserving skeleton."""
-    return skeletonize(np.array(free, dtype=bool))  # a writable copy: the grid is read-only
+    skel = skeletonize(np.array(free, dtype=bool))  # a writable copy: the grid is read-only
+    return _break_squares(skel)
+
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def _is_simple(win: NDArray[np.bool_]) -> bool:
+    """Whether removing the centre of a 3x3 window keeps the local topology (and is not an end)."""
+    fg = win.copy()
+    fg[1, 1] = False
+    if fg.sum() < 2 or ndi.label(fg, structure=_EIGHT)[1] != 1:
+        return False
+    bg, _ = ndi.label(~fg)
+    bg[1, 1] = 0
+    touching = {bg[0, 1], bg[1, 0], bg[1, 2], bg[2, 1]} - {0}
+    return len(touching) == 1
+
+
+def _break_squares(skel: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Remove one simple pixel from every 2x2 block Zhang-Suen thinning leaves (where diagonals cross)."""
+    pad = np.pad(skel, 1)
+    while True:
+        sq = pad[:-1, :-1] & pad[1:, :-1] & pad[:-1, 1:] & pad[1:, 1:]
+        blocks = np.argwhere(sq)
+        if blocks.size == 0:
+            break
+        changed = False
+        for r, c in blocks:
+            cells = [(r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1)]
+            if not all(pad[i, j] for i, j in cells):
+                continue  # already broken by an earlier removal
+            for i, j in cells:
+                if 1 <= i < pad.shape[0] - 1 and 1 <= j < pad.shape[1] - 1 and _is_simple(pad[i - 1 : i + 2, j - 1 : j + 2]):
+                    pad[i, j] = False
+                    changed = True
+                    break
+        if not changed:
+            break  # no pixel can go without changing the topology: leave the block
+    return pad[1:-1, 1:-1].copy()
 
 
 @dataclass

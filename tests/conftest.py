@@ -1,0 +1,26 @@
+"""Shared fixtures: small hand-built floorplans at coarse resolution (0.1 m)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aislemind.maps import OccupancyGrid, rasterize
+from aislemind.twin import generate_warehouse
+
+RES = 0.1
+
+
+def corridor_grid(length: float = 10.0, width: float = 2.0, res: float = RES) -> OccupancyGrid:
+    """A straight corridor along x, walls one cell thick around it; free x in [0, length], y in [0, width]."""
+    rows, cols = round(width / res), round(length / res)
+    free = np.zeros((rows + 2, cols + 2), dtype=bool)
+    free[1:-1, 1:-1] = True
+    return OccupancyGrid(free=free, resolution=res, origin=(-res, -res, 0.0), source="corridor")
+
+
+@pytest.fixture(scope="session")
+def hall3x3():
+    """generate_warehouse(3, 3) at 0.1 m: 38 m x 19.2 m, blocks 8 x 2.4 m, aisles 3 m, cross aisles 4 m."""
+    layout = generate_warehouse(3, 3, resolution=RES)
+    return layout, rasterize(layout)
