@@ -1,0 +1,338 @@
+# The larger VR warehouse of Petkovic et al., Section 5 (digital twin in Unity).
+# RECONSTRUCTED GEOMETRY: the paper shows only a small picture of this layout.
+# Kept from it: vertical corridors at the far left, in the middle and at the far
+# right (3 m wide), rack blocks between them, horizontal aisles between the rack
+# rows. Four rows of racks on each side; each block is five 2.7 m x 2.4 m racks
+# (S nodes under them). Robot network: R nodes along the corridors (every 2.5 m)
+# and in front of every rack in the aisles; S nodes link the aisles on both sides.
+# Node ids: L*/M*/E* on the left/middle/right corridor (0 at the bottom),
+# A<aisle>_<k> in the aisles, S<row>_<k> under the racks. Metres.
+# Written by a script; edit the script's parameters rather than this list.
+name: large
+resolution: 0.05
+outline: [[0, 0], [36, 0], [36, 22.6], [0, 22.6]]
+racks:
+  - {id: K0_0, x: 4.35, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_1, x: 7.05, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_2, x: 9.75, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_3, x: 12.45, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_4, x: 15.15, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_5, x: 20.85, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_6, x: 23.55, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_7, x: 26.25, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_8, x: 28.95, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K0_9, x: 31.65, y: 3.8, width: 2.7, depth: 2.4}
+  - {id: K1_0, x: 4.35, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_1, x: 7.05, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_2, x: 9.75, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_3, x: 12.45, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_4, x: 15.15, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_5, x: 20.85, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_6, x: 23.55, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_7, x: 26.25, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_8, x: 28.95, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K1_9, x: 31.65, y: 8.8, width: 2.7, depth: 2.4}
+  - {id: K2_0, x: 4.35, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_1, x: 7.05, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_2, x: 9.75, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_3, x: 12.45, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_4, x: 15.15, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_5, x: 20.85, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_6, x: 23.55, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_7, x: 26.25, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_8, x: 28.95, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K2_9, x: 31.65, y: 13.8, width: 2.7, depth: 2.4}
+  - {id: K3_0, x: 4.35, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_1, x: 7.05, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_2, x: 9.75, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_3, x: 12.45, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_4, x: 15.15, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_5, x: 20.85, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_6, x: 23.55, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_7, x: 26.25, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_8, x: 28.95, y: 18.8, width: 2.7, depth: 2.4}
+  - {id: K3_9, x: 31.65, y: 18.8, width: 2.7, depth: 2.4}
+network:
+  nodes:
+    - {id: L0, x: 1.50, y: 1.3}
+    - {id: L1, x: 1.50, y: 3.8}
+    - {id: L2, x: 1.50, y: 6.3}
+    - {id: L3, x: 1.50, y: 8.8}
+    - {id: L4, x: 1.50, y: 11.3}
+    - {id: L5, x: 1.50, y: 13.8}
+    - {id: L6, x: 1.50, y: 16.3}
+    - {id: L7, x: 1.50, y: 18.8}
+    - {id: L8, x: 1.50, y: 21.3}
+    - {id: M0, x: 18.00, y: 1.3}
+    - {id: M1, x: 18.00, y: 3.8}
+    - {id: M2, x: 18.00, y: 6.3}
+    - {id: M3, x: 18.00, y: 8.8}
+    - {id: M4, x: 18.00, y: 11.3}
+    - {id: M5, x: 18.00, y: 13.8}
+    - {id: M6, x: 18.00, y: 16.3}
+    - {id: M7, x: 18.00, y: 18.8}
+    - {id: M8, x: 18.00, y: 21.3}
+    - {id: E0, x: 34.50, y: 1.3}
+    - {id: E1, x: 34.50, y: 3.8}
+    - {id: E2, x: 34.50, y: 6.3}
+    - {id: E3, x: 34.50, y: 8.8}
+    - {id: E4, x: 34.50, y: 11.3}
+    - {id: E5, x: 34.50, y: 13.8}
+    - {id: E6, x: 34.50, y: 16.3}
+    - {id: E7, x: 34.50, y: 18.8}
+    - {id: E8, x: 34.50, y: 21.3}
+    - {id: A0_0, x: 4.35, y: 1.3}
+    - {id: A0_1, x: 7.05, y: 1.3}
+    - {id: A0_2, x: 9.75, y: 1.3}
+    - {id: A0_3, x: 12.45, y: 1.3}
+    - {id: A0_4, x: 15.15, y: 1.3}
+    - {id: A0_5, x: 20.85, y: 1.3}
+    - {id: A0_6, x: 23.55, y: 1.3}
+    - {id: A0_7, x: 26.25, y: 1.3}
+    - {id: A0_8, x: 28.95, y: 1.3}
+    - {id: A0_9, x: 31.65, y: 1.3}
+    - {id: A1_0, x: 4.35, y: 6.3}
+    - {id: A1_1, x: 7.05, y: 6.3}
+    - {id: A1_2, x: 9.75, y: 6.3}
+    - {id: A1_3, x: 12.45, y: 6.3}
+    - {id: A1_4, x: 15.15, y: 6.3}
+    - {id: A1_5, x: 20.85, y: 6.3}
+    - {id: A1_6, x: 23.55, y: 6.3}
+    - {id: A1_7, x: 26.25, y: 6.3}
+    - {id: A1_8, x: 28.95, y: 6.3}
+    - {id: A1_9, x: 31.65, y: 6.3}
+    - {id: A2_0, x: 4.35, y: 11.3}
+    - {id: A2_1, x: 7.05, y: 11.3}
+    - {id: A2_2, x: 9.75, y: 11.3}
+    - {id: A2_3, x: 12.45, y: 11.3}
+    - {id: A2_4, x: 15.15, y: 11.3}
+    - {id: A2_5, x: 20.85, y: 11.3}
+    - {id: A2_6, x: 23.55, y: 11.3}
+    - {id: A2_7, x: 26.25, y: 11.3}
+    - {id: A2_8, x: 28.95, y: 11.3}
+    - {id: A2_9, x: 31.65, y: 11.3}
+    - {id: A3_0, x: 4.35, y: 16.3}
+    - {id: A3_1, x: 7.05, y: 16.3}
+    - {id: A3_2, x: 9.75, y: 16.3}
+    - {id: A3_3, x: 12.45, y: 16.3}
+    - {id: A3_4, x: 15.15, y: 16.3}
+    - {id: A3_5, x: 20.85, y: 16.3}
+    - {id: A3_6, x: 23.55, y: 16.3}
+    - {id: A3_7, x: 26.25, y: 16.3}
+    - {id: A3_8, x: 28.95, y: 16.3}
+    - {id: A3_9, x: 31.65, y: 16.3}
+    - {id: A4_0, x: 4.35, y: 21.3}
+    - {id: A4_1, x: 7.05, y: 21.3}
+    - {id: A4_2, x: 9.75, y: 21.3}
+    - {id: A4_3, x: 12.45, y: 21.3}
+    - {id: A4_4, x: 15.15, y: 21.3}
+    - {id: A4_5, x: 20.85, y: 21.3}
+    - {id: A4_6, x: 23.55, y: 21.3}
+    - {id: A4_7, x: 26.25, y: 21.3}
+    - {id: A4_8, x: 28.95, y: 21.3}
+    - {id: A4_9, x: 31.65, y: 21.3}
+    - {id: S0_0, x: 4.35, y: 3.8, kind: S}
+    - {id: S0_1, x: 7.05, y: 3.8, kind: S}
+    - {id: S0_2, x: 9.75, y: 3.8, kind: S}
+    - {id: S0_3, x: 12.45, y: 3.8, kind: S}
+    - {id: S0_4, x: 15.15, y: 3.8, kind: S}
+    - {id: S0_5, x: 20.85, y: 3.8, kind: S}
+    - {id: S0_6, x: 23.55, y: 3.8, kind: S}
+    - {id: S0_7, x: 26.25, y: 3.8, kind: S}
+    - {id: S0_8, x: 28.95, y: 3.8, kind: S}
+    - {id: S0_9, x: 31.65, y: 3.8, kind: S}
+    - {id: S1_0, x: 4.35, y: 8.8, kind: S}
+    - {id: S1_1, x: 7.05, y: 8.8, kind: S}
+    - {id: S1_2, x: 9.75, y: 8.8, kind: S}
+    - {id: S1_3, x: 12.45, y: 8.8, kind: S}
+    - {id: S1_4, x: 15.15, y: 8.8, kind: S}
+    - {id: S1_5, x: 20.85, y: 8.8, kind: S}
+    - {id: S1_6, x: 23.55, y: 8.8, kind: S}
+    - {id: S1_7, x: 26.25, y: 8.8, kind: S}
+    - {id: S1_8, x: 28.95, y: 8.8, kind: S}
+    - {id: S1_9, x: 31.65, y: 8.8, kind: S}
+    - {id: S2_0, x: 4.35, y: 13.8, kind: S}
+    - {id: S2_1, x: 7.05, y: 13.8, kind: S}
+    - {id: S2_2, x: 9.75, y: 13.8, kind: S}
+    - {id: S2_3, x: 12.45, y: 13.8, kind: S}
+    - {id: S2_4, x: 15.15, y: 13.8, kind: S}
+    - {id: S2_5, x: 20.85, y: 13.8, kind: S}
+    - {id: S2_6, x: 23.55, y: 13.8, kind: S}
+    - {id: S2_7, x: 26.25, y: 13.8, kind: S}
+    - {id: S2_8, x: 28.95, y: 13.8, kind: S}
+    - {id: S2_9, x: 31.65, y: 13.8, kind: S}
+    - {id: S3_0, x: 4.35, y: 18.8, kind: S}
+    - {id: S3_1, x: 7.05, y: 18.8, kind: S}
+    - {id: S3_2, x: 9.75, y: 18.8, kind: S}
+    - {id: S3_3, x: 12.45, y: 18.8, kind: S}
+    - {id: S3_4, x: 15.15, y: 18.8, kind: S}
+    - {id: S3_5, x: 20.85, y: 18.8, kind: S}
+    - {id: S3_6, x: 23.55, y: 18.8, kind: S}
+    - {id: S3_7, x: 26.25, y: 18.8, kind: S}
+    - {id: S3_8, x: 28.95, y: 18.8, kind: S}
+    - {id: S3_9, x: 31.65, y: 18.8, kind: S}
+  edges:
+    - [L0, L1]
+    - [L1, L2]
+    - [L2, L3]
+    - [L3, L4]
+    - [L4, L5]
+    - [L5, L6]
+    - [L6, L7]
+    - [L7, L8]
+    - [M0, M1]
+    - [M1, M2]
+    - [M2, M3]
+    - [M3, M4]
+    - [M4, M5]
+    - [M5, M6]
+    - [M6, M7]
+    - [M7, M8]
+    - [E0, E1]
+    - [E1, E2]
+    - [E2, E3]
+    - [E3, E4]
+    - [E4, E5]
+    - [E5, E6]
+    - [E6, E7]
+    - [E7, E8]
+    - [L0, A0_0]
+    - [A0_0, A0_1]
+    - [A0_1, A0_2]
+    - [A0_2, A0_3]
+    - [A0_3, A0_4]
+    - [A0_4, M0]
+    - [M0, A0_5]
+    - [A0_5, A0_6]
+    - [A0_6, A0_7]
+    - [A0_7, A0_8]
+    - [A0_8, A0_9]
+    - [A0_9, E0]
+    - [L2, A1_0]
+    - [A1_0, A1_1]
+    - [A1_1, A1_2]
+    - [A1_2, A1_3]
+    - [A1_3, A1_4]
+    - [A1_4, M2]
+    - [M2, A1_5]
+    - [A1_5, A1_6]
+    - [A1_6, A1_7]
+    - [A1_7, A1_8]
+    - [A1_8, A1_9]
+    - [A1_9, E2]
+    - [L4, A2_0]
+    - [A2_0, A2_1]
+    - [A2_1, A2_2]
+    - [A2_2, A2_3]
+    - [A2_3, A2_4]
+    - [A2_4, M4]
+    - [M4, A2_5]
+    - [A2_5, A2_6]
+    - [A2_6, A2_7]
+    - [A2_7, A2_8]
+    - [A2_8, A2_9]
+    - [A2_9, E4]
+    - [L6, A3_0]
+    - [A3_0, A3_1]
+    - [A3_1, A3_2]
+    - [A3_2, A3_3]
+    - [A3_3, A3_4]
+    - [A3_4, M6]
+    - [M6, A3_5]
+    - [A3_5, A3_6]
+    - [A3_6, A3_7]
+    - [A3_7, A3_8]
+    - [A3_8, A3_9]
+    - [A3_9, E6]
+    - [L8, A4_0]
+    - [A4_0, A4_1]
+    - [A4_1, A4_2]
+    - [A4_2, A4_3]
+    - [A4_3, A4_4]
+    - [A4_4, M8]
+    - [M8, A4_5]
+    - [A4_5, A4_6]
+    - [A4_6, A4_7]
+    - [A4_7, A4_8]
+    - [A4_8, A4_9]
+    - [A4_9, E8]
+    - [A0_0, S0_0]
+    - [S0_0, A1_0]
+    - [A0_1, S0_1]
+    - [S0_1, A1_1]
+    - [A0_2, S0_2]
+    - [S0_2, A1_2]
+    - [A0_3, S0_3]
+    - [S0_3, A1_3]
+    - [A0_4, S0_4]
+    - [S0_4, A1_4]
+    - [A0_5, S0_5]
+    - [S0_5, A1_5]
+    - [A0_6, S0_6]
+    - [S0_6, A1_6]
+    - [A0_7, S0_7]
+    - [S0_7, A1_7]
+    - [A0_8, S0_8]
+    - [S0_8, A1_8]
+    - [A0_9, S0_9]
+    - [S0_9, A1_9]
+    - [A1_0, S1_0]
+    - [S1_0, A2_0]
+    - [A1_1, S1_1]
+    - [S1_1, A2_1]
+    - [A1_2, S1_2]
+    - [S1_2, A2_2]
+    - [A1_3, S1_3]
+    - [S1_3, A2_3]
+    - [A1_4, S1_4]
+    - [S1_4, A2_4]
+    - [A1_5, S1_5]
+    - [S1_5, A2_5]
+    - [A1_6, S1_6]
+    - [S1_6, A2_6]
+    - [A1_7, S1_7]
+    - [S1_7, A2_7]
+    - [A1_8, S1_8]
+    - [S1_8, A2_8]
+    - [A1_9, S1_9]
+    - [S1_9, A2_9]
+    - [A2_0, S2_0]
+    - [S2_0, A3_0]
+    - [A2_1, S2_1]
+    - [S2_1, A3_1]
+    - [A2_2, S2_2]
+    - [S2_2, A3_2]
+    - [A2_3, S2_3]
+    - [S2_3, A3_3]
+    - [A2_4, S2_4]
+    - [S2_4, A3_4]
+    - [A2_5, S2_5]
+    - [S2_5, A3_5]
+    - [A2_6, S2_6]
+    - [S2_6, A3_6]
+    - [A2_7, S2_7]
+    - [S2_7, A3_7]
+    - [A2_8, S2_8]
+    - [S2_8, A3_8]
+    - [A2_9, S2_9]
+    - [S2_9, A3_9]
+    - [A3_0, S3_0]
+    - [S3_0, A4_0]
+    - [A3_1, S3_1]
+    - [S3_1, A4_1]
+    - [A3_2, S3_2]
+    - [S3_2, A4_2]
+    - [A3_3, S3_3]
+    - [S3_3, A4_3]
+    - [A3_4, S3_4]
+    - [S3_4, A4_4]
+    - [A3_5, S3_5]
+    - [S3_5, A4_5]
+    - [A3_6, S3_6]
+    - [S3_6, A4_6]
+    - [A3_7, S3_7]
+    - [S3_7, A4_7]
+    - [A3_8, S3_8]
+    - [S3_8, A4_8]
+    - [A3_9, S3_9]
+    - [S3_9, A4_9]
