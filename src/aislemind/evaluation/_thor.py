@@ -19,7 +19,7 @@ from .._errors import InputError
 from ..graph import Goal, load_goals
 from ..maps import OccupancyGrid, load_map
 
-__all__ = ["Leg", "ThorData", "load_thor", "thor_legs", "join_tracklets", "THOR_BEYOND", "THOR_GOAL_RADIUS"]
+__all__ = ["THOR_BEYOND", "THOR_GOAL_RADIUS", "Leg", "ThorData", "headings", "join_tracklets", "load_thor", "thor_legs"]
 
 #: Goals outside the motion-capture area: a walk towards them ends at the edge of the
 #: tracked area. ``{goal: (axis, threshold)}`` -- the goal counts as reached once the

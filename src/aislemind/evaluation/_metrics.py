@@ -1,0 +1,225 @@
+"""Goal-recognition scores on a sequence of estimates and the ground truth.
+
+All functions are pure. ``estimates`` is a sequence of :class:`Estimate` in time order
+(the non-None results of a recogniser's updates). A recogniser's answer at time t is its
+last estimate at or before t; before its first estimate it has no answer (wrong).
+``truth`` is a timeline: ``(t_from, state)`` pairs in time order, each state (a goal id,
+``'unknown'`` or ``'irrational'``) holding until the next entry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
+
+__all__ = [
+    "FRACTIONS",
+    "accuracy_at_fractions",
+    "answer_at",
+    "convergence_fraction",
+    "detection_delays",
+    "false_alarms_per_hour",
+    "state_share",
+    "top1_credit",
+    "top_goals",
+    "truth_at",
+]
+
+#: Fractions of a walk observed at which top-1 accuracy is reported.
+FRACTIONS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+Timeline = Sequence[tuple[float, str]]
+
+
+def _times(estimates: Sequence[Estimate]) -> NDArray[np.float64]:
+    t = np.array([e.t for e in estimates], dtype=float)
+    if np.any(np.diff(t) < 0):
+        raise ValueError("estimates must be in time order")
+    return t
+
+
+def truth_at(truth: Timeline, t: float) -> str | None:
+    """The true state at time t (None before the timeline starts)."""
+    state = None
+    for t_from, s in truth:
+        if t_from <= t:
+            state = s
+        else:
+            break
+    return state
+
+
+def answer_at(estimates: Sequence[Estimate], t: float) -> Estimate | None:
+    """The last estimate at or before time t (None if there is none yet)."""
+    times = _times(estimates)
+    i = int(np.searchsorted(times, t, side="right")) - 1
+    return estimates[i] if i >= 0 else None
+
+
+def top_goals(estimate: Estimate, *, tie: float = 1e-9) -> tuple[str, ...]:
+    """The goals whose probability is within ``tie`` of the largest (all goals on a uniform belief)."""
+    p = np.asarray(estimate.p_goals, float)
+    if p.size == 0:
+        return ()
+    top = np.flatnonzero(p >= p.max() - tie)
+    return tuple(estimate.goal_ids[i] for i in top)
+
+
+def top1_credit(estimate: Estimate | None, label: str, *, tie: float = 1e-9) -> float:
+    """1/k when the label is among the k goals tied for the largest probability, else 0 (0 for None)."""
+    if estimate is None:
+        return 0.0
+    top = top_goals(estimate, tie=tie)
+    return 1.0 / len(top) if label in top else 0.0
+
+
+def accuracy_at_fractions(
+    estimates: Sequence[Estimate],
+    label: str,
+    t0: float,
+    t1: float,
+    fractions: Sequence[float] = FRACTIONS,
+) -> NDArray[np.bool_]:
+    """Top-1 credit of one walk at each fraction of it observed.
+
+    At fraction f the answer is the last estimate with ``t <= t0 + f (t1 - t0)``; it
+    scores 1 when ``label`` alone has the largest ``p_goals`` (whatever the unknown and
+    irrational mass), 1/k when it is one of k goals tied within 1e-9 (a uniform belief
+    does not count as knowing), 0 otherwise; no estimate yet scores 0. Averaging over
+    walks gives the usual accuracy-vs-observed curve (Ramirez & Geffner 2010; Masters &
+    Sardina 2017).
+
+    Parameters
+    ----------
+    estimates : sequence of Estimate
+    label : str
+        The goal the walk ends at.
+    t0, t1 : float
+        Start and end of the walk, seconds.
+    fractions : sequence of float in [0, 1]
+
+    Returns
+    -------
+    (len(fractions),) ndarray of float in [0, 1]
+    """
+    times = _times(estimates)
+    out = np.zeros(len(fractions))
+    for k, f in enumerate(fractions):
+        i = int(np.searchsorted(times, t0 + f * (t1 - t0), side="right")) - 1
+        out[k] = top1_credit(estimates[i] if i >= 0 else None, label)
+    return out
+
+
+def convergence_fraction(
+    estimates: Sequence[Estimate], label: str, t0: float, t1: float, *, use: str = "best"
+) -> float:
+    """Fraction of the walk after which the answer stays right.
+
+    The answer is right when ``label`` alone has the largest ``p_goals``
+    (``use='best'``; a tie is wrong) or when ``state == label`` (``use='state'``: also
+    wrong while 'unknown' or 'irrational'). The result is ``(t_k - t0) / (t1 - t0)`` for
+    the estimate k that follows the last wrong one (0 when every estimate is right), or
+    NaN when the last estimate is wrong or there is none. A zero-length walk gives 0 or NaN.
+    """
+    if use not in ("best", "state"):
+        raise ValueError(f"use must be 'best' or 'state' (got {use!r})")
+    if not estimates:
+        return float("nan")
+    right = np.array([(top_goals(e) == (label,)) if use == "best" else e.state == label for e in estimates])
+    if not right[-1]:
+        return float("nan")
+    wrong = np.flatnonzero(~right)
+    k = 0 if wrong.size == 0 else int(wrong[-1]) + 1
+    span = t1 - t0
+    if span <= 0:
+        return 0.0
+    return float(np.clip((estimates[k].t - t0) / span, 0.0, 1.0))
+
+
+def detection_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: float | None = None) -> list[float]:
+    """Seconds from every change of the true state to the first estimate whose state equals it.
+
+    One value per change (every truth entry after the first whose state differs from the
+    one before): the first estimate with ``t >= t_change`` and ``state == new truth`` and
+    before the next change (or ``t_end``) counts; NaN when there is none. Use it for a
+    change of mind (the new goal) and for wandering (truth 'irrational').
+    """
+    times = _times(estimates)
+    out = []
+    for k in range(1, len(truth)):
+        t_change, new = truth[k]
+        if new == truth[k - 1][1]:
+            continue
+        stop = truth[k + 1][0] if k + 1 < len(truth) else (np.inf if t_end is None else t_end)
+        delay = float("nan")
+        for i in np.flatnonzero((times >= t_change) & (times < stop)):
+            if estimates[i].state == new:
+                delay = float(times[i] - t_change)
+                break
+        out.append(delay)
+    return out
+
+
+def _held(times: NDArray[np.float64], t_end: float | None) -> NDArray[np.float64]:
+    """How long each estimate holds: until the next one, the last until t_end."""
+    end = times[-1] if t_end is None else max(float(t_end), times[-1])
+    return np.diff(np.append(times, end))
+
+
+def _is_goal(state: str | None) -> bool:
+    return state is not None and state not in (UNKNOWN, IRRATIONAL)
+
+
+def false_alarms_per_hour(
+    estimates: Sequence[Estimate], truth: Timeline, *, t_end: float | None = None
+) -> tuple[int, float]:
+    """False irrational alarms and the hours of rational walking they happened in.
+
+    An alarm is an entry into the 'irrational' state (an estimate in that state whose
+    predecessor was not; the first estimate counts if it is irrational); it is false when
+    the truth at that moment is a goal. Rational time is the time from the first estimate
+    to ``t_end`` (default: the last estimate) during which the truth is a goal; each
+    estimate holds until the next. Divide the two summed over walks for the rate
+    (per-walk rates of short walks would weigh them wrongly).
+
+    Returns
+    -------
+    alarms : int
+    hours : float
+    """
+    if not estimates:
+        return 0, 0.0
+    times = _times(estimates)
+    alarms = 0
+    prev = None
+    for e in estimates:
+        if e.state == IRRATIONAL and prev != IRRATIONAL and _is_goal(truth_at(truth, e.t)):
+            alarms += 1
+        prev = e.state
+    # rational time: integrate the truth timeline over [first estimate, end]
+    end = times[-1] if t_end is None else max(float(t_end), times[-1])
+    bounds = sorted({times[0], end, *(t for t, _ in truth if times[0] < t < end)})
+    seconds = sum(b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True) if _is_goal(truth_at(truth, a)))
+    return alarms, seconds / 3600.0
+
+
+def state_share(estimates: Sequence[Estimate], state: str = UNKNOWN, *, t_end: float | None = None) -> float:
+    """Share of the time the recogniser's state is ``state`` (default 'unknown').
+
+    Each estimate holds until the next, the last until ``t_end`` (default: itself, so it
+    weighs nothing). When the estimates span no time, the share of estimates is returned;
+    NaN without estimates.
+    """
+    if not estimates:
+        return float("nan")
+    times = _times(estimates)
+    held = _held(times, t_end)
+    hit = np.array([e.state == state for e in estimates])
+    total = held.sum()
+    if total <= 0:
+        return float(hit.mean())
+    return float(held[hit].sum() / total)
