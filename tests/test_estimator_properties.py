@@ -1,0 +1,143 @@
+"""Invariants of the estimator and its kernels, for any input."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from aislemind.estimation import Estimator, Params
+from aislemind.estimation._kernels import association, modulated_distance, validation, wrap_angle
+
+from _worlds import FORK_GOALS, fork_layout, graph_for
+
+GRAPHS = {name: graph_for(fork_layout(), FORK_GOALS, Params.preset(name)) for name in ("default", "paper")}
+
+coord = st.one_of(
+    st.floats(-3, 23, allow_nan=False),
+    st.just(math.nan),
+    st.just(math.inf),
+    st.sampled_from([10.0, 11.0, 11.5, 3.0]),  # inside the corridors: many valid poses
+)
+pose = st.tuples(
+    st.floats(0.0, 0.5, allow_nan=False),  # time step (0: repeated time)
+    coord,
+    coord,
+    st.one_of(st.none(), st.floats(-10, 10, allow_nan=False), st.just(math.nan)),
+)
+
+
+def _check(e):
+    p = np.concatenate([e.p_goals, [e.p_unknown, e.p_irrational]])
+    assert np.isfinite(p).all() and (p >= 0).all()
+    assert p.sum() == pytest.approx(1.0, abs=1e-9)
+    assert np.isfinite(e.v).all() and ((e.v >= 0) & (e.v <= 1)).all()
+    assert e.state in e.probabilities
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+@settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(steps=st.lists(pose, min_size=1, max_size=40))
+def test_every_estimate_is_a_distribution_for_any_pose_sequence(preset, steps):
+    est = Estimator(GRAPHS[preset], Params.preset(preset))
+    t = 0.0
+    for dt, x, y, th in steps:
+        t += dt
+        e = est.update(t, x, y, th)
+        if e is not None:
+            _check(e)
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_standing_still_spinning_and_jumping(preset):
+    est = Estimator(GRAPHS[preset], Params.preset(preset))
+    seen = []
+    t = 0.0
+    for k in range(40):  # spin on the spot
+        t += 0.1
+        seen.append(est.update(t, 3.0, 10.0, k * 0.7))
+    for _ in range(20):  # stand still
+        t += 0.1
+        seen.append(est.update(t, 3.0, 10.0, 0.0))
+    for x, y in [(11.0, 18.0), (3.0, 10.0), (50.0, 50.0), (5.0, 5.0), (11.0, 2.0)]:  # jumps, off map, in a wall
+        t += 0.1
+        seen.append(est.update(t, x, y))
+    for e in seen:
+        if e is not None:
+            _check(e)
+    assert est.report.counts["pose outside the map"] == 1
+    assert est.report.counts["pose deep inside an obstacle"] == 1
+    assert est.report.counts["pose jump faster than max_speed (taken as the new reference)"] >= 2
+
+
+def test_inputs_are_not_mutated():
+    robots = np.array([[11.0, 15.0]])
+    keep = robots.copy()
+    est = Estimator(GRAPHS["default"], Params())
+    for k in range(10):
+        est.update(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0, robots)
+    assert_allclose(robots, keep, atol=0)
+
+
+def test_bad_poses_are_counted_not_raised():
+    est = Estimator(GRAPHS["default"], Params())
+    assert est.update(0.0, 3.0, 10.0, 0.0) is None  # the first pose only sets the reference
+    assert est.update(0.1, math.nan, 10.0) is None
+    assert est.update(0.2, 3.2, 10.0) is not None
+    assert est.update(0.15, 3.4, 10.0) is None  # time went backwards
+    assert est.update(0.2, 3.4, 10.0) is None  # repeated time
+    assert est.update(0.3, -40.0, 10.0) is None
+    assert est.update(0.8, 3.4, 8.97) is not None  # 3 cm inside the wall: moved onto the floor
+    c = est.report.counts
+    assert c["pose with a NaN or infinite value"] == 1
+    assert c["pose whose time does not advance"] == 2
+    assert c["pose outside the map"] == 1
+    assert c["pose inside an obstacle (moved to the nearest free cell)"] == 1
+
+
+def test_association_does_not_underflow_far_from_every_node():
+    pos = np.array([[0.0, 0.0]])
+    nodes = np.array([[30.0, 0.0], [31.0, 0.0], [0.0, -45.0]])
+    c, ok = association(pos, np.array([0.0]), nodes, np.ones((1, 3), bool), sigma=np.sqrt(0.005))
+    assert ok.all()
+    assert_allclose(c.sum(axis=-1), 1.0, atol=1e-12)
+    assert c[0, 0, 0] == pytest.approx(1.0)  # nearest visible node wins, no 0/0
+
+
+def test_association_reference_values():
+    pos = np.array([[0.0, 0.0]])
+    nodes = np.array([[1.0, 0.0], [0.0, 2.0]])
+    sigma = 1.0
+    c, ok = association(pos, np.array([0.0]), nodes, np.ones((1, 2), bool), sigma)
+    w = np.array([np.exp(-0.5) * (np.pi - 0) / np.pi**2, np.exp(-2.0) * (np.pi - np.pi / 2) / np.pi**2])
+    assert_allclose(c[0, 0], w / w.sum(), rtol=1e-12)
+    # occluded nodes get nothing; no visible node: not ok
+    c, ok = association(pos, np.array([0.0]), nodes, np.array([[False, True]]), sigma)
+    assert_allclose(c[0, 0], [0.0, 1.0], atol=1e-15)
+    c, ok = association(pos, np.array([0.0]), nodes, np.zeros((1, 2), bool), sigma)
+    assert not ok.any() and (c == 0).all()
+
+
+def test_modulated_distance_paper_and_approach():
+    c = np.array([0.25, 0.75])
+    f = np.array([[10.0, np.inf], [4.0, 6.0]])
+    d = modulated_distance(c, f)
+    assert_allclose(d, [0.25 * 10 + 0.75 * 4, 6.0], rtol=1e-12)  # a cut-off node leaves goal 2's sum
+    d = modulated_distance(c, f, approach=np.array([1.0, 2.0]))
+    assert_allclose(d, [0.25 * 11 + 0.75 * 6, 8.0], rtol=1e-12)
+    assert np.isinf(modulated_distance(c, np.full((2, 1), np.inf)))[0]
+
+
+def test_validation_ties_infinite_and_clipping():
+    v, ok = validation(np.array([2.0, 5.0, 1.0]), np.array([[1.0, 5.0, 3.0], [3.0, 5.0, 2.0]]))
+    assert_allclose(v, [0.5, 0.0, 1.0], atol=1e-12)  # (3 - 2) / 2; tie -> 0; (3 - 1)/1 clipped to 1
+    assert ok.tolist() == [True, False, True]
+    v, ok = validation(np.array([np.inf, 1.0]), np.array([[np.inf, 2.0], [1.0, np.inf]]))
+    assert v[0] == 0.0 and ok[0]  # worker cut off from goal 0
+    assert not ok[1]  # a single finite alternative: no spread
+
+
+def test_wrap_angle():
+    assert_allclose(wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi / 2, 0.1])), [-np.pi, -np.pi, -np.pi / 2, 0.1], atol=1e-12)
