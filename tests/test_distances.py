@@ -9,7 +9,6 @@ from scipy.sparse.csgraph import dijkstra
 
 from aislemind import ParameterError
 from aislemind.graph import Goal, PathDistances, build_graph, segment_point_distance
-
 from conftest import RES
 
 # generate_warehouse(3, 3): the centre block (1, 1) spans x 15..23, y 8.4..10.8; the aisles
@@ -59,7 +58,7 @@ def test_update_reports_changes(graph):
     assert not d.update(None)
     assert not d.update(np.zeros((0, 2)))
     assert d.update([[19.0, 12.3]])
-    cut = d.blocked.copy()
+    d.blocked.copy()
     n = d.recomputations
     assert not d.update([[19.0, 12.3]])
     assert not d.update(np.array([[19.0, 12.3], [np.nan, 1.0]]))  # non-finite robots are ignored

@@ -12,7 +12,6 @@ from scipy import ndimage as ndi
 from aislemind import AislemindWarning, GoalError, Layout, rasterize
 from aislemind.graph import Goal, PathDistances, build_graph, gvd_mask, load_goals
 from aislemind.twin import generate_warehouse
-
 from conftest import RES, corridor_grid
 
 EIGHT = np.ones((3, 3), dtype=bool)
@@ -148,7 +147,7 @@ def test_gvd_properties(racks):
 def assert_simple(g):
     u, v = g.edge_nodes[:, 0], g.edge_nodes[:, 1]
     assert (u != v).all()
-    pairs = {(min(a, b), max(a, b)) for a, b in zip(u, v)}
+    pairs = {(min(a, b), max(a, b)) for a, b in zip(u, v, strict=False)}
     assert len(pairs) == g.n_edges
 
 
@@ -205,7 +204,7 @@ def test_edge_lengths_match_polylines(hall3x3):
     _, grid = hall3x3
     g = build_graph(grid, [Goal("A", 7.0, 1.5)])
     assert_simple(g)
-    for (u, v), poly, length in zip(g.edge_nodes, g.edge_polylines, g.edge_length):
+    for (u, v), poly, length in zip(g.edge_nodes, g.edge_polylines, g.edge_length, strict=False):
         assert_allclose(poly[0], g.node_xy[u], atol=1e-12)
         assert_allclose(poly[-1], g.node_xy[v], atol=1e-12)
         raw = np.hypot(*np.diff(poly, axis=0).T).sum()
@@ -249,7 +248,7 @@ def test_node_ids_stable_across_builds(hall3x3):
 def test_goal_linked_by_straight_free_segment(hall3x3):
     _, grid = hall3x3
     g = build_graph(grid, [Goal("A", 7.0, 2.4), Goal("B", 13.8, 9.6)])
-    for gid, node in zip(g.goal_ids, g.goal_nodes):
+    for gid, node in zip(g.goal_ids, g.goal_nodes, strict=False):
         (k,) = np.flatnonzero((g.edge_nodes == node).any(axis=1))
         poly = g.edge_polylines[k]
         a, b = poly[0], poly[-1]

@@ -71,7 +71,7 @@ def test_round_trip(tmp_path, track_and_report):
     again, report = read_robots(tmp_path / "out.jsonl")
     assert not report
     assert_array_equal(again.times, track.times)
-    for a, b in zip(again.frames, track.frames):
+    for a, b in zip(again.frames, track.frames, strict=False):
         assert_allclose(a, b, atol=1e-4)
 
 

@@ -83,7 +83,7 @@ class PathDistances:
         rows = np.repeat(np.arange(graph.n_nodes), np.diff(adj.indptr))
         eid = {(int(u), int(v)): e for e, (u, v) in enumerate(graph.edge_nodes)}
         eid.update({(v, u): e for (u, v), e in list(eid.items())})
-        self._csr_edge = np.array([eid[(int(r), int(c))] for r, c in zip(rows, adj.indices)], dtype=np.intp)
+        self._csr_edge = np.array([eid[(int(r), int(c))] for r, c in zip(rows, adj.indices, strict=True)], dtype=np.intp)
         self._csr_row = rows
         w = np.maximum(graph.edge_length, 1e-9)
         self._w = w
