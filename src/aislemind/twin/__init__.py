@@ -1,5 +1,65 @@
-"""The warehouse digital twin: built-in and generated warehouses, fleets, simulated workers."""
+"""The warehouse digital twin: warehouses, robot fleets, simulated workers, scenarios.
 
+Built-in warehouses (``load_map("lab")``, ``load_map("large")``) are reconstructions
+of the paper's laboratory and VR warehouses; :func:`generate_warehouse` makes
+halls of any size. Fleets produce :class:`aislemind.io.RobotTrack`; simulated
+workers walk behaviour scripts and record their true intention per sample;
+:func:`simulate` runs a whole scenario file.
+"""
+
+from ._fleet import (
+    PlannedPath,
+    RandomWalk,
+    combine_tracks,
+    corridor_groups,
+    load_planned_paths,
+    parked_track,
+    planned_paths_from_data,
+    planned_track,
+    random_walk,
+)
 from ._generate import generate_warehouse
+from ._scenario import Scenario, SimulationResult, builtin_scenarios, load_scenario, simulate, write_simulation
+from ._worker import (
+    STANDING,
+    WANDERING,
+    GoStep,
+    PoseNoise,
+    WaitStep,
+    WanderStep,
+    WorkerParams,
+    WorkerTrajectory,
+    add_pose_noise,
+    read_trajectory_csv,
+    simulate_worker,
+)
 
-__all__ = ["generate_warehouse"]
+__all__ = [
+    "STANDING",
+    "WANDERING",
+    "GoStep",
+    "PlannedPath",
+    "PoseNoise",
+    "RandomWalk",
+    "Scenario",
+    "SimulationResult",
+    "WaitStep",
+    "WanderStep",
+    "WorkerParams",
+    "WorkerTrajectory",
+    "add_pose_noise",
+    "builtin_scenarios",
+    "combine_tracks",
+    "corridor_groups",
+    "generate_warehouse",
+    "load_planned_paths",
+    "load_scenario",
+    "parked_track",
+    "planned_paths_from_data",
+    "planned_track",
+    "random_walk",
+    "read_trajectory_csv",
+    "simulate",
+    "simulate_worker",
+    "write_simulation",
+]

@@ -1,0 +1,917 @@
+"""Simulated workers with ground truth: goal-directed walks, hesitation, detours, wandering.
+
+A worker follows a *behaviour script*, a short list of steps::
+
+    [{go: R117}, {wait: 2}, {go: R17, until_node: R103}, {wander: 5}]
+
+- ``go: <target>`` walks the shortest path along the Voronoi graph to a target
+  (a goal of the graph) and ends on arrival, or earlier with ``until_node``
+  (within ``reach`` of a named place), ``until_time`` (absolute, seconds) or
+  ``for`` (seconds since the step began). ``speed`` overrides the worker's
+  speed (m/s). When robots cut the path, the worker replans after its reaction
+  time -- turning round if need be -- and stands when no way is left. The
+  recorded truth is the target's id.
+- ``wait: <seconds>`` stands still, looking around; truth ``'standing'``.
+- ``wander: <seconds>`` walks a random walk along the graph that never gets more
+  than ``wander_margin`` closer (by path distance) to any goal than where it
+  began; truth ``'wandering'``.
+
+Whatever the step, the body is a unicycle chasing a point ahead on its route
+(pure pursuit), so turns are round and turning back is a U-turn; it swerves
+sideways (an Ornstein-Uhlenbeck offset kept inside the aisle), changes speed
+(another OU process), slows down and looks around at crossings with some
+probability (hesitation), and its head -- the reported orientation -- looks
+around the walking direction (OU gaze plus occasional glances). Pose noise of a
+tracker is added afterwards (:class:`PoseNoise`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
+from scipy.spatial import cKDTree
+
+from .._errors import InputError, ParameterError
+from .._warnings import AislemindWarning
+from ..graph import PathDistances, VoronoiGraph
+from ..io import RobotTrack
+
+__all__ = [
+    "STANDING",
+    "WANDERING",
+    "GoStep",
+    "PoseNoise",
+    "Step",
+    "WaitStep",
+    "WanderStep",
+    "WorkerParams",
+    "WorkerTrajectory",
+    "add_pose_noise",
+    "read_trajectory_csv",
+    "simulate_worker",
+]
+
+STANDING = "standing"
+WANDERING = "wandering"
+
+# -- the behaviour script ------------------------------------------------------
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+def _finite(v: float | None, name: str) -> float | None:
+    if v is not None and not math.isfinite(v):
+        raise ValueError(f"{name} must be finite")
+    return v
+
+
+class GoStep(_Frozen):
+    """Walk to ``go`` (a goal id of the worker's graph)."""
+
+    go: str
+    until_node: str | None = None
+    until_time: float | None = None
+    for_: float | None = Field(default=None, alias="for", gt=0)
+    speed: float | None = Field(default=None, gt=0)
+
+    @field_validator("go", "until_node", mode="before")
+    @classmethod
+    def _str(cls, v: object) -> object:
+        return str(v) if isinstance(v, int) else v
+
+    @model_validator(mode="after")
+    def _check(self) -> GoStep:
+        _finite(self.until_time, "until_time")
+        _finite(self.for_, "for")
+        _finite(self.speed, "speed")
+        return self
+
+
+class WaitStep(_Frozen):
+    """Stand still for ``wait`` seconds."""
+
+    wait: float = Field(ge=0, allow_inf_nan=False)
+
+
+class WanderStep(_Frozen):
+    """Wander for ``wander`` seconds."""
+
+    wander: float = Field(gt=0, allow_inf_nan=False)
+    speed: float | None = Field(default=None, gt=0, allow_inf_nan=False)
+
+
+def _step_kind(v: object) -> str | None:
+    if isinstance(v, dict):
+        keys = [k for k in ("go", "wait", "wander") if k in v]
+        return keys[0] if len(keys) == 1 else None
+    if isinstance(v, (GoStep, WaitStep, WanderStep)):
+        return {GoStep: "go", WaitStep: "wait", WanderStep: "wander"}[type(v)]
+    return None
+
+
+Step = Annotated[
+    Annotated[GoStep, Tag("go")] | Annotated[WaitStep, Tag("wait")] | Annotated[WanderStep, Tag("wander")],
+    Discriminator(
+        _step_kind,
+        custom_error_type="step_kind",
+        custom_error_message="a step needs exactly one of 'go', 'wait' or 'wander'",
+    ),
+]
+
+
+class WorkerParams(_Frozen):
+    """How a simulated worker walks. Lengths in metres, times in seconds, angles in degrees.
+
+    Attributes
+    ----------
+    speed : float
+        Preferred walking speed, m/s.
+    speed_jitter : float
+        Standard deviation of the relative speed changes (OU process, time
+        constant ``speed_tau``); the factor stays within 0.6 .. 1.4.
+    swerve : float
+        Standard deviation of the sideways offset from the path, metres (OU,
+        ``swerve_tau``), kept ``0.45`` m away from obstacles.
+    gaze : float
+        Standard deviation of the head's look-around angle, degrees (OU,
+        ``gaze_tau``).
+    glance_rate : float
+        Glances per second (a quick look 30-80 degrees aside for about a second).
+    hesitation : float
+        Probability to hesitate at each crossing of the route.
+    hesitation_time : (float, float)
+        Range of a hesitation's length, seconds.
+    reaction : float
+        Delay between a robot cutting the route and the worker replanning, seconds.
+    reach : float
+        Distance at which a place counts as reached (``until_node``), metres.
+    wander_margin : float
+        A wandering worker never comes this much closer to any goal, metres.
+    robot_radius : float
+        Robots are discs of this radius, metres.
+    """
+
+    speed: float = Field(default=1.2, gt=0, allow_inf_nan=False)
+    speed_jitter: float = Field(default=0.08, ge=0, allow_inf_nan=False)
+    speed_tau: float = Field(default=4.0, gt=0, allow_inf_nan=False)
+    swerve: float = Field(default=0.12, ge=0, allow_inf_nan=False)
+    swerve_tau: float = Field(default=3.0, gt=0, allow_inf_nan=False)
+    gaze: float = Field(default=6.0, ge=0, allow_inf_nan=False)
+    gaze_tau: float = Field(default=1.0, gt=0, allow_inf_nan=False)
+    glance_rate: float = Field(default=0.08, ge=0, allow_inf_nan=False)
+    hesitation: float = Field(default=0.2, ge=0, le=1)
+    hesitation_time: tuple[float, float] = (0.6, 1.6)
+    reaction: float = Field(default=0.6, ge=0, allow_inf_nan=False)
+    reach: float = Field(default=0.75, gt=0, allow_inf_nan=False)
+    wander_margin: float = Field(default=2.0, ge=0, allow_inf_nan=False)
+    robot_radius: float = Field(default=1.0, ge=0, allow_inf_nan=False)
+
+    @field_validator("hesitation_time")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not (0 <= v[0] <= v[1] and math.isfinite(v[1])):
+            raise ValueError("hesitation_time must be [min, max] seconds with 0 <= min <= max")
+        return v
+
+
+# -- result ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class WorkerTrajectory:
+    """What a simulated worker did, sample by sample (noise-free).
+
+    Attributes
+    ----------
+    t : (n,) ndarray of float, seconds
+    xy : (n, 2) ndarray of float, metres
+    theta : (n,) ndarray of float, radians in (-pi, pi]
+        Head orientation (walking direction plus looking around).
+    truth : tuple of str
+        The worker's intention: a target id, ``'wandering'`` or ``'standing'``.
+    step : (n,) ndarray of int
+        Index of the script step in force (-1 after the script ended).
+    events : tuple of (float, str)
+        Notable moments (replanning, arrivals, hesitations), for reading and tests.
+    """
+
+    t: NDArray[np.float64]
+    xy: NDArray[np.float64]
+    theta: NDArray[np.float64]
+    truth: tuple[str, ...]
+    step: NDArray[np.intp]
+    events: tuple[tuple[float, str], ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+# -- navigation on the graph -------------------------------------------------------
+
+
+def _wrap(a: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
+    return (
+        (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+        if isinstance(a, np.ndarray)
+        else (a + math.pi) % (2 * math.pi) - math.pi
+    )
+
+
+class _Nav:
+    """Graph queries for one simulated worker (all state local to it)."""
+
+    def __init__(self, graph: VoronoiGraph, robot_radius: float) -> None:
+        self.g = graph
+        self.radius = robot_radius
+        self.dist = PathDistances(graph, robot_radius=robot_radius)
+        self.col = {gid: j for j, gid in enumerate(graph.goal_ids)}
+        self.nb: list[list[tuple[int, int]]] = [[] for _ in range(graph.n_nodes)]
+        for e, (u, v) in enumerate(graph.edge_nodes):
+            self.nb[int(u)].append((int(v), e))
+            self.nb[int(v)].append((int(u), e))
+        pts, owner, pos = [], [], []
+        for e, poly in enumerate(graph.edge_polylines):
+            pts.append(poly)
+            owner.append(np.full(len(poly), e))
+            pos.append(np.arange(len(poly)))
+        self.pts = np.concatenate(pts) if pts else np.zeros((0, 2))
+        self.owner = np.concatenate(owner) if owner else np.zeros(0, dtype=np.intp)
+        self.pos = np.concatenate(pos) if pos else np.zeros(0, dtype=np.intp)
+        self.tree = cKDTree(self.pts) if len(self.pts) else None
+        self.robots = np.zeros((0, 2))
+        self.is_goal = np.array([k == "goal" for k in graph.node_kind], bool)
+
+    def set_robots(self, robots: NDArray[np.float64]) -> bool:
+        self.robots = robots
+        return self.dist.update(robots)
+
+    def cut(self, poly: NDArray[np.float64]) -> bool:
+        """Whether any robot disc meets the polyline (checked at its vertices)."""
+        if len(self.robots) == 0 or len(poly) == 0:
+            return False
+        d = np.hypot(*(poly[:, None, :] - self.robots[None, :, :]).transpose(2, 0, 1))
+        return bool((d <= self.radius).any())
+
+    def oriented(self, e: int, start: int) -> NDArray[np.float64]:
+        poly = self.g.edge_polylines[e]
+        return poly if int(self.g.edge_nodes[e, 0]) == start else poly[::-1]
+
+    def entries(self, p: NDArray[np.float64], k: int = 16) -> list[tuple[NDArray[np.float64], int]]:
+        """Ways onto the graph from p: (polyline from p to a node, that node)."""
+        if self.tree is None:
+            return []
+        k = min(k, len(self.pts))
+        _, idx = self.tree.query(p, k=k)
+        idx = np.atleast_1d(idx)
+        vis = self.g.grid.line_of_sight(p, self.pts[idx])
+        out = []
+        seen: set[int] = set()
+        for i in idx[vis]:
+            e = int(self.owner[i])
+            if e in seen:
+                continue
+            seen.add(e)
+            poly = self.g.edge_polylines[e]
+            at = int(self.pos[i])
+            u, v = (int(n) for n in self.g.edge_nodes[e])
+            for sub, node in ((poly[at::-1], u), (poly[at:], v)):
+                out.append((np.vstack([p, sub]), node))
+        return out
+
+    def plan(self, p: NDArray[np.float64], target: str) -> NDArray[np.float64] | None:
+        """Shortest route polyline from p to the goal ``target`` avoiding robots, or None."""
+        D = self.dist.matrix[:, self.col[target]]
+        best, best_cost = None, math.inf
+        for sub, node in self.entries(p):
+            if not np.isfinite(D[node]) or self.cut(sub):
+                continue
+            cost = _length(sub) + D[node]
+            if cost < best_cost:
+                best, best_cost = (sub, node), cost
+        if best is None:
+            return None
+        sub, node = best
+        parts = [sub]
+        goal = int(self.g.goal_nodes[self.col[target]])
+        blocked = self.dist.blocked
+        for _ in range(self.g.n_nodes):
+            if node == goal:
+                break
+            step = min(
+                ((self.g.edge_length[e] + D[w], w, e) for w, e in self.nb[node] if not blocked[e]),
+                default=None,
+            )
+            if step is None or not np.isfinite(step[0]):
+                return None
+            _, w, e = step
+            parts.append(self.oriented(e, node)[1:])
+            node = w
+        return _dedupe(np.vstack(parts))
+
+    def distance_from(self, p: NDArray[np.float64], cols: Sequence[int]) -> NDArray[np.float64]:
+        """Path distance from p (via its best entry) to the goals ``cols``, metres."""
+        out = np.full(len(cols), np.inf)
+        for sub, node in self.entries(p):
+            out = np.minimum(out, _length(sub) + self.dist.matrix[node, cols])
+        return out
+
+
+def _length(poly: NDArray[np.float64]) -> float:
+    return float(np.hypot(*np.diff(poly, axis=0).T).sum()) if len(poly) > 1 else 0.0
+
+
+def _dedupe(poly: NDArray[np.float64]) -> NDArray[np.float64]:
+    keep = np.ones(len(poly), bool)
+    keep[1:] = np.hypot(*np.diff(poly, axis=0).T) > 1e-9
+    return poly[keep]
+
+
+@dataclass
+class _Route:
+    """A polyline being followed, with its cumulative arc length."""
+
+    poly: NDArray[np.float64]
+    cum: NDArray[np.float64] = field(init=False)
+    s: float = 0.0
+    end_node: int = -1
+    prev_node: int = -1
+    junctions: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.poly, axis=0).T))])
+
+    @property
+    def length(self) -> float:
+        return float(self.cum[-1])
+
+    def extend(self, more: NDArray[np.float64]) -> None:
+        self.poly = _dedupe(np.vstack([self.poly, more]))
+        self.cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.poly, axis=0).T))])
+
+    def point(self, s: float) -> NDArray[np.float64]:
+        s = min(max(s, 0.0), self.length)
+        return np.array([np.interp(s, self.cum, self.poly[:, 0]), np.interp(s, self.cum, self.poly[:, 1])])
+
+    def tangent(self, s: float) -> NDArray[np.float64]:
+        a, b = self.point(s - 0.2), self.point(s + 0.2)
+        d = b - a
+        n = math.hypot(*d)
+        return d / n if n > 0 else np.array([1.0, 0.0])
+
+    def project(self, p: NDArray[np.float64]) -> None:
+        """Advance s to the route point nearest p within a window ahead."""
+        lo = np.searchsorted(self.cum, self.s - 0.3)
+        hi = np.searchsorted(self.cum, self.s + 2.0, side="right")
+        hi = max(hi, lo + 1)
+        seg = self.poly[lo:hi]
+        i = int(np.argmin(np.hypot(*(seg - p).T)))
+        self.s = max(float(self.cum[lo + i]), self.s - 0.3)
+
+    def remaining(self, ahead: float = math.inf) -> NDArray[np.float64]:
+        lo = np.searchsorted(self.cum, self.s)
+        hi = np.searchsorted(self.cum, self.s + ahead, side="right")
+        return self.poly[max(lo - 1, 0) : max(hi, lo + 1)]
+
+
+def _junction_arcs(graph: VoronoiGraph, poly: NDArray[np.float64]) -> list[float]:
+    """Arc positions where a route passes a junction node of the graph."""
+    kinds = np.array(graph.node_kind)
+    jxy = graph.node_xy[kinds == "junction"]
+    if len(jxy) == 0 or len(poly) < 2:
+        return []
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
+    d, i = cKDTree(poly).query(jxy)
+    return sorted(
+        float(cum[k]) for dd, k in zip(d, i, strict=False) if dd < 0.5 * graph.grid.resolution + 1e-6 and cum[k] > 1.0
+    )
+
+
+# -- the simulation ------------------------------------------------------------------
+
+
+class _Ou:
+    """Ornstein-Uhlenbeck process with stationary standard deviation ``sigma``."""
+
+    def __init__(self, sigma: float, tau: float, rng: np.random.Generator) -> None:
+        self.sigma, self.tau, self.rng = sigma, tau, rng
+        self.x = rng.normal(0.0, sigma) if sigma > 0 else 0.0
+
+    def step(self, dt: float) -> float:
+        if self.sigma > 0:
+            a = math.exp(-dt / self.tau)
+            self.x = a * self.x + math.sqrt(1 - a * a) * self.sigma * self.rng.normal()
+        return self.x
+
+
+def simulate_worker(
+    graph: VoronoiGraph,
+    script: Sequence[GoStep | WaitStep | WanderStep | Mapping[str, object]],
+    *,
+    start: ArrayLike,
+    heading: float | None = None,
+    robots: RobotTrack | Callable[[float], ArrayLike] | None = None,
+    params: WorkerParams | None = None,
+    places: Mapping[str, tuple[float, float]] | None = None,
+    avoid: Sequence[str] | None = None,
+    rate: float = 10.0,
+    duration: float | None = None,
+    rng: np.random.Generator | None = None,
+) -> WorkerTrajectory:
+    """Simulate one worker following ``script`` on ``graph`` among ``robots``.
+
+    Parameters
+    ----------
+    graph : VoronoiGraph
+        The worker's own graph; every ``go`` target must be one of its goals.
+    script : sequence of steps
+        :class:`GoStep`, :class:`WaitStep`, :class:`WanderStep` or their dicts.
+    start : (2,) array_like, metres
+    heading : float, optional
+        Initial walking direction, radians (default: along the first route).
+    robots : RobotTrack or callable, optional
+        The fleet: a track, or a function of time (s) giving (k, 2) positions (m).
+    params : WorkerParams, optional
+    places : mapping of str to (x, y), optional
+        Named places for ``until_node`` (besides the graph's goals), metres.
+    avoid : sequence of str, optional
+        Goals a wandering worker keeps away from (default: all graph goals).
+    rate : float
+        Samples per second of the output, Hz.
+    duration : float, optional
+        Seconds to simulate. Default: until the script ends (at most 30 min).
+    rng : numpy.random.Generator, optional
+
+    Raises
+    ------
+    ParameterError
+        A target that is not a goal of the graph, a place that is unknown, a
+        start outside the floor, a bad rate or duration.
+    """
+    params = params or WorkerParams()
+    rng = np.random.default_rng() if rng is None else rng
+    if not (math.isfinite(rate) and rate > 0):
+        raise ParameterError(f"rate must be a positive number of Hz (got {rate})")
+    if duration is not None and not (math.isfinite(duration) and duration >= 0):
+        raise ParameterError(f"duration must be a non-negative number of seconds (got {duration})")
+    steps: list[GoStep | WaitStep | WanderStep] = []
+    for s in script:
+        if isinstance(s, (GoStep, WaitStep, WanderStep)):
+            steps.append(s)
+        else:
+            from pydantic import TypeAdapter, ValidationError
+
+            try:
+                steps.append(TypeAdapter(Step).validate_python(dict(s)))
+            except ValidationError as exc:
+                raise ParameterError(f"bad script step {dict(s)!r}: {exc.errors()[0]['msg']}") from None
+    place_xy = {gid: (g.x, g.y) for gid, g in zip(graph.goal_ids, graph.goals, strict=False)}
+    place_xy.update(places or {})
+    for i, s in enumerate(steps):
+        if isinstance(s, GoStep):
+            if s.go not in graph.goal_ids:
+                raise ParameterError(
+                    f"script step {i}: target {s.go!r} is not a goal of the worker's graph (goals: {', '.join(graph.goal_ids)})"
+                )
+            if s.until_node is not None and s.until_node not in place_xy:
+                raise ParameterError(f"script step {i}: until_node {s.until_node!r} is not a known place")
+    p0 = np.asarray(start, float).reshape(2)
+    if not graph.grid.is_free(p0):
+        raise ParameterError(f"the worker's start ({p0[0]:.2f}, {p0[1]:.2f}) is not on the walkable floor")
+    sim = _Walker(graph, steps, p0, heading, robots, params, place_xy, avoid, rate, rng)
+    return sim.run(duration)
+
+
+class _Walker:
+    def __init__(
+        self,
+        graph: VoronoiGraph,
+        steps: list[GoStep | WaitStep | WanderStep],
+        p0: NDArray[np.float64],
+        heading: float | None,
+        robots: RobotTrack | Callable[[float], ArrayLike] | None,
+        params: WorkerParams,
+        places: dict[str, tuple[float, float]],
+        avoid: Sequence[str] | None,
+        rate: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.g = graph
+        self.steps = steps
+        self.P = params
+        self.places = places
+        self.robots = robots
+        self.rate = rate
+        self.rng = rng
+        self.nav = _Nav(graph, params.robot_radius)
+        avoid_ids = list(graph.goal_ids if avoid is None else avoid)
+        self.avoid_cols = [self.nav.col[a] for a in avoid_ids if a in self.nav.col]
+        self.p = p0.copy()
+        self.phi = math.nan if heading is None else float(heading)
+        self.v = 0.0
+        self.gaze = _Ou(math.radians(params.gaze), params.gaze_tau, rng)
+        self.swerve = _Ou(params.swerve, params.swerve_tau, rng)
+        self.speedf = _Ou(params.speed_jitter, params.speed_tau, rng)
+        self.glance = 0.0
+        self.glance_target = 0.0
+        self.glance_until = -1.0
+        self.events: list[tuple[float, str]] = []
+
+    # -- helpers --------------------------------------------------------------
+    def event(self, t: float, what: str) -> None:
+        self.events.append((round(t, 3), what))
+
+    def robots_at(self, t: float) -> NDArray[np.float64]:
+        if self.robots is None:
+            return np.zeros((0, 2))
+        if isinstance(self.robots, RobotTrack):
+            return np.asarray(self.robots.at(t), float).reshape(-1, 2)
+        return np.asarray(self.robots(t), float).reshape(-1, 2)
+
+    def new_route(self, poly: NDArray[np.float64] | None) -> _Route | None:
+        if poly is None:
+            return None
+        r = _Route(poly)
+        r.junctions = _junction_arcs(self.g, poly)
+        if math.isnan(self.phi):
+            self.phi = float(math.atan2(*r.tangent(0.5)[::-1]))
+        return r
+
+    # -- one integration step of the body --------------------------------------
+    def move(self, t: float, dt: float, route: _Route | None, v_want: float, looking: bool) -> None:
+        P = self.P
+        if math.isnan(self.phi):
+            self.phi = 0.0
+        lateral = self.swerve.step(dt)
+        factor = min(1.4, max(0.6, 1.0 + self.speedf.step(dt)))
+        if route is not None and route.length > 0:
+            route.project(self.p)
+            la = 0.7
+            s_c = min(route.s + la, route.length)
+            carrot = route.point(s_c)
+            tan = route.tangent(s_c)
+            normal = np.array([-tan[1], tan[0]])
+            room = max(0.0, float(_clearance(self.g, carrot)) - 0.45)
+            # fade the swerve out near the end so that the worker reaches the target
+            fade = min(1.0, (route.length - s_c) / 1.5)
+            carrot = carrot + normal * float(np.clip(lateral, -room, room)) * fade
+            d = carrot - self.p
+            dist_end = math.hypot(*(route.poly[-1] - self.p))
+            if math.hypot(*d) > 1e-6:
+                err = _wrap(math.atan2(d[1], d[0]) - self.phi)
+                self.phi = _wrap(self.phi + float(np.clip(5.0 * err * dt, -3.0 * dt, 3.0 * dt)))
+                turn = math.cos(err) if abs(err) < math.pi / 2 else 0.0
+                v_want = v_want * factor * max(0.15, turn)
+                v_want = min(v_want, math.sqrt(2 * 0.8 * max(dist_end - 0.02, 0.0)))
+            else:
+                v_want = 0.0
+        else:
+            v_want = 0.0
+        dv = float(np.clip(v_want - self.v, -1.2 * dt, 1.0 * dt))
+        self.v = max(0.0, self.v + dv)
+        nxt = self.p + self.v * dt * np.array([math.cos(self.phi), math.sin(self.phi)])
+        if self.g.grid.is_free(nxt) and _clearance(self.g, nxt) > 0.2:
+            self.p = nxt
+        else:
+            self.v = 0.0
+        # the head: OU look-around plus glances, more of both when standing or hesitating
+        rate = P.glance_rate * (6.0 if looking else 1.0)
+        if t >= self.glance_until:
+            self.glance_target = 0.0
+            if rate > 0 and self.rng.random() < rate * dt:
+                amp = math.radians(self.rng.uniform(30, 80 if not looking else 110))
+                self.glance_target = amp * self.rng.choice([-1.0, 1.0])
+                self.glance_until = t + self.rng.uniform(0.5, 1.3)
+        self.glance += (self.glance_target - self.glance) * min(1.0, dt / 0.2)
+        self.theta = float(_wrap(self.phi + self.gaze.step(dt) + self.glance))
+
+    # -- the run ---------------------------------------------------------------
+    def run(self, duration: float | None) -> WorkerTrajectory:
+        P = self.P
+        sub = max(1, math.ceil((1.0 / self.rate) / 0.05))
+        dt = 1.0 / self.rate / sub
+        cap = duration if duration is not None else 1800.0
+        n_max = int(math.floor(cap * self.rate + 1e-9)) + 1
+        ts, xs, ths, truth, stepi = [], [], [], [], []
+        self.theta = 0.0
+        k = 0  # integration step counter
+        i_step = 0
+        step_start = 0.0
+        route: _Route | None = None
+        pending: float | None = None
+        hes_until = -1.0
+        next_junction = 0
+        wander_ref: NDArray[np.float64] | None = None
+        label = STANDING
+        finished_at: float | None = None
+        self.nav.set_robots(self.robots_at(0.0))
+        started = False
+        while True:
+            t = k * dt
+            # -- step logic: start/finish steps --------------------------------------
+            while i_step < len(self.steps) and not started:
+                started = True
+                step_start = t
+                cur = self.steps[i_step]
+                route, pending, next_junction = None, None, 0
+                if isinstance(cur, GoStep):
+                    label = cur.go
+                    route = self.new_route(self.nav.plan(self.p, cur.go))
+                    self.event(t, f"step {i_step}: go {cur.go}" + ("" if route else " (no way: standing)"))
+                elif isinstance(cur, WaitStep):
+                    label = STANDING
+                    self.event(t, f"step {i_step}: wait {cur.wait:g} s")
+                else:
+                    label = WANDERING
+                    wander_ref = self.nav.distance_from(self.p, self.avoid_cols)
+                    route = self.wander_route(None)
+                    self.event(t, f"step {i_step}: wander {cur.wander:g} s")
+            cur = self.steps[i_step] if i_step < len(self.steps) else None
+            done = False
+            if cur is None:
+                label = STANDING
+            elif isinstance(cur, GoStep):
+                if route is not None and route.length - route.s < 0.25 and math.hypot(*(route.poly[-1] - self.p)) < 0.3:
+                    done = True
+                    self.event(t, f"arrived at {cur.go}")
+                if cur.until_node is not None and math.dist(self.p, self.places[cur.until_node]) <= P.reach:
+                    done = True
+                    self.event(t, f"reached {cur.until_node}")
+                if cur.until_time is not None and t >= cur.until_time:
+                    done = True
+                if cur.for_ is not None and t - step_start >= cur.for_:
+                    done = True
+            elif isinstance(cur, WaitStep):
+                done = t - step_start >= cur.wait
+            else:
+                done = t - step_start >= cur.wander
+            if done:
+                i_step += 1
+                started = False
+                if i_step >= len(self.steps):
+                    if finished_at is None:
+                        finished_at = t
+                    route = None
+                else:
+                    continue  # start the next step at the same instant
+            # -- record --------------------------------------------------------------
+            if k % sub == 0:
+                ts.append(t)
+                xs.append(self.p.copy())
+                ths.append(self.theta if k else (self.phi if not math.isnan(self.phi) else 0.0))
+                truth.append(label)
+                stepi.append(i_step if i_step < len(self.steps) else -1)
+                if len(ts) >= n_max or (duration is None and finished_at is not None):
+                    break
+            # -- robots: replan when cut ------------------------------------------------
+            if k % sub == 0:
+                changed = self.nav.set_robots(self.robots_at(t))
+                if isinstance(cur, GoStep):
+                    if route is None:
+                        route = self.new_route(self.nav.plan(self.p, cur.go))
+                        if route is not None:
+                            self.event(t, f"way to {cur.go} open again")
+                    elif self.nav.cut(route.remaining()):
+                        if pending is None:
+                            pending = t + P.reaction
+                    elif changed:
+                        alt = self.nav.plan(self.p, cur.go)
+                        if alt is not None and _length(alt) < route.length - route.s - 2.0:
+                            pending = t + P.reaction if pending is None else pending
+                    if pending is not None and t >= pending:
+                        pending = None
+                        route = self.new_route(self.nav.plan(self.p, cur.go))
+                        next_junction = 0
+                        self.event(t, f"replanned to {cur.go}" + ("" if route else ": no way, standing"))
+                elif isinstance(cur, WanderStep) and route is not None and self.nav.cut(route.remaining(4.0)):
+                    route = self.wander_route(wander_ref, turn_back=True)
+            # -- motion -----------------------------------------------------------------
+            looking = False
+            if isinstance(cur, GoStep) and route is not None:
+                v_want = cur.speed or P.speed
+                while next_junction < len(route.junctions) and route.s > route.junctions[next_junction] - 0.8:
+                    next_junction += 1
+                    if self.rng.random() < P.hesitation:
+                        hes_until = t + self.rng.uniform(*P.hesitation_time)
+                        self.event(t, "hesitates at a crossing")
+                if t < hes_until:
+                    v_want *= 0.15
+                    looking = True
+            elif isinstance(cur, WanderStep):
+                v_want = cur.speed or 0.75 * P.speed
+                if route is not None and route.length - route.s < 1.2:
+                    route = self.wander_route(wander_ref, extend=route)
+                if t < hes_until:
+                    v_want *= 0.1
+                    looking = True
+                elif self.rng.random() < 0.08 * dt:
+                    hes_until = t + self.rng.uniform(0.5, 2.0)
+            else:
+                v_want = 0.0
+                looking = True
+            self.move(t, dt, route, v_want, looking)
+            k += 1
+        if finished_at is None and duration is None:
+            warnings.warn(
+                f"the worker's script did not finish within {cap:g} s; stopped there", AislemindWarning, stacklevel=3
+            )
+        t_arr = np.array(ts, float)
+        xy = np.array(xs, float).reshape(-1, 2)
+        th = np.array(ths, float)
+        st = np.array(stepi, dtype=np.intp)
+        for a in (t_arr, xy, th, st):
+            a.setflags(write=False)
+        return WorkerTrajectory(t_arr, xy, th, tuple(truth), st, tuple(self.events))
+
+    # -- wandering ------------------------------------------------------------------
+    def wander_route(
+        self, ref: NDArray[np.float64] | None, *, extend: _Route | None = None, turn_back: bool = False
+    ) -> _Route | None:
+        """Start (or extend) a random walk along the graph that keeps away from the goals."""
+        nav = self.nav
+        if extend is None or turn_back:
+            options = [(sub, node) for sub, node in nav.entries(self.p) if not nav.cut(sub) and not nav.is_goal[node]]
+            if not options:
+                return None
+            heading = np.array([math.cos(self.phi), math.sin(self.phi)]) if not math.isnan(self.phi) else np.zeros(2)
+            score = []
+            for sub, _ in options:
+                far = sub[min(len(sub) - 1, 8)] - sub[0]
+                n = math.hypot(*far)
+                ahead = float(far @ heading / n) if n > 0 else 0.0
+                score.append(-ahead if turn_back else ahead)
+            order = np.argsort(score)[::-1]
+            pick = order[0] if self.rng.random() < 0.7 else order[self.rng.integers(len(order))]
+            sub, node = options[int(pick)]
+            r = _Route(_dedupe(sub))
+            r.end_node, r.prev_node = node, -1
+            return r
+        route = extend
+        here = route.end_node
+        if here < 0:
+            return route
+        cand = [
+            (w, e) for w, e in nav.nb[here] if not nav.is_goal[w] and not nav.dist.blocked[e] and w != route.prev_node
+        ]
+        if not cand:
+            cand = [(w, e) for w, e in nav.nb[here] if not nav.is_goal[w] and not nav.dist.blocked[e]]
+        if not cand:
+            return route
+        if ref is not None and len(self.avoid_cols):
+            m = self.P.wander_margin
+            gain = np.array([float(np.min(nav.dist.matrix[w, self.avoid_cols] - ref)) for w, _ in cand])
+            ok = [c for c, gn in zip(cand, gain, strict=False) if gn >= -m]
+            if ok:
+                cand = ok
+            else:
+                cand = [cand[int(np.argmax(gain))]]
+        w, e = cand[int(self.rng.integers(len(cand)))]
+        route.extend(nav.oriented(e, here)[1:])
+        route.prev_node, route.end_node = here, w
+        return route
+
+
+def _clearance(graph: VoronoiGraph, p: NDArray[np.float64]) -> float:
+    grid = graph.grid
+    rc = grid.world_to_cell(p)
+    rows, cols = grid.shape
+    if not (0 <= rc[0] < rows and 0 <= rc[1] < cols):
+        return 0.0
+    return float(grid.clearance[rc[0], rc[1]])
+
+
+# -- tracker noise ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PoseNoise:
+    """Tracking noise added to simulated poses.
+
+    Parameters
+    ----------
+    position : float
+        Standard deviation of white position noise per axis, metres.
+    heading : float
+        Standard deviation of white heading noise, radians.
+    drift : float
+        Standard deviation of a slowly wandering position offset (OU), metres.
+    drift_tau : float
+        Time constant of the drift, seconds.
+    """
+
+    position: float = 0.0
+    heading: float = 0.0
+    drift: float = 0.0
+    drift_tau: float = 10.0
+
+    @classmethod
+    def preset(cls, name: Literal["none", "vr", "hololens"]) -> PoseNoise:
+        """``'hololens'``: 2 cm white, 3 cm drift, 3 degrees (inside-out SLAM in a lab);
+        ``'vr'``: the HTC Vive's 1.9 mm RMS and 0.3 degrees; ``'none'``."""
+        if name == "hololens":
+            return cls(position=0.02, heading=math.radians(3.0), drift=0.03, drift_tau=8.0)
+        if name == "vr":
+            return cls(position=0.0019, heading=math.radians(0.3))
+        if name == "none":
+            return cls()
+        raise ParameterError(f"unknown noise preset {name!r} (known: none, vr, hololens)")
+
+
+def add_pose_noise(
+    t: NDArray[np.float64],
+    xy: NDArray[np.float64],
+    theta: NDArray[np.float64],
+    noise: PoseNoise,
+    rng: np.random.Generator,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Noisy copies of (n, 2) positions (metres) and (n,) headings (radians) at times t (s)."""
+    n = len(t)
+    out_xy = np.array(xy, float, copy=True)
+    out_th = np.array(theta, float, copy=True)
+    if noise.drift > 0 and n:
+        dts = np.diff(np.asarray(t, float), prepend=t[0])
+        a = np.exp(-dts / noise.drift_tau)
+        d = np.zeros((n, 2))
+        d[0] = rng.normal(0.0, noise.drift, 2)
+        kicks = rng.normal(0.0, 1.0, (n, 2))
+        for i in range(1, n):
+            d[i] = a[i] * d[i - 1] + np.sqrt(1 - a[i] ** 2) * noise.drift * kicks[i]
+        out_xy += d
+    if noise.position > 0:
+        out_xy += rng.normal(0.0, noise.position, (n, 2))
+    if noise.heading > 0:
+        out_th = _wrap(out_th + rng.normal(0.0, noise.heading, n))
+    return out_xy, np.asarray(out_th, float)
+
+
+# -- recorded trajectories ------------------------------------------------------------------
+
+
+def read_trajectory_csv(path: str | Path) -> WorkerTrajectory:
+    """Read a recorded walk: CSV with header ``t,x,y`` and optional ``theta`` (radians), ``truth``.
+
+    Without ``theta`` the heading is the direction of motion. Without ``truth`` every
+    sample is labelled ``'unlabelled'``.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, missing columns, a bad number (naming the line), or time
+        not increasing.
+    """
+    import csv
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read trajectory file ({exc.strerror or exc})") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise InputError(f"{path}: the trajectory file is empty")
+    head = [h.strip() for h in rows[0]]
+    for need in ("t", "x", "y"):
+        if need not in head:
+            raise InputError(f"{path}: the trajectory CSV needs a header with t, x, y (got {', '.join(head)})")
+    it, ix, iy = head.index("t"), head.index("x"), head.index("y")
+    ith = head.index("theta") if "theta" in head else None
+    itr = head.index("truth") if "truth" in head else None
+    t, xy, th, tr = [], [], [], []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        try:
+            vals = [float(row[i]) for i in (it, ix, iy)] + ([float(row[ith])] if ith is not None else [])
+        except (ValueError, IndexError):
+            raise InputError(
+                f"{path}: line {lineno}: t, x, y{', theta' if ith is not None else ''} must be numbers"
+            ) from None
+        if not all(math.isfinite(v) for v in vals):
+            raise InputError(f"{path}: line {lineno}: non-finite number")
+        if t and vals[0] <= t[-1]:
+            raise InputError(f"{path}: line {lineno}: time {vals[0]:g} s does not come after {t[-1]:g} s")
+        t.append(vals[0])
+        xy.append(vals[1:3])
+        th.append(vals[3] if ith is not None else math.nan)
+        tr.append(row[itr].strip() if itr is not None and itr < len(row) else "unlabelled")
+    if not t:
+        raise InputError(f"{path}: the trajectory file has no samples")
+    t_arr = np.array(t)
+    xy_arr = np.array(xy).reshape(-1, 2)
+    th_arr = np.array(th)
+    if ith is None:
+        d = np.diff(xy_arr, axis=0, append=xy_arr[-1:])
+        if len(d) > 1:
+            d[-1] = d[-2]
+        th_arr = np.arctan2(d[:, 1], d[:, 0])
+    steps = np.full(len(t_arr), -1, dtype=np.intp)
+    return WorkerTrajectory(t_arr, xy_arr, np.asarray(_wrap(th_arr), float), tuple(tr), steps)
