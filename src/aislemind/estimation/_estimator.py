@@ -236,13 +236,13 @@ class Estimator:
         keep = dist <= dist[0] + 2 * spread + 5.0 * p.sigma
         idx = idx[keep]
         node_xy = self.graph.node_xy[idx]
-        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :], step=1.0)
         if not visible[0].any():
             # nothing in sight among the nearest: widen the search once before giving up
             dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
             idx = np.atleast_1d(idx)
             node_xy = self.graph.node_xy[idx]
-            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :], step=1.0)
             if not visible[0].any():
                 return None
         c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)
@@ -253,7 +253,8 @@ class Estimator:
         d = modulated_distance(c, f, approach)
         if p.distance == "sight" and len(cols):
             goals = self._goal_xy[cols]
-            seen = grid.line_of_sight(positions[:, None, :], goals[None, :, :])
+            rc = np.clip(grid.world_to_cell(positions), 0, np.array(grid.shape) - 1)
+            seen = self.graph.goal_sight[cols[None, :], rc[:, 0, None], rc[:, 1, None]]  # (P, g) lookups
             if len(self._robots):
                 a = positions[:, None, None, :]
                 b = goals[None, :, None, :]

@@ -6,13 +6,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import logsumexp
 
 from .._errors import GoalError
 from ._estimate import IRRATIONAL, UNKNOWN
 from ._kernels import forward_step, transition_matrix, viterbi_step
 
 __all__ = ["IntentionHMM"]
+
+
+def logsumexp(a: NDArray[np.float64]) -> float:
+    """log(sum(exp(a))) of a short vector (scipy's is ~50x slower at this size)."""
+    m = float(np.max(a))
+    if not np.isfinite(m):
+        return m
+    return m + float(np.log(np.sum(np.exp(a - m))))
 
 
 @dataclass

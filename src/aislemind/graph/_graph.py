@@ -88,6 +88,14 @@ class VoronoiGraph:
     def _index(self) -> dict[NodeId, int]:
         return {nid: i for i, nid in enumerate(self.node_ids)}
 
+    @cached_property
+    def goal_sight(self) -> NDArray[np.bool_]:
+        """(g, rows, cols) which free cells see each goal in a straight line (computed on first use)."""
+        masks = [self.grid.visible_from((goal.x, goal.y)) for goal in self.goals]
+        out = np.stack(masks) if masks else np.zeros((0, *self.grid.shape), bool)
+        out.setflags(write=False)
+        return out
+
     def index(self, node_id: NodeId) -> int:
         """Node index of a public node id (KeyError if absent)."""
         return self._index[node_id]
