@@ -43,7 +43,11 @@ def generate_warehouse(
             racks.append(Rack(id=f"B{i}_{j}", x=x, y=y, width=block_width, depth=block_depth))
             nodes.append(LayoutNode(id=f"S{i}_{j}", x=x, y=y, kind="S"))
     # R nodes at the crossings of the aisle centre lines (including the border lanes)
-    xs = [border / 2] + [border + j * (block_width + cross_aisle) - cross_aisle / 2 for j in range(1, cols)] + [width - border / 2]
+    xs = (
+        [border / 2]
+        + [border + j * (block_width + cross_aisle) - cross_aisle / 2 for j in range(1, cols)]
+        + [width - border / 2]
+    )
     ys = [border / 2] + [border + i * (block_depth + aisle) - aisle / 2 for i in range(1, rows)] + [height - border / 2]
     edges = []
     for a, y in enumerate(ys):

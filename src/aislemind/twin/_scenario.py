@@ -328,8 +328,12 @@ def load_scenario(source: str | Path) -> Scenario:
                     parts = parts[1:]  # the union's tag, not a field
                 loc = ".".join(str(p) for p in parts)
                 raise fail(f"{field}{'.' + loc if loc else ''}", first["msg"]) from None
-            if isinstance(step, GoStep) and step.until_node is not None and step.until_node not in places:
-                raise fail(f"{field}.until_node", f"no goal or layout node named {step.until_node!r}")
+            if isinstance(step, GoStep):
+                if step.until_node is not None and step.until_node not in places:
+                    raise fail(f"{field}.until_node", f"no goal or layout node named {step.until_node!r}")
+                for name in step.hesitate_at:
+                    if name not in places:
+                        raise fail(f"{field}.hesitate_at", f"no goal or layout node named {name!r}")
             steps.append(step)
         script = tuple(steps)
     else:

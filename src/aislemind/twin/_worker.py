@@ -8,7 +8,8 @@ A worker follows a *behaviour script*, a short list of steps::
   (a goal of the graph) and ends on arrival, or earlier with ``until_node``
   (within ``reach`` of a named place), ``until_time`` (absolute, seconds) or
   ``for`` (seconds since the step began). ``speed`` overrides the worker's
-  speed (m/s). When robots cut the path, the worker replans after its reaction
+  speed (m/s); ``hesitate_at`` lists places where the worker surely hesitates
+  (besides the random hesitations at crossings). When robots cut the path, the worker replans after its reaction
   time -- turning round if need be -- and stands when no way is left. The
   recorded truth is the target's id.
 - ``wait: <seconds>`` stands still, looking around; truth ``'standing'``.
@@ -83,6 +84,14 @@ class GoStep(_Frozen):
     until_time: float | None = None
     for_: float | None = Field(default=None, alias="for", gt=0)
     speed: float | None = Field(default=None, gt=0)
+    hesitate_at: tuple[str, ...] = ()
+
+    @field_validator("hesitate_at", mode="before")
+    @classmethod
+    def _strs(cls, v: object) -> object:
+        if isinstance(v, (str, int)):
+            v = [v]
+        return [str(x) if isinstance(x, int) else x for x in v] if isinstance(v, (list, tuple)) else v
 
     @field_validator("go", "until_node", mode="before")
     @classmethod
@@ -159,6 +168,13 @@ class WorkerParams(_Frozen):
         A wandering worker never comes this much closer to any goal, metres.
     robot_radius : float
         Robots are discs of this radius, metres.
+    notice : float
+        The worker knows of a robot when it is within this distance and in
+        line of sight, metres (``.inf``: knows the whole fleet). Unseen robots
+        can cut the route without the worker noticing -- until it sees them.
+    memory : float
+        A robot seen and then out of sight is remembered where it was for this
+        long, seconds, unless the worker sees that spot empty.
     """
 
     speed: float = Field(default=1.2, gt=0, allow_inf_nan=False)
@@ -175,6 +191,8 @@ class WorkerParams(_Frozen):
     reach: float = Field(default=0.75, gt=0, allow_inf_nan=False)
     wander_margin: float = Field(default=2.0, ge=0, allow_inf_nan=False)
     robot_radius: float = Field(default=1.0, ge=0, allow_inf_nan=False)
+    notice: float = Field(default=10.0, gt=0)
+    memory: float = Field(default=30.0, ge=0)
 
     @field_validator("hesitation_time")
     @classmethod
@@ -482,8 +500,9 @@ def simulate_worker(
                 raise ParameterError(
                     f"script step {i}: target {s.go!r} is not a goal of the worker's graph (goals: {', '.join(graph.goal_ids)})"
                 )
-            if s.until_node is not None and s.until_node not in place_xy:
-                raise ParameterError(f"script step {i}: until_node {s.until_node!r} is not a known place")
+            for name in ((s.until_node,) if s.until_node is not None else ()) + s.hesitate_at:
+                if name not in place_xy:
+                    raise ParameterError(f"script step {i}: {name!r} is not a known place")
     p0 = np.asarray(start, float).reshape(2)
     if not graph.grid.is_free(p0):
         raise ParameterError(f"the worker's start ({p0[0]:.2f}, {p0[1]:.2f}) is not on the walkable floor")
@@ -525,17 +544,41 @@ class _Walker:
         self.glance_target = 0.0
         self.glance_until = -1.0
         self.events: list[tuple[float, str]] = []
+        self.memory: dict[int, tuple[NDArray[np.float64], float]] = {}
 
     # -- helpers --------------------------------------------------------------
     def event(self, t: float, what: str) -> None:
         self.events.append((round(t, 3), what))
 
+    def visible(self, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which robot positions the worker sees: near, and the line to the robot's near side clear."""
+        if len(pts) == 0:
+            return np.zeros(0, bool)
+        d = pts - self.p
+        n = np.maximum(np.hypot(*d.T), 1e-9)
+        edge = pts - d / n[:, None] * np.minimum(n, self.P.robot_radius * 0.9)[:, None]
+        return (n <= self.P.notice) & self.g.grid.line_of_sight(self.p, edge)
+
     def robots_at(self, t: float) -> NDArray[np.float64]:
+        """The robots the worker knows of at time t: those in sight, and those it saw
+        where it cannot look now (for up to ``memory`` seconds)."""
         if self.robots is None:
             return np.zeros((0, 2))
         if isinstance(self.robots, RobotTrack):
-            return np.asarray(self.robots.at(t), float).reshape(-1, 2)
-        return np.asarray(self.robots(t), float).reshape(-1, 2)
+            pts = np.asarray(self.robots.at(t), float).reshape(-1, 2)
+        else:
+            pts = np.asarray(self.robots(t), float).reshape(-1, 2)
+        if len(pts) == 0 or not math.isfinite(self.P.notice):
+            return pts
+        seen = self.visible(pts)
+        for i in np.flatnonzero(seen):
+            self.memory[int(i)] = (pts[i].copy(), t)
+        for i in [i for i in self.memory if i >= len(pts) or not seen[i]]:
+            where, when = self.memory[i]
+            # forget a robot when it has moved out of a spot the worker can see, or long ago
+            if t - when > self.P.memory or self.visible(where[None])[0]:
+                del self.memory[i]
+        return np.array([m[0] for m in self.memory.values()], float).reshape(-1, 2)
 
     def new_route(self, poly: NDArray[np.float64] | None) -> _Route | None:
         if poly is None:
@@ -623,6 +666,7 @@ class _Walker:
                 step_start = t
                 cur = self.steps[i_step]
                 route, pending, next_junction = None, None, 0
+                hesitated: set[str] = set()
                 if isinstance(cur, GoStep):
                     label = cur.go
                     route = self.new_route(self.nav.plan(self.p, cur.go))
@@ -703,6 +747,11 @@ class _Walker:
                     if self.rng.random() < P.hesitation:
                         hes_until = t + self.rng.uniform(*P.hesitation_time)
                         self.event(t, "hesitates at a crossing")
+                for name in cur.hesitate_at:
+                    if name not in hesitated and math.dist(self.p, self.places[name]) <= P.reach:
+                        hesitated.add(name)
+                        hes_until = t + self.rng.uniform(*P.hesitation_time)
+                        self.event(t, f"hesitates at {name}")
                 if t < hes_until:
                     v_want *= 0.15
                     looking = True

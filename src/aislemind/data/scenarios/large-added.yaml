@@ -1,0 +1,28 @@
+# The paper's larger VR warehouse experiment (Petkovic et al., Section 5, Fig. 9/10),
+# with brown added 9 s into the run, just after the worker passed yellow. Four robots run planned paths read from
+# JSON (large-robots.json). The worker starts at the bottom of the west corridor
+# heading north -- towards yellow and brown at once -- and turns east along the
+# first aisle past yellow. Robot r1 comes down the east corridor and along that
+# aisle and cuts the way to brown; robot r2 patrols the second aisle, so the only
+# detour is south: the worker turns right into the middle corridor (now also
+# heading for cyan and purple), hesitates at the crossing with the bottom aisle,
+# turns east towards cyan and brown and walks round to brown.
+name: large-added
+description: brown is added 9 s into the run; a robot cuts the way to brown, the worker detours south and hesitates
+warehouse: large
+goals:
+  - {id: purple, x: 9.75, y: 1.9}
+  - {id: brown, x: 26.25, y: 6.9, added_at: 9.0}
+  - {id: cyan, x: 26.25, y: 1.9}
+  - {id: yellow, x: 7.05, y: 5.7}
+robots:
+  planned: large-robots.json
+worker:
+  start: L1
+  heading: 90
+  params: {speed: 1.2, hesitation: 0.0, hesitation_time: [1.5, 2.5]}
+  script:
+    - {go: brown, hesitate_at: [M0]}
+rate: 10
+noise: vr
+seed: 3
