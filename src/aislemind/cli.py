@@ -192,6 +192,28 @@ def _progress(items, total: int, label: str):
 
 
 @app.command()
+def simulate(
+    scenario: Annotated[str, typer.Argument(help="Scenario YAML, or a built-in scenario name (lab-1, lab-2, large-known, ...).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Directory for poses.csv, robots.jsonl, goals.yaml, truth.csv.")],
+    seed: Annotated[Optional[int], typer.Option(help="Random seed (default: the scenario's own).")] = None,
+) -> None:
+    """Run a digital-twin scenario: simulated worker poses with ground truth, robots and goals."""
+    with _user_errors():
+        from .twin import load_scenario, write_simulation
+        from .twin import simulate as run
+
+        sc = load_scenario(scenario)
+        result = run(sc, rng=None if seed is None else np.random.default_rng(seed))
+        paths = write_simulation(result, output)
+        n_robots = len(result.robots.ids[0]) if len(result.robots) else 0
+        out.print(
+            f"simulate {sc.name}: {len(result)} poses over {result.t[-1]:.1f} s, {n_robots} robots, "
+            f"{len(result.goals)} goals -> {output}/ ({', '.join(p.name for p in paths.values())})",
+            markup=False,
+        )
+
+
+@app.command()
 def maps() -> None:
     """List the built-in layouts."""
     from .maps import builtin_maps
