@@ -1,0 +1,80 @@
+"""`aislemind estimate` run as a user runs it."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXE = Path(sys.executable).with_name("aislemind")
+
+
+def _run(*args):
+    return subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture()
+def poses(tmp_path):
+    # up the west aisle of the built-in example, then a handful of bad rows
+    rows = ["t,x,y,theta"]
+    rows += [f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f},1.5708" for k in range(60)]
+    rows += ["6.1,nan,3,0", "5.9,1.5,9.9,1.57", "6.2,abc,1,0", "6.3,-50,3,0", "6.4,6,5,0", "6.5,1.5,10.0"]
+    p = tmp_path / "poses.csv"
+    p.write_text("\n".join(rows) + "\n")
+    return p
+
+
+def test_estimate_writes_one_row_per_update_and_reports_bad_rows(tmp_path, poses):
+    out = tmp_path / "est.csv"
+    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["t", "state", "p_north", "p_east", "p_south", "p_station", "p_unknown", "p_irrational"]
+    assert 50 <= len(rows) <= 61
+    for row in rows:
+        total = sum(float(row[k]) for k in row if k.startswith("p_"))
+        assert total == pytest.approx(1.0, abs=1e-5)
+    assert "Traceback" not in r.stderr
+    assert "non-numeric" in r.stderr and "NaN" in r.stderr and "outside the map" in r.stderr
+    assert "time does not advance" in r.stderr and "inside an obstacle" in r.stderr
+
+
+def test_estimate_jsonl(tmp_path, poses):
+    out = tmp_path / "est.jsonl"
+    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out), "--preset", "paper")
+    assert r.returncode == 0, r.stderr
+    import json
+
+    recs = [json.loads(line) for line in out.read_text().splitlines()]
+    assert recs and set(recs[0]) == {"t", "state", "p", "v"}
+    assert set(recs[0]["p"]) == {"north", "east", "south", "station", "unknown", "irrational"}
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("t,x\n0,1\n", "missing column 'y'"),
+        ("", "empty poses file"),
+    ],
+)
+def test_bad_pose_files_are_one_line_errors(tmp_path, content, message):
+    p = tmp_path / "poses.csv"
+    p.write_text(content)
+    r = _run("estimate", "--map", "example", "--poses", str(p), "-o", str(tmp_path / "o.csv"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("aislemind: error:") and message in lines[0]
+
+
+def test_missing_poses_file_and_bad_params(tmp_path, poses):
+    r = _run("estimate", "--map", "example", "--poses", str(tmp_path / "none.csv"), "-o", str(tmp_path / "o.csv"))
+    assert r.returncode == 2 and "cannot read poses file" in r.stderr
+    bad = tmp_path / "p.yaml"
+    bad.write_text("sigma: -1\n")
+    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
+    assert r.returncode == 2 and "'sigma' must be positive" in r.stderr and "Traceback" not in r.stderr
+    bad.write_text("sigmaa: 1\n")
+    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
+    assert r.returncode == 2 and "unknown parameter 'sigmaa'" in r.stderr
