@@ -7,10 +7,9 @@ strict expected failure whose reason states what was measured.
 import numpy as np
 import pytest
 
+from _worlds import FORK_GOALS, LOOP_GOALS, fork_layout, graph_for, loop_layout, run, walk
 from aislemind.estimation import Estimator, Params
 from aislemind.graph import Goal
-
-from _worlds import FORK_GOALS, LOOP_GOALS, fork_layout, graph_for, loop_layout, run, walk
 
 PRESETS = ["default", "paper"]
 

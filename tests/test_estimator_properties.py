@@ -8,10 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+from _worlds import FORK_GOALS, fork_layout, graph_for
 from aislemind.estimation import Estimator, Params
 from aislemind.estimation._kernels import association, modulated_distance, validation, wrap_angle
-
-from _worlds import FORK_GOALS, fork_layout, graph_for
 
 GRAPHS = {name: graph_for(fork_layout(), FORK_GOALS, Params.preset(name)) for name in ("default", "paper")}
 

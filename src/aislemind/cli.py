@@ -9,10 +9,11 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from collections.abc import Iterator
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Iterator, Optional
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -80,12 +81,12 @@ MapOpt = Annotated[str, typer.Option("--map", "-m", help="ROS map YAML, layout Y
 def graph(
     map: MapOpt,
     output: Annotated[Path, typer.Option("-o", "--output", help="Graph JSON to write.")],
-    goals: Annotated[Optional[str], typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
-    robots: Annotated[Optional[Path], typer.Option(help="Robots JSON Lines file.")] = None,
+    goals: Annotated[str | None, typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
+    robots: Annotated[Path | None, typer.Option(help="Robots JSON Lines file.")] = None,
     at: Annotated[float, typer.Option(help="Time in the robots file to take positions from, seconds.")] = 0.0,
-    png: Annotated[Optional[Path], typer.Option(help="Also write a picture of the graph.")] = None,
-    resolution: Annotated[Optional[float], typer.Option(help="Cell size for vector layouts, metres.")] = None,
-    node_spacing: Annotated[Optional[float], typer.Option(help="Insert a node at least every this many metres.")] = None,
+    png: Annotated[Path | None, typer.Option(help="Also write a picture of the graph.")] = None,
+    resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    node_spacing: Annotated[float | None, typer.Option(help="Insert a node at least every this many metres.")] = None,
     prune: Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")] = "spurs",
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
     goal_tolerance: Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")] = 0.5,
@@ -129,11 +130,11 @@ def estimate(
     map: MapOpt,
     poses: Annotated[Path, typer.Option(help="Poses CSV with header t,x,y[,theta] (s, m, rad).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Estimates to write: .csv or .jsonl.")],
-    goals: Annotated[Optional[str], typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
-    robots: Annotated[Optional[Path], typer.Option(help="Robots JSON Lines file.")] = None,
-    params: Annotated[Optional[Path], typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
+    goals: Annotated[str | None, typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
+    robots: Annotated[Path | None, typer.Option(help="Robots JSON Lines file.")] = None,
+    params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
     preset: Annotated[str, typer.Option(help="Parameter preset: default or paper.")] = "default",
-    resolution: Annotated[Optional[float], typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
 ) -> None:
     """Estimate the worker's intention at every update of a pose file."""
     with _user_errors():
@@ -195,7 +196,7 @@ def _progress(items, total: int, label: str):
 def simulate(
     scenario: Annotated[str, typer.Argument(help="Scenario YAML, or a built-in scenario name (lab-1, lab-2, large-known, ...).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Directory for poses.csv, robots.jsonl, goals.yaml, truth.csv.")],
-    seed: Annotated[Optional[int], typer.Option(help="Random seed (default: the scenario's own).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed (default: the scenario's own).")] = None,
 ) -> None:
     """Run a digital-twin scenario: simulated worker poses with ground truth, robots and goals."""
     with _user_errors():

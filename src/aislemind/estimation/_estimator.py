@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections import deque
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,13 +46,13 @@ class Estimator:
     Examples
     --------
     >>> import aislemind as am
+    >>> from aislemind.estimation import Estimator
     >>> fp = am.load_map("example")
-    >>> graph = am.build_graph(fp.grid, am.load_goals_builtin("example"), node_spacing=1.0)
-    >>> est = am.Estimator(graph)
-    >>> for t in range(20):
-    ...     e = est.update(0.2 * t, 1.5, 3.0 + 0.25 * t, math.pi / 2)
-    >>> e.state in e.probabilities
-    True
+    >>> graph = am.build_graph(fp.grid, [am.Goal("north", 15.0, 16.5)], node_spacing=1.0)
+    >>> est = Estimator(graph)
+    >>> out = [est.update(0.1 * k, 1.5, 2.0 + 0.14 * k, 1.5708) for k in range(20)]
+    >>> round(sum(out[-1].probabilities.values()), 6)
+    1.0
     """
 
     def __init__(self, graph: VoronoiGraph, params: Params | None = None) -> None:
