@@ -140,3 +140,25 @@ def test_validation_ties_infinite_and_clipping():
 
 def test_wrap_angle():
     assert_allclose(wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi / 2, 0.1])), [-np.pi, -np.pi, -np.pi / 2, 0.1], atol=1e-12)
+
+
+def test_goal_limits_at_the_estimator():
+    from aislemind import AislemindWarning, GoalError
+    from aislemind.graph import Goal
+
+    params = Params.preset("paper")  # g_max = 9
+    spots = [(11.0, 1.0 + 2.0 * k) for k in range(9)] + [(1.0 + k, 10.0) for k in range(2)]
+    goals = [Goal(f"G{k}", x, y) for k, (x, y) in enumerate(spots)]
+    g = graph_for(fork_layout(), goals[:5], params)
+    est = Estimator(g, params)
+    est.update(0.0, 3.0, 10.0, 0.0)
+    with pytest.warns(AislemindWarning, match="6 active goals"):
+        est.add_goal(goals[5])
+    assert est.active_goals[-1] == "G5"
+    for goal in goals[6:9]:
+        with pytest.warns(AislemindWarning):
+            est.add_goal(goal)
+    with pytest.raises(GoalError, match="at most 9 goals"):
+        est.add_goal(goals[9])
+    e = est.update(0.1, 3.14, 10.0, 0.0)
+    assert e is not None and len(e.goal_ids) == 9
