@@ -654,7 +654,7 @@ class _Walker:
         hes_until = -1.0
         next_junction = 0
         wander_ref: NDArray[np.float64] | None = None
-        label = STANDING
+        label, label_step = STANDING, -1
         finished_at: float | None = None
         self.nav.set_robots(self.robots_at(0.0))
         started = False
@@ -664,6 +664,7 @@ class _Walker:
             while i_step < len(self.steps) and not started:
                 started = True
                 step_start = t
+                label_step = i_step
                 cur = self.steps[i_step]
                 route, pending, next_junction = None, None, 0
                 hesitated: set[str] = set()
@@ -682,7 +683,9 @@ class _Walker:
             cur = self.steps[i_step] if i_step < len(self.steps) else None
             done = False
             if cur is None:
-                label = STANDING
+                # after the script the worker stands (the sample at the last step's end keeps its label)
+                if finished_at is not None and t > finished_at + 1.0 / self.rate - 1e-9:
+                    label, label_step = STANDING, -1
             elif isinstance(cur, GoStep):
                 if route is not None and route.length - route.s < 0.25 and math.hypot(*(route.poly[-1] - self.p)) < 0.3:
                     done = True
@@ -713,7 +716,7 @@ class _Walker:
                 xs.append(self.p.copy())
                 ths.append(self.theta if k else (self.phi if not math.isnan(self.phi) else 0.0))
                 truth.append(label)
-                stepi.append(i_step if i_step < len(self.steps) else -1)
+                stepi.append(label_step)
                 if len(ts) >= n_max or (duration is None and finished_at is not None):
                     break
             # -- robots: replan when cut ------------------------------------------------
