@@ -46,7 +46,7 @@ import yaml
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from .._errors import InputError
+from .._errors import GoalError, InputError
 from .._validation import read_yaml, validate
 from ..graph import Goal, build_graph, goals_from_data
 from ..io import RobotTrack, write_robots
@@ -223,7 +223,8 @@ def load_scenario(source: str | Path) -> Scenario:
     InputError
         One line naming the file and the field at fault.
     MapError, GoalError
-        For a bad warehouse or goal file the scenario refers to.
+        For a bad warehouse or goals file the scenario refers to (goals written
+        in the scenario itself raise InputError).
     """
     path = Path(source)
     if not path.exists():
@@ -272,7 +273,10 @@ def load_scenario(source: str | Path) -> Scenario:
             )
         goals = goals_from_data(read_yaml(gpath, InputError), str(gpath), layout)
     else:
-        goals = goals_from_data(spec.goals, f"{where}: field 'goals'", layout)
+        try:
+            goals = goals_from_data(spec.goals, f"{where}: field 'goals'", layout)
+        except GoalError as exc:
+            raise InputError(str(exc)) from None
     places: dict[str, Point] = dict(nodes)
     places.update({g.id: (g.x, g.y) for g in goals})
 
