@@ -215,6 +215,83 @@ def simulate(
 
 
 @app.command()
+def plot(
+    estimates: Annotated[Path, typer.Argument(help="Estimates CSV (t,state,p_<goal>...,p_unknown,p_irrational).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="PNG to write.")],
+    truth: Annotated[Path | None, typer.Option(help="Truth CSV (t,truth) from 'aislemind simulate', shaded behind.")] = None,
+    title: Annotated[str | None, typer.Option(help="Plot title.")] = None,
+) -> None:
+    """Plot estimated probabilities over time, one line per goal (paper style)."""
+    with _user_errors():
+        from .viz import read_estimates_csv, read_truth_csv, save_timeline_png
+
+        series = read_estimates_csv(estimates)
+        tr = read_truth_csv(truth) if truth is not None else None
+        output.parent.mkdir(parents=True, exist_ok=True)
+        save_timeline_png(series, output, truth=tr, title=title)
+        out.print(f"plot: {len(series)} estimates, {len(series.goal_ids)} goals -> {output}", markup=False)
+
+
+@app.command()
+def render(
+    simdir: Annotated[Path, typer.Argument(help="Directory written by 'aislemind simulate'.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="GIF to write.")],
+    estimates: Annotated[Path | None, typer.Option(help="Estimates CSV for live probability bars.")] = None,
+    map: Annotated[str | None, typer.Option("--map", "-m", help="Map to draw (default: the one named in SIMDIR/meta.yaml).")] = None,
+    fps: Annotated[float, typer.Option(help="Frames per second of the GIF.")] = 8.0,
+    speedup: Annotated[float, typer.Option(help="Simulated seconds per second of GIF.")] = 2.0,
+) -> None:
+    """Animate a simulated run: map, Voronoi graph, goals, robots, the worker's trail, live probabilities."""
+    with _user_errors():
+        from .viz import load_simulation_dir, read_estimates_csv, save_animation
+
+        run = load_simulation_dir(simdir, map_source=map)
+        series = read_estimates_csv(estimates) if estimates is not None else None
+        output.parent.mkdir(parents=True, exist_ok=True)
+        graph_ = run.pop("graph")
+        title_ = run.pop("title")
+        save_animation(graph_, output, estimates=series, title=title_, fps=fps, speedup=speedup, **run)
+        out.print(f"render: {len(run['t'])} poses -> {output}", markup=False)
+
+
+@app.command()
+def demo(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Directory for the demo's files.")] = Path("aislemind-demo"),
+    scenario: Annotated[str, typer.Option(help="Scenario to run (built-in name or file).")] = "lab-1",
+) -> None:
+    """Simulate the paper's lab experiment, estimate the worker's intention, plot and animate it."""
+    with _user_errors():
+        from .io import EstimateWriter
+        from .twin import estimator_graph, load_scenario, replay_estimator, write_simulation
+        from .twin import simulate as run_sim
+        from .viz import read_truth_csv, save_animation, save_timeline_png, series_from_estimates
+
+        sc = load_scenario(scenario)
+        result = run_sim(sc)
+        paths = write_simulation(result, output)
+        g = estimator_graph(result)
+        ests = replay_estimator(result, graph=g)
+        est_path = output / "estimates.csv"
+        with EstimateWriter(est_path, list(g.goal_ids)) as writer:
+            for e in ests:
+                writer.write(e)
+        series = series_from_estimates(ests, g.goal_ids)
+        plot_path = save_timeline_png(
+            series, output / "probabilities.png", truth=read_truth_csv(paths["truth"]),
+            title=f"{sc.name}: estimated intention (lines) and the truth (shaded)",
+        )
+        gif_path = output / "animation.gif"
+        save_animation(g, gif_path, t=result.t, xy=result.xy, theta=result.theta, robots=result.robots,
+                       estimates=series, truth=result.truth, robot_radius=sc.robot_radius, title=sc.name)
+        out.print(f"demo {sc.name}: {len(result)} poses, {len(ests)} estimator updates", markup=False)
+        for label, p in (
+            ("simulated poses", paths["poses"]), ("robots", paths["robots"]), ("goals", paths["goals"]),
+            ("truth", paths["truth"]), ("estimates", est_path), ("probability plot", plot_path), ("animation", gif_path),
+        ):
+            out.print(f"  {label:17s} {p}", markup=False)
+
+
+@app.command()
 def maps() -> None:
     """List the built-in layouts."""
     from .maps import builtin_maps

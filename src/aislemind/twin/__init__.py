@@ -19,6 +19,7 @@ from ._fleet import (
     random_walk,
 )
 from ._generate import generate_warehouse
+from ._replay import estimator_graph, replay_estimator, truth_timeline
 from ._scenario import Scenario, SimulationResult, builtin_scenarios, load_scenario, simulate, write_simulation
 from ._worker import (
     STANDING,
@@ -51,6 +52,7 @@ __all__ = [
     "builtin_scenarios",
     "combine_tracks",
     "corridor_groups",
+    "estimator_graph",
     "generate_warehouse",
     "load_planned_paths",
     "load_scenario",
@@ -59,7 +61,9 @@ __all__ = [
     "planned_track",
     "random_walk",
     "read_trajectory_csv",
+    "replay_estimator",
     "simulate",
     "simulate_worker",
+    "truth_timeline",
     "write_simulation",
 ]

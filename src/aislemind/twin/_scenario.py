@@ -150,6 +150,8 @@ class Scenario:
     name, description : str
     source : Path or None
         The scenario file.
+    warehouse : str
+        The built-in layout's name, or the map file's absolute path.
     floorplan : Floorplan
     goals : tuple of Goal
         The hypotheses an estimator is given (with their add/remove times).
@@ -179,6 +181,7 @@ class Scenario:
     name: str
     description: str
     source: Path | None
+    warehouse: str
     floorplan: Floorplan
     goals: tuple[Goal, ...]
     targets: tuple[Goal, ...]
@@ -403,6 +406,7 @@ def load_scenario(source: str | Path) -> Scenario:
         name=spec.name or path.stem,
         description=spec.description,
         source=path,
+        warehouse=str(Path(wh_src).resolve()) if Path(wh_src).exists() else wh,
         floorplan=fp,
         goals=tuple(goals),
         targets=tuple(targets),
@@ -565,9 +569,11 @@ def simulate(scenario: Scenario | str | Path, rng: np.random.Generator | None = 
 
 
 def write_simulation(result: SimulationResult, directory: str | Path) -> dict[str, Path]:
-    """Write ``poses.csv`` (t,x,y,theta), ``robots.jsonl``, ``goals.yaml`` and ``truth.csv`` (t,truth).
+    """Write ``poses.csv`` (t,x,y,theta), ``robots.jsonl``, ``goals.yaml`` and ``truth.csv`` (t,truth),
+    and ``meta.yaml`` (scenario name, warehouse, resolution, robot radius: what a
+    viewer needs to redraw the run).
 
-    Returns the paths by kind ('poses', 'robots', 'goals', 'truth').
+    Returns the paths by kind ('poses', 'robots', 'goals', 'truth', 'meta').
     """
     d = Path(directory)
     try:
@@ -601,4 +607,15 @@ def write_simulation(result: SimulationResult, directory: str | Path) -> dict[st
         w.writerow(["t", "truth"])
         for t, label in zip(result.t, result.truth, strict=False):
             w.writerow([f"{t:.3f}", label])
+    sc = result.scenario
+    meta = {
+        "scenario": sc.name,
+        "description": sc.description,
+        "warehouse": sc.warehouse,
+        "resolution": float(sc.floorplan.grid.resolution),
+        "robot_radius": float(sc.robot_radius),
+        "rate": float(sc.rate),
+    }
+    paths["meta"] = d / "meta.yaml"
+    paths["meta"].write_text(yaml.safe_dump(meta, sort_keys=False))
     return paths

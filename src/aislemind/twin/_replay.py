@@ -1,0 +1,69 @@
+"""Running the estimator on a simulated run, and the truth in the estimator's vocabulary."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ..graph import build_graph
+from ._worker import STANDING, WANDERING
+
+if TYPE_CHECKING:
+    from ..estimation import Estimate, Params
+    from ..graph import VoronoiGraph
+    from ._scenario import SimulationResult
+
+__all__ = ["estimator_graph", "replay_estimator", "truth_timeline"]
+
+
+def estimator_graph(result: SimulationResult, params: Params | None = None) -> VoronoiGraph:
+    """The graph an estimator uses for this run: the map with the scenario's goals only
+    (not the worker's private targets), with the parameters' node spacing."""
+    from ..estimation import Params
+
+    p = params or Params()
+    return build_graph(result.scenario.floorplan.grid, result.goals, node_spacing=p.node_spacing)
+
+
+def replay_estimator(
+    result: SimulationResult, params: Params | None = None, graph: VoronoiGraph | None = None
+) -> list[Estimate]:
+    """Feed a run's tracked poses and robot frames to a fresh :class:`~aislemind.estimation.Estimator`.
+
+    Robots are passed whenever their frame changes, as ``aislemind estimate`` does.
+    Returns the estimates of the updates that the trigger let through.
+    """
+    from ..estimation import Estimator
+
+    est = Estimator(graph if graph is not None else estimator_graph(result, params), params)
+    track = result.robots
+    frame = -2
+    out = []
+    for t, (x, y), th in zip(result.t, result.xy, result.theta, strict=True):
+        rob = None
+        if len(track):
+            k = track.frame_index(float(t))
+            if k != frame:
+                frame, rob = k, track.at(float(t))
+        e = est.update(float(t), float(x), float(y), float(th), rob)
+        if e is not None:
+            out.append(e)
+    return out
+
+
+def truth_timeline(result: SimulationResult) -> list[tuple[float, str]]:
+    """The truth as ``(t_from, state)`` changes in the estimator's states (see
+    :mod:`aislemind.evaluation`): a goal id while the worker walks to a goal
+    that is active then; ``'irrational'`` while it wanders or heads for a place
+    that is no active goal; ``'unknown'`` while it stands."""
+    active = {g.id: g for g in result.goals}
+    out: list[tuple[float, str]] = []
+    for t, lab in zip(result.t, result.truth, strict=True):
+        if lab == STANDING:
+            state = "unknown"
+        elif lab == WANDERING or lab not in active or not active[lab].active(float(t)):
+            state = "irrational"
+        else:
+            state = lab
+        if not out or out[-1][1] != state:
+            out.append((float(t), state))
+    return out
