@@ -5,7 +5,7 @@ Baselines share the estimator's online interface (``update(t, x, y, theta, robot
 scores of :mod:`aislemind.evaluation._metrics`.
 """
 
-from ._baselines import CostDifference, GridValueIteration, coarse_free, value_iteration
+from ._baselines import CostDifference, GridValueIteration, coarse_free, coarse_grid, value_iteration
 from ._metrics import (
     FRACTIONS,
     accuracy_at_fractions,
@@ -34,6 +34,7 @@ __all__ = [
     "accuracy_at_fractions",
     "answer_at",
     "coarse_free",
+    "coarse_grid",
     "convergence_fraction",
     "detection_delays",
     "evaluate_legs",

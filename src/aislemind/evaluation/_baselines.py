@@ -27,7 +27,7 @@ from ..estimation._estimate import UNKNOWN, Estimate
 from ..graph import PathDistances, VoronoiGraph
 from ..maps import OccupancyGrid
 
-__all__ = ["CostDifference", "GridValueIteration", "value_iteration", "coarse_free"]
+__all__ = ["CostDifference", "GridValueIteration", "coarse_free", "coarse_grid", "value_iteration"]
 
 
 def _check_positive(name: str, value: float, *, zero: bool = False) -> float:
@@ -273,6 +273,20 @@ def coarse_free(grid: OccupancyGrid, cell: float) -> tuple[NDArray[np.bool_], in
     padded[:rows, :cols] = grid.free
     blocks = padded.reshape(r // k, k, c // k, k)
     return blocks.all(axis=(1, 3)), k
+
+
+def coarse_grid(grid: OccupancyGrid, cell: float) -> OccupancyGrid:
+    """The grid at a coarser resolution (about ``cell`` metres, a whole number of cells).
+
+    A coarse cell is free only when all its fine cells are (:func:`coarse_free`), so
+    walls stay closed. Same origin; yaw kept.
+    """
+    free, k = coarse_free(grid, cell)
+    if k == 1:
+        return grid
+    return OccupancyGrid(
+        free=free, resolution=grid.resolution * k, origin=grid.origin, source=f"{grid.source} (coarsened x{k})"
+    )
 
 
 def _shift(a: NDArray[np.float64], dr: int, dc: int, fill: float) -> NDArray[np.float64]:

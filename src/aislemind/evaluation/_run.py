@@ -59,18 +59,36 @@ class LegResult:
     rational_hours: float
     delays: tuple[float, ...]
     seconds_per_update: float
+    error: str | None = None
 
 
-def replay_leg(factory: Factory, graph: VoronoiGraph, leg: Leg, fractions: Sequence[float] = FRACTIONS) -> LegResult:
-    """Run one leg through a fresh recogniser and score it."""
+def replay_leg(
+    factory: Factory, graph: VoronoiGraph, leg: Leg, fractions: Sequence[float] = FRACTIONS, *, on_error: str = "raise"
+) -> LegResult:
+    """Run one leg through a fresh recogniser and score it.
+
+    With ``on_error='record'`` an exception in ``update`` ends the leg there: the error
+    is kept in ``LegResult.error`` and the leg is scored on the estimates made before it
+    (the last one holds to the end). The default re-raises: a failing update is a bug.
+    """
+    if on_error not in ("raise", "record"):
+        raise ValueError(f"on_error must be 'raise' or 'record' (got {on_error!r})")
     rec = factory(graph)
     estimates: list[Estimate] = []
     spent = 0.0
+    error = None
     for k, (t, x, y, theta) in enumerate(leg.poses):
         robots = None if leg.robots is None else leg.robots[k]
         t_start = time.perf_counter()
-        e = rec.update(float(t), float(x), float(y), float(theta), robots)
-        spent += time.perf_counter() - t_start
+        try:
+            e = rec.update(float(t), float(x), float(y), float(theta), robots)
+        except Exception as exc:
+            if on_error == "raise":
+                raise
+            error = f"pose {k} (t={t:.2f} s): {type(exc).__name__}: {exc}"
+            break
+        finally:
+            spent += time.perf_counter() - t_start
         if e is not None:
             estimates.append(e)
     t0, t1 = leg.t0, leg.t1
@@ -88,6 +106,7 @@ def replay_leg(factory: Factory, graph: VoronoiGraph, leg: Leg, fractions: Seque
         rational_hours=hours,
         delays=tuple(detection_delays(estimates, leg.truth, t_end=t1)),
         seconds_per_update=spent / max(len(leg.poses), 1),
+        error=error,
     )
 
 
@@ -143,6 +162,11 @@ class EvaluationTable:
         return float(np.median(d)) if d else float("nan")
 
     @property
+    def failed(self) -> int:
+        """Legs cut short by an error in the recogniser (``on_error='record'``)."""
+        return sum(r.error is not None for r in self.legs)
+
+    @property
     def ms_per_update(self) -> float:
         """Mean wall time of one update call, milliseconds (all legs, weighted by poses)."""
         n = sum(r.n_poses for r in self.legs)
@@ -168,7 +192,16 @@ def markdown_table(tables: Sequence[EvaluationTable], *, digits: int = 2) -> str
     if not tables:
         return ""
     fr = tables[0].fractions
-    head = ["method", "legs", *(f"{round(100 * f)} %" for f in fr), "converged", "conv. at", "unknown", "ms/update"]
+    head = [
+        "method",
+        "legs",
+        *(f"{round(100 * f)} %" for f in fr),
+        "converged",
+        "conv. at",
+        "unknown",
+        "ms/update",
+        "failed",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for tab in tables:
         cells = [tab.name, str(len(tab.legs))]
@@ -178,6 +211,7 @@ def markdown_table(tables: Sequence[EvaluationTable], *, digits: int = 2) -> str
             f"{tab.median_convergence:.{digits}f}",
             f"{tab.unknown_share:.{digits}f}",
             f"{tab.ms_per_update:.2f}",
+            str(tab.failed),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -187,12 +221,12 @@ def markdown_table(tables: Sequence[EvaluationTable], *, digits: int = 2) -> str
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(factory: Factory, graph: VoronoiGraph, fractions: tuple[float, ...]) -> None:
-    _WORKER.update(factory=factory, graph=graph, fractions=fractions)
+def _init_worker(factory: Factory, graph: VoronoiGraph, fractions: tuple[float, ...], on_error: str) -> None:
+    _WORKER.update(factory=factory, graph=graph, fractions=fractions, on_error=on_error)
 
 
 def _run_in_worker(leg: Leg) -> LegResult:
-    return replay_leg(_WORKER["factory"], _WORKER["graph"], leg, _WORKER["fractions"])
+    return replay_leg(_WORKER["factory"], _WORKER["graph"], leg, _WORKER["fractions"], on_error=_WORKER["on_error"])
 
 
 def _progress(enabled: bool | None, total: int, name: str) -> Any:
@@ -227,6 +261,7 @@ def evaluate_legs(
     workers: int | None = None,
     cluster: str | Any | None = None,
     progress: bool | None = None,
+    on_error: str = "raise",
 ) -> EvaluationTable:
     """Replay every leg through a fresh recogniser and collect the scores.
 
@@ -248,6 +283,8 @@ def evaluate_legs(
         instead (needs the ``eval`` extra: dask and distributed).
     progress : bool, optional
         Show a rich progress bar (default: when stderr is a terminal).
+    on_error : {'raise', 'record'}
+        What an exception in a recogniser's update does (see :func:`replay_leg`).
 
     Returns
     -------
@@ -265,18 +302,18 @@ def evaluate_legs(
     with _progress(progress, len(legs), name) as advance:
         tick = advance or (lambda: None)
         if cluster is not None:
-            results = _run_dask(recognizer_factory, legs, graph, fractions, cluster, tick)
+            results = _run_dask(recognizer_factory, legs, graph, fractions, cluster, tick, on_error)
         else:
             n = workers if workers is not None else (os.cpu_count() or 1)
             n = max(1, min(int(n), len(legs)))
             if n == 1:
                 results = []
                 for leg in legs:
-                    results.append(replay_leg(recognizer_factory, graph, leg, fractions))
+                    results.append(replay_leg(recognizer_factory, graph, leg, fractions, on_error=on_error))
                     tick()
             else:
                 with ProcessPoolExecutor(
-                    n, initializer=_init_worker, initargs=(recognizer_factory, graph, fractions)
+                    n, initializer=_init_worker, initargs=(recognizer_factory, graph, fractions, on_error)
                 ) as ex:
                     results = []
                     for r in ex.map(_run_in_worker, legs):
@@ -292,6 +329,7 @@ def _run_dask(
     fractions: tuple[float, ...],
     cluster: Any,
     tick: Callable[[], None],
+    on_error: str,
 ) -> list[LegResult]:
     try:
         from distributed import Client, as_completed
@@ -301,7 +339,7 @@ def _run_dask(
     client = Client(cluster) if own else cluster
     try:
         g = client.scatter(graph, broadcast=True)
-        futures = [client.submit(replay_leg, factory, g, leg, fractions, pure=False) for leg in legs]
+        futures = [client.submit(replay_leg, factory, g, leg, fractions, on_error=on_error, pure=False) for leg in legs]
         index = {f.key: i for i, f in enumerate(futures)}
         out: list[LegResult | None] = [None] * len(legs)
         for fut in as_completed(futures):
