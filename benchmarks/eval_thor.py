@@ -113,6 +113,11 @@ def main(argv: list[str] | None = None) -> int:
         markdown_table(tables),
         "",
     ]
+    failures = [(tab.name, r.source, r.error) for tab in tables for r in tab.legs if r.error]
+    if failures:
+        lines += ["Updates that raised (the leg stops there and keeps its last estimate):", ""]
+        lines += [f"- {name}, {src}: {err}" for name, src, err in failures]
+        lines.append("")
     args.output.write_text("\n".join(lines))
     print(markdown_table(tables))
     return 0

@@ -61,3 +61,26 @@ def test_evaluate_legs_on_a_dask_cluster() -> None:
     with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
         tab = evaluate_legs(factory, _legs(), _hall(), name="euclid", cluster=cluster.scheduler_address, progress=False)
     _check(tab)
+
+
+class _Fails:
+    """A recogniser whose third update raises."""
+
+    def __init__(self, graph: am.VoronoiGraph) -> None:
+        self.inner = CostDifference(graph, distance="euclidean")
+        self.n = 0
+
+    def update(self, t, x, y, theta=None, robots=None):
+        self.n += 1
+        if self.n == 3:
+            raise RuntimeError("boom")
+        return self.inner.update(t, x, y, theta, robots)
+
+
+def test_a_failing_update_raises_or_is_recorded() -> None:
+    with pytest.raises(RuntimeError, match="boom"):
+        evaluate_legs(_Fails, _legs()[:1], _hall(), workers=1, progress=False)
+    tab = evaluate_legs(_Fails, _legs()[:1], _hall(), workers=1, progress=False, on_error="record")
+    assert tab.failed == 1
+    assert tab.legs[0].error == "pose 2 (t=0.80 s): RuntimeError: boom"
+    assert tab.legs[0].n_estimates == 2
