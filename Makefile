@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/aislemind graph --map example -o $(OUT)/example-graph.json --png $(OUT)/example-graph.png
+	$(BIN)/aislemind demo -o $(OUT)/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -60,3 +60,66 @@ def test_simulate_bad_scenario_is_one_line_error(tmp_path):
         run("simulate", "no-such-scenario", "-o", tmp_path / "o", cwd=tmp_path), r"not a built-in scenario"
     )
     assert not (tmp_path / "o").exists()
+
+
+def tiny_scenario(tmp_path):
+    f = tmp_path / "tiny.yaml"
+    f.write_text(
+        "warehouse: lab\nresolution: 0.2\ngoals: lab\nrobots: {parked: [{id: p, node: R15}]}\n"
+        "worker: {start: R32, heading: 0, script: [{go: R117, for: 4}]}\nseed: 3\n"
+    )
+    return f
+
+
+def test_demo_writes_estimates_plot_and_animation(tmp_path):
+    out = tmp_path / "demo"
+    proc = run("demo", "-o", out, "--scenario", tiny_scenario(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for name in (
+        "poses.csv",
+        "robots.jsonl",
+        "goals.yaml",
+        "truth.csv",
+        "estimates.csv",
+        "probabilities.png",
+        "animation.gif",
+    ):
+        assert (out / name).is_file(), name
+        assert str(out / name) in proc.stdout
+    header = (out / "estimates.csv").read_text().splitlines()[0]
+    assert header == "t,state,p_R117,p_R17,p_R108,p_unknown,p_irrational"
+    assert len((out / "estimates.csv").read_text().splitlines()) > 5
+
+
+def test_plot_and_render_commands(tmp_path):
+    sim = tmp_path / "sim"
+    assert run("simulate", tiny_scenario(tmp_path), "-o", sim, cwd=tmp_path).returncode == 0
+    est = tmp_path / "est.csv"
+    proc = run(
+        "estimate",
+        "--map",
+        "lab",
+        "--poses",
+        sim / "poses.csv",
+        "--robots",
+        sim / "robots.jsonl",
+        "-o",
+        est,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    proc = run("plot", est, "--truth", sim / "truth.csv", "-o", tmp_path / "p.png", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+    proc = run("render", sim, "--estimates", est, "-o", tmp_path / "a.gif", "--speedup", "4", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "a.gif").stat().st_size > 10_000
+
+
+def test_plot_and_render_errors(tmp_path):
+    bad = tmp_path / "est.csv"
+    bad.write_text("t,x\n1,2\n")
+    assert_one_line_error(
+        run("plot", bad, "-o", tmp_path / "p.png", cwd=tmp_path), r"est\.csv: the estimates CSV lacks column"
+    )
+    assert_one_line_error(run("render", tmp_path, "-o", tmp_path / "a.gif", cwd=tmp_path), r"no poses\.csv here")

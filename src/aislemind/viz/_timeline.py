@@ -206,7 +206,13 @@ def draw_timeline(
                 ax.axvspan(a, b, facecolor="none", edgecolor=IRRATIONAL_COLOR, alpha=0.35, hatch="///", lw=0, zorder=0)
                 key = "irrational"
             if b - a > 0.06 * max(float(truth[0][-1] - truth[0][0]), 1e-9):
-                text = lab if lab in colors or lab in ("standing", "wandering") else f"to {lab} (no known goal)"
+                text = (
+                    f"to {lab}"
+                    if lab in colors
+                    else lab
+                    if lab in ("standing", "wandering")
+                    else f"to {lab} (no known goal)"
+                )
                 ax.text(
                     (a + b) / 2,
                     1.035,
@@ -267,7 +273,7 @@ def save_timeline_png(
 
     fig, ax = plt.subplots(figsize=(11, 4.2), dpi=110)
     draw_timeline(ax, series, truth=truth, colors=colors)
-    ax.set_title(title or "Estimated intention over time", pad=18 if truth is not None else 6)
+    ax.set_title(title or "Estimated intention over time", pad=22 if truth is not None else 6)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
