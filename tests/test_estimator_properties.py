@@ -162,3 +162,26 @@ def test_goal_limits_at_the_estimator():
         est.add_goal(goals[9])
     e = est.update(0.1, 3.14, 10.0, 0.0)
     assert e is not None and len(e.goal_ids) == 9
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.1, 0.85, 3.0, 60.0])
+@pytest.mark.parametrize("g", [0, 1, 5, 9])
+def test_per_second_rates_give_a_valid_transition_matrix_for_any_gap(dt, g):
+    from aislemind.estimation._kernels import transition_matrix
+
+    p = Params()
+    a, b, c, d = p.per_update(dt, g)
+    t = transition_matrix(g, a, b, c, d)
+    assert (t >= 0).all()
+    assert_allclose(t.sum(axis=1), 1.0, atol=1e-12)
+    # the unknown state's exits follow the rates: leave within dt with 1 - exp(-(g beta + gamma) dt)
+    assert 1 - t[g, g] == pytest.approx(-np.expm1(-(g * p.beta + p.gamma) * dt), rel=1e-12)
+
+
+def test_a_long_pause_does_not_break_the_estimator():
+    est = Estimator(GRAPHS["default"], Params())
+    for k in range(10):
+        est.update(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0)
+    e = est.update(30.0, 4.6, 10.0, 0.0)  # 29 s later, a little further on
+    assert e is not None
+    _check(e)

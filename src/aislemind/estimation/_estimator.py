@@ -313,7 +313,7 @@ class Estimator:
             if p.evidence_step is not None:
                 b = b ** min(1.0, moved / p.evidence_step)
                 b /= b.sum()
-            hmm.step(b, *p.per_update(dt))
+            hmm.step(b, *p.per_update(dt, len(hmm.goal_ids)))
         else:
             # No goal validated yet (every alternative tied): no evidence. Stepping the
             # transitions alone would drift the belief towards 'irrational' (its

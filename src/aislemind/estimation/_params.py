@@ -142,17 +142,34 @@ class Params:
         need(self.pose_tolerance >= 0, f"'pose_tolerance' must be >= 0 metres (got {self.pose_tolerance})")
 
     # -- derived ---------------------------------------------------------------
-    def per_update(self, dt: float) -> tuple[float, float, float, float]:
-        """α, β, γ, δ as probabilities for an update ``dt`` seconds after the last one."""
+    def per_update(self, dt: float, n_goals: int = 1) -> tuple[float, float, float, float]:
+        """α, β, γ, δ as probabilities for an update ``dt`` seconds after the last one.
+
+        With per-second rates, a state with leaving rate λ leaves within dt with
+        probability ``1 − exp(−λ dt)``. The unknown state has competing exits (to each
+        of ``n_goals`` goals at β, to irrational at γ): it leaves with total rate
+        ``Λ = gβ + γ`` and the exit is split in proportion, so ``1 − gβ − γ`` stays
+        positive for any gap ``dt``.
+        """
         if self.rates == "update":
             return self.alpha, self.beta, self.gamma, self.delta
-        dt = min(max(dt, 0.0), 1.0)
-        return tuple(-math.expm1(-r * dt) for r in (self.alpha, self.beta, self.gamma, self.delta))  # type: ignore[return-value]
+        dt = max(dt, 0.0)
+        total = n_goals * self.beta + self.gamma
+        leave = -math.expm1(-total * dt)
+        return (
+            -math.expm1(-self.alpha * dt),
+            leave * self.beta / total,
+            leave * self.gamma / total,
+            -math.expm1(-self.delta * dt),
+        )
 
     @property
     def max_goals(self) -> int:
         """g_max = ⌊(1 − γ)/β⌋ (for per-second rates, at the 10 Hz reference rate)."""
-        _, b, c, _ = self.per_update(0.1)
+        if self.rates == "update":
+            b, c = self.beta, self.gamma
+        else:  # the paper's bound for the per-update probabilities at the 10 Hz reference rate
+            b, c = -math.expm1(-self.beta * 0.1), -math.expm1(-self.gamma * 0.1)
         return int(math.floor((1.0 - c) / b + 1e-9))
 
     def smoothing(self, dt: float) -> float:
