@@ -218,3 +218,12 @@ def test_scenario_not_yaml_or_not_found(tmp_path):
         InputError, match=r"nope: no such scenario file, and not a built-in scenario \(built-in: .*lab-1"
     ):
         load_scenario("nope")
+
+
+def test_after_the_script_the_worker_stands_until_duration(tmp_path):
+    r = simulate(write(tmp_path, base(duration=12.0, worker={"start": "R32", "script": [{"go": "R29"}]})))
+    assert r.t[-1] == pytest.approx(12.0)
+    arrived = r.truth.index("standing")
+    assert set(r.truth[:arrived]) == {"R29"} and set(r.truth[arrived:]) == {"standing"}
+    assert np.hypot(*(r.true_xy[arrived:] - r.true_xy[arrived]).T).max() < 0.2
+    assert (r.step[arrived:] == -1).all()
