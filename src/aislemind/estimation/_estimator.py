@@ -236,13 +236,13 @@ class Estimator:
         keep = dist <= dist[0] + 2 * spread + 5.0 * p.sigma
         idx = idx[keep]
         node_xy = self.graph.node_xy[idx]
-        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :], step=1.0)
+        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
         if not visible[0].any():
             # nothing in sight among the nearest: widen the search once before giving up
             dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
             idx = np.atleast_1d(idx)
             node_xy = self.graph.node_xy[idx]
-            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :], step=1.0)
+            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
             if not visible[0].any():
                 return None
         c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)

@@ -191,20 +191,47 @@ class OccupancyGrid:
     def line_of_sight(self, a: ArrayLike, b: ArrayLike, step: float = 0.5) -> NDArray[np.bool_]:
         """Whether the straight segments a -> b (broadcast (..., 2), metres) cross only free cells.
 
-        Sampled every ``step`` cells (half a cell by default), both ends included.
+        The segments are marched by the clearance map: from a point whose cell has
+        clearance c (cells), no non-free cell lies within ``c - 1.5`` cells, so the
+        march jumps that far; near obstacles it advances ``step`` cells (half a cell
+        by default) and tests every cell it lands in, both ends included. The cost
+        follows the number of obstacles passed closely, not the segment's length in
+        cells, so fine maps cost little more than coarse ones.
         """
         a = np.asarray(a, float)
         b = np.asarray(b, float)
         a, b = np.broadcast_arrays(a, b)
-        ca = self.world_to_continuous(a)
-        cb = self.world_to_continuous(b)
-        length = np.max(np.abs(cb - ca), axis=-1)
-        n = int(np.ceil(np.max(length, initial=0.0) / step)) + 2
-        t = np.linspace(0.0, 1.0, n)
-        pts = ca[..., None, :] + (cb - ca)[..., None, :] * t[:, None]
-        rc = np.floor(pts).astype(np.int64)
+        shape = a.shape[:-1]
+        ca = self.world_to_continuous(a).reshape(-1, 2)
+        cb = self.world_to_continuous(b).reshape(-1, 2)
+        free, clear = self.free, self._clearance_cells
         rows, cols = self.shape
-        inside = (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
-        ok = np.zeros(inside.shape, dtype=bool)
-        ok[inside] = self.free[rc[..., 0][inside], rc[..., 1][inside]]
-        return ok.all(axis=-1)
+
+        def free_at(p: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+            rc = np.floor(p).astype(np.intp)
+            inside = (rc[:, 0] >= 0) & (rc[:, 0] < rows) & (rc[:, 1] >= 0) & (rc[:, 1] < cols)
+            r = np.where(inside, rc[:, 0], 0)
+            c = np.where(inside, rc[:, 1], 0)
+            return inside & free[r, c], r, c
+
+        d = cb - ca
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.where(length > 0, length, 1.0)[:, None]
+        ok_b, _, _ = free_at(cb)
+        visible = ok_b.copy()
+        s = np.zeros(len(ca))
+        active = np.flatnonzero(visible)
+        min_step = float(step)
+        while active.size:
+            p = ca[active] + u[active] * s[active, None]
+            ok, r, c = free_at(p)
+            visible[active[~ok]] = False
+            jump = np.maximum(clear[r, c] - 1.5, min_step)
+            s[active] += jump
+            keep = ok & (s[active] < length[active])
+            active = active[keep]
+        return visible.reshape(shape)
+
+    @cached_property
+    def _clearance_cells(self) -> NDArray[np.float64]:
+        return self.clearance / self.resolution
