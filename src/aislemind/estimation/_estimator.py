@@ -310,8 +310,9 @@ class Estimator:
                 if vals:
                     phi = max(phi, float(np.mean(vals)))
             b = emission(np.where(known, vf, 0.5), phi, p.irrational_threshold)
-            if p.evidence_step is not None:
-                b = b ** min(1.0, moved / p.evidence_step)
+            power = p.evidence_gain * (1.0 if p.evidence_step is None else min(1.0, moved / p.evidence_step))
+            if power != 1.0:
+                b = b**power
                 b /= b.sum()
             hmm.step(b, *p.per_update(dt, len(hmm.goal_ids)))
         else:

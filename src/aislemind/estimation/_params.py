@@ -64,6 +64,10 @@ class Params:
         of an update is raised to the power ``min(1, moved / evidence_step)``, so a
         worker standing or turning on the spot gives little evidence and the model
         behaves the same at any sensor rate. None: every update counts fully (paper).
+    evidence_gain : float
+        Exponent on each update's emission row (after ``evidence_step``): 1 is the
+        paper's emission; above 1 sharpens the tanh(v) likelihood, which spans only
+        [0, 0.76].
     inference : {'viterbi', 'forward'}
         Online Viterbi (the paper) or forward filtering (sum-product).
     emission_floor : float
@@ -97,6 +101,7 @@ class Params:
     irrational_window: float = 1.0
     irrational_threshold: float = 0.5
     evidence_step: float | None = 0.1
+    evidence_gain: float = 1.0
     inference: Literal["viterbi", "forward"] = "viterbi"
     emission_floor: float = 1e-9
     max_candidates: int = 24
@@ -135,6 +140,7 @@ class Params:
         need(self.irrational_window >= 0, f"'irrational_window' must be >= 0 seconds (got {self.irrational_window})")
         need(0 <= self.irrational_threshold < 1, f"'irrational_threshold' must be in [0, 1) (got {self.irrational_threshold})")
         need(self.evidence_step is None or self.evidence_step > 0, f"'evidence_step' must be positive or null (got {self.evidence_step})")
+        need(self.evidence_gain > 0, f"'evidence_gain' must be positive (got {self.evidence_gain})")
         need(self.inference in ("viterbi", "forward"), f"'inference' must be 'viterbi' or 'forward' (got {self.inference!r})")
         need(0 <= self.emission_floor < 0.01, f"'emission_floor' must be in [0, 0.01) (got {self.emission_floor})")
         need(self.max_candidates >= 1, f"'max_candidates' must be at least 1 (got {self.max_candidates})")
