@@ -212,7 +212,10 @@ def save_animation(
             for b, v, label in zip(bars, vals, values, strict=True):
                 b.set_width(v)
                 label.set_text(f"{v:.2f}")
-                label.set_x(min(v + 0.02, 0.86))
+                # beside the bar, or inside it in white once the bar reaches the label's place
+                inside = v + 0.02 > 0.86
+                label.set_x(v - 0.12 if inside else v + 0.02)
+                label.set_color("white" if inside else "#333333")
         if truth is not None:
             lab = truth[i]
             text.append(
