@@ -1,4 +1,4 @@
-"""Evaluation: baselines, real walking data (THÖR), metrics and a runner.
+"""Evaluation: baselines, real walking data (THÖR), a simulated suite, metrics and a runner.
 
 Baselines share the estimator's online interface (``update(t, x, y, theta, robots)``);
 :func:`evaluate_legs` replays :class:`Leg` s through any of them and aggregates the
@@ -19,9 +19,29 @@ from ._metrics import (
     truth_at,
 )
 from ._run import EvaluationTable, LegResult, evaluate_legs, markdown_table, replay_leg
+from ._suite import (
+    BEHAVIOURS,
+    SUITE_WORLDS,
+    SuiteWorld,
+    evaluate_suite,
+    make_leg,
+    suite_graph,
+    suite_legs,
+    suite_seeds,
+    suite_world,
+)
 from ._thor import THOR_BEYOND, THOR_GOAL_RADIUS, Leg, ThorData, headings, join_tracklets, load_thor, thor_legs
 
 __all__ = [
+    "BEHAVIOURS",
+    "SUITE_WORLDS",
+    "SuiteWorld",
+    "evaluate_suite",
+    "make_leg",
+    "suite_graph",
+    "suite_legs",
+    "suite_seeds",
+    "suite_world",
     "FRACTIONS",
     "THOR_BEYOND",
     "THOR_GOAL_RADIUS",
