@@ -167,8 +167,10 @@ class Estimator:
             return None
         if robots is not None:
             pts = np.asarray(robots, dtype=float).reshape(-1, 2)
-            self._robots = pts[np.isfinite(pts).all(axis=1)]
-            self._dist.update(self._robots)
+            pts = pts[np.isfinite(pts).all(axis=1)]
+            if not np.array_equal(pts, self._robots):  # fleets often report unchanged positions
+                self._robots = pts
+                self._dist.update(pts)
         grid = self.graph.grid
         xy = np.array([x, y])
         if not grid.contains(xy):
@@ -232,8 +234,8 @@ class Estimator:
         k = min(p.max_candidates, self.graph.n_nodes)
         dist, idx = self._tree.query(centre, k=k)
         dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
-        # nodes much farther than the nearest carry no weight: e^(-12.5) at 5 sigma
-        keep = dist <= dist[0] + 2 * spread + 5.0 * p.sigma
+        # nodes much farther than the nearest carry no weight: below e^(-8) of it at 4 sigma
+        keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
         idx = idx[keep]
         node_xy = self.graph.node_xy[idx]
         visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
@@ -256,10 +258,11 @@ class Estimator:
             rc = np.clip(grid.world_to_cell(positions), 0, np.array(grid.shape) - 1)
             seen = self.graph.goal_sight[cols[None, :], rc[:, 0, None], rc[:, 1, None]]  # (P, g) lookups
             if len(self._robots):
-                a = positions[:, None, None, :]
-                b = goals[None, :, None, :]
-                rob = self._robots[None, None, :, :]
-                seen &= ~(segment_point_distance(a, b, rob) <= p.robot_radius).any(axis=-1)
+                # a robot can hide goal j only if it is near the segment centre -> goal j
+                # (every position lies within `spread` of the centre): test those exactly
+                near = segment_point_distance(centre, goals[:, None, :], self._robots[None, :, :]) <= p.robot_radius + spread
+                for j, k in zip(*np.nonzero(near)):
+                    seen[:, j] &= segment_point_distance(positions, goals[j], self._robots[k]) > p.robot_radius
             straight = np.hypot(*(goals[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
             d = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
         return d, ok
