@@ -292,6 +292,144 @@ def demo(
 
 
 @app.command()
+def evaluate(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Directory for the table (.md), the CSVs and the plot.")],
+    thor: Annotated[Path | None, typer.Option(help="THÖR folder (default: ../shared/data/thor next to the repository, if there).")] = None,
+    no_thor: Annotated[bool, typer.Option("--no-thor", help="Skip the THÖR walks.")] = False,
+    split: Annotated[str, typer.Option(help="Simulated legs: train, test (held out) or all.")] = "test",
+    quick: Annotated[bool, typer.Option(help="A tiny suite (one seed per world and behaviour) for smoke tests.")] = False,
+    workers: Annotated[int | None, typer.Option(help="Local processes (default: all cores).")] = None,
+    cluster: Annotated[str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786 (needs the 'eval' extra).")] = None,
+    resolution: Annotated[float, typer.Option(help="Map cell size of the simulated warehouses, metres.")] = 0.05,
+) -> None:
+    """Benchmark the estimator, the paper's model and the baselines on simulated and THÖR walks."""
+    with _user_errors():
+        import csv
+        import os
+
+        from ._errors import InputError, ParameterError
+        from .evaluation import (
+            breakdown_markdown,
+            evaluate_methods,
+            leg_rows,
+            save_accuracy_plot,
+            standard_methods,
+            suite_legs,
+            suite_world,
+            summary_markdown,
+            summary_row,
+            thor_setup,
+        )
+
+        if split not in ("train", "test", "all"):
+            raise ParameterError(f"--split must be train, test or all (got {split!r})")
+        if workers is not None and workers < 1:
+            raise ParameterError(f"--workers must be at least 1 (got {workers})")
+        if not (np.isfinite(resolution) and 0.01 <= resolution <= 0.2):
+            raise ParameterError(f"--resolution must be between 0.01 and 0.2 m (got {resolution})")
+        if thor is not None and no_thor:
+            raise ParameterError("give either --thor DIR or --no-thor, not both")
+        if cluster is not None:
+            try:
+                import distributed  # noqa: F401
+            except ImportError:
+                raise ParameterError("--cluster needs dask.distributed: pip install 'aislemind[eval]'") from None
+        notes: list[str] = []
+        thor_dir = None
+        if thor is not None:
+            if not (thor / "map.yaml").is_file():
+                raise InputError(f"{thor}: not a THÖR folder (no map.yaml)")
+            thor_dir = thor
+        elif not no_thor:
+            here = Path(os.environ.get("AISLEMIND_THOR", Path(__file__).resolve().parents[2].parent / "shared" / "data" / "thor"))
+            if (here / "map.yaml").is_file():
+                thor_dir = here
+            else:
+                notes.append(f"THÖR skipped: no data at {here} (give --thor DIR)")
+        for n in notes:
+            err.print(f"aislemind: note: {n}", markup=False)
+
+        def log(msg: str) -> None:
+            err.print(f"  {msg}", markup=False)
+
+        run = {"workers": workers, "cluster": cluster}
+        methods = standard_methods()
+        err.print(f"simulating the {'quick ' if quick else ''}suite ({split} split) ...", markup=False)
+        legs = suite_legs(split, quick, resolution=resolution, workers=workers or os.cpu_count() or 1)
+        sim_name = f"simulated ({split} split)"
+        sections = [(sim_name, legs, evaluate_methods(methods, legs, log=log, **run))]
+        chance = {sim_name: float(np.mean([1 / len(suite_world(leg.meta["world"], resolution).goals) for leg in legs]))}
+        if thor_dir is not None:
+            err.print(f"THÖR walks from {thor_dir} ...", markup=False)
+            t_legs, graph_for, t_notes, n_goals = thor_setup(thor_dir)
+            sections.append(("THÖR real walks", t_legs, evaluate_methods(methods, t_legs, graph_for, log=log, **run)))
+            chance["THÖR real walks"] = 1 / n_goals
+            notes += t_notes
+
+        output.mkdir(parents=True, exist_ok=True)
+        summary = [summary_row(name, tab, lg) for name, lg, tabs in sections for tab in tabs]
+        per_leg = [row for name, lg, tabs in sections for tab in tabs for row in leg_rows(name, tab, lg)]
+        for path, rows in ((output / "evaluation.csv", summary), (output / "legs.csv", per_leg)):
+            with path.open("w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+        plot_path = save_accuracy_plot(
+            [(f"{name}, {len(lg)} legs", tabs, chance[name]) for name, lg, tabs in sections], output / "accuracy.png"
+        )
+        cmd = "aislemind evaluate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "aislemind evaluate"
+        md = [
+            "# Goal recognition: aislemind against the paper's model and the baselines",
+            "",
+            f"Produced by `{cmd}`. Plot: `accuracy.png`; every number: `evaluation.csv`, per leg: `legs.csv`.",
+            "",
+            "Columns 10 % ... 90 %: mean top-1 credit when that fraction of each leg's duration has been",
+            "observed (1 when the true final goal alone has the largest goal probability, 1/k when tied",
+            "with k-1 others, 0 before any estimate). *converged*: share of legs right at the end and from",
+            "some point on; *conv. at*: median fraction after which the answer stays right. *mind*: changes",
+            "of mind (truth goes from one goal to another), *wander*: starts of wandering (truth becomes",
+            "irrational); *noticed*: share whose new state the recogniser's state reached before the",
+            "next change, *delay*: median seconds until then (noticed ones only). *false alarms/h*:",
+            "entries into 'irrational' while the truth is a goal, per hour of such time. *unknown*: mean",
+            "share of time in the unknown state (baselines: top two goals within 0.05). *ms/update*: mean",
+            "wall time of one update. *failed*: legs where an update raised (scored on the estimates before).",
+            "Baselines have no irrational state: they never notice wandering and never raise an alarm.",
+            "",
+        ]
+        for name, lg, tabs in sections:
+            rows = [r for r in summary if r["dataset"] == name]
+            md += [f"## {name}", "", _legs_line(lg), "", summary_markdown(rows), ""]
+            if lg and "behaviour" in lg[0].meta:
+                md += ["Top-1 accuracy at 50 % observed, by behaviour (legs):", "", breakdown_markdown(tabs, lg, "behaviour"), ""]
+                md += ["Top-1 accuracy at 50 % observed, by warehouse (legs):", "", breakdown_markdown(tabs, lg, "world"), ""]
+            failures = [(t.name, r.source, r.error) for t in tabs for r in t.legs if r.error]
+            if failures:
+                md += ["Updates that raised (the leg stops there and keeps its last estimate):", ""]
+                md += [f"- {m}, {src}: {e}" for m, src, e in failures[:30]]
+                if len(failures) > 30:
+                    md.append(f"- ... and {len(failures) - 30} more (see legs.csv)")
+                md.append("")
+        if notes:
+            md += ["Notes:", "", *[f"- {n}" for n in notes], ""]
+        (output / "evaluation.md").write_text("\n".join(md))
+        out.print(summary_markdown([r for r in summary if r["dataset"] == sim_name]), markup=False)
+        out.print(
+            f"evaluate: {sum(len(lg) for _, lg, _ in sections)} legs x {len(methods)} methods -> "
+            f"{output}/ (evaluation.md, evaluation.csv, legs.csv, {Path(plot_path).name})",
+            markup=False,
+        )
+
+
+def _legs_line(legs) -> str:
+    if not legs:
+        return "No legs."
+    n = sum(len(leg.poses) for leg in legs)
+    dur = sum(leg.duration for leg in legs) / len(legs)
+    rate = n / max(sum(leg.duration for leg in legs), 1e-9)
+    return f"**Legs:** {len(legs)}, {n} poses (about {rate:.1f} Hz), mean {dur:.1f} s and {sum(leg.length for leg in legs) / len(legs):.1f} m."
+
+
+@app.command()
 def maps() -> None:
     """List the built-in layouts."""
     from .maps import builtin_maps

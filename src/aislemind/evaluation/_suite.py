@@ -62,9 +62,20 @@ from ._thor import Leg
 __all__ = [
     "BEHAVIOURS",
     "SUITE_WORLDS",
+    "Method",
     "SuiteWorld",
+    "breakdown_markdown",
+    "change_kinds",
+    "delays_by_kind",
+    "evaluate_methods",
     "evaluate_suite",
+    "leg_rows",
     "make_leg",
+    "save_accuracy_plot",
+    "standard_methods",
+    "summary_markdown",
+    "summary_row",
+    "thor_setup",
     "suite_graph",
     "suite_legs",
     "suite_seeds",
@@ -405,3 +416,261 @@ def evaluate_suite(
 
         fractions = tuple(kwargs.get("fractions", FRACTIONS))
     return EvaluationTable(name=name or "", fractions=fractions, legs=tuple(r for r in results if r is not None))
+
+
+# -- the benchmark: methods, scores by kind, report -----------------------------------------
+@dataclass(frozen=True)
+class Method:
+    """A recogniser to benchmark: ``factory(graph)`` on a graph with ``node_spacing`` metres."""
+
+    name: str
+    factory: Factory
+    node_spacing: float | None
+
+
+def standard_methods() -> list[Method]:
+    """The estimator's presets ('default', 'paper', 'paper-euclidean') and every baseline.
+
+    Presets are read when this is called, so a retuned 'default' is what gets measured.
+    """
+    from ..estimation import PRESETS, Estimator
+    from ._baselines import CostDifference, GridValueIteration
+
+    def est(preset: str) -> Factory:
+        return functools.partial(Estimator, params=PRESETS[preset])
+
+    return [
+        Method("aislemind (default)", est("default"), PRESETS["default"].node_spacing),
+        Method("paper HMM (literal)", est("paper"), PRESETS["paper"].node_spacing),
+        Method("paper HMM, straight-line distances", est("paper-euclidean"), PRESETS["paper-euclidean"].node_spacing),
+        Method("cost difference, graph (β=1/m)", functools.partial(CostDifference, distance="graph", beta=1.0), 1.0),
+        Method(
+            "cost difference, straight line (β=1/m)",
+            functools.partial(CostDifference, distance="euclidean", beta=1.0),
+            1.0,
+        ),
+        Method("value iteration, 0.4 m grid (β=2/m)", functools.partial(GridValueIteration, cell=0.4, beta=2.0), 1.0),
+    ]
+
+
+def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:
+    """The kind of every truth change, aligned with :func:`detection_delays`.
+
+    ``'mind'``: from one goal to another (a change of mind); ``'wandering'``: into
+    'irrational'; ``'other'``: standing still, resuming after a pause or wandering.
+    """
+    special = ("unknown", "irrational")
+    out = []
+    for (_, a), (_, b) in zip(truth[:-1], truth[1:], strict=False):
+        if a == b:
+            continue
+        if b == "irrational":
+            out.append("wandering")
+        elif a not in special and b not in special:
+            out.append("mind")
+        else:
+            out.append("other")
+    return out
+
+
+def delays_by_kind(table: EvaluationTable, legs: Sequence[Leg]) -> dict[str, list[float]]:
+    """Detection delays of a table's legs (in the order of ``legs``) split by :func:`change_kinds`; NaN: missed."""
+    out: dict[str, list[float]] = {"mind": [], "wandering": [], "other": []}
+    for leg, r in zip(legs, table.legs, strict=True):
+        for kind, d in zip(change_kinds(leg.truth), r.delays, strict=True):
+            out[kind].append(float(d))
+    return out
+
+
+def summary_row(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> dict[str, Any]:
+    """One flat row of scores: accuracy at each fraction, convergence, detection, alarms, unknown, speed."""
+    row: dict[str, Any] = {"dataset": dataset, "method": table.name, "legs": len(table.legs)}
+    s = table.summary()
+    row.update({k: v for k, v in s.items() if k.startswith("acc@")})
+    row.update(converged=table.converged, conv_at=table.median_convergence)
+    for kind, d in delays_by_kind(table, legs).items():
+        if kind == "other":
+            continue
+        a = np.asarray(d, float)
+        row[f"{kind}_changes"] = int(a.size)
+        row[f"{kind}_noticed"] = float(np.isfinite(a).mean()) if a.size else float("nan")
+        row[f"{kind}_delay_s"] = float(np.median(a[np.isfinite(a)])) if np.isfinite(a).any() else float("nan")
+    row.update(
+        false_alarms_per_h=table.false_alarms_per_hour,
+        unknown_share=table.unknown_share,
+        ms_per_update=table.ms_per_update,
+        failed=table.failed,
+    )
+    return row
+
+
+def leg_rows(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> list[dict[str, Any]]:
+    """One row per leg: where it came from and its scores."""
+    rows = []
+    for leg, r in zip(legs, table.legs, strict=True):
+        row: dict[str, Any] = {
+            "dataset": dataset,
+            "method": table.name,
+            "source": r.source,
+            "world": leg.meta.get("world", ""),
+            "behaviour": leg.meta.get("behaviour", ""),
+            "label": r.label,
+            "duration_s": round(leg.duration, 2),
+        }
+        row.update({f"acc@{round(100 * f)}": float(c) for f, c in zip(table.fractions, r.correct, strict=True)})
+        row.update(
+            convergence=r.convergence,
+            unknown_share=r.unknown_share,
+            alarms=r.alarms,
+            delays_s=" ".join(f"{d:.2f}" for d in r.delays),
+            error=r.error or "",
+        )
+        rows.append(row)
+    return rows
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if isinstance(v, float):
+        return "–" if not np.isfinite(v) else f"{v:.{digits}f}"
+    return str(v)
+
+
+def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """A markdown table of :func:`summary_row` rows (one dataset)."""
+    if not rows:
+        return ""
+    acc = [k for k in rows[0] if k.startswith("acc@")]
+    head = ["method", "legs", *(k[4:] + " %" for k in acc), "converged", "conv. at"]
+    head += ["mind noticed", "mind delay s", "wander noticed", "wander delay s", "false alarms/h", "unknown"]
+    head += ["ms/update", "failed"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    for r in rows:
+        cells = [r["method"], str(r["legs"]), *(_fmt(r[k]) for k in acc), _fmt(r["converged"]), _fmt(r["conv_at"])]
+        for kind in ("mind", "wandering"):
+            if r.get(f"{kind}_changes", 0):
+                cells += [_fmt(r[f"{kind}_noticed"]), _fmt(r[f"{kind}_delay_s"], 1)]
+            else:
+                cells += ["n/a", "n/a"]
+        cells += [
+            _fmt(r["false_alarms_per_h"], 1),
+            _fmt(r["unknown_share"]),
+            _fmt(r["ms_per_update"]),
+            str(r["failed"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def breakdown_markdown(tables: Sequence[EvaluationTable], legs: Sequence[Leg], key: str, fraction: float = 0.5) -> str:
+    """Top-1 accuracy at one fraction observed per ``leg.meta[key]`` value (columns) and method (rows)."""
+    if not tables:
+        return ""
+    k = int(np.argmin(np.abs(np.asarray(tables[0].fractions) - fraction)))
+    values = list(dict.fromkeys(str(leg.meta.get(key, "")) for leg in legs))
+    head = ["method", *(f"{v} ({sum(str(leg.meta.get(key, '')) == v for leg in legs)})" for v in values)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * len(values)) + "|"]
+    for tab in tables:
+        cells = [tab.name]
+        for v in values:
+            c = [r.correct[k] for leg, r in zip(legs, tab.legs, strict=True) if str(leg.meta.get(key, "")) == v]
+            cells.append(_fmt(float(np.mean(c))) if c else "–")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def save_accuracy_plot(panels: Sequence[tuple[str, Sequence[EvaluationTable], float | None]], path: str | Any) -> Any:
+    """Top-1 accuracy against the fraction of the walk observed, one line per method.
+
+    ``panels``: (title, tables, chance level or None) per subplot. Returns the path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.6), squeeze=False, sharey=True)
+    markers = "osD^vP*X"
+    for ax, (title, tables, chance) in zip(axes[0], panels, strict=True):
+        for i, tab in enumerate(tables):
+            x = 100 * np.asarray(tab.fractions)
+            ax.plot(x, tab.accuracy, marker=markers[i % len(markers)], lw=2 if i == 0 else 1.3, label=tab.name)
+        if chance is not None:
+            ax.axhline(chance, color="0.5", ls="--", lw=1, label="chance (1 / goals)")
+        ax.set_title(title)
+        ax.set_xlabel("fraction of the walk observed (%)")
+        ax.set_xlim(5, 95)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("top-1 accuracy (share of legs, ties share credit)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    ncol = 2 if len(panels) == 1 else 3
+    rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, fontsize=9)
+    fig.tight_layout(rect=(0, 0.045 * rows + 0.02, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def evaluate_methods(
+    methods: Sequence[Method],
+    legs: Sequence[Leg],
+    graph_for: Callable[[float | None], VoronoiGraph] | None = None,
+    *,
+    on_error: str = "record",
+    log: Callable[[str], None] | None = None,
+    **kwargs: Any,
+) -> list[EvaluationTable]:
+    """Every method on the same legs: suite legs (``graph_for=None``) or legs of one map
+    (``graph_for(node_spacing)`` gives its graph, e.g. THÖR). Keywords go to :func:`evaluate_legs`."""
+    import time
+
+    tables = []
+    for m in methods:
+        t0 = time.perf_counter()
+        if graph_for is None:
+            tab = evaluate_suite(m.factory, legs, node_spacing=m.node_spacing, name=m.name, on_error=on_error, **kwargs)
+        else:
+            tab = evaluate_legs(m.factory, legs, graph_for(m.node_spacing), name=m.name, on_error=on_error, **kwargs)
+        if log is not None:
+            log(f"{m.name}: {len(legs)} legs in {time.perf_counter() - t0:.1f} s")
+        tables.append(tab)
+    return tables
+
+
+def thor_setup(
+    directory: Any, *, radius: float = 1.5, cell: float = 0.05
+) -> tuple[list[Leg], Callable[[float | None], VoronoiGraph], list[str], int]:
+    """THÖR legs and a graph builder for them, as in ``benchmarks/eval_thor.py``.
+
+    Returns
+    -------
+    legs : list of Leg
+    graph_for : callable
+        ``graph_for(node_spacing)`` -> the (cached) graph on the map coarsened to ``cell`` metres.
+    notes : list of str
+        Repairs made while loading (moved goals).
+    n_goals : int
+    """
+    import warnings
+
+    from .._warnings import AislemindWarning
+    from ._baselines import coarse_grid
+    from ._thor import load_thor, thor_legs
+
+    data = load_thor(directory)
+    legs = thor_legs(data, radius)
+    grid = coarse_grid(data.grid, cell)
+    notes = list(data.notes)
+    graphs: dict[float | None, VoronoiGraph] = {}
+
+    def graph_for(spacing: float | None) -> VoronoiGraph:
+        if spacing not in graphs:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", AislemindWarning)
+                graphs[spacing] = build_graph(grid, data.goals, node_spacing=spacing)
+            if not notes or len(graphs) == 1:
+                notes.extend(f"coarse map: {w.message}" for w in caught)
+        return graphs[spacing]
+
+    return legs, graph_for, notes, len(data.goals)
