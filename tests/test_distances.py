@@ -105,7 +105,7 @@ def test_incremental_equals_fresh_dijkstra(graph):
         robots = graph.node_xy[pos]
         changed += d.update(robots)
         fresh = dijkstra(graph.adjacency(d.blocked_by(robots)), directed=False, indices=graph.goal_nodes).T
-        assert_array_equal(d.matrix, fresh)
+        assert_allclose(d.matrix, fresh, rtol=1e-12, atol=0)  # contracted chains add in another order
     assert changed > 50
 
 

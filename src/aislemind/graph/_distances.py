@@ -73,20 +73,9 @@ class PathDistances:
             self._owner = np.zeros(0, dtype=np.intp)
         self._half = float(np.max(np.hypot(*(self._b - self._a).T), initial=0.0)) / 2
         self._tree = cKDTree((self._a + self._b) / 2) if len(self._a) else None
-        # the full adjacency once, in CSR form, with the edge behind every stored entry:
-        # a blocked set is then a mask over these arrays instead of a fresh matrix
-        adj = graph.adjacency().tocsr()
-        adj.sort_indices()
-        self._csr_indptr = adj.indptr
-        self._csr_indices = adj.indices
-        self._csr_data = adj.data
-        rows = np.repeat(np.arange(graph.n_nodes), np.diff(adj.indptr))
-        eid = {(int(u), int(v)): e for e, (u, v) in enumerate(graph.edge_nodes)}
-        eid.update({(v, u): e for (u, v), e in list(eid.items())})
-        self._csr_edge = np.array([eid[(int(r), int(c))] for r, c in zip(rows, adj.indices, strict=True)], dtype=np.intp)
-        self._csr_row = rows
         w = np.maximum(graph.edge_length, 1e-9)
         self._w = w
+        self._contract()
         self._blocked = np.zeros(graph.n_edges, dtype=bool)
         self._blocked.setflags(write=False)
         self._matrix = self._solve(self._blocked)
@@ -146,13 +135,87 @@ class PathDistances:
             self.recomputations += 1
         return True
 
-    def _adjacency(self, blocked: NDArray[np.bool_]) -> sparse.csr_matrix:
-        """The graph without ``blocked`` edges: a mask over the precomputed CSR arrays."""
-        keep = ~blocked[self._csr_edge]
-        n = self.graph.n_nodes
-        indptr = np.zeros(n + 1, dtype=self._csr_indptr.dtype)
-        np.cumsum(np.bincount(self._csr_row[keep], minlength=n), out=indptr[1:])
-        return sparse.csr_matrix((self._csr_data[keep], self._csr_indices[keep], indptr), shape=(n, n))
+    def _contract(self) -> None:
+        """Contract chains of degree-2 nodes (waypoints) into single edges between core nodes.
+
+        Searches then run on the core graph (junctions, ends, links, goals), and every
+        chain node gets ``min(d_a + s, d_b + L - s)`` from its chain's two ends, or only
+        the side that a cut edge leaves it connected to.
+        """
+        g = self.graph
+        n = g.n_nodes
+        eu, ev = g.edge_nodes[:, 0], g.edge_nodes[:, 1]
+        deg = np.bincount(np.concatenate([eu, ev]), minlength=n)
+        core = (deg != 2) | (np.array(g.node_kind) == "goal")
+        inc: list[list[int]] = [[] for _ in range(n)]
+        for e, (u, v) in enumerate(g.edge_nodes):
+            inc[u].append(e)
+            inc[v].append(e)
+        seen = np.zeros(g.n_edges, dtype=bool)
+        chains: list[tuple[int, int, list[int], list[int]]] = []  # (a, b, edges, interior nodes)
+
+        def walk(start: int, e: int) -> None:
+            edges, nodes, cur = [], [], start
+            while True:
+                seen[e] = True
+                edges.append(e)
+                nxt = int(ev[e]) if eu[e] == cur else int(eu[e])
+                if core[nxt]:
+                    chains.append((start, nxt, edges, nodes))
+                    return
+                nodes.append(nxt)
+                e = next(f for f in inc[nxt] if f != e)
+                cur = nxt
+
+        for node in np.flatnonzero(core):
+            for e in inc[node]:
+                if not seen[e]:
+                    walk(int(node), e)
+        for e in range(g.n_edges):  # rings of waypoints with no core node: promote one node
+            if not seen[e]:
+                core[eu[e]] = True
+                for f in inc[eu[e]]:
+                    if not seen[f]:
+                        walk(int(eu[e]), f)
+        self._core = np.flatnonzero(core)
+        core_index = np.full(n, -1, dtype=np.intp)
+        core_index[self._core] = np.arange(len(self._core))
+        self._core_index = core_index
+        k = len(chains)
+        self._chain_a = np.array([core_index[c[0]] for c in chains], dtype=np.intp)
+        self._chain_b = np.array([core_index[c[1]] for c in chains], dtype=np.intp)
+        self._chain_len = np.array([w_sum for w_sum in (self._w[c[2]].sum() for c in chains)], dtype=float).reshape(k)
+        self._edge_chain = np.empty(g.n_edges, dtype=np.intp)
+        self._edge_pos = np.empty(g.n_edges, dtype=np.intp)
+        inner_node, inner_chain, inner_pos, inner_s = [], [], [], []
+        for c, (_, _, edges, nodes) in enumerate(chains):
+            self._edge_chain[edges] = c
+            self._edge_pos[edges] = np.arange(len(edges))
+            offs = np.cumsum(self._w[edges])[:-1]
+            inner_node += nodes
+            inner_chain += [c] * len(nodes)
+            inner_pos += list(range(1, len(nodes) + 1))
+            inner_s += list(offs)
+        self._inner_node = np.array(inner_node, dtype=np.intp)
+        self._inner_chain = np.array(inner_chain, dtype=np.intp)
+        self._inner_pos = np.array(inner_pos, dtype=np.intp)
+        self._inner_s = np.array(inner_s, dtype=float)
+        self._chain_edges_count = np.array([len(c[2]) for c in chains], dtype=np.intp)
+
+    def _core_adjacency(self, chain_cut: NDArray[np.bool_]) -> sparse.csr_matrix:
+        """The core graph: one entry per pair of core nodes, the shortest uncut chain between them."""
+        ok = ~chain_cut & (self._chain_a != self._chain_b)
+        a, b, w = self._chain_a[ok], self._chain_b[ok], self._chain_len[ok]
+        rows, cols, vals = np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([w, w])
+        m = len(self._core)
+        if rows.size:
+            # parallel chains: keep the shortest (a sparse matrix would add them up)
+            order = np.lexsort((vals, cols, rows))
+            rows, cols, vals = rows[order], cols[order], vals[order]
+            first = np.ones(rows.size, dtype=bool)
+            first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+            rows, cols, vals = rows[first], cols[first], vals[first]
+        return sparse.csr_matrix((vals, (rows, cols)), shape=(m, m))
 
     def _solve(self, blocked: NDArray[np.bool_], goals: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
         """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns) redone."""
@@ -163,11 +226,26 @@ class PathDistances:
         else:
             m = self._matrix.copy()
         if len(goals):
-            adj = self._adjacency(blocked)
-            # the stored matrix holds both directions, so a directed search is the undirected
-            # one without scipy symmetrising the matrix; one goal per call measured faster
-            for j in goals:
-                m[:, j] = dijkstra(adj, directed=True, indices=int(g.goal_nodes[j]))
+            k = len(self._chain_len)
+            cut_edges = np.flatnonzero(blocked)
+            chain_cut = np.zeros(k, dtype=bool)
+            chain_cut[self._edge_chain[cut_edges]] = True
+            first_cut = self._chain_edges_count.copy()  # no cut: every node reachable from a
+            last_cut = np.full(k, -1, dtype=np.intp)
+            np.minimum.at(first_cut, self._edge_chain[cut_edges], self._edge_pos[cut_edges])
+            np.maximum.at(last_cut, self._edge_chain[cut_edges], self._edge_pos[cut_edges])
+            sources = self._core_index[g.goal_nodes[goals]]
+            # a directed search on the symmetric matrix is the undirected one without scipy
+            # symmetrising it first
+            d_core = np.atleast_2d(dijkstra(self._core_adjacency(chain_cut), directed=True, indices=sources)).T
+            cols = np.asarray(goals)
+            m[self._core[:, None], cols[None, :]] = d_core
+            c = self._inner_chain
+            s = self._inner_s[:, None]
+            from_a = np.where((self._inner_pos <= first_cut[c])[:, None], d_core[self._chain_a[c]] + s, np.inf)
+            rest = (self._chain_len[c][:, None] - s)
+            from_b = np.where((self._inner_pos > last_cut[c])[:, None], d_core[self._chain_b[c]] + rest, np.inf)
+            m[self._inner_node[:, None], cols[None, :]] = np.minimum(from_a, from_b)
         m.setflags(write=False)
         return m
 
