@@ -152,3 +152,13 @@ def test_a_removed_goals_probability_moves_to_unknown(fork_graphs, preset):
     assert est.active_goals == ("S", "W")
     assert p[2] == pytest.approx(before["unknown"] + before["N"], rel=1e-9)
     assert after["S"] == pytest.approx(before["S"], rel=1e-9)
+
+
+def test_most_likely_path_has_one_state_per_estimate(fork_graphs):
+    est = estimator(fork_graphs, "default")
+    out = run(est, walk([(3, 10), (11, 10), (11, 18.5)]))
+    est.remove_goal("W")  # a goal change between observations adds no entry
+    path = est.most_likely_path()
+    assert len(path) == len(out)
+    assert path[-1] == out[-1].state == "N"
+    assert set(path) <= {"N", "S", "W", "unknown", "irrational"}

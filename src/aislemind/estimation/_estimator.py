@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import warnings
 from collections import deque
-from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -341,12 +340,3 @@ class Estimator:
         """The most likely state sequence so far, one label per returned estimate (Viterbi)."""
         return self._ensure_hmm(None).path()
 
-
-def run(estimator: Estimator, poses: Sequence[tuple[float, float, float, float | None]]) -> list[Estimate]:
-    """Feed poses ``(t, x, y, theta)`` and collect the estimates (a convenience for batch use)."""
-    out = []
-    for t, x, y, th in poses:
-        e = estimator.update(t, x, y, th)
-        if e is not None:
-            out.append(e)
-    return out
