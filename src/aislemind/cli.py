@@ -304,21 +304,17 @@ def evaluate(
 ) -> None:
     """Benchmark the estimator, the paper's model and the baselines on simulated and THÖR walks."""
     with _user_errors():
-        import csv
         import os
 
         from ._errors import InputError, ParameterError
         from .evaluation import (
-            breakdown_markdown,
             evaluate_methods,
-            leg_rows,
-            save_accuracy_plot,
             standard_methods,
             suite_legs,
             suite_world,
             summary_markdown,
-            summary_row,
             thor_setup,
+            write_evaluation_report,
         )
 
         if split not in ("train", "test", "all"):
@@ -366,67 +362,14 @@ def evaluate(
             chance["THÖR real walks"] = 1 / n_goals
             notes += t_notes
 
-        output.mkdir(parents=True, exist_ok=True)
-        summary = [summary_row(name, tab, lg) for name, lg, tabs in sections for tab in tabs]
-        per_leg = [row for name, lg, tabs in sections for tab in tabs for row in leg_rows(name, tab, lg)]
-        for path, rows in ((output / "evaluation.csv", summary), (output / "legs.csv", per_leg)):
-            with path.open("w", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(rows)
-        plot_path = save_accuracy_plot(
-            [(f"{name}, {len(lg)} legs", tabs, chance[name]) for name, lg, tabs in sections], output / "accuracy.png"
-        )
         cmd = "aislemind evaluate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "aislemind evaluate"
-        md = [
-            "# Goal recognition: aislemind against the paper's model and the baselines",
-            "",
-            f"Produced by `{cmd}`. Plot: `accuracy.png`; every number: `evaluation.csv`, per leg: `legs.csv`.",
-            "",
-            "Columns 10 % ... 90 %: mean top-1 credit when that fraction of each leg's duration has been",
-            "observed (1 when the true final goal alone has the largest goal probability, 1/k when tied",
-            "with k-1 others, 0 before any estimate). *converged*: share of legs right at the end and from",
-            "some point on; *conv. at*: median fraction after which the answer stays right. *mind*: changes",
-            "of mind (truth goes from one goal to another), *wander*: starts of wandering (truth becomes",
-            "irrational); *noticed*: share whose new state the recogniser's state reached before the",
-            "next change, *delay*: median seconds until then (noticed ones only). *false alarms/h*:",
-            "entries into 'irrational' while the truth is a goal, per hour of such time. *unknown*: mean",
-            "share of time in the unknown state (baselines: top two goals within 0.05). *ms/update*: mean",
-            "wall time of one update. *failed*: legs where an update raised (scored on the estimates before).",
-            "Baselines have no irrational state: they never notice wandering and never raise an alarm.",
-            "",
-        ]
-        for name, lg, tabs in sections:
-            rows = [r for r in summary if r["dataset"] == name]
-            md += [f"## {name}", "", _legs_line(lg), "", summary_markdown(rows), ""]
-            if lg and "behaviour" in lg[0].meta:
-                md += ["Top-1 accuracy at 50 % observed, by behaviour (legs):", "", breakdown_markdown(tabs, lg, "behaviour"), ""]
-                md += ["Top-1 accuracy at 50 % observed, by warehouse (legs):", "", breakdown_markdown(tabs, lg, "world"), ""]
-            failures = [(t.name, r.source, r.error) for t in tabs for r in t.legs if r.error]
-            if failures:
-                md += ["Updates that raised (the leg stops there and keeps its last estimate):", ""]
-                md += [f"- {m}, {src}: {e}" for m, src, e in failures[:30]]
-                if len(failures) > 30:
-                    md.append(f"- ... and {len(failures) - 30} more (see legs.csv)")
-                md.append("")
-        if notes:
-            md += ["Notes:", "", *[f"- {n}" for n in notes], ""]
-        (output / "evaluation.md").write_text("\n".join(md))
+        summary, files = write_evaluation_report(sections, chance, notes, output, cmd)
         out.print(summary_markdown([r for r in summary if r["dataset"] == sim_name]), markup=False)
         out.print(
             f"evaluate: {sum(len(lg) for _, lg, _ in sections)} legs x {len(methods)} methods -> "
-            f"{output}/ (evaluation.md, evaluation.csv, legs.csv, {Path(plot_path).name})",
+            f"{output}/ ({', '.join(f.name for f in files)})",
             markup=False,
         )
-
-
-def _legs_line(legs) -> str:
-    if not legs:
-        return "No legs."
-    n = sum(len(leg.poses) for leg in legs)
-    dur = sum(leg.duration for leg in legs) / len(legs)
-    rate = n / max(sum(leg.duration for leg in legs), 1e-9)
-    return f"**Legs:** {len(legs)}, {n} poses (about {rate:.1f} Hz), mean {dur:.1f} s and {sum(leg.length for leg in legs) / len(legs):.1f} m."
 
 
 @app.command()

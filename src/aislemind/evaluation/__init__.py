@@ -40,6 +40,7 @@ from ._suite import (
     summary_markdown,
     summary_row,
     thor_setup,
+    write_evaluation_report,
 )
 from ._thor import THOR_BEYOND, THOR_GOAL_RADIUS, Leg, ThorData, headings, join_tracklets, load_thor, thor_legs
 
@@ -60,6 +61,7 @@ __all__ = [
     "summary_markdown",
     "summary_row",
     "thor_setup",
+    "write_evaluation_report",
     "suite_graph",
     "suite_legs",
     "suite_seeds",

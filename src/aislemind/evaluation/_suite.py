@@ -34,6 +34,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -674,3 +675,90 @@ def thor_setup(
         return graphs[spacing]
 
     return legs, graph_for, notes, len(data.goals)
+
+
+def write_evaluation_report(
+    sections: Sequence[tuple[str, Sequence[Leg], Sequence[EvaluationTable]]],
+    chance: dict[str, float],
+    notes: Sequence[str],
+    output: Path,
+    command: str,
+) -> tuple[list[dict[str, Any]], list[Path]]:
+    """Write ``evaluation.md``, ``evaluation.csv``, ``legs.csv`` and the accuracy plot to ``output``.
+
+    Parameters
+    ----------
+    sections : sequence of (name, legs, tables)
+        One data set each (e.g. the simulated split, THÖR), with one table per method.
+    chance : dict
+        Chance-level top-1 accuracy of each section, drawn in the plot.
+    notes : sequence of str
+        Listed at the end of the markdown report.
+    command : str
+        The command that produced the report, quoted at its top.
+
+    Returns
+    -------
+    summary : list of dict
+        One row per (section, method), as in ``evaluation.csv``.
+    files : list of Path
+        The files written.
+    """
+    import csv
+
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    summary = [summary_row(name, tab, lg) for name, lg, tabs in sections for tab in tabs]
+    per_leg = [row for name, lg, tabs in sections for tab in tabs for row in leg_rows(name, tab, lg)]
+    for path, rows in ((output / "evaluation.csv", summary), (output / "legs.csv", per_leg)):
+        with path.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    plot_path = save_accuracy_plot(
+        [(f"{name}, {len(lg)} legs", tabs, chance[name]) for name, lg, tabs in sections], output / "accuracy.png"
+    )
+    md = [
+        "# Goal recognition: aislemind against the paper's model and the baselines",
+        "",
+        f"Produced by `{command}`. Plot: `accuracy.png`; every number: `evaluation.csv`, per leg: `legs.csv`.",
+        "",
+        "Columns 10 % ... 90 %: mean top-1 credit when that fraction of each leg's duration has been",
+        "observed (1 when the true final goal alone has the largest goal probability, 1/k when tied",
+        "with k-1 others, 0 before any estimate). *converged*: share of legs right at the end and from",
+        "some point on; *conv. at*: median fraction after which the answer stays right. *mind*: changes",
+        "of mind (truth goes from one goal to another), *wander*: starts of wandering (truth becomes",
+        "irrational); *noticed*: share whose new state the recogniser's state reached before the",
+        "next change, *delay*: median seconds until then (noticed ones only). *false alarms/h*:",
+        "entries into 'irrational' while the truth is a goal, per hour of such time. *unknown*: mean",
+        "share of time in the unknown state (baselines: top two goals within 0.05). *ms/update*: mean",
+        "wall time of one update. *failed*: legs where an update raised (scored on the estimates before).",
+        "Baselines have no irrational state: they never notice wandering and never raise an alarm.",
+        "",
+    ]
+    for name, lg, tabs in sections:
+        rows = [r for r in summary if r["dataset"] == name]
+        md += [f"## {name}", "", _legs_line(lg), "", summary_markdown(rows), ""]
+        if lg and "behaviour" in lg[0].meta:
+            md += ["Top-1 accuracy at 50 % observed, by behaviour (legs):", "", breakdown_markdown(tabs, lg, "behaviour"), ""]
+            md += ["Top-1 accuracy at 50 % observed, by warehouse (legs):", "", breakdown_markdown(tabs, lg, "world"), ""]
+        failures = [(t.name, r.source, r.error) for t in tabs for r in t.legs if r.error]
+        if failures:
+            md += ["Updates that raised (the leg stops there and keeps its last estimate):", ""]
+            md += [f"- {m}, {src}: {e}" for m, src, e in failures[:30]]
+            if len(failures) > 30:
+                md.append(f"- ... and {len(failures) - 30} more (see legs.csv)")
+            md.append("")
+    if notes:
+        md += ["Notes:", "", *[f"- {n}" for n in notes], ""]
+    (output / "evaluation.md").write_text("\n".join(md))
+    return summary, [output / "evaluation.md", output / "evaluation.csv", output / "legs.csv", Path(plot_path)]
+
+
+def _legs_line(legs: Sequence[Leg]) -> str:
+    if not legs:
+        return "No legs."
+    n = sum(len(leg.poses) for leg in legs)
+    dur = sum(leg.duration for leg in legs) / len(legs)
+    rate = n / max(sum(leg.duration for leg in legs), 1e-9)
+    return f"**Legs:** {len(legs)}, {n} poses (about {rate:.1f} Hz), mean {dur:.1f} s and {sum(leg.length for leg in legs) / len(legs):.1f} m."
