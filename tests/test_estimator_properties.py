@@ -185,3 +185,18 @@ def test_a_long_pause_does_not_break_the_estimator():
     e = est.update(30.0, 4.6, 10.0, 0.0)  # 29 s later, a little further on
     assert e is not None
     _check(e)
+
+
+def test_line_distance_is_the_straight_line_plus_the_robot_detour():
+    params = Params(distance="line")
+    g = graph_for(fork_layout(), FORK_GOALS, params)
+    est = Estimator(g, params)
+    positions = np.array([[11.0, 12.0]])
+    cols = np.arange(3)
+    d, ok = est._distances(positions, np.array([np.pi / 2]), cols)
+    straight = np.hypot(*(est._goal_xy - positions[0]).T)
+    assert_allclose(d[0, 0], straight, rtol=1e-12)  # no robot: no detour
+    est.update(0.0, 11.0, 11.0, np.pi / 2, robots=np.array([[11.0, 15.0]]))  # blocks the way to N
+    d, ok = est._distances(positions, np.array([np.pi / 2]), cols)
+    assert np.isinf(d[0, 0, 0])  # N is cut off
+    assert_allclose(d[0, 0, 1:], straight[1:], rtol=1e-12)

@@ -251,6 +251,12 @@ class Estimator:
         approach = None
         if p.distance in ("approach", "sight"):
             approach = np.hypot(*(node_xy[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))[:, None, :]
+        if p.distance == "line":
+            straight = np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
+            with np.errstate(invalid="ignore"):
+                detour = f - self._dist.free_matrix[idx][:, cols]  # inf where robots cut the goal off
+            detour = np.where(np.isnan(detour), np.inf, detour)  # a node cut off even without robots
+            return straight[:, None, :] + modulated_distance(c, detour), ok
         d = modulated_distance(c, f, approach)
         if p.distance == "sight" and len(cols):
             goals = self._goal_xy[cols]

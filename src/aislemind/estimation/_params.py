@@ -13,7 +13,7 @@ from .._validation import read_yaml
 
 __all__ = ["Params", "PRESETS"]
 
-Distance = Literal["paper", "approach", "sight", "euclidean"]
+Distance = Literal["paper", "approach", "sight", "euclidean", "line"]
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,10 @@ class Params:
         ``Σ c_i (|p − n_i| + F_ij)``, adding the way to each node; 'sight' as
         'approach' but the straight distance where the goal is in sight (not hidden
         by a wall or a robot disc); 'euclidean' the straight distance always (the
-        paper's HMM on straight-line distances, a baseline).
+        paper's HMM on straight-line distances, a baseline); 'line' the straight
+        distance plus the detour robots force, measured on the graph
+        (``Σ c_i (F_ij − F⁰_ij)`` with F⁰ the distances without robots; ``inf`` when
+        robots cut the goal off).
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None
@@ -118,8 +121,8 @@ class Params:
             if isinstance(v, float) and not math.isfinite(v):
                 raise ParameterError(f"parameter '{f.name}' must be finite (got {v})")
         need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
-        need(self.distance in ("paper", "approach", "sight", "euclidean"),
-             f"'distance' must be paper, approach, sight or euclidean (got {self.distance!r})")
+        need(self.distance in ("paper", "approach", "sight", "euclidean", "line"),
+             f"'distance' must be paper, approach, sight, euclidean or line (got {self.distance!r})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
         need(0 <= self.trigger_turn <= math.pi, f"'trigger_turn' must be in [0, pi] radians (got {self.trigger_turn})")

@@ -79,6 +79,7 @@ class PathDistances:
         self._blocked = np.zeros(graph.n_edges, dtype=bool)
         self._blocked.setflags(write=False)
         self._matrix = self._solve(self._blocked)
+        self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         self.recomputations = 0
 
     # -- queries ---------------------------------------------------------------
