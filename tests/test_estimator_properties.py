@@ -200,3 +200,24 @@ def test_line_distance_is_the_straight_line_plus_the_robot_detour():
     d, ok = est._distances(positions, np.array([np.pi / 2]), cols)
     assert np.isinf(d[0, 0, 0])  # N is cut off
     assert_allclose(d[0, 0, 1:], straight[1:], rtol=1e-12)
+
+
+def test_goal_geodesic_lies_between_the_straight_line_and_the_voronoi_path():
+    from aislemind.graph import PathDistances
+
+    g = GRAPHS["default"]
+    geo = g.goal_geodesic
+    graph_path = PathDistances(g).matrix
+    straight = np.hypot(*(g.node_xy[:, None, :] - np.array([[gl.x, gl.y] for gl in g.goals])[None]).transpose(2, 0, 1))
+    assert (geo >= straight - 1e-9).all()
+    assert (geo <= graph_path + 1e-9).all()
+
+
+def test_goal_geodesic_in_an_open_room_is_the_straight_line():
+    import aislemind as am
+    from aislemind.graph import Goal
+
+    layout = am.Layout(name="room", resolution=0.1, outline=[(0, 0), (12, 0), (12, 8), (0, 8)])
+    g = am.build_graph(am.rasterize(layout), [Goal("A", 2.0, 2.0), Goal("B", 10.0, 6.5)], node_spacing=1.0)
+    straight = np.hypot(*(g.node_xy[:, None, :] - np.array([[2.0, 2.0], [10.0, 6.5]])[None]).transpose(2, 0, 1))
+    assert_allclose(g.goal_geodesic, straight, atol=1e-9)  # every node sees both goals

@@ -249,7 +249,7 @@ class Estimator:
         c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)
         f = self._dist.matrix[idx][:, cols]
         approach = None
-        if p.distance in ("approach", "sight"):
+        if p.distance in ("approach", "sight", "geodesic"):
             approach = np.hypot(*(node_xy[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))[:, None, :]
         if p.distance == "line":
             straight = np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
@@ -257,8 +257,20 @@ class Estimator:
                 detour = f - self._dist.free_matrix[idx][:, cols]  # inf where robots cut the goal off
             detour = np.where(np.isnan(detour), np.inf, detour)  # a node cut off even without robots
             return straight[:, None, :] + modulated_distance(c, detour), ok
-        d = modulated_distance(c, f, approach)
-        if p.distance == "sight" and len(cols):
+        if p.distance == "geodesic":
+            with np.errstate(invalid="ignore"):
+                detour = f - self._dist.free_matrix[idx][:, cols]
+            detour = np.where(np.isnan(detour), np.inf, detour)
+            # walking distance without robots: the best visible node's way plus its own
+            # (no association weighting, so it does not jump with heading or node spacing) ...
+            assert approach is not None
+            via = np.where(visible[:, :, None], approach[:, 0, :, None] + self.graph.goal_geodesic[idx][:, cols][None], np.inf)
+            walk = np.min(via, axis=1)  # (P, g)
+            # ... plus the detour robots force, weighted by the association (inf: cut off)
+            d = walk[:, None, :] + modulated_distance(c, detour)
+        else:
+            d = modulated_distance(c, f, approach)
+        if p.distance in ("sight", "geodesic") and len(cols):
             goals = self._goal_xy[cols]
             rc = np.clip(grid.world_to_cell(positions), 0, np.array(grid.shape) - 1)
             seen = self.graph.goal_sight[cols[None, :], rc[:, 0, None], rc[:, 1, None]]  # (P, g) lookups

@@ -13,7 +13,7 @@ from .._validation import read_yaml
 
 __all__ = ["Params", "PRESETS"]
 
-Distance = Literal["paper", "approach", "sight", "euclidean", "line"]
+Distance = Literal["paper", "approach", "sight", "euclidean", "line", "geodesic"]
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,10 @@ class Params:
         paper's HMM on straight-line distances, a baseline); 'line' the straight
         distance plus the detour robots force, measured on the graph
         (``Σ c_i (F_ij − F⁰_ij)`` with F⁰ the distances without robots; ``inf`` when
-        robots cut the goal off).
+        robots cut the goal off); 'geodesic' as 'sight', with the walking
+        distance from each node (straight between nodes in sight of each other, see
+        ``VoronoiGraph.goal_geodesic``) in place of the Voronoi path, plus the
+        robots' detour as in 'line'.
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None
@@ -88,7 +91,7 @@ class Params:
 
     name: str = "default"
     sigma: float = 0.5
-    distance: Distance = "sight"
+    distance: Distance = "geodesic"
     use_heading: bool = True
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
@@ -121,8 +124,8 @@ class Params:
             if isinstance(v, float) and not math.isfinite(v):
                 raise ParameterError(f"parameter '{f.name}' must be finite (got {v})")
         need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
-        need(self.distance in ("paper", "approach", "sight", "euclidean", "line"),
-             f"'distance' must be paper, approach, sight, euclidean or line (got {self.distance!r})")
+        need(self.distance in ("paper", "approach", "sight", "euclidean", "line", "geodesic"),
+             f"'distance' must be paper, approach, sight, euclidean, line or geodesic (got {self.distance!r})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
         need(0 <= self.trigger_turn <= math.pi, f"'trigger_turn' must be in [0, pi] radians (got {self.trigger_turn})")

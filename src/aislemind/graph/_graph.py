@@ -97,6 +97,35 @@ class VoronoiGraph:
         out.setflags(write=False)
         return out
 
+    @cached_property
+    def goal_geodesic(self) -> NDArray[np.float64]:
+        """(n, g) walking distance from each node to each goal, metres, ignoring robots.
+
+        Shortest paths along the graph's edges or straight between any two nodes in
+        sight of each other (up to 20 m apart): the taut path a person takes across
+        open floor, where the Voronoi edges meander. Computed on first use.
+        """
+        xy = self.node_xy
+        pairs = cKDTree(xy).query_pairs(r=20.0, output_type="ndarray") if self.n_nodes > 1 else np.zeros((0, 2), int)
+        if len(pairs):
+            pairs = pairs[self.grid.line_of_sight(xy[pairs[:, 0]], xy[pairs[:, 1]])]
+        u = np.concatenate([self.edge_nodes[:, 0], pairs[:, 0]])
+        v = np.concatenate([self.edge_nodes[:, 1], pairs[:, 1]])
+        w = np.concatenate([self.edge_length, np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)])
+        w = np.maximum(w, 1e-9)
+        rows, cols, vals = np.concatenate([u, v]), np.concatenate([v, u]), np.concatenate([w, w])
+        order = np.lexsort((vals, cols, rows))  # a pair given twice keeps its shorter weight
+        rows, cols, vals = rows[order], cols[order], vals[order]
+        first = np.ones(rows.size, dtype=bool)
+        first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+        adj = sparse.csr_matrix((vals[first], (rows[first], cols[first])), shape=(self.n_nodes, self.n_nodes))
+        if len(self.goal_nodes) == 0:
+            out = np.zeros((self.n_nodes, 0))
+        else:
+            out = np.ascontiguousarray(csgraph.dijkstra(adj, directed=True, indices=self.goal_nodes).T)
+        out.setflags(write=False)
+        return out
+
     def index(self, node_id: NodeId) -> int:
         """Node index of a public node id (KeyError if absent)."""
         return self._index[node_id]
