@@ -278,8 +278,10 @@ class Estimator:
                 # a robot can hide goal j only if it is near the segment centre -> goal j
                 # (every position lies within `spread` of the centre): test those exactly
                 near = segment_point_distance(centre, goals[:, None, :], self._robots[None, :, :]) <= p.robot_radius + spread
-                for j, k in zip(*np.nonzero(near)):
-                    seen[:, j] &= segment_point_distance(positions, goals[j], self._robots[k]) > p.robot_radius
+                jj, kk = np.nonzero(near)
+                if jj.size:
+                    hit = segment_point_distance(positions[:, None, :], goals[jj][None], self._robots[kk][None]) <= p.robot_radius
+                    seen &= (hit.astype(float) @ (jj[:, None] == np.arange(len(cols))[None, :])) == 0
             straight = np.hypot(*(goals[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
             d = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
         return d, ok
