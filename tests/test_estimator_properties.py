@@ -221,3 +221,30 @@ def test_goal_geodesic_in_an_open_room_is_the_straight_line():
     g = am.build_graph(am.rasterize(layout), [Goal("A", 2.0, 2.0), Goal("B", 10.0, 6.5)], node_spacing=1.0)
     straight = np.hypot(*(g.node_xy[:, None, :] - np.array([[2.0, 2.0], [10.0, 6.5]])[None]).transpose(2, 0, 1))
     assert_allclose(g.goal_geodesic, straight, atol=1e-9)  # every node sees both goals
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("use_heading: 'no'\n", "'use_heading' must be true or false"),
+        ("n_headings: 2.5\n", "'n_headings' must be a whole number"),
+        ("alpha: -1\n", "'alpha' must be a positive rate"),
+        ("preset: nope\n", "unknown preset 'nope'"),
+        ("distance: straight\n", "'distance' must be"),
+        ("- 1\n- 2\n", "must be a mapping"),
+    ],
+)
+def test_bad_parameter_files_name_the_problem(tmp_path, text, message):
+    from aislemind import InputError
+
+    f = tmp_path / "p.yaml"
+    f.write_text(text)
+    with pytest.raises(InputError, match=message):
+        Params.from_yaml(f)
+
+
+def test_parameter_file_overrides_a_preset(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("preset: paper\nsigma: 0.3\nn_headings: 4\n")
+    p = Params.from_yaml(f)
+    assert (p.name, p.sigma, p.n_headings, p.alpha) == ("paper", 0.3, 4, 0.5)

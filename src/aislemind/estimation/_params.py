@@ -123,6 +123,10 @@ class Params:
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
                 raise ParameterError(f"parameter '{f.name}' must be finite (got {v})")
+        need(isinstance(self.use_heading, bool), f"'use_heading' must be true or false (got {self.use_heading!r})")
+        for name in ("n_positions", "n_headings", "max_candidates"):
+            v = getattr(self, name)
+            need(isinstance(v, int) and not isinstance(v, bool), f"'{name}' must be a whole number (got {v!r})")
         need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
         need(self.distance in ("paper", "approach", "sight", "euclidean", "line", "geodesic"),
              f"'distance' must be paper, approach, sight, euclidean, line or geodesic (got {self.distance!r})")
