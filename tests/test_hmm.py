@@ -49,12 +49,13 @@ def test_online_viterbi_equals_brute_force(seed):
     pi[g] = 1.0  # start in unknown
     # brute force: score of every state path
     best, best_path = -np.inf, None
-    for path in itertools.product(range(n), repeat=steps):
-        s = np.log(pi[g]) + sum(
-            np.log(t[path[k - 1] if k else g, path[k]]) + np.log(b[k, path[k]]) for k in range(steps)
-        )
-        if s > best:
-            best, best_path = s, path
+    with np.errstate(divide="ignore"):  # impossible transitions score log 0 = -inf
+        for path in itertools.product(range(n), repeat=steps):
+            s = np.log(pi[g]) + sum(
+                np.log(t[path[k - 1] if k else g, path[k]]) + np.log(b[k, path[k]]) for k in range(steps)
+            )
+            if s > best:
+                best, best_path = s, path
     with np.errstate(divide="ignore"):
         log_delta, log_t = np.log(pi), np.log(t)
     for k in range(steps):
