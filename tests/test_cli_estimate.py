@@ -1,17 +1,10 @@
 """`aislemind estimate` run as a user runs it."""
 
 import csv
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-EXE = Path(sys.executable).with_name("aislemind")
-
-
-def _run(*args):
-    return subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=120)
+from _cli import run
 
 
 @pytest.fixture()
@@ -27,7 +20,7 @@ def poses(tmp_path):
 
 def test_estimate_writes_one_row_per_update_and_reports_bad_rows(tmp_path, poses):
     out = tmp_path / "est.csv"
-    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out))
+    r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out))
     assert r.returncode == 0, r.stderr
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
@@ -43,7 +36,7 @@ def test_estimate_writes_one_row_per_update_and_reports_bad_rows(tmp_path, poses
 
 def test_estimate_jsonl(tmp_path, poses):
     out = tmp_path / "est.jsonl"
-    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out), "--preset", "paper")
+    r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out), "--preset", "paper")
     assert r.returncode == 0, r.stderr
     import json
 
@@ -62,19 +55,19 @@ def test_estimate_jsonl(tmp_path, poses):
 def test_bad_pose_files_are_one_line_errors(tmp_path, content, message):
     p = tmp_path / "poses.csv"
     p.write_text(content)
-    r = _run("estimate", "--map", "example", "--poses", str(p), "-o", str(tmp_path / "o.csv"))
+    r = run("estimate", "--map", "example", "--poses", str(p), "-o", str(tmp_path / "o.csv"))
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("aislemind: error:") and message in lines[0]
 
 
 def test_missing_poses_file_and_bad_params(tmp_path, poses):
-    r = _run("estimate", "--map", "example", "--poses", str(tmp_path / "none.csv"), "-o", str(tmp_path / "o.csv"))
+    r = run("estimate", "--map", "example", "--poses", str(tmp_path / "none.csv"), "-o", str(tmp_path / "o.csv"))
     assert r.returncode == 2 and "cannot read poses file" in r.stderr
     bad = tmp_path / "p.yaml"
     bad.write_text("sigma: -1\n")
-    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
+    r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
     assert r.returncode == 2 and "'sigma' must be positive" in r.stderr and "Traceback" not in r.stderr
     bad.write_text("sigmaa: 1\n")
-    r = _run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
+    r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
     assert r.returncode == 2 and "unknown parameter 'sigmaa'" in r.stderr

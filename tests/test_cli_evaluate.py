@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import csv
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-EXE = Path(sys.executable).with_name("aislemind")
+from _cli import run as run_cli
+
 METHODS = 6
 
 
 def run(*args, cwd):
-    return subprocess.run([str(EXE), "evaluate", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+    return run_cli("evaluate", *args, cwd=cwd)
 
 
 def test_quick_run_writes_table_csv_and_plot(tmp_path):

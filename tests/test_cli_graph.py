@@ -3,31 +3,13 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 from PIL import Image
 
-EXE = Path(sys.executable).with_name("aislemind")
-
-
-def run(*args, cwd):
-    return subprocess.run([str(EXE), *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=120)
-
-
-def assert_one_line_error(proc, pattern):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("aislemind: error: ")
-    assert "Traceback" not in proc.stderr
-    import re
-
-    assert re.search(pattern, lines[0]), lines[0]
+from _cli import assert_one_line_error, run
 
 
 def ros_map(tmp_path, pixels=None, **fields):

@@ -4,27 +4,10 @@ from __future__ import annotations
 
 import csv
 import json
-import re
-import subprocess
-import sys
-from pathlib import Path
 
 import yaml
 
-EXE = Path(sys.executable).with_name("aislemind")
-
-
-def run(*args, cwd):
-    return subprocess.run([str(EXE), *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=120)
-
-
-def assert_one_line_error(proc, pattern):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("aislemind: error: ")
-    assert "Traceback" not in proc.stderr
-    assert re.search(pattern, lines[0]), lines[0]
+from _cli import assert_one_line_error, run
 
 
 def test_simulate_lab_1_writes_four_files(tmp_path):
