@@ -248,3 +248,27 @@ def test_parameter_file_overrides_a_preset(tmp_path):
     f.write_text("preset: paper\nsigma: 0.3\nn_headings: 4\n")
     p = Params.from_yaml(f)
     assert (p.name, p.sigma, p.n_headings, p.alpha) == ("paper", 0.3, 4, 0.5)
+
+
+def test_sight_shortcut_equals_tracing_every_line():
+    # the tube shortcut must give what tracing each position's sight line gives
+    rng = np.random.default_rng(3)
+    est = Estimator(GRAPHS["default"], Params())
+    grid = est.graph.grid
+    nodes = est.graph.node_xy
+    checked = mismatched = 0
+    for _ in range(1500):
+        centre = rng.uniform([0.5, 0.5], [19.5, 19.5])
+        if not grid.is_free(centre):
+            continue
+        r = rng.uniform(0.05, 0.6)
+        ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+        pos = centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        pos = np.vstack([centre, pos[grid.is_free(pos)]])
+        spread = float(np.max(np.hypot(*(pos - pos.mean(axis=0)).T)))
+        got = est._sight(pos, pos.mean(axis=0), spread, nodes)
+        ref = grid.line_of_sight(pos[:, None, :], nodes[None, :, :])
+        mismatched += int((got != ref).sum())
+        checked += got.size
+    assert checked > 10_000
+    assert mismatched == 0

@@ -237,7 +237,7 @@ class Estimator:
         keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
         idx = idx[keep]
         node_xy = self.graph.node_xy[idx]
-        visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+        visible = self._sight(positions, centre, spread, node_xy)
         if not visible[0].any():
             # nothing in sight among the nearest: widen the search once before giving up
             dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
@@ -285,6 +285,21 @@ class Estimator:
             straight = np.hypot(*(goals[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
             d = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
         return d, ok
+
+    def _sight(
+        self, positions: NDArray[np.float64], centre: NDArray[np.float64], spread: float, node_xy: NDArray[np.float64]
+    ) -> NDArray[np.bool_]:
+        """(P, K) which nodes each position sees. A node whose sight line from the centre
+        keeps ``spread`` of clearance is seen from every position (each position's sight
+        line lies in that tube); only the others are traced one by one."""
+        grid = self.graph.grid
+        tube = grid.line_of_sight(centre, node_xy, margin=spread) if spread > 0 else np.zeros(len(node_xy), bool)
+        visible = np.empty((len(positions), len(node_xy)), dtype=bool)
+        visible[:, tube] = True
+        rest = ~tube
+        if rest.any():
+            visible[:, rest] = grid.line_of_sight(positions[:, None, :], node_xy[rest][None, :, :])
+        return visible
 
     def _validate(
         self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64]

@@ -188,8 +188,12 @@ class OccupancyGrid:
         mask[rr, cc] = np.hypot(dr, dc) <= limit + 0.5
         return mask
 
-    def line_of_sight(self, a: ArrayLike, b: ArrayLike, step: float = 0.5) -> NDArray[np.bool_]:
+    def line_of_sight(self, a: ArrayLike, b: ArrayLike, step: float = 0.5, margin: float = 0.0) -> NDArray[np.bool_]:
         """Whether the straight segments a -> b (broadcast (..., 2), metres) cross only free cells.
+
+        With ``margin > 0`` (metres), whether the segment keeps at least that clearance
+        (conservatively, to within a cell): then every segment between points within
+        ``margin`` of its ends is free too.
 
         The segments are marched by the clearance map: from a point whose cell has
         clearance c (cells), no non-free cell lies within ``c - 1.5`` cells, so the
@@ -207,12 +211,18 @@ class OccupancyGrid:
         free, clear = self.free, self._clearance_cells
         rows, cols = self.shape
 
+        keep_out = float(margin) / self.resolution  # required clearance, cells
+        guard = keep_out + 1.5 if keep_out > 0 else 0.0  # a cell centre's clearance overstates a point's by < 1.5
+
         def free_at(p: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
             rc = np.floor(p).astype(np.intp)
             inside = (rc[:, 0] >= 0) & (rc[:, 0] < rows) & (rc[:, 1] >= 0) & (rc[:, 1] < cols)
             r = np.where(inside, rc[:, 0], 0)
             c = np.where(inside, rc[:, 1], 0)
-            return inside & free[r, c], r, c
+            ok = inside & free[r, c]
+            if guard:
+                ok &= clear[r, c] >= guard
+            return ok, r, c
 
         d = cb - ca
         length = np.hypot(d[:, 0], d[:, 1])
@@ -226,7 +236,7 @@ class OccupancyGrid:
             p = ca[active] + u[active] * s[active, None]
             ok, r, c = free_at(p)
             visible[active[~ok]] = False
-            jump = np.maximum(clear[r, c] - 1.5, min_step)
+            jump = np.maximum(clear[r, c] - 1.5 - keep_out, min_step)
             s[active] += jump
             keep = ok & (s[active] < length[active])
             active = active[keep]
