@@ -71,3 +71,22 @@ def test_missing_poses_file_and_bad_params(tmp_path, poses):
     bad.write_text("sigmaa: 1\n")
     r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(tmp_path / "o.csv"), "--params", str(bad))
     assert r.returncode == 2 and "unknown parameter 'sigmaa'" in r.stderr
+
+
+def test_poses_without_theta_take_the_heading_from_motion(tmp_path):
+    # a straight walk north: the heading from motion is pi/2, so the estimates must be
+    # those of the same walk with theta = pi/2 given
+    import math
+
+    walk = [(0.1 * k, 1.5, 1.5 + 0.14 * k) for k in range(60)]
+    bare, headed = tmp_path / "bare.csv", tmp_path / "headed.csv"
+    bare.write_text("t,x,y\n" + "".join(f"{t:.1f},{x},{y:.3f}\n" for t, x, y in walk))
+    headed.write_text("t,x,y,theta\n" + "".join(f"{t:.1f},{x},{y:.3f},{math.pi / 2!r}\n" for t, x, y in walk))
+    outs = []
+    for poses in (bare, headed):
+        out = tmp_path / f"{poses.stem}-est.csv"
+        r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out))
+        assert r.returncode == 0, r.stderr
+        outs.append(out.read_text().splitlines())
+    assert len(outs[0]) > 50
+    assert outs[0] == outs[1]
