@@ -76,6 +76,12 @@ class Estimator:
         self._tree = cKDTree(graph.node_xy)
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
+        # one-off rasters and distances (about a second on a large hall): computed here,
+        # not in the first update, so that every update costs the same
+        if self.params.distance in ("sight", "geodesic"):
+            graph.goal_sight  # noqa: B018
+        if self.params.distance == "geodesic":
+            graph.goal_geodesic  # noqa: B018
 
     @property
     def active_goals(self) -> tuple[str, ...]:
