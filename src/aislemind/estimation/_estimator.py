@@ -24,6 +24,16 @@ __all__ = ["Estimator"]
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 
 
+def _warn_if_many(n_goals: int) -> None:
+    if n_goals > _WARN_GOALS:
+        warnings.warn(
+            f"{n_goals} active goals: the paper found more than {_WARN_GOALS} rarely useful "
+            "(evidence spreads too thin and 'unknown' dominates)",
+            AislemindWarning,
+            stacklevel=4,
+        )
+
+
 class Estimator:
     """Online estimate of where a worker is heading (GUIDE steps 6–14).
 
@@ -66,7 +76,6 @@ class Estimator:
         self._vf: dict[str, float] = {}
         self._window: deque[tuple[float, dict[str, float]]] = deque()
         self._robots = np.zeros((0, 2))
-        self._manual_off: set[str] = set()
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
@@ -96,22 +105,14 @@ class Estimator:
                 raise GoalError(f"goal {gid!r} is not in the graph; pass a Goal with its position")
             self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))
             self._dist.update(self._robots)
-        self._manual_off.discard(gid)
         hmm = self._ensure_hmm(None)
         hmm.add_goal(gid, self.params.max_goals)
-        if len(hmm.goal_ids) > _WARN_GOALS:
-            warnings.warn(
-                f"{len(hmm.goal_ids)} active goals: the paper found more than {_WARN_GOALS} rarely useful "
-                "(evidence spreads too thin and 'unknown' dominates)",
-                AislemindWarning,
-                stacklevel=2,
-            )
+        _warn_if_many(len(hmm.goal_ids))
 
     def remove_goal(self, goal_id: str) -> None:
         """Drop an active goal; its probability moves to unknown (GUIDE step 14)."""
         hmm = self._ensure_hmm(None)
         hmm.remove_goal(goal_id)
-        self._manual_off.add(goal_id)
         self._vf.pop(goal_id, None)
 
     def _ensure_hmm(self, t: float | None) -> IntentionHMM:
@@ -119,12 +120,7 @@ class Estimator:
             start = [g.id for g in self.graph.goals if t is None or g.active(t)]
             if len(start) > self.params.max_goals:
                 raise GoalError(f"{len(start)} goals active at once; the model holds at most {self.params.max_goals}")
-            if len(start) > _WARN_GOALS:
-                warnings.warn(
-                    f"{len(start)} active goals: the paper found more than {_WARN_GOALS} rarely useful",
-                    AislemindWarning,
-                    stacklevel=3,
-                )
+            _warn_if_many(len(start))
             self._hmm = IntentionHMM(start, self.params.inference, floor=self.params.emission_floor)
         return self._hmm
 
@@ -232,8 +228,7 @@ class Estimator:
         grid = self.graph.grid
         P, H = len(positions), len(headings)
         if p.distance == "euclidean":
-            straight = np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
-            return np.broadcast_to(straight[:, None, :], (P, H, len(cols))), np.ones((P, H), bool)
+            return np.broadcast_to(self._straight(positions, cols)[:, None, :], (P, H, len(cols))), np.ones((P, H), bool)
         centre = positions.mean(axis=0)
         spread = float(np.max(np.hypot(*(positions - centre).T)))
         k = min(p.max_candidates, self.graph.n_nodes)
@@ -249,7 +244,7 @@ class Estimator:
             dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
             idx = np.atleast_1d(idx)
             node_xy = self.graph.node_xy[idx]
-            visible = grid.line_of_sight(positions[:, None, :], node_xy[None, :, :])
+            visible = self._sight(positions, centre, spread, node_xy)
             if not visible[0].any():
                 return None
         c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)
@@ -258,15 +253,9 @@ class Estimator:
         if p.distance in ("approach", "sight", "geodesic"):
             approach = np.hypot(*(node_xy[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))[:, None, :]
         if p.distance == "line":
-            straight = np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
-            with np.errstate(invalid="ignore"):
-                detour = f - self._dist.free_matrix[idx][:, cols]  # inf where robots cut the goal off
-            detour = np.where(np.isnan(detour), np.inf, detour)  # a node cut off even without robots
-            return straight[:, None, :] + modulated_distance(c, detour), ok
+            return self._straight(positions, cols)[:, None, :] + modulated_distance(c, self._detour(f, idx, cols)), ok
         if p.distance == "geodesic":
-            with np.errstate(invalid="ignore"):
-                detour = f - self._dist.free_matrix[idx][:, cols]
-            detour = np.where(np.isnan(detour), np.inf, detour)
+            detour = self._detour(f, idx, cols)
             # walking distance without robots: the best visible node's way plus its own
             # (no association weighting, so it does not jump with heading or node spacing) ...
             assert approach is not None
@@ -288,9 +277,19 @@ class Estimator:
                 if jj.size:
                     hit = segment_point_distance(positions[:, None, :], goals[jj][None], self._robots[kk][None]) <= p.robot_radius
                     seen &= (hit.astype(float) @ (jj[:, None] == np.arange(len(cols))[None, :])) == 0
-            straight = np.hypot(*(goals[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
-            d = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
+            d = np.where(seen[:, None, :], np.minimum(self._straight(positions, cols)[:, None, :], d), d)
         return d, ok
+
+    def _straight(self, positions: NDArray[np.float64], cols: NDArray[np.intp]) -> NDArray[np.float64]:
+        """(P, g) straight distance from each position to each active goal, metres."""
+        return np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
+
+    def _detour(self, f: NDArray[np.float64], idx: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
+        """(K, g) extra path length robots force from each node (``inf`` where they cut a goal off,
+        and where a node never reached the goal)."""
+        with np.errstate(invalid="ignore"):
+            detour = f - self._dist.free_matrix[idx][:, cols]
+        return np.where(np.isnan(detour), np.inf, detour)
 
     def _sight(
         self, positions: NDArray[np.float64], centre: NDArray[np.float64], spread: float, node_xy: NDArray[np.float64]

@@ -77,6 +77,7 @@ __all__ = [
     "summary_markdown",
     "summary_row",
     "thor_setup",
+    "write_evaluation_report",
     "suite_graph",
     "suite_legs",
     "suite_seeds",

@@ -185,7 +185,7 @@ class PathDistances:
         k = len(chains)
         self._chain_a = np.array([core_index[c[0]] for c in chains], dtype=np.intp)
         self._chain_b = np.array([core_index[c[1]] for c in chains], dtype=np.intp)
-        self._chain_len = np.array([w_sum for w_sum in (self._w[c[2]].sum() for c in chains)], dtype=float).reshape(k)
+        self._chain_len = np.array([self._w[c[2]].sum() for c in chains], dtype=float).reshape(k)
         self._edge_chain = np.empty(g.n_edges, dtype=np.intp)
         self._edge_pos = np.empty(g.n_edges, dtype=np.intp)
         inner_node, inner_chain, inner_pos, inner_s = [], [], [], []
