@@ -7,7 +7,6 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
-from skimage.measure import approximate_polygon
 
 from .._errors import ParameterError
 from ._graph import VoronoiGraph
@@ -53,6 +52,9 @@ class PathDistances:
             raise ParameterError(f"robot_radius must be a non-negative number of metres (got {robot_radius})")
         self.graph = graph
         self.robot_radius = float(robot_radius)
+        # imported here: skimage.measure pulls in scipy.signal (~1 s), which `import aislemind` need not pay
+        from skimage.measure import approximate_polygon
+
         a_list, b_list, owner = [], [], []
         tol = 0.25 * graph.grid.resolution
         for e, poly in enumerate(graph.edge_polylines):

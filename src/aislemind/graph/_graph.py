@@ -13,7 +13,6 @@ from numpy.typing import NDArray
 from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
-from skimage.measure import approximate_polygon
 
 from .._errors import GoalError, ParameterError
 from .._warnings import AislemindWarning
@@ -417,5 +416,7 @@ def _length(poly: NDArray[np.float64], res: float) -> float:
     """
     if len(poly) < 2:
         return 0.0
+    from skimage.measure import approximate_polygon  # lazily: it imports scipy.signal (~1 s)
+
     simple = approximate_polygon(poly, tolerance=0.75 * res) if len(poly) > 2 else poly
     return float(np.hypot(*np.diff(simple, axis=0).T).sum())
