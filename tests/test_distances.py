@@ -80,15 +80,19 @@ def brute_force_blocked(g, robots, radius):
     return out, margin
 
 
-def test_blocked_by_matches_brute_force(graph):
-    d = PathDistances(graph)
+@pytest.mark.parametrize("radius", [0.3, 1.0, 2.5])
+def test_blocked_by_matches_brute_force(graph, radius):
+    d = PathDistances(graph, robot_radius=radius)
     rng = np.random.default_rng(7)
+    cut = 0
     for _ in range(5):
-        robots = rng.uniform([0, 0], [38, 19.2], size=(6, 2))
-        ref, margin = brute_force_blocked(graph, robots, 1.0)
+        robots = rng.uniform([-4, -4], [42, 23.2], size=(12, 2))  # some off the map
+        ref, margin = brute_force_blocked(graph, robots, radius)
         got = d.blocked_by(robots)
         sure = margin > RES  # the query works on polylines simplified to within a quarter cell
         assert_array_equal(got[sure], ref[sure])
+        cut += int(ref.sum())
+    assert cut >= 5  # robots do cut edges (at 0.3 m, only those near an edge)
 
 
 def test_incremental_equals_fresh_dijkstra(graph):

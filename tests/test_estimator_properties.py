@@ -266,7 +266,8 @@ def test_sight_shortcut_equals_tracing_every_line():
         pos = centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         pos = np.vstack([centre, pos[grid.is_free(pos)]])
         spread = float(np.max(np.hypot(*(pos - pos.mean(axis=0)).T)))
-        got = est._sight(pos, pos.mean(axis=0), spread, nodes)
+        rc = grid.world_to_continuous(np.vstack([pos, pos.mean(axis=0)]))
+        got = est._sight(rc, spread, np.arange(len(nodes)))
         ref = grid.line_of_sight(pos[:, None, :], nodes[None, :, :])
         mismatched += int((got != ref).sum())
         checked += got.size

@@ -8,15 +8,15 @@ from collections import deque
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
+from .. import _jit
 from .._errors import GoalError
 from .._warnings import AislemindWarning
-from ..graph import Goal, PathDistances, VoronoiGraph, segment_point_distance
+from ..graph import Goal, PathDistances, VoronoiGraph
 from ..io._report import SkipReport
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
-from ._kernels import association, emission, modulated_distance, validation, wrap_angle
+from ._kernels import emission, wrap_angle
 from ._params import Params
 
 __all__ = ["Estimator"]
@@ -66,6 +66,11 @@ class Estimator:
 
     def __init__(self, graph: VoronoiGraph, params: Params | None = None) -> None:
         self.params = params or Params()
+        p = self.params
+        ang = 2.0 * np.pi * np.arange(p.n_positions) / p.n_positions
+        self._circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # alternatives: unit circle around l'
+        # slot 0 takes the real heading; the alternatives' headings follow
+        self._headings = np.concatenate([[0.0], -np.pi + 2.0 * np.pi * np.arange(p.n_headings) / p.n_headings])
         self.report = SkipReport("poses")
         self._set_graph(graph)
         self._hmm: IntentionHMM | None = None
@@ -82,9 +87,9 @@ class Estimator:
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
         self._dist = PathDistances(graph, self.params.robot_radius)
-        self._tree = cKDTree(graph.node_xy)
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
+        self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
         # one-off rasters and distances (about a second on a large hall): computed here,
         # not in the first update, so that every update costs the same
         if self.params.distance in ("sight", "geodesic"):
@@ -174,16 +179,19 @@ class Estimator:
                 self._dist.update(pts)
         grid = self.graph.grid
         xy = np.array([x, y])
-        if not grid.contains(xy):
+        cell = grid.cell_of(x, y)
+        rows, cols = grid.shape
+        if not (0 <= cell[0] < rows and 0 <= cell[1] < cols):
             self.report.add("pose outside the map")
             return None
-        if not grid.is_free(xy):
+        if not grid.free[cell]:
             q, moved = grid.nearest_free(xy)
             if moved > p.pose_tolerance:
                 self.report.add("pose deep inside an obstacle")
                 return None
             self.report.add("pose inside an obstacle (moved to the nearest free cell)")
             xy = np.asarray(q, float)
+            cell = grid.cell_of(float(xy[0]), float(xy[1]))
         if theta_f is None:
             if self._last_xy is not None and np.hypot(*(xy - self._last_xy)) > 1e-6:
                 theta_f = math.atan2(xy[1] - self._last_xy[1], xy[0] - self._last_xy[0])
@@ -194,7 +202,6 @@ class Estimator:
         self._last_t, self._last_xy, self._heading = t, xy, theta_f
         self._apply_schedule(t_prev, t)
 
-        cell = tuple(int(v) for v in grid.world_to_cell(xy))
         if self._ref is None:
             self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
             return None
@@ -215,10 +222,9 @@ class Estimator:
 
     # -- motion validation (steps 7-10) -------------------------------------------------
     def _alternatives(self, l_prev: NDArray[np.float64], r: float) -> NDArray[np.float64]:
-        p = self.params
-        ang = 2.0 * np.pi * np.arange(p.n_positions) / p.n_positions
-        pts = l_prev + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        return pts[self.graph.grid.is_free(pts)]  # impossible alternatives stay out of D
+        pts = l_prev + r * self._circle
+        grid = self.graph.grid
+        return pts[_jit.free_points(grid.world_to_continuous(pts), grid.free)]  # impossible alternatives stay out of D
 
     def _distances(
         self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
@@ -231,138 +237,112 @@ class Estimator:
             return np.broadcast_to(self._straight(positions, cols)[:, None, :], (P, H, len(cols))), np.ones((P, H), bool)
         centre = positions.mean(axis=0)
         spread = float(np.max(np.hypot(*(positions - centre).T)))
-        k = min(p.max_candidates, self.graph.n_nodes)
-        dist, idx = self._tree.query(centre, k=k)
-        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        rc = grid.world_to_continuous(np.vstack([positions, centre[None, :]]))  # continuous cells; last row: centre
+        dist, idx = _jit.nearest_nodes(self.graph.node_xy, centre[0], centre[1], p.max_candidates)
         # nodes much farther than the nearest carry no weight: below e^(-8) of it at 4 sigma
-        keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
-        idx = idx[keep]
-        node_xy = self.graph.node_xy[idx]
-        visible = self._sight(positions, centre, spread, node_xy)
+        idx = idx[dist <= dist[0] + 2 * spread + 4.0 * p.sigma]
+        visible = self._sight(rc, spread, idx)
         if not visible[0].any():
             # nothing in sight among the nearest: widen the search once before giving up
-            dist, idx = self._tree.query(centre, k=min(8 * k, self.graph.n_nodes))
-            idx = np.atleast_1d(idx)
-            node_xy = self.graph.node_xy[idx]
-            visible = self._sight(positions, centre, spread, node_xy)
+            _, idx = _jit.nearest_nodes(self.graph.node_xy, centre[0], centre[1], 8 * p.max_candidates)
+            visible = self._sight(rc, spread, idx)
             if not visible[0].any():
                 return None
-        c, ok = association(positions, headings, node_xy, visible, p.sigma, use_heading=p.use_heading)
-        f = self._dist.matrix[idx][:, cols]
-        approach = None
-        if p.distance in ("approach", "sight", "geodesic"):
-            approach = np.hypot(*(node_xy[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))[:, None, :]
-        if p.distance == "line":
-            return self._straight(positions, cols)[:, None, :] + modulated_distance(c, self._detour(f, idx, cols)), ok
-        if p.distance == "geodesic":
-            detour = self._detour(f, idx, cols)
+        node_xy = self.graph.node_xy[idx]
+        c, ok = _jit.association(positions, headings, node_xy, visible, p.sigma, p.use_heading)
+        approach = np.hypot(node_xy[None, :, 0] - positions[:, None, 0], node_xy[None, :, 1] - positions[:, None, 1])  # (P, K)
+        if p.distance in ("paper", "approach", "sight"):
+            base = np.zeros((P, len(cols)))
+            d = _jit.motion_distances(c, ok, self._dist.matrix[idx][:, cols], approach, p.distance != "paper", base)
+        elif p.distance == "line":
+            d = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, self._straight(positions, cols))
+        else:  # geodesic
             # walking distance without robots: the best visible node's way plus its own
-            # (no association weighting, so it does not jump with heading or node spacing) ...
-            assert approach is not None
-            via = np.where(visible[:, :, None], approach[:, 0, :, None] + self.graph.goal_geodesic[idx][:, cols][None], np.inf)
-            walk = np.min(via, axis=1)  # (P, g)
-            # ... plus the detour robots force, weighted by the association (inf: cut off)
-            d = walk[:, None, :] + modulated_distance(c, detour)
-        else:
-            d = modulated_distance(c, f, approach)
+            # (no association weighting, so it does not jump with heading or node spacing),
+            # plus the detour robots force, weighted by the association (inf: cut off)
+            walk = _jit.geodesic_walk(approach, visible, self.graph.goal_geodesic[idx][:, cols])
+            d = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, walk)
         if p.distance in ("sight", "geodesic") and len(cols):
+            cells = np.clip(np.floor(rc[:-1]).astype(np.intp), 0, np.array(grid.shape) - 1)
+            seen = self.graph.goal_sight[cols[None, :], cells[:, 0, None], cells[:, 1, None]]  # (P, g) lookups
             goals = self._goal_xy[cols]
-            rc = np.clip(grid.world_to_cell(positions), 0, np.array(grid.shape) - 1)
-            seen = self.graph.goal_sight[cols[None, :], rc[:, 0, None], rc[:, 1, None]]  # (P, g) lookups
             if len(self._robots):
-                # a robot can hide goal j only if it is near the segment centre -> goal j
-                # (every position lies within `spread` of the centre): test those exactly
-                near = segment_point_distance(centre, goals[:, None, :], self._robots[None, :, :]) <= p.robot_radius + spread
-                jj, kk = np.nonzero(near)
-                if jj.size:
-                    hit = segment_point_distance(positions[:, None, :], goals[jj][None], self._robots[kk][None]) <= p.robot_radius
-                    seen &= (hit.astype(float) @ (jj[:, None] == np.arange(len(cols))[None, :])) == 0
-            d = np.where(seen[:, None, :], np.minimum(self._straight(positions, cols)[:, None, :], d), d)
+                _jit.robots_hide(positions, goals, self._robots, p.robot_radius, seen)
+            _jit.sight_shortcut(d, seen, positions, goals)
         return d, ok
 
     def _straight(self, positions: NDArray[np.float64], cols: NDArray[np.intp]) -> NDArray[np.float64]:
         """(P, g) straight distance from each position to each active goal, metres."""
         return np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
 
-    def _detour(self, f: NDArray[np.float64], idx: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
+    def _detour(self, idx: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
         """(K, g) extra path length robots force from each node (``inf`` where they cut a goal off,
         and where a node never reached the goal)."""
         with np.errstate(invalid="ignore"):
-            detour = f - self._dist.free_matrix[idx][:, cols]
+            detour = self._dist.matrix[idx][:, cols] - self._dist.free_matrix[idx][:, cols]
         return np.where(np.isnan(detour), np.inf, detour)
 
-    def _sight(
-        self, positions: NDArray[np.float64], centre: NDArray[np.float64], spread: float, node_xy: NDArray[np.float64]
-    ) -> NDArray[np.bool_]:
-        """(P, K) which nodes each position sees. A node whose sight line from the centre
-        keeps ``spread`` of clearance is seen from every position (each position's sight
-        line lies in that tube); only the others are traced one by one."""
+    def _sight(self, rc: NDArray[np.float64], spread: float, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """(P, K) which of the nodes ``idx`` each position sees, from the positions' continuous
+        cells ``rc`` (P + 1, 2), their centre last. A node whose sight line from the centre
+        keeps ``spread`` metres of clearance is seen from every position (each position's
+        sight line lies in that tube); only the others are traced one by one."""
         grid = self.graph.grid
-        tube = grid.line_of_sight(centre, node_xy, margin=spread) if spread > 0 else np.zeros(len(node_xy), bool)
-        visible = np.empty((len(positions), len(node_xy)), dtype=bool)
-        visible[:, tube] = True
-        rest = ~tube
-        if rest.any():
-            visible[:, rest] = grid.line_of_sight(positions[:, None, :], node_xy[rest][None, :, :])
-        return visible
+        return _jit.visibility(rc[:-1], self._node_rc[idx], rc[-1], spread / grid.resolution, grid.free, grid._clearance_cells, 0.5)
 
     def _validate(
         self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:
-        p = self.params
         hmm = self._ensure_hmm(None)
         cols = np.array([self._goal_col[g] for g in hmm.goal_ids], dtype=np.intp)
         r = float(np.hypot(*(xy - l_prev)))
         alts = self._alternatives(l_prev, r)
-        headings = -np.pi + 2.0 * np.pi * np.arange(p.n_headings) / p.n_headings
         positions = np.vstack([xy[None, :], alts])
         # the real pose with its own heading, the alternatives with the 8 headings:
         # one sight-line computation per position serves all its headings
-        out = self._distances(positions, np.concatenate([[theta], headings]), cols)
+        headings = self._headings.copy()
+        headings[0] = theta
+        out = self._distances(positions, headings, cols)
         if out is None:
             return None
-        d_all, ok = out
-        if not ok[0, 0]:
-            return None
-        d = d_all[0, 0]
-        alt = d_all[1:, 1:][ok[1:, 1:]]
-        return validation(d, alt.reshape(-1, len(cols)))
+        v, defined, real_ok = _jit.motion_validation(*out, 1e-9)
+        return (v, defined) if real_ok else None
 
     # -- HMM (steps 10-13) ---------------------------------------------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
         p = self.params
         hmm = self._ensure_hmm(None)
         a = p.smoothing(dt)
-        vf = np.full(len(hmm.goal_ids), np.nan)
-        for j, gid in enumerate(hmm.goal_ids):
+        ids = hmm.goal_ids
+        filtered: dict[str, float] = {}  # this update's filtered v of every goal validated so far
+        for j, gid in enumerate(ids):
             prev = self._vf.get(gid)
             if defined[j]:
-                self._vf[gid] = float(v[j]) if prev is None else prev + a * (float(v[j]) - prev)
-            # a tie keeps what we had; a goal never validated yet stays undefined (NaN)
-            vf[j] = self._vf.get(gid, np.nan)
-        known = np.isfinite(vf)
-        if known.any():
-            self._window.append((t, {gid: float(x) for gid, x, k in zip(hmm.goal_ids, vf, known) if k}))
+                self._vf[gid] = prev = float(v[j]) if prev is None else prev + a * (float(v[j]) - prev)
+            if prev is not None:  # a tie keeps what we had; a goal never validated stays undefined
+                filtered[gid] = prev
+        if filtered:
+            self._window.append((t, filtered))
         while self._window and self._window[0][0] < t - p.irrational_window - 1e-9:
             self._window.popleft()
+        vf = np.array([filtered.get(gid, 0.5) for gid in ids])
         if self._window:
             phi = 0.0
-            for gid in hmm.goal_ids:
+            for gid in ids:
                 vals = [w[gid] for _, w in self._window if gid in w]
                 if vals:
-                    phi = max(phi, float(np.mean(vals)))
-            b = emission(np.where(known, vf, 0.5), phi, p.irrational_threshold)
+                    phi = max(phi, sum(vals) / len(vals))
+            b = emission(vf, phi, p.irrational_threshold)
             power = p.evidence_gain * (1.0 if p.evidence_step is None else min(1.0, moved / p.evidence_step))
             if power != 1.0:
                 b = b**power
                 b /= b.sum()
-            hmm.step(b, *p.per_update(dt, len(hmm.goal_ids)))
+            hmm.step(b, *p.per_update(dt, len(ids)))
         else:
             # No goal validated yet (every alternative tied): no evidence. Stepping the
             # transitions alone would drift the belief towards 'irrational' (its
             # self-transition 1 - delta beats unknown's 1 - g beta - gamma), so hold it.
             hmm.hold()
-        vf = np.where(known, vf, 0.5)
         self.updates += 1
         probs = hmm.probabilities
         g = len(hmm.goal_ids)

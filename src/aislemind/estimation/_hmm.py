@@ -7,19 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _jit
 from .._errors import GoalError
 from ._estimate import IRRATIONAL, UNKNOWN
-from ._kernels import forward_step, transition_matrix, viterbi_step
 
 __all__ = ["IntentionHMM"]
-
-
-def logsumexp(a: NDArray[np.float64]) -> float:
-    """log(sum(exp(a))) of a short vector (scipy's is ~50x slower at this size)."""
-    m = float(np.max(a))
-    if not np.isfinite(m):
-        return m
-    return m + float(np.log(np.sum(np.exp(a - m))))
 
 
 @dataclass
@@ -56,8 +48,7 @@ class IntentionHMM:
     @property
     def probabilities(self) -> NDArray[np.float64]:
         """(g + 2,) normalised belief."""
-        p = np.exp(self._log - logsumexp(self._log))
-        return p / p.sum()
+        return _jit.softmax(self._log)
 
     def most_likely(self) -> str:
         return self.labels[int(np.argmax(self._log))]
@@ -78,21 +69,13 @@ class IntentionHMM:
     def step(self, emission: NDArray[np.float64], alpha: float, beta: float, gamma: float, delta: float) -> None:
         """Advance one observation with emission row B' and per-update transition probabilities."""
         g = len(self.goal_ids)
-        t = transition_matrix(g, alpha, beta, gamma, delta)
-        b = np.maximum(np.asarray(emission, float), self.floor)
-        if self.mode == "viterbi":
-            with np.errstate(divide="ignore"):
-                log_t, log_b = np.log(t), np.log(b)
-            new, psi = viterbi_step(self._log, log_t, log_b)
-        else:
-            p = forward_step(self.probabilities, t, b)
-            with np.errstate(divide="ignore"):
-                new = np.log(p)
-            psi = np.arange(g + 2)
-        top = logsumexp(new)
-        if not np.isfinite(top):
+        if 1.0 - g * beta - gamma < -1e-12:  # T would not be stochastic (transition_matrix raises the same)
+            raise ValueError(f"{g} goals need 1 - g*beta - gamma >= 0 (got {1.0 - g * beta - gamma:.3g})")
+        b = np.asarray(emission, dtype=float)
+        new, psi = _jit.hmm_step(self._log, b, alpha, beta, gamma, delta, self.floor, self.mode == "viterbi")
+        if not np.isfinite(new).any():
             raise FloatingPointError("the HMM belief underflowed to zero; raise emission_floor")
-        self._log = new - top
+        self._log = new
         self._steps.append(_Step(self.labels, psi, True))
 
     def hold(self) -> None:

@@ -6,7 +6,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import cKDTree
 
 from .._errors import ParameterError
 from ._graph import VoronoiGraph
@@ -74,7 +73,7 @@ class PathDistances:
             self._a = self._b = np.zeros((0, 2))
             self._owner = np.zeros(0, dtype=np.intp)
         self._half = float(np.max(np.hypot(*(self._b - self._a).T), initial=0.0)) / 2
-        self._tree = cKDTree((self._a + self._b) / 2) if len(self._a) else None
+        self._bucket_segments()
         w = np.maximum(graph.edge_length, 1e-9)
         self._w = w
         self._contract()
@@ -97,19 +96,31 @@ class PathDistances:
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
         """Which edges discs at these robot positions ((k, 2), metres) would cut."""
-        out = np.zeros(self.graph.n_edges, dtype=bool)
+        from .. import _jit
+
         pts = _robots_array(robots)
-        if pts.size == 0 or self._tree is None:
-            return out
-        cand = self._tree.query_ball_point(pts, r=self.robot_radius + self._half, return_sorted=False)
-        counts = np.fromiter((len(c) for c in cand), dtype=np.intp, count=len(cand))
-        if counts.sum() == 0:
-            return out
-        seg = np.fromiter((i for c in cand for i in c), dtype=np.intp, count=int(counts.sum()))
-        who = np.repeat(np.arange(len(pts)), counts)
-        near = segment_point_distance(self._a[seg], self._b[seg], pts[who]) <= self.robot_radius
-        out[self._owner[seg[near]]] = True
-        return out
+        if pts.size == 0 or len(self._a) == 0:
+            return np.zeros(self.graph.n_edges, dtype=bool)
+        return _jit.discs_cut(
+            self._a, self._b, self._owner, self.graph.n_edges, self._bucket_start, self._bucket_seg,
+            self._bucket_origin, self._bucket_cell, self._bucket_shape, self.robot_radius + self._half,
+            pts, self.robot_radius,
+        )  # fmt: skip
+
+    def _bucket_segments(self) -> None:
+        """Bucket the segments by midpoint in square cells about one robot reach wide, so a
+        robot's cut is found among the few buckets around it."""
+        mids = (self._a + self._b) / 2 if len(self._a) else np.zeros((1, 2))
+        lo, hi = mids.min(axis=0), mids.max(axis=0)
+        reach = self.robot_radius + self._half
+        cell = max(reach, float(np.max(hi - lo)) / 1024, 1e-3)  # at most ~1024 x 1024 buckets
+        nx, ny = (np.floor((hi - lo) / cell).astype(np.intp) + 1).tolist()
+        ij = np.floor((mids[: len(self._a)] - lo) / cell).astype(np.intp)
+        key = np.minimum(ij[:, 1], ny - 1) * nx + np.minimum(ij[:, 0], nx - 1)
+        self._bucket_seg = np.argsort(key, kind="stable").astype(np.intp)
+        self._bucket_start = np.zeros(nx * ny + 1, dtype=np.intp)
+        np.cumsum(np.bincount(key, minlength=nx * ny), out=self._bucket_start[1:])
+        self._bucket_origin, self._bucket_cell, self._bucket_shape = lo, cell, (ny, nx)
 
     def update(self, robots: ArrayLike | None) -> bool:
         """Set the robots' positions ((k, 2) metres, or None for none).
@@ -204,24 +215,41 @@ class PathDistances:
         self._inner_pos = np.array(inner_pos, dtype=np.intp)
         self._inner_s = np.array(inner_s, dtype=float)
         self._chain_edges_count = np.array([len(c[2]) for c in chains], dtype=np.intp)
+        self._core_structure()
+
+    def _core_structure(self) -> None:
+        """The core graph's CSR pattern: one entry per ordered pair of core nodes that a
+        chain joins; parallel chains share the entry (the shortest uncut one sets it)."""
+        ok = self._chain_a != self._chain_b  # a chain from a node back to itself never shortens a path
+        chain = np.flatnonzero(ok)
+        chain = np.concatenate([chain, chain])
+        rows = np.concatenate([self._chain_a[ok], self._chain_b[ok]])
+        cols = np.concatenate([self._chain_b[ok], self._chain_a[ok]])
+        order = np.lexsort((cols, rows))
+        rows, cols, self._entry_chain = rows[order], cols[order], chain[order]
+        new = np.ones(rows.size, dtype=bool)
+        new[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+        self._pair_start = np.flatnonzero(new)
+        m = len(self._core)
+        indptr = np.zeros(m + 1, dtype=np.int32)
+        np.cumsum(np.bincount(rows[new], minlength=m), out=indptr[1:])
+        self._core_csr = sparse.csr_matrix(
+            (np.zeros(self._pair_start.size), cols[new].astype(np.int32), indptr), shape=(m, m)
+        )
 
     def _core_adjacency(self, chain_cut: NDArray[np.bool_]) -> sparse.csr_matrix:
-        """The core graph: one entry per pair of core nodes, the shortest uncut chain between them."""
-        ok = ~chain_cut & (self._chain_a != self._chain_b)
-        a, b, w = self._chain_a[ok], self._chain_b[ok], self._chain_len[ok]
-        rows, cols, vals = np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([w, w])
-        m = len(self._core)
-        if rows.size:
-            # parallel chains: keep the shortest (a sparse matrix would add them up)
-            order = np.lexsort((vals, cols, rows))
-            rows, cols, vals = rows[order], cols[order], vals[order]
-            first = np.ones(rows.size, dtype=bool)
-            first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
-            rows, cols, vals = rows[first], cols[first], vals[first]
-        return sparse.csr_matrix((vals, (rows, cols)), shape=(m, m))
+        """The core graph with robots' cuts: each pair's shortest uncut chain, ``inf`` if all are
+        cut (csgraph's Dijkstra never relaxes an infinite edge, so it is as good as none)."""
+        w = np.where(chain_cut[self._entry_chain], np.inf, self._chain_len[self._entry_chain])
+        graph = self._core_csr  # reused: only its weights change (a copy costs more than the search)
+        if w.size:
+            graph.data[:] = np.minimum.reduceat(w, self._pair_start)
+        return graph
 
     def _solve(self, blocked: NDArray[np.bool_], goals: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
         """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns) redone."""
+        from .. import _jit
+
         g = self.graph
         if goals is None:
             m = np.empty((g.n_nodes, len(g.goal_nodes)))
@@ -243,12 +271,10 @@ class PathDistances:
             d_core = np.atleast_2d(dijkstra(self._core_adjacency(chain_cut), directed=True, indices=sources)).T
             cols = np.asarray(goals)
             m[self._core[:, None], cols[None, :]] = d_core
-            c = self._inner_chain
-            s = self._inner_s[:, None]
-            from_a = np.where((self._inner_pos <= first_cut[c])[:, None], d_core[self._chain_a[c]] + s, np.inf)
-            rest = (self._chain_len[c][:, None] - s)
-            from_b = np.where((self._inner_pos > last_cut[c])[:, None], d_core[self._chain_b[c]] + rest, np.inf)
-            m[self._inner_node[:, None], cols[None, :]] = np.minimum(from_a, from_b)
+            _jit.fill_chains(
+                m, cols, d_core, self._inner_node, self._inner_chain, self._inner_pos, self._inner_s,
+                self._chain_a, self._chain_b, self._chain_len, first_cut, last_cut,
+            )  # fmt: skip
         m.setflags(write=False)
         return m
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -86,9 +87,22 @@ class OccupancyGrid:
         ox, oy, _ = self.origin
         dx = p[..., 0] - ox
         dy = p[..., 1] - oy
-        u = (self._cos * dx + self._sin * dy) / self.resolution
-        v = (-self._sin * dx + self._cos * dy) / self.resolution
-        return np.stack([v, u], axis=-1)
+        out = np.empty(p.shape[:-1] + (2,))
+        out[..., 1] = (self._cos * dx + self._sin * dy) / self.resolution
+        out[..., 0] = (-self._sin * dx + self._cos * dy) / self.resolution
+        return out
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """The (row, col) cell of one world point (metres); may lie outside the grid.
+
+        Equal to :meth:`world_to_cell` on that point, without array overhead.
+        """
+        ox, oy, _ = self.origin
+        dx, dy = x - ox, y - oy
+        return (
+            math.floor((-self._sin * dx + self._cos * dy) / self.resolution),
+            math.floor((self._cos * dx + self._sin * dy) / self.resolution),
+        )
 
     def world_to_cell(self, xy: ArrayLike) -> NDArray[np.int64]:
         """World points (..., 2) in metres to integer (row, col) cells (may be outside the grid)."""
@@ -202,44 +216,13 @@ class OccupancyGrid:
         follows the number of obstacles passed closely, not the segment's length in
         cells, so fine maps cost little more than coarse ones.
         """
-        a = np.asarray(a, float)
-        b = np.asarray(b, float)
-        a, b = np.broadcast_arrays(a, b)
+        from .._jit import march_segments  # numba: imported on first use, not with the package
+
+        a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
         shape = a.shape[:-1]
-        ca = self.world_to_continuous(a).reshape(-1, 2)
-        cb = self.world_to_continuous(b).reshape(-1, 2)
-        free, clear = self.free, self._clearance_cells
-        rows, cols = self.shape
-
-        keep_out = float(margin) / self.resolution  # required clearance, cells
-        guard = keep_out + 1.5 if keep_out > 0 else 0.0  # a cell centre's clearance overstates a point's by < 1.5
-
-        def free_at(p: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
-            rc = np.floor(p).astype(np.intp)
-            inside = (rc[:, 0] >= 0) & (rc[:, 0] < rows) & (rc[:, 1] >= 0) & (rc[:, 1] < cols)
-            r = np.where(inside, rc[:, 0], 0)
-            c = np.where(inside, rc[:, 1], 0)
-            ok = inside & free[r, c]
-            if guard:
-                ok &= clear[r, c] >= guard
-            return ok, r, c
-
-        d = cb - ca
-        length = np.hypot(d[:, 0], d[:, 1])
-        u = d / np.where(length > 0, length, 1.0)[:, None]
-        ok_b, _, _ = free_at(cb)
-        visible = ok_b.copy()
-        s = np.zeros(len(ca))
-        active = np.flatnonzero(visible)
-        min_step = float(step)
-        while active.size:
-            p = ca[active] + u[active] * s[active, None]
-            ok, r, c = free_at(p)
-            visible[active[~ok]] = False
-            jump = np.maximum(clear[r, c] - 1.5 - keep_out, min_step)
-            s[active] += jump
-            keep = ok & (s[active] < length[active])
-            active = active[keep]
+        ca = np.ascontiguousarray(self.world_to_continuous(a).reshape(-1, 2))
+        cb = np.ascontiguousarray(self.world_to_continuous(b).reshape(-1, 2))
+        visible = march_segments(ca, cb, self.free, self._clearance_cells, float(margin) / self.resolution, float(step))
         return visible.reshape(shape)
 
     @cached_property

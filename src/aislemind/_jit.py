@@ -1,0 +1,427 @@
+"""Compiled (numba) kernels of the per-update hot path.
+
+Each kernel is a plain loop over small arrays that computes what a numpy
+reference computes (``aislemind.estimation._kernels`` and the tests hold the
+references; the tests compare them, and brute force). At the sizes of one update
+(17 positions, 9 headings, a few dozen nodes, up to 5 goals) numpy spends most of
+its time dispatching calls; these loops do not. They are compiled on first use and
+cached on disk (``cache=True``), so only the first run on a machine pays the
+compilation. ``NUMBA_DISABLE_JIT=1`` runs them as plain Python, for debugging.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "association",
+    "discs_cut",
+    "fill_chains",
+    "free_points",
+    "geodesic_walk",
+    "hmm_step",
+    "march_segments",
+    "motion_distances",
+    "motion_validation",
+    "nearest_nodes",
+    "robots_hide",
+    "sight_shortcut",
+    "softmax",
+    "visibility",
+]
+
+_TWO_LOG_PI = 2.0 * math.log(math.pi)
+_TWO_PI = 2.0 * math.pi
+
+
+# -- sight lines ---------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _free_at(pr, pc, free, clear, guard):
+    r = math.floor(pr)
+    c = math.floor(pc)
+    rows, cols = free.shape
+    if r < 0 or r >= rows or c < 0 or c >= cols:
+        return False, 0, 0
+    ri, ci = int(r), int(c)
+    ok = free[ri, ci]
+    if ok and guard > 0.0:
+        ok = clear[ri, ci] >= guard
+    return ok, ri, ci
+
+
+@njit(cache=True, nogil=True)
+def _march(a0, a1, b0, b1, free, clear, keep_out, min_step):
+    guard = keep_out + 1.5 if keep_out > 0.0 else 0.0
+    ok, _, _ = _free_at(b0, b1, free, clear, guard)
+    if not ok:
+        return False
+    d0 = b0 - a0
+    d1 = b1 - a1
+    length = math.hypot(d0, d1)
+    scale = length if length > 0.0 else 1.0
+    u0 = d0 / scale
+    u1 = d1 / scale
+    s = 0.0
+    while True:
+        ok, r, c = _free_at(a0 + u0 * s, a1 + u1 * s, free, clear, guard)
+        if not ok:
+            return False
+        s += max(clear[r, c] - 1.5 - keep_out, min_step)
+        if not s < length:
+            return True
+
+
+@njit(cache=True, nogil=True)
+def march_segments(ca, cb, free, clear, keep_out, min_step):
+    """Whether each segment ca[i] -> cb[i] ((n, 2) continuous (row, col) cells) crosses
+    only free cells keeping ``keep_out`` cells of clearance.
+
+    Sphere tracing on the clearance map ``clear`` (cells): from a point whose cell has
+    clearance c, no non-free cell lies within ``c - 1.5`` cells, so the march jumps
+    that far (at least ``min_step``), testing every cell it lands in, both ends included.
+    """
+    n = ca.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        out[i] = _march(ca[i, 0], ca[i, 1], cb[i, 0], cb[i, 1], free, clear, keep_out, min_step)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def visibility(pos_rc, node_rc, centre_rc, spread_cells, free, clear, min_step):
+    """(P, K) which nodes each position sees (continuous (row, col) cells throughout).
+
+    A node whose sight line from the centre keeps ``spread_cells`` of clearance is
+    seen from every position within that distance of the centre (each position's
+    sight line lies in that tube); only the other nodes are traced position by position.
+    """
+    n_pos, n_nodes = pos_rc.shape[0], node_rc.shape[0]
+    out = np.empty((n_pos, n_nodes), dtype=np.bool_)
+    for k in range(n_nodes):
+        tube = spread_cells > 0.0 and _march(
+            centre_rc[0], centre_rc[1], node_rc[k, 0], node_rc[k, 1], free, clear, spread_cells, min_step
+        )
+        for p in range(n_pos):
+            out[p, k] = tube or _march(pos_rc[p, 0], pos_rc[p, 1], node_rc[k, 0], node_rc[k, 1], free, clear, 0.0, min_step)
+    return out
+
+
+# -- association and distances ---------------------------------------------------------
+@njit(cache=True, nogil=True)
+def association(positions, headings, node_xy, visible, sigma, use_heading):
+    """Compiled :func:`aislemind.estimation._kernels.association`: ``(c, ok)``, c (P, H, K)."""
+    n_pos, n_head, n_nodes = positions.shape[0], headings.shape[0], node_xy.shape[0]
+    c = np.zeros((n_pos, n_head, n_nodes))
+    ok = np.zeros((n_pos, n_head), dtype=np.bool_)
+    logg = np.empty(n_nodes)
+    bearing = np.empty(n_nodes)
+    logw = np.empty(n_nodes)
+    two_var = 2.0 * sigma * sigma
+    for p in range(n_pos):
+        for k in range(n_nodes):
+            dx = node_xy[k, 0] - positions[p, 0]
+            dy = node_xy[k, 1] - positions[p, 1]
+            logg[k] = -(dx * dx + dy * dy) / two_var if visible[p, k] else -np.inf
+            bearing[k] = math.atan2(dy, dx)
+        for h in range(n_head):
+            dead = True
+            for k in range(n_nodes):
+                if not visible[p, k]:
+                    logw[k] = -np.inf
+                elif use_heading:
+                    diff = bearing[k] - headings[h]
+                    theta = abs((diff + math.pi) % _TWO_PI - math.pi)
+                    rest = math.pi - theta
+                    logw[k] = logg[k] + ((math.log(rest) - _TWO_LOG_PI) if rest > 0.0 else -np.inf)
+                else:
+                    logw[k] = logg[k]
+                if logw[k] > -np.inf:
+                    dead = False
+            if dead:  # Φ zeroes every visible node: the distance term alone
+                for k in range(n_nodes):
+                    logw[k] = logg[k]
+            top = -np.inf
+            for k in range(n_nodes):
+                top = max(top, logw[k])
+            if not top > -np.inf:
+                continue
+            s = 0.0
+            for k in range(n_nodes):
+                if visible[p, k]:
+                    w = math.exp(logw[k] - top)
+                    c[p, h, k] = w
+                    s += w
+            for k in range(n_nodes):
+                c[p, h, k] /= s
+            ok[p, h] = True
+    return c, ok
+
+
+@njit(cache=True, nogil=True)
+def motion_distances(c, ok, weighted, approach, use_approach, base):
+    """Modulated distance (P, H, g): ``base_pj + Σ_k c_phk (a_pk + W_kj)`` over the nodes
+    that reach goal j (``W_kj`` finite), renormalised; ``inf`` where none does.
+
+    ``weighted`` (K, g) is the node → goal term (path distances, or robots' detours),
+    ``approach`` (P, K) the straight way from each position to each node (added when
+    ``use_approach``), ``base`` (P, g) a per-position term added to every heading.
+    """
+    n_pos, n_head, n_nodes = c.shape
+    n_goals = weighted.shape[1]
+    d = np.full((n_pos, n_head, n_goals), np.inf)
+    for p in range(n_pos):
+        for h in range(n_head):
+            if not ok[p, h]:
+                continue
+            for j in range(n_goals):
+                mass = 0.0
+                total = 0.0
+                for k in range(n_nodes):
+                    w = weighted[k, j]
+                    if w < np.inf:
+                        ck = c[p, h, k]
+                        mass += ck
+                        total += ck * (w + approach[p, k]) if use_approach else ck * w
+                if mass > 1e-300:
+                    d[p, h, j] = base[p, j] + total / mass
+    return d
+
+
+@njit(cache=True, nogil=True)
+def geodesic_walk(approach, visible, geodesic):
+    """(P, g) ``min_k a_pk + G_kj`` over the nodes each position sees (``inf`` if none)."""
+    n_pos, n_nodes = approach.shape
+    n_goals = geodesic.shape[1]
+    out = np.full((n_pos, n_goals), np.inf)
+    for p in range(n_pos):
+        for k in range(n_nodes):
+            if visible[p, k]:
+                for j in range(n_goals):
+                    out[p, j] = min(out[p, j], approach[p, k] + geodesic[k, j])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _segment_point(ax, ay, bx, by, px, py):
+    abx, aby = bx - ax, by - ay
+    denom = abx * abx + aby * aby
+    t = ((px - ax) * abx + (py - ay) * aby) / denom if denom > 0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(px - (ax + abx * t), py - (ay + aby * t))
+
+
+@njit(cache=True, nogil=True)
+def robots_hide(positions, goals, robots, radius, seen):
+    """Clear ``seen[p, j]`` (in place) where a robot disc meets the segment position p -> goal j."""
+    for p in range(positions.shape[0]):
+        for j in range(goals.shape[0]):
+            if not seen[p, j]:
+                continue
+            for r in range(robots.shape[0]):
+                if _segment_point(positions[p, 0], positions[p, 1], goals[j, 0], goals[j, 1], robots[r, 0], robots[r, 1]) <= radius:
+                    seen[p, j] = False
+                    break
+    return seen
+
+
+@njit(cache=True, nogil=True)
+def motion_validation(d_all, ok, tie):
+    """Compiled step 10 on the (P, H, g) distances: row (0, 0) is the real pose, rows
+    (1:, 1:) the alternatives. Returns ``(v, defined, real_ok)`` as
+    :func:`aislemind.estimation._kernels.validation` on the defined alternatives."""
+    n_pos, n_head, n_goals = d_all.shape
+    v = np.zeros(n_goals)
+    defined = np.zeros(n_goals, dtype=np.bool_)
+    if not ok[0, 0]:
+        return v, defined, False
+    for j in range(n_goals):
+        hi = -np.inf
+        lo = np.inf
+        for p in range(1, n_pos):
+            for h in range(1, n_head):
+                if ok[p, h]:
+                    x = d_all[p, h, j]
+                    if abs(x) < np.inf:
+                        hi = max(hi, x)
+                        lo = min(lo, x)
+        spread = hi - lo
+        dj = d_all[0, 0, j]
+        if not abs(dj) < np.inf:
+            defined[j] = True  # an unreachable goal has a definite v of 0
+        elif abs(spread) < np.inf and spread > tie:
+            defined[j] = True
+            v[j] = min(max((hi - dj) / spread, 0.0), 1.0)
+    return v, defined, True
+
+
+@njit(cache=True, nogil=True)
+def sight_shortcut(d, seen, positions, goals):
+    """In place: ``d[p, h, j] = min(d[p, h, j], |positions[p] - goals[j]|)`` where ``seen[p, j]``."""
+    n_pos, n_head, n_goals = d.shape
+    for p in range(n_pos):
+        for j in range(n_goals):
+            if seen[p, j]:
+                straight = math.hypot(goals[j, 0] - positions[p, 0], goals[j, 1] - positions[p, 1])
+                for h in range(n_head):
+                    d[p, h, j] = min(straight, d[p, h, j])
+    return d
+
+
+# -- small queries -----------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def nearest_nodes(points, x, y, k):
+    """The ``k`` points nearest (x, y): ``(distances, indices)``, nearest first (ties: lower index first)."""
+    n = points.shape[0]
+    k = min(k, n)
+    best_d = np.full(k, np.inf)
+    best_i = np.zeros(k, dtype=np.intp)
+    for i in range(n):
+        dx = points[i, 0] - x
+        dy = points[i, 1] - y
+        d = math.sqrt(dx * dx + dy * dy)
+        if d < best_d[k - 1]:
+            j = k - 1
+            while j > 0 and best_d[j - 1] > d:
+                best_d[j] = best_d[j - 1]
+                best_i[j] = best_i[j - 1]
+                j -= 1
+            best_d[j] = d
+            best_i[j] = i
+    return best_d, best_i
+
+
+@njit(cache=True, nogil=True)
+def free_points(rc, free):
+    """Whether each continuous (row, col) point ((n, 2) cells) lies on a free cell (False outside)."""
+    rows, cols = free.shape
+    out = np.zeros(rc.shape[0], dtype=np.bool_)
+    for i in range(rc.shape[0]):
+        r = math.floor(rc[i, 0])
+        c = math.floor(rc[i, 1])
+        if 0 <= r < rows and 0 <= c < cols:
+            out[i] = free[int(r), int(c)]
+    return out
+
+
+# -- the HMM -----------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _logsumexp(a):
+    m = -np.inf
+    for x in a:
+        m = max(m, x)
+    if not abs(m) < np.inf:
+        return m
+    s = 0.0
+    for x in a:
+        s += math.exp(x - m)
+    return m + math.log(s)
+
+
+@njit(cache=True, nogil=True)
+def softmax(log_p):
+    """Normalised probabilities from unnormalised log-probabilities."""
+    p = np.exp(log_p - _logsumexp(log_p))
+    return p / p.sum()
+
+
+@njit(cache=True, nogil=True)
+def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
+    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (GUIDE step 12).
+
+    ``viterbi``: max-product on the log message (returns the back-pointers psi);
+    otherwise sum-product on its probabilities (psi the identity). Returns
+    ``(log_new - logsumexp(log_new), psi)``; ``log_new`` is all ``-inf`` if the belief
+    underflowed (the caller raises). Needs ``1 - g beta - gamma >= 0`` (checked by the caller).
+    """
+    n = log_prev.shape[0]
+    g = n - 2
+    t = np.zeros((n, n))
+    for i in range(g):
+        t[i, i] = 1.0 - alpha
+        t[i, g] = alpha
+        t[g, i] = beta
+    t[g, g] = max(1.0 - g * beta - gamma, 0.0)
+    t[g, g + 1] = gamma
+    t[g + 1, g] = delta
+    t[g + 1, g + 1] = 1.0 - delta
+    new = np.empty(n)
+    psi = np.arange(n)
+    if viterbi:
+        for j in range(n):
+            best = -np.inf
+            arg = 0
+            for i in range(n):
+                lt = math.log(t[i, j]) if t[i, j] > 0.0 else -np.inf
+                score = log_prev[i] + lt
+                if score > best:
+                    best = score
+                    arg = i
+            psi[j] = arg
+            new[j] = best + math.log(max(b[j], floor))
+    else:
+        p = softmax(log_prev)
+        for j in range(n):
+            q = 0.0
+            for i in range(n):
+                q += p[i] * t[i, j]
+            q *= max(b[j], floor)
+            new[j] = math.log(q) if q > 0.0 else -np.inf
+    top = _logsumexp(new)
+    if abs(top) < np.inf:
+        new -= top
+    else:
+        new[:] = -np.inf
+    return new, psi
+
+
+# -- robots on the graph -------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def discs_cut(a, b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shape, reach, robots, radius):
+    """(n_edges,) which edges have a segment a[s] -> b[s] (owned by edge ``owner[s]``)
+    within ``radius`` of a robot.
+
+    Segments are bucketed by midpoint in square cells of ``cell`` metres from
+    ``origin`` (``shape`` = (ny, nx) cells; bucket i holds
+    ``bucket_seg[bucket_start[i]:bucket_start[i + 1]]``); ``reach`` = radius + half the
+    longest segment bounds how far a cut segment's midpoint can be from the robot.
+    """
+    out = np.zeros(n_edges, dtype=np.bool_)
+    ny, nx = shape
+    for r in range(robots.shape[0]):
+        px, py = robots[r, 0], robots[r, 1]
+        x0 = max(int(math.floor((px - reach - origin[0]) / cell)), 0)
+        x1 = min(int(math.floor((px + reach - origin[0]) / cell)), nx - 1)
+        y0 = max(int(math.floor((py - reach - origin[1]) / cell)), 0)
+        y1 = min(int(math.floor((py + reach - origin[1]) / cell)), ny - 1)
+        for cy in range(y0, y1 + 1):
+            for cx in range(x0, x1 + 1):
+                i = cy * nx + cx
+                for q in range(bucket_start[i], bucket_start[i + 1]):
+                    s = bucket_seg[q]
+                    e = owner[s]
+                    if not out[e] and _segment_point(a[s, 0], a[s, 1], b[s, 0], b[s, 1], px, py) <= radius:
+                        out[e] = True
+    return out
+
+
+@njit(cache=True, nogil=True)
+def fill_chains(m, cols, d_core, inner_node, inner_chain, inner_pos, inner_s, chain_a, chain_b, chain_len, first_cut, last_cut):
+    """In place: each chain node's distance to goal columns ``cols`` from its chain's two
+    ends, ``min(d_a + s, d_b + L - s)``, using only the side no cut edge separates it from."""
+    for i in range(inner_node.shape[0]):
+        c = inner_chain[i]
+        s = inner_s[i]
+        from_a = inner_pos[i] <= first_cut[c]
+        from_b = inner_pos[i] > last_cut[c]
+        rest = chain_len[c] - s
+        for j in range(cols.shape[0]):
+            best = np.inf
+            if from_a:
+                best = d_core[chain_a[c], j] + s
+            if from_b:
+                best = min(best, d_core[chain_b[c], j] + rest)
+            m[inner_node[i], cols[j]] = best
+    return m
