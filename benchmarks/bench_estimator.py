@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import cProfile
 import importlib.util
-import pstats
 import sys
 import time
 from pathlib import Path
@@ -55,6 +53,62 @@ def _robot_frames(graph, n_robots, n_frames, rng):
     return frames
 
 
+# where an update's time goes: (label, owner, attribute names) timed by wrapping them
+_STAGES = (
+    ("robot-cut path distances (PathDistances.update)", "dist", ("update",)),
+    ("sight lines to candidate nodes", "est", ("_sight",)),
+    ("alternatives on the circle", "est", ("_alternatives",)),
+    ("candidate nodes", "jit", ("nearest_nodes",)),
+    ("association, distances, validation (compiled)", "jit",
+     ("association", "motion_distances", "geodesic_walk", "robots_hide", "sight_shortcut", "motion_validation")),
+    ("filter on v + HMM step", "est", ("_observe",)),
+)
+
+
+def _profile(g, params, poses, frames) -> list[dict]:
+    """Share of the update time spent in each stage, by wall-clock timers around them
+    (a profiler's per-call overhead would distort these microsecond calls)."""
+    from aislemind import _jit
+
+    est = Estimator(g, params)
+    owners = {"est": est, "dist": est._dist, "jit": _jit}
+    spent = {label: 0.0 for label, _, _ in _STAGES}
+    saved = []
+
+    def timed(label, f):
+        def wrapper(*a, **k):
+            s = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[label] += time.perf_counter() - s
+        return wrapper
+
+    for label, owner, names in _STAGES:
+        for name in names:
+            obj = owners[owner]
+            saved.append((obj, name, obj.__dict__.get(name)))
+            setattr(obj, name, timed(label, getattr(obj, name)))
+    total = 0.0
+    try:
+        for pose, robots in zip(poses, frames):
+            s = time.perf_counter()
+            est.update(*pose, robots)
+            total += time.perf_counter() - s
+    finally:
+        for obj, name, old in saved:
+            if old is None:
+                delattr(obj, name)
+            else:
+                setattr(obj, name, old)
+    rows = [{"section": SECTION, "case": "profile (default)", "metric": f"share: {label}",
+             "median": 100.0 * t / total, "unit": "%", "note": "wall-clock timers around the stage, all updates"}
+            for label, t in spent.items()]
+    rows.append({"section": SECTION, "case": "profile (default)", "metric": "share: the rest (input checks, numpy glue)",
+                 "median": 100.0 * (total - sum(spent.values())) / total, "unit": "%", "note": "total minus the stages above"})
+    return rows
+
+
 def run() -> list[dict]:
     gb = _graph_bench()
     grid = am.rasterize(gb.big_warehouse(), 0.05)
@@ -66,39 +120,29 @@ def run() -> list[dict]:
     for preset in ("default", "paper"):
         params = Params.preset(preset)
         g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
-        t0 = time.perf_counter()
-        _ = g.goal_sight if params.distance == "sight" else None
-        setup = time.perf_counter() - t0
         frames = _robot_frames(g, 24, len(poses), rng)
-        est = Estimator(g, params)
-        times = []
-        for pose, robots in zip(poses, frames):
-            s = time.perf_counter()
-            est.update(*pose, robots)
-            times.append(time.perf_counter() - s)
-        times = np.array(times[1:])
+        t0 = time.perf_counter()
+        Estimator(g, params)  # the one-off work per graph: visibility rasters, walking and path distances
+        setup = time.perf_counter() - t0
+        passes = []
+        for _ in range(3):  # three walks, each with a fresh estimator: the spread shows the machine's noise
+            est = Estimator(g, params)
+            times = []
+            for pose, robots in zip(poses, frames):
+                s = time.perf_counter()
+                est.update(*pose, robots)
+                times.append(time.perf_counter() - s)
+            passes.append(np.array(times[1:]))
+        times = np.concatenate(passes)
+        walks = ", ".join(f"{np.median(t) * 1e3:.3g}" for t in passes)
         rows.append({"section": SECTION, "case": f"preset {preset} ({g.n_nodes} nodes)", "metric": "update time",
                      "median": float(np.median(times)) * 1e3, "p99": float(np.percentile(times, 99)) * 1e3, "unit": "ms",
-                     "note": f"{len(times)} poses at 10 Hz, {est.updates} updates, {est._dist.recomputations} distance recomputations; target <= 1 ms median"})
-        if params.distance == "sight":
-            rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "goal visibility rasters (once per graph)",
-                         "median": setup, "unit": "s", "note": "5 goals"})
+                     "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est._dist.recomputations} distance "
+                             f"recomputations each); medians per walk {walks} ms; target <= 1 ms median"})
+        rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",
+                     "median": setup, "unit": "s", "note": "goal visibility rasters and walking distances (5 goals), path distances"})
         if preset == "default":
-            est = Estimator(g, params)
-            prof = cProfile.Profile()
-            prof.enable()
-            for pose, robots in zip(poses, frames):
-                est.update(*pose, robots)
-            prof.disable()
-            st = pstats.Stats(prof)
-            total = sum(v[3] for k, v in st.stats.items() if k[2] == "update" and "_estimator" in k[0])
-            for key, label in (("line_of_sight", "sight lines to nodes"), ("update", "PathDistances.update (robots)"),
-                               ("association", "association kernel"), ("_observe", "validation filter + HMM")):
-                cum = sum(v[3] for k, v in st.stats.items() if k[2] == key and ("_distances" in k[0] or key != "update"))
-                if key == "update":
-                    cum = sum(v[3] for k, v in st.stats.items() if k[2] == "update" and "_distances" in k[0])
-                rows.append({"section": SECTION, "case": "profile (default)", "metric": f"share: {label}",
-                             "median": 100.0 * cum / total if total else 0.0, "unit": "%", "note": "cProfile cumulative time"})
+            rows += _profile(g, params, poses, frames)
     return rows
 
 

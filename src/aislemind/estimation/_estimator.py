@@ -253,14 +253,14 @@ class Estimator:
         approach = np.hypot(node_xy[None, :, 0] - positions[:, None, 0], node_xy[None, :, 1] - positions[:, None, 1])  # (P, K)
         if p.distance in ("paper", "approach", "sight"):
             base = np.zeros((P, len(cols)))
-            d = _jit.motion_distances(c, ok, self._dist.matrix[idx][:, cols], approach, p.distance != "paper", base)
+            d = _jit.motion_distances(c, ok, self._dist.matrix[idx[:, None], cols], approach, p.distance != "paper", base)
         elif p.distance == "line":
             d = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, self._straight(positions, cols))
         else:  # geodesic
             # walking distance without robots: the best visible node's way plus its own
             # (no association weighting, so it does not jump with heading or node spacing),
             # plus the detour robots force, weighted by the association (inf: cut off)
-            walk = _jit.geodesic_walk(approach, visible, self.graph.goal_geodesic[idx][:, cols])
+            walk = _jit.geodesic_walk(approach, visible, self.graph.goal_geodesic[idx[:, None], cols])
             d = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, walk)
         if p.distance in ("sight", "geodesic") and len(cols):
             cells = np.clip(np.floor(rc[:-1]).astype(np.intp), 0, np.array(grid.shape) - 1)
@@ -279,7 +279,7 @@ class Estimator:
         """(K, g) extra path length robots force from each node (``inf`` where they cut a goal off,
         and where a node never reached the goal)."""
         with np.errstate(invalid="ignore"):
-            detour = self._dist.matrix[idx][:, cols] - self._dist.free_matrix[idx][:, cols]
+            detour = self._dist.matrix[idx[:, None], cols] - self._dist.free_matrix[idx[:, None], cols]
         return np.where(np.isnan(detour), np.inf, detour)
 
     def _sight(self, rc: NDArray[np.float64], spread: float, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
