@@ -109,6 +109,34 @@ def _profile(g, params, poses, frames) -> list[dict]:
     return rows
 
 
+def _history(n_steps: int = 100_000) -> list[dict]:
+    """Memory the Viterbi back-pointers keep per step, and the time to read the path back."""
+    import tracemalloc
+
+    from aislemind.estimation import IntentionHMM
+
+    hmm = IntentionHMM([f"G{i}" for i in range(5)])
+    b = np.full(7, 1 / 7)
+    hmm.step(b, 0.1, 0.01, 0.01, 0.1)
+    tracemalloc.start()
+    for _ in range(n_steps):
+        hmm.step(b, 0.1, 0.01, 0.01, 0.1)
+    kept, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    times = []
+    for _ in range(5):
+        s = time.perf_counter()
+        hmm.path()
+        times.append(time.perf_counter() - s)
+    shift = 8 * 3600 * 10  # an 8 h shift at 10 Hz
+    return [
+        {"section": SECTION, "case": "HMM history, 5 goals", "metric": "memory kept per step", "median": kept / n_steps, "unit": "B",
+         "note": f"tracemalloc over {n_steps} steps; an 8 h shift at 10 Hz keeps {kept / n_steps * shift / 2**20:.1f} MiB"},
+        {"section": SECTION, "case": "HMM history, 5 goals", "metric": f"most likely path over {n_steps} steps", "median": float(np.median(times)) * 1e3,
+         "p99": float(np.max(times)) * 1e3, "unit": "ms", "note": "5 runs (p99 column: max)"},
+    ]
+
+
 def run() -> list[dict]:
     gb = _graph_bench()
     grid = am.rasterize(gb.big_warehouse(), 0.05)
@@ -143,6 +171,7 @@ def run() -> list[dict]:
                      "median": setup, "unit": "s", "note": "goal visibility rasters and walking distances (5 goals), path distances"})
         if preset == "default":
             rows += _profile(g, params, poses, frames)
+            rows += _history()
     return rows
 
 

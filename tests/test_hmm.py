@@ -150,3 +150,42 @@ def test_emission_cases():
     b = emission(np.array([0.7]), phi=0.9)
     ref = np.array([np.tanh(0.7), np.tanh(0.3), 0.0])
     assert_allclose(b, ref / ref.sum(), rtol=1e-12)
+
+
+def test_compact_history_backtracks_as_a_plain_list_of_steps():
+    # the history stores int16 rows and shared labels; follow the same pointers in plain lists
+    from aislemind.estimation._hmm import _History
+
+    rng = np.random.default_rng(12)
+    hist, plain = _History(), []
+    labels = ("g0", "unknown", "irrational")
+    for _ in range(3000):  # grows past its first 256 rows and 8 columns
+        if rng.random() < 0.01:
+            labels = (*(f"g{j}" for j in range(int(rng.integers(0, 10)))), "unknown", "irrational")
+        prev = plain[-1][0] if plain else labels
+        psi = rng.integers(0, len(prev), len(labels))
+        real = bool(rng.random() < 0.9)
+        hist.append(labels, psi, real)
+        plain.append((labels, psi, real))
+    state = int(rng.integers(0, len(labels)))
+    ref, s = [], state
+    for lab, psi, real in reversed(plain):
+        if real:
+            ref.append(lab[s])
+        s = int(psi[s])
+    assert hist.backtrack(state) == ref[::-1]
+    assert hist._psi.nbytes < 3000 * 12 * 2 * 2  # int16 rows, at most doubled capacity
+
+
+def test_path_runs_through_goals_added_and_removed():
+    hmm = IntentionHMM(["a"], "viterbi", floor=0.0)
+    hmm.step(np.array([0.9, 0.05, 0.05]), 0.1, 0.2, 0.05, 0.1)  # from unknown, 'a' is likely (0.2 * 0.9)
+    hmm.step(np.array([0.9, 0.05, 0.05]), 0.1, 0.2, 0.05, 0.1)
+    hmm.add_goal("b", max_goals=4)
+    hmm.step(np.array([0.01, 0.98, 0.005, 0.005]), 0.1, 0.2, 0.05, 0.1)
+    hmm.step(np.array([0.01, 0.98, 0.005, 0.005]), 0.1, 0.2, 0.05, 0.1)
+    hmm.remove_goal("a")
+    hmm.step(np.array([0.98, 0.01, 0.01]), 0.1, 0.2, 0.05, 0.1)
+    # one label per observation step; the newcomer 'b' comes from unknown (GUIDE step 14), so
+    # a path in 'b' after the addition was in unknown before it, not in 'a'
+    assert hmm.path() == ["unknown", "unknown", "b", "b", "b"]

@@ -18,6 +18,7 @@ from numba import njit
 
 __all__ = [
     "association",
+    "backtrack",
     "discs_cut",
     "fill_chains",
     "free_points",
@@ -425,3 +426,14 @@ def fill_chains(m, cols, d_core, inner_node, inner_chain, inner_pos, inner_s, ch
                 best = min(best, d_core[chain_b[c], j] + rest)
             m[inner_node[i], cols[j]] = best
     return m
+
+
+@njit(cache=True, nogil=True)
+def backtrack(psi, n, state):
+    """States of steps 0..n-1 on the Viterbi path ending in ``state`` after step n-1,
+    following the back-pointers ``psi[i, s]`` (the predecessor of state s at step i)."""
+    out = np.empty(n, dtype=np.intp)
+    for i in range(n - 1, -1, -1):
+        out[i] = state
+        state = psi[i, state]
+    return out

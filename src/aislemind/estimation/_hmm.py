@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -14,11 +12,40 @@ from ._estimate import IRRATIONAL, UNKNOWN
 __all__ = ["IntentionHMM"]
 
 
-@dataclass
-class _Step:
-    labels: tuple[str, ...]
-    psi: NDArray[np.intp]  # for each state, the index of its predecessor in the previous step
-    real: bool  # an observation step (False: a goal was added or removed)
+class _History:
+    """Every step's back-pointers, compactly: one int16 row of ``psi`` per step (for each
+    state, its predecessor's index in the previous step), whether the step was an
+    observation (not a goal added or removed), and its state labels by reference (a new
+    labels entry only when the goal set changes). About (g + 2) * 2 + 5 bytes per step,
+    so a worker tracked for a shift at 10 Hz costs a few MB, not hundreds."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._psi = np.zeros((256, 8), dtype=np.int16)
+        self._real = np.zeros(256, dtype=bool)
+        self._which = np.zeros(256, dtype=np.int32)
+        self._labels: list[tuple[str, ...]] = []
+
+    def append(self, labels: tuple[str, ...], psi: NDArray[np.intp], real: bool) -> None:
+        if not self._labels or self._labels[-1] is not labels:
+            self._labels.append(labels)
+        rows, width = self._psi.shape
+        if self.n == rows or len(psi) > width:
+            grown = np.zeros((2 * rows if self.n == rows else rows, max(width, len(psi))), dtype=np.int16)
+            grown[: self.n, :width] = self._psi[: self.n]
+            self._psi = grown
+            self._real = np.resize(self._real, grown.shape[0])
+            self._which = np.resize(self._which, grown.shape[0])
+        self._psi[self.n, : len(psi)] = psi
+        self._real[self.n] = real
+        self._which[self.n] = len(self._labels) - 1
+        self.n += 1
+
+    def backtrack(self, state: int) -> list[str]:
+        """Labels of the observation steps on the path that ends in ``state``, oldest first."""
+        states = _jit.backtrack(self._psi, self.n, state)
+        real = np.flatnonzero(self._real[: self.n])
+        return [self._labels[w][s] for w, s in zip(self._which[real].tolist(), states[real].tolist())]
 
 
 class IntentionHMM:
@@ -38,12 +65,14 @@ class IntentionHMM:
         g = len(self.goal_ids)
         self._log = np.full(g + 2, -np.inf)
         self._log[g] = 0.0
-        self._steps: list[_Step] = []
+        self._labels = (*self.goal_ids, UNKNOWN, IRRATIONAL)
+        self._history = _History()
 
     # -- reading -------------------------------------------------------------------
     @property
     def labels(self) -> tuple[str, ...]:
-        return (*self.goal_ids, UNKNOWN, IRRATIONAL)
+        """State names, in the order of :attr:`probabilities`."""
+        return self._labels
 
     @property
     def probabilities(self) -> NDArray[np.float64]:
@@ -57,13 +86,7 @@ class IntentionHMM:
         """The most likely state sequence, one label per observation step (Viterbi mode)."""
         if self.mode != "viterbi":
             raise ValueError("the most likely state sequence needs inference='viterbi'")
-        state = int(np.argmax(self._log))
-        out: list[str] = []
-        for step in reversed(self._steps):
-            if step.real:
-                out.append(step.labels[state])
-            state = int(step.psi[state])
-        return out[::-1]
+        return self._history.backtrack(int(np.argmax(self._log)))
 
     # -- updating ------------------------------------------------------------------
     def step(self, emission: NDArray[np.float64], alpha: float, beta: float, gamma: float, delta: float) -> None:
@@ -76,11 +99,11 @@ class IntentionHMM:
         if not np.isfinite(new).any():
             raise FloatingPointError("the HMM belief underflowed to zero; raise emission_floor")
         self._log = new
-        self._steps.append(_Step(self.labels, psi, True))
+        self._history.append(self._labels, psi, True)
 
     def hold(self) -> None:
         """Record an observation step that carries no evidence: the belief stays as it is."""
-        self._steps.append(_Step(self.labels, np.arange(len(self.labels)), True))
+        self._history.append(self._labels, np.arange(len(self._labels)), True)
 
     def add_goal(self, goal_id: str, max_goals: int) -> None:
         """GUIDE step 14: the new goal starts at max(min_i P(G_i), 0.1), then renormalise."""
@@ -98,9 +121,10 @@ class IntentionHMM:
         q /= q.sum()
         psi = np.concatenate([np.arange(g), [g], [g, g + 1]])  # the newcomer comes from 'unknown'
         self.goal_ids.append(goal_id)
+        self._labels = (*self.goal_ids, UNKNOWN, IRRATIONAL)
         with np.errstate(divide="ignore"):
             self._log = np.log(q)
-        self._steps.append(_Step(self.labels, psi, False))
+        self._history.append(self._labels, psi, False)
 
     def remove_goal(self, goal_id: str) -> None:
         """GUIDE step 14: the removed goal's probability moves to unknown."""
@@ -113,6 +137,7 @@ class IntentionHMM:
         q = np.delete(p, k)
         psi = np.delete(np.arange(g + 2), k)
         self.goal_ids.pop(k)
+        self._labels = (*self.goal_ids, UNKNOWN, IRRATIONAL)
         with np.errstate(divide="ignore"):
             self._log = np.log(q)
-        self._steps.append(_Step(self.labels, psi, False))
+        self._history.append(self._labels, psi, False)
