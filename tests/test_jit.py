@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from aislemind import _jit
+from aislemind._buckets import bucket_points
 from aislemind.estimation._kernels import (
     association,
     forward_step,
@@ -100,16 +101,23 @@ def test_free_points_equals_is_free(clutter):
     assert_array_equal(_jit.free_points(clutter.world_to_continuous(pts), clutter.free), clutter.is_free(pts))
 
 
-def test_nearest_nodes_equals_sorting_all():
+@pytest.mark.parametrize("cell", [0.3, 2.0, 15.0, 200.0])
+def test_nearest_nodes_equals_sorting_all(cell):
     rng = np.random.default_rng(4)
     pts = rng.uniform(0, 50, (700, 2))
-    for k in (1, 5, 24, 700, 900):
-        x, y = rng.uniform(0, 50, 2)
-        d, i = _jit.nearest_nodes(pts, x, y, k)
-        ref = np.hypot(*(pts - [x, y]).T)
-        order = np.argsort(ref, kind="stable")[: min(k, 700)]
-        assert_array_equal(i, order)
-        assert_allclose(d, ref[order], rtol=1e-15)
+    pts[:40] = np.round(pts[:40])  # some ties in distance
+    pts[40:60] = pts[:20]  # and duplicates
+    b = bucket_points(pts, cell)
+    for _ in range(60):
+        x, y = rng.uniform(-30, 80, 2)  # inside and outside the points' box
+        if rng.random() < 0.3:
+            x, y = np.round([x, y])
+        for k in (1, 5, 24, 700, 900):
+            d, i = _jit.nearest_nodes(pts, b.origin, b.cell, b.shape, b.start, b.order, x, y, k)
+            ref = np.sqrt((pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2)
+            order = np.argsort(ref, kind="stable")[: min(k, 700)]
+            assert_array_equal(i, order)
+            assert_array_equal(d, ref[order])
 
 
 def _association_case(rng, visible_p=0.6):

@@ -273,24 +273,56 @@ def sight_shortcut(d, seen, positions, goals):
 
 # -- small queries -----------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def nearest_nodes(points, x, y, k):
-    """The ``k`` points nearest (x, y): ``(distances, indices)``, nearest first (ties: lower index first)."""
+def _offer(best_d, best_i, d, i):
+    """Insert (d, i) into the sorted k-best lists if it beats the last (ties: lower index first)."""
+    k = best_d.shape[0]
+    if d > best_d[k - 1] or (d == best_d[k - 1] and i >= best_i[k - 1]):
+        return
+    j = k - 1
+    while j > 0 and (best_d[j - 1] > d or (best_d[j - 1] == d and best_i[j - 1] > i)):
+        best_d[j] = best_d[j - 1]
+        best_i[j] = best_i[j - 1]
+        j -= 1
+    best_d[j] = d
+    best_i[j] = i
+
+
+@njit(cache=True, nogil=True)
+def nearest_nodes(points, origin, cell, shape, start, order, x, y, k):
+    """The ``k`` points nearest (x, y): ``(distances, indices)``, nearest first, ties by
+    lower index (what a stable sort of all distances gives).
+
+    ``origin, cell, shape, start, order`` bucket the points (see ``aislemind._buckets``).
+    Square rings of buckets are searched outwards from the query's; a point in ring
+    R + 1 or beyond is farther than R cells, so the search stops once the k-th best is
+    within R cells: the cost follows the points near the query, not all of them.
+    """
     n = points.shape[0]
     k = min(k, n)
     best_d = np.full(k, np.inf)
-    best_i = np.zeros(k, dtype=np.intp)
-    for i in range(n):
-        dx = points[i, 0] - x
-        dy = points[i, 1] - y
-        d = math.sqrt(dx * dx + dy * dy)
-        if d < best_d[k - 1]:
-            j = k - 1
-            while j > 0 and best_d[j - 1] > d:
-                best_d[j] = best_d[j - 1]
-                best_i[j] = best_i[j - 1]
-                j -= 1
-            best_d[j] = d
-            best_i[j] = i
+    best_i = np.full(k, n, dtype=np.intp)
+    if k == 0:
+        return best_d, best_i
+    ny, nx = shape
+    cx = int(math.floor((x - origin[0]) / cell))
+    cy = int(math.floor((y - origin[1]) / cell))
+    r_max = max(abs(cx), abs(cx - (nx - 1)), abs(cy), abs(cy - (ny - 1)))
+    for r in range(r_max + 1):
+        for by in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
+            edge_row = by == cy - r or by == cy + r
+            step = 1 if edge_row else 2 * r
+            bx = cx - r
+            while bx <= cx + r:
+                if 0 <= bx < nx:
+                    b = by * nx + bx
+                    for q in range(start[b], start[b + 1]):
+                        i = order[q]
+                        dx = points[i, 0] - x
+                        dy = points[i, 1] - y
+                        _offer(best_d, best_i, math.sqrt(dx * dx + dy * dy), i)
+                bx += step
+        if best_d[k - 1] <= r * cell:
+            break
     return best_d, best_i
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _jit
+from .._buckets import bucket_points
 from .._errors import GoalError
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
@@ -90,6 +91,7 @@ class Estimator:
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
         self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
+        self._node_buckets = bucket_points(graph.node_xy, 2.0 * max(self.params.node_spacing or 1.0, graph.grid.resolution))
         # one-off rasters and distances (about a second on a large hall): computed here,
         # not in the first update, so that every update costs the same
         if self.params.distance in ("sight", "geodesic"):
@@ -238,13 +240,13 @@ class Estimator:
         centre = positions.mean(axis=0)
         spread = float(np.max(np.hypot(*(positions - centre).T)))
         rc = grid.world_to_continuous(np.vstack([positions, centre[None, :]]))  # continuous cells; last row: centre
-        dist, idx = _jit.nearest_nodes(self.graph.node_xy, centre[0], centre[1], p.max_candidates)
+        dist, idx = self._nearest(centre, p.max_candidates)
         # nodes much farther than the nearest carry no weight: below e^(-8) of it at 4 sigma
         idx = idx[dist <= dist[0] + 2 * spread + 4.0 * p.sigma]
         visible = self._sight(rc, spread, idx)
         if not visible[0].any():
             # nothing in sight among the nearest: widen the search once before giving up
-            _, idx = _jit.nearest_nodes(self.graph.node_xy, centre[0], centre[1], 8 * p.max_candidates)
+            _, idx = self._nearest(centre, 8 * p.max_candidates)
             visible = self._sight(rc, spread, idx)
             if not visible[0].any():
                 return None
@@ -270,6 +272,11 @@ class Estimator:
                 _jit.robots_hide(positions, goals, self._robots, p.robot_radius, seen)
             _jit.sight_shortcut(d, seen, positions, goals)
         return d, ok
+
+    def _nearest(self, xy: NDArray[np.float64], k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """The k nodes nearest a point: distances (metres) and node indices, nearest first."""
+        b = self._node_buckets
+        return _jit.nearest_nodes(self.graph.node_xy, b.origin, b.cell, b.shape, b.start, b.order, float(xy[0]), float(xy[1]), k)
 
     def _straight(self, positions: NDArray[np.float64], cols: NDArray[np.intp]) -> NDArray[np.float64]:
         """(P, g) straight distance from each position to each active goal, metres."""

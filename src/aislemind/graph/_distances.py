@@ -101,26 +101,19 @@ class PathDistances:
         pts = _robots_array(robots)
         if pts.size == 0 or len(self._a) == 0:
             return np.zeros(self.graph.n_edges, dtype=bool)
+        b = self._buckets
         return _jit.discs_cut(
-            self._a, self._b, self._owner, self.graph.n_edges, self._bucket_start, self._bucket_seg,
-            self._bucket_origin, self._bucket_cell, self._bucket_shape, self.robot_radius + self._half,
-            pts, self.robot_radius,
+            self._a, self._b, self._owner, self.graph.n_edges, b.start, b.order, b.origin, b.cell, b.shape,
+            self.robot_radius + self._half, pts, self.robot_radius,
         )  # fmt: skip
 
     def _bucket_segments(self) -> None:
         """Bucket the segments by midpoint in square cells about one robot reach wide, so a
         robot's cut is found among the few buckets around it."""
-        mids = (self._a + self._b) / 2 if len(self._a) else np.zeros((1, 2))
-        lo, hi = mids.min(axis=0), mids.max(axis=0)
-        reach = self.robot_radius + self._half
-        cell = max(reach, float(np.max(hi - lo)) / 1024, 1e-3)  # at most ~1024 x 1024 buckets
-        nx, ny = (np.floor((hi - lo) / cell).astype(np.intp) + 1).tolist()
-        ij = np.floor((mids[: len(self._a)] - lo) / cell).astype(np.intp)
-        key = np.minimum(ij[:, 1], ny - 1) * nx + np.minimum(ij[:, 0], nx - 1)
-        self._bucket_seg = np.argsort(key, kind="stable").astype(np.intp)
-        self._bucket_start = np.zeros(nx * ny + 1, dtype=np.intp)
-        np.cumsum(np.bincount(key, minlength=nx * ny), out=self._bucket_start[1:])
-        self._bucket_origin, self._bucket_cell, self._bucket_shape = lo, cell, (ny, nx)
+        from .._buckets import bucket_points
+
+        mids = (self._a + self._b) / 2
+        self._buckets = bucket_points(mids, self.robot_radius + self._half, max_cells=1 << 20)
 
     def update(self, robots: ArrayLike | None) -> bool:
         """Set the robots' positions ((k, 2) metres, or None for none).
