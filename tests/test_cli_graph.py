@@ -103,3 +103,23 @@ def test_robots_cut_edges(tmp_path):
         for nid, d in early["goal_distances"][gid].items():
             d2 = late["goal_distances"][gid][nid]
             assert d2 is None or d2 >= d - 1e-9
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["estimate", "--bogus"], r"No such option: --bogus .*see 'aislemind estimate --help'"),
+        (["estimate", "--map", "lab"], r"Missing option '--poses'"),
+        (["graph", "--map", "lab", "-o"], r"Option '-o' requires an argument"),
+        (["fly"], r"No such command 'fly'"),
+        (["graph", "--map", "lab", "--node-spacing", "wide", "-o", "g.json"], r"Invalid value for '--node-spacing'"),
+    ],
+)
+def test_usage_errors_are_one_line(tmp_path, args, pattern):
+    assert_one_line_error(run(*args, cwd=tmp_path), pattern)
+
+
+def test_no_arguments_print_the_help():
+    proc = run()
+    assert proc.returncode == 2
+    assert "estimate" in proc.stdout + proc.stderr and "Traceback" not in proc.stderr

@@ -382,9 +382,32 @@ def maps() -> None:
         out.print(f"{name}{has_goals}  {path}", markup=False)
 
 
-def main() -> None:  # pragma: no cover - console script entry
-    app()
+def _click_class(name: str) -> type[Exception]:
+    """A click exception class as typer uses it (typer >= 0.2x vendors click)."""
+    return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script: click's own usage errors (an unknown option, a missing value)
+    become one ``aislemind: error:`` line too, exit 2; no arguments print the help."""
+    usage_error, click_exception = _click_class("UsageError"), _click_class("ClickException")
+    try:
+        rc = app(args=argv, prog_name="aislemind", standalone_mode=False)
+    except usage_error as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            exc.show()  # type: ignore[attr-defined]
+        else:
+            hint = f" (see '{exc.ctx.command_path} --help')" if getattr(exc, "ctx", None) is not None else ""
+            err.print(f"aislemind: error: {exc.format_message()}{hint}", markup=False)  # type: ignore[attr-defined]
+        return exc.exit_code  # type: ignore[attr-defined]
+    except click_exception as exc:
+        err.print(f"aislemind: error: {exc.format_message()}", markup=False)  # type: ignore[attr-defined]
+        return exc.exit_code  # type: ignore[attr-defined]
+    except typer.Abort:
+        err.print("aislemind: aborted", markup=False)
+        return 130
+    return rc if isinstance(rc, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(app())
+    sys.exit(main())
