@@ -232,6 +232,9 @@ def test_goal_geodesic_in_an_open_room_is_the_straight_line():
         ("preset: nope\n", "unknown preset 'nope'"),
         ("distance: straight\n", "'distance' must be"),
         ("- 1\n- 2\n", "must be a mapping"),
+        ("sigma: null\n", "'sigma' must be a number"),
+        ("sigma: wide\n", "'sigma' must be a number"),
+        ("bogus: 1\n", "unknown parameter 'bogus'"),
     ],
 )
 def test_bad_parameter_files_name_the_problem(tmp_path, text, message):
@@ -273,3 +276,11 @@ def test_sight_shortcut_equals_tracing_every_line():
         checked += got.size
     assert checked > 10_000
     assert mismatched == 0
+
+
+def test_parameter_file_takes_null_where_a_parameter_allows_it(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("evidence_step: null\nnode_spacing: null\nsigma: 1\n")
+    p = Params.from_yaml(f)
+    assert (p.evidence_step, p.node_spacing, p.sigma) == (None, None, 1.0)
+    assert isinstance(p.sigma, float)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Literal
@@ -223,17 +224,30 @@ class Params:
         doc = dict(doc)
         try:
             p = cls.preset(str(doc.pop("preset"))) if "preset" in doc else (base or PRESETS["default"])
-            kinds = {f.name: f.type for f in fields(cls)}
+            numbers = _float_fields()
             for k, v in doc.items():
-                if k in kinds and isinstance(v, int) and not isinstance(v, bool) and "float" in str(kinds[k]):
-                    doc[k] = float(v)
-                if k in kinds and "float" in str(kinds[k]) and not isinstance(doc[k], (float, type(None))):
+                if k not in numbers:
+                    continue
+                if isinstance(v, int) and not isinstance(v, bool):
+                    doc[k] = float(v)  # YAML reads 2 as an int
+                elif not (isinstance(v, float) or (v is None and numbers[k])):
                     raise ParameterError(f"parameter '{k}' must be a number (got {v!r})")
             return p.replace(**doc)
         except ParameterError as exc:
             raise InputError(f"{path}: {exc}") from None
         except TypeError as exc:
             raise InputError(f"{path}: {exc}") from None
+
+
+def _float_fields() -> dict[str, bool]:
+    """Params fields holding a float: name -> whether None is allowed too."""
+    hints = typing.get_type_hints(Params)
+    out = {}
+    for f in fields(Params):
+        t = hints[f.name]
+        if t is float or float in typing.get_args(t):
+            out[f.name] = type(None) in typing.get_args(t)
+    return out
 
 
 PRESETS: dict[str, Params] = {
