@@ -236,3 +236,32 @@ def test_hmm_step_equals_the_numpy_steps(viterbi):
         ref = ref - np.log(np.sum(np.exp(ref - ref.max()))) - ref.max()
         assert_allclose(new, ref, rtol=1e-12, atol=1e-12)
         assert_allclose(_jit.softmax(new).sum(), 1.0, rtol=1e-14)
+
+
+_SCRIPT = """
+import json
+import aislemind as am
+from aislemind.estimation import Estimator
+fp = am.load_map("example")
+g = am.build_graph(fp.grid, [am.Goal("north", 15.0, 16.5), am.Goal("south", 24.0, 1.5)], node_spacing=1.0)
+est = Estimator(g)
+out = [est.update(0.1 * k, 1.5, 2.0 + 0.14 * k, 1.5708, robots=[[1.5, 9.0 - 0.1 * k]]) for k in range(25)]
+print(json.dumps([[*map(float, o.p_goals), o.p_unknown, o.p_irrational] for o in out if o is not None]))
+"""
+
+
+def test_the_kernels_run_as_plain_python_with_the_jit_disabled():
+    # NUMBA_DISABLE_JIT=1 (for debugging) must give the compiled estimates
+    import json
+    import os
+    import subprocess
+    import sys
+
+    def estimates(**env):
+        proc = subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, env={**os.environ, **env}, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return np.array(json.loads(proc.stdout))
+
+    compiled, plain = estimates(), estimates(NUMBA_DISABLE_JIT="1")
+    assert compiled.shape[0] > 15
+    assert_allclose(plain, compiled, rtol=1e-9, atol=1e-12)
