@@ -53,6 +53,27 @@ def _numpy_line_of_sight(grid, a, b, step=0.5, margin=0.0):
     return visible.reshape(a.shape[:-1])
 
 
+def _numpy_visible_from(grid, xy, n_rays=4096):
+    """The numpy ray casting that ``visible_from`` used before it was compiled."""
+    o = grid.world_to_continuous(np.asarray(xy, float))
+    rows, cols = grid.shape
+    steps = np.arange(0.0, float(np.hypot(rows, cols)) + 1.0, 0.5)
+    ang = 2.0 * np.pi * np.arange(n_rays) / n_rays
+    d_all = np.stack([np.sin(ang), np.cos(ang)], axis=1)
+    rc = np.floor(o + d_all[:, None, :] * steps[None, :, None]).astype(np.int64)
+    inside = (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
+    ok = np.zeros(inside.shape, bool)
+    ok[inside] = grid.free[rc[..., 0][inside], rc[..., 1][inside]]
+    first_bad = np.argmin(ok, axis=1)  # every ray leaves the grid, so each has a bad step
+    reach = np.maximum((first_bad - 1) * 0.5, 0.0)
+    rr, cc = np.nonzero(grid.free)
+    dr, dc = rr + 0.5 - o[0], cc + 0.5 - o[1]
+    lo = np.floor((np.arctan2(dr, dc) % (2.0 * np.pi)) / (2.0 * np.pi / n_rays)).astype(np.int64) % n_rays
+    mask = np.zeros(grid.shape, dtype=bool)
+    mask[rr, cc] = np.hypot(dr, dc) <= np.minimum(reach[lo], reach[(lo + 1) % n_rays]) + 0.5
+    return mask
+
+
 @pytest.fixture(scope="module")
 def clutter():
     """A 20 m x 12 m room at 5 cm, yawed, with 40 random boxes."""
@@ -94,6 +115,19 @@ def test_a_blocked_sight_line_really_crosses_a_wall(clutter):
     dense_clear = on_free.all(axis=1)
     assert not (~got & dense_clear).any()
     assert got.sum() > 50
+
+
+@pytest.mark.parametrize("n_rays", [64, 4096])
+def test_visible_from_equals_the_numpy_ray_casting(clutter, n_rays):
+    rng = np.random.default_rng(13)
+    points = _points(clutter, rng, 12)
+    points = points[clutter.is_free(points)][:5]
+    assert len(points) >= 3
+    for xy in points:
+        got = clutter.visible_from(xy, n_rays=n_rays)
+        assert_array_equal(got, _numpy_visible_from(clutter, xy, n_rays))
+        assert got[clutter.world_to_cell(xy)[0], clutter.world_to_cell(xy)[1]]  # a point sees its own cell
+        assert not (got & ~clutter.free).any()
 
 
 def test_free_points_equals_is_free(clutter):

@@ -32,6 +32,7 @@ __all__ = [
     "sight_shortcut",
     "softmax",
     "visibility",
+    "visible_from",
 ]
 
 _TWO_LOG_PI = 2.0 * math.log(math.pi)
@@ -469,3 +470,41 @@ def backtrack(psi, n, state):
         out[i] = state
         state = psi[i, state]
     return out
+
+
+# -- visibility rasters --------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def visible_from(o0, o1, free, n_rays):
+    """Raster of the free cells in straight sight of the continuous (row, col) point (o0, o1).
+
+    ``n_rays`` rays are marched every half cell to the first cell that is not free (or
+    off the grid); a free cell is visible when it is no farther than the shorter of
+    the two rays that bracket its bearing, plus half a cell.
+    """
+    rows, cols = free.shape
+    n_steps = int(math.ceil((math.hypot(rows, cols) + 1.0) / 0.5))
+    last = (n_steps - 1) * 0.5
+    reach = np.full(n_rays, last)
+    for k in range(n_rays):
+        ang = 2.0 * math.pi * k / n_rays
+        dr, dc = math.sin(ang), math.cos(ang)
+        for i in range(n_steps):
+            s = i * 0.5
+            r = math.floor(o0 + dr * s)
+            c = math.floor(o1 + dc * s)
+            if r < 0 or r >= rows or c < 0 or c >= cols or not free[int(r), int(c)]:
+                reach[k] = max(s - 0.5, 0.0)
+                break
+    mask = np.zeros((rows, cols), dtype=np.bool_)
+    per_ray = 2.0 * math.pi / n_rays
+    for r in range(rows):
+        for c in range(cols):
+            if not free[r, c]:
+                continue
+            dr = r + 0.5 - o0
+            dc = c + 0.5 - o1
+            pos = (math.atan2(dr, dc) % (2.0 * math.pi)) / per_ray
+            lo = int(math.floor(pos)) % n_rays
+            limit = min(reach[lo], reach[(lo + 1) % n_rays])
+            mask[r, c] = math.hypot(dr, dc) <= limit + 0.5
+    return mask

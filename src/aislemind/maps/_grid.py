@@ -173,34 +173,10 @@ class OccupancyGrid:
         bracket its bearing (conservative at obstacle corners). Returns a
         (rows, cols) bool array.
         """
+        from .._jit import visible_from  # numba: imported on first use, not with the package
+
         o = self.world_to_continuous(np.asarray(xy, float))
-        rows, cols = self.shape
-        steps = np.arange(0.0, float(np.hypot(rows, cols)) + 1.0, 0.5)
-        ang = 2.0 * np.pi * np.arange(n_rays) / n_rays
-        d_all = np.stack([np.sin(ang), np.cos(ang)], axis=1)  # (row, col) directions
-        reach = np.full(n_rays, steps[-1])
-        active = np.arange(n_rays)
-        chunk = 128  # march in chunks and drop rays once they hit: cost follows real ray lengths
-        for s0 in range(0, len(steps), chunk):
-            if active.size == 0:
-                break
-            st = steps[s0 : s0 + chunk]
-            rc = np.floor(o + d_all[active][:, None, :] * st[None, :, None]).astype(np.int64)
-            inside = (rc[..., 0] >= 0) & (rc[..., 0] < rows) & (rc[..., 1] >= 0) & (rc[..., 1] < cols)
-            ok = np.zeros(inside.shape, bool)
-            ok[inside] = self.free[rc[..., 0][inside], rc[..., 1][inside]]
-            hit = ~ok.all(axis=1)
-            first_bad = np.argmin(ok, axis=1)
-            reach[active[hit]] = np.maximum(st[0] + (first_bad[hit] - 1) * 0.5, 0.0)
-            active = active[~hit]
-        rr, cc = np.nonzero(self.free)
-        dr, dc = rr + 0.5 - o[0], cc + 0.5 - o[1]
-        pos = (np.arctan2(dr, dc) % (2.0 * np.pi)) / (2.0 * np.pi / n_rays)
-        lo = np.floor(pos).astype(np.int64) % n_rays
-        limit = np.minimum(reach[lo], reach[(lo + 1) % n_rays])
-        mask = np.zeros(self.shape, dtype=bool)
-        mask[rr, cc] = np.hypot(dr, dc) <= limit + 0.5
-        return mask
+        return visible_from(float(o[0]), float(o[1]), self.free, int(n_rays))
 
     def line_of_sight(self, a: ArrayLike, b: ArrayLike, step: float = 0.5, margin: float = 0.0) -> NDArray[np.bool_]:
         """Whether the straight segments a -> b (broadcast (..., 2), metres) cross only free cells.
