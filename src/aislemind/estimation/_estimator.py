@@ -14,6 +14,7 @@ from .._buckets import bucket_points
 from .._errors import GoalError
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
+from ..graph._distances import robot_points
 from ..io._report import SkipReport
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
@@ -174,8 +175,7 @@ class Estimator:
             self.report.add("pose whose time does not advance")
             return None
         if robots is not None:
-            pts = np.asarray(robots, dtype=float).reshape(-1, 2)
-            pts = pts[np.isfinite(pts).all(axis=1)]
+            pts = robot_points(robots)
             if not np.array_equal(pts, self._robots):  # fleets often report unchanged positions
                 self._robots = pts
                 self._dist.update(pts)

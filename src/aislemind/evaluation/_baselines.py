@@ -25,9 +25,16 @@ from scipy.spatial import cKDTree
 from .._errors import ParameterError
 from ..estimation._estimate import UNKNOWN, Estimate
 from ..graph import PathDistances, VoronoiGraph
+from ..graph._distances import robot_points
 from ..maps import OccupancyGrid
 
 __all__ = ["CostDifference", "GridValueIteration", "coarse_free", "coarse_grid", "value_iteration"]
+
+
+def _finite_pose(t: float, x: float, y: float) -> NDArray[np.float64] | None:
+    """The position (2,) metres, or None when the time or a coordinate is NaN or infinite."""
+    p = np.array([x, y], dtype=float)
+    return p if np.isfinite(p).all() and np.isfinite(t) else None
 
 
 def _check_positive(name: str, value: float, *, zero: bool = False) -> float:
@@ -36,13 +43,6 @@ def _check_positive(name: str, value: float, *, zero: bool = False) -> float:
     if not ok:
         raise ParameterError(f"{name} must be a {'non-negative' if zero else 'positive'} finite number (got {value})")
     return value
-
-
-def _robots(robots: ArrayLike | None) -> NDArray[np.float64]:
-    if robots is None:
-        return np.zeros((0, 2))
-    pts = np.asarray(robots, dtype=float).reshape(-1, 2)
-    return pts[np.isfinite(pts).all(axis=1)]
 
 
 def _posterior(log_w: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -232,12 +232,12 @@ class CostDifference:
         self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
     ) -> Estimate | None:
         """Take one pose (metres, seconds; ``theta`` is ignored) and return the estimate."""
-        p = np.array([x, y], dtype=float)
-        if not (np.isfinite(p).all() and np.isfinite(t)):
+        p = _finite_pose(t, x, y)
+        if p is None:
             self.skipped += 1
             return None
         if self._dist is not None:
-            self._dist.update(_robots(robots))
+            self._dist.update(robot_points(robots))
         if self._start is None:
             self._start = p
             self._start_idx = None if self._dist is None else self._attach(p)
@@ -505,7 +505,7 @@ class GridValueIteration:
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
         """(R, C) coarse cells that robot discs ((k, 2) metres) touch."""
-        pts = _robots(robots)
+        pts = robot_points(robots)
         out = np.zeros_like(self.static_free)
         if len(pts) == 0:
             return out
@@ -567,8 +567,8 @@ class GridValueIteration:
         self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
     ) -> Estimate | None:
         """Take one pose (metres, seconds; ``theta`` is ignored) and return the estimate."""
-        p = np.array([x, y], dtype=float)
-        if not (np.isfinite(p).all() and np.isfinite(t)):
+        p = _finite_pose(t, x, y)
+        if p is None:
             self.skipped += 1
             return None
         rc = self._cell_of(p, snap=False)

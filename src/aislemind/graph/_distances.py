@@ -98,7 +98,7 @@ class PathDistances:
         """Which edges discs at these robot positions ((k, 2), metres) would cut."""
         from .. import _jit
 
-        pts = _robots_array(robots)
+        pts = robot_points(robots)
         if pts.size == 0 or len(self._a) == 0:
             return np.zeros(self.graph.n_edges, dtype=bool)
         b = self._buckets
@@ -272,7 +272,8 @@ class PathDistances:
         return m
 
 
-def _robots_array(robots: ArrayLike | None) -> NDArray[np.float64]:
+def robot_points(robots: ArrayLike | None) -> NDArray[np.float64]:
+    """Robot positions as (k, 2) metres, rows with a NaN or infinite value dropped (None: none)."""
     if robots is None:
         return np.zeros((0, 2))
     pts = np.asarray(robots, dtype=float).reshape(-1, 2)
