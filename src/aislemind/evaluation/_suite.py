@@ -59,9 +59,11 @@ from ..twin import (
 from ..twin._fleet import corridor_groups
 from ._run import EvaluationTable, Factory, LegResult, evaluate_legs
 from ._thor import Leg
+from ._worlds import HELDOUT_WORLDS, heldout_parts
 
 __all__ = [
     "BEHAVIOURS",
+    "HELDOUT_WORLDS",
     "SUITE_WORLDS",
     "Method",
     "SuiteWorld",
@@ -86,6 +88,8 @@ __all__ = [
 
 BEHAVIOURS: tuple[str, ...] = ("plain", "change-of-mind", "hesitation", "detour", "wandering")
 SUITE_WORLDS: tuple[str, ...] = ("lab", "large", "gen-4x5")
+# Held-out worlds (evaluation only, never tuned on): defined in _worlds.py; HELDOUT_WORLDS
+# is re-exported here so that both lists sit side by side.
 
 #: Seeds per (world, behaviour): full suite and ``quick`` (one train and one test seed).
 FULL_SEEDS = 12
@@ -129,7 +133,7 @@ def _builtin_goals(name: str, fp: Floorplan) -> tuple[Goal, ...]:
 
 @functools.lru_cache(maxsize=16)
 def suite_world(name: str, resolution: float = 0.05) -> SuiteWorld:
-    """One of :data:`SUITE_WORLDS` rasterised at ``resolution`` metres (cached)."""
+    """One of :data:`SUITE_WORLDS` or :data:`HELDOUT_WORLDS` rasterised at ``resolution`` metres (cached)."""
     if name == "gen-4x5":
         # 6 m x 2.4 m blocks: a 52 m x 24.6 m hall; picking places mid-aisle and on the border lanes
         layout = generate_warehouse(4, 5, block_width=6.0, resolution=resolution, name="gen-4x5")
@@ -145,7 +149,13 @@ def suite_world(name: str, resolution: float = 0.05) -> SuiteWorld:
         fp = load_map(name, resolution=resolution)
         noise = PoseNoise.preset("hololens" if name == "lab" else "vr")
         return SuiteWorld(name, fp, _builtin_goals(name, fp), noise, fleet=2 if name == "lab" else 6)
-    raise ParameterError(f"unknown suite world {name!r} (known: {', '.join(SUITE_WORLDS)})")
+    # -- held-out worlds (_worlds.py) --
+    if name in HELDOUT_WORLDS:
+        fp, goals, noise, fleet = heldout_parts(name, resolution)
+        return SuiteWorld(name, fp, goals, noise, fleet=fleet)
+    # -- end held-out worlds --
+    known = ", ".join(SUITE_WORLDS + HELDOUT_WORLDS)
+    raise ParameterError(f"unknown suite world {name!r} (known: {known})")
 
 
 @functools.lru_cache(maxsize=32)

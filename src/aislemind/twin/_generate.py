@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection, Sequence
+
 from ..maps import Layout, LayoutNode, Rack
 from ..maps._layout import Network
 
@@ -19,6 +21,8 @@ def generate_warehouse(
     border: float = 3.0,
     resolution: float = 0.05,
     name: str | None = None,
+    omit: Collection[tuple[int, int]] = (),
+    pallets: Sequence[tuple[float, float]] = (),
 ) -> Layout:
     """A rectangular hall with ``rows x cols`` rack blocks.
 
@@ -29,19 +33,28 @@ def generate_warehouse(
 
     The hall measures ``2 border + cols block_width + (cols - 1) cross_aisle`` by
     ``2 border + rows block_depth + (rows - 1) aisle`` metres.
+
+    ``omit`` lists ``(row, col)`` blocks left out (row 0 at the bottom, col 0 at the
+    left): their floor stays open, e.g. a staging area; the R nodes and their edges stay.
+    ``pallets`` are centres (x, y), metres, of 1.2 m x 0.8 m Euro pallets added as racks
+    (ids ``P0``, ``P1``, ...). Both default to nothing (the plain grid of blocks).
     """
     if rows < 1 or cols < 1:
         raise ValueError(f"rows and cols must be at least 1 (got {rows}, {cols})")
     width = 2 * border + cols * block_width + (cols - 1) * cross_aisle
     height = 2 * border + rows * block_depth + (rows - 1) * aisle
+    omitted = {(int(a), int(b)) for a, b in omit}
     racks = []
     nodes = []
     for i in range(rows):
         for j in range(cols):
+            if (i, j) in omitted:
+                continue
             x = border + j * (block_width + cross_aisle) + block_width / 2
             y = border + i * (block_depth + aisle) + block_depth / 2
             racks.append(Rack(id=f"B{i}_{j}", x=x, y=y, width=block_width, depth=block_depth))
             nodes.append(LayoutNode(id=f"S{i}_{j}", x=x, y=y, kind="S"))
+    racks.extend(Rack(id=f"P{k}", x=float(px), y=float(py), width=1.2, depth=0.8) for k, (px, py) in enumerate(pallets))
     # R nodes at the crossings of the aisle centre lines (including the border lanes)
     xs = (
         [border / 2]
