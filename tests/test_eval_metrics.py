@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 from aislemind.estimation import IRRATIONAL, UNKNOWN, Estimate
 from aislemind.evaluation import (
+    FRACTIONS,
     accuracy_at_fractions,
     answer_at,
     convergence_fraction,
@@ -19,6 +20,7 @@ from aislemind.evaluation import (
     top1_credit,
     truth_at,
 )
+from aislemind.evaluation._metrics import Commitment, accuracy_now_at_fractions, commitment_shares, time_to_commit
 
 IDS = ("A", "B", "C")
 
@@ -133,3 +135,82 @@ def test_share_of_time_in_unknown_weights_each_estimate_by_how_long_it_holds() -
 def test_estimates_out_of_order_are_rejected() -> None:
     with pytest.raises(ValueError, match="time order"):
         accuracy_at_fractions([est(2.0, A), est(1.0, A)], "A", 0.0, 2.0)
+
+
+def test_the_fraction_grid_has_the_old_tenths_and_the_quarters() -> None:
+    assert FRACTIONS == (0.1, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.9)
+
+
+def test_accuracy_now_scores_against_the_goal_of_the_moment() -> None:
+    # walk 0..10 s: heads for A until 4, stands 4..6 (unknown), then heads for B; final label B
+    truth = [(0.0, "A"), (4.0, UNKNOWN), (6.0, "B")]
+    seq = [est(1.0, A), est(5.0, TIE, state=UNKNOWN), est(7.0, B)]
+    fr = (0.05, 0.2, 0.5, 0.7, 0.9)
+    now = accuracy_now_at_fractions(seq, truth, 0.0, 10.0, fr)
+    # 0.5 s: no estimate yet, truth A -> 0; 2 s: A right; 5 s: standing -> NaN; 7 s, 9 s: B right
+    assert_allclose(now, [0.0, 1.0, np.nan, 1.0, 1.0], rtol=0, atol=0)
+    # against the final label the early A is wrong
+    assert_allclose(accuracy_at_fractions(seq, "B", 0.0, 10.0, fr), [0, 0, 0.5, 1, 1], rtol=0, atol=0)
+    # a tie of the moment's goal shares the credit; irrational truth is skipped too
+    now = accuracy_now_at_fractions([est(0.0, TIE)], [(0.0, "B"), (5.0, IRRATIONAL)], 0.0, 10.0, (0.1, 0.6))
+    assert_allclose(now, [0.5, np.nan], rtol=0, atol=0)
+
+
+def _brute_shares(seq, truth, t_from, t_end, step=1e-3):
+    """Sample the window on a fine grid of midpoints: the answer then and the truth then."""
+    n = round((t_end - t_from) / step)
+    counts = dict.fromkeys(("true", "wrong", UNKNOWN, IRRATIONAL), 0)
+    for i in range(n):
+        t = t_from + (i + 0.5) * step
+        e = answer_at(seq, t)
+        if e.state in (UNKNOWN, IRRATIONAL):
+            counts[e.state] += 1
+        else:
+            counts["true" if e.state == truth_at(truth, t) else "wrong"] += 1
+    return [counts[k] / n for k in ("true", "wrong", UNKNOWN, IRRATIONAL)]
+
+
+def test_commitment_shares_by_hand_and_against_sampling() -> None:
+    irr = (0.0, 0.0, 0.0)
+    truth = [(0.0, "A"), (3.0, IRRATIONAL), (5.0, "B")]
+    seq = [
+        est(1.0, A),  # 1-4: A; truth A 1-3 (true), irrational 3-4 (a goal then: wrong)
+        est(4.0, irr, state=IRRATIONAL, pi=1.0),  # 4-6 irrational
+        est(6.0, TIE, state=UNKNOWN),  # 6-7 unknown
+        est(7.0, A),  # 7-8 A while truth B: wrong
+        est(8.0, B),  # 8-10 B: true
+    ]
+    got = commitment_shares(seq, truth, 10.0)
+    # the window starts at the first estimate (1 s): 9 s; before it there is no answer
+    assert_allclose(got.as_tuple(), [4 / 9, 2 / 9, 1 / 9, 2 / 9], rtol=1e-12)
+    assert sum(got.as_tuple()) == pytest.approx(1.0, rel=1e-12)
+    assert_allclose(got.as_tuple(), _brute_shares(seq, truth, 1.0, 10.0), atol=2e-3)
+    late = commitment_shares(seq, truth, 10.0, t_from=5.0)
+    # 5-6 irrational, 6-7 unknown, 7-8 wrong, 8-10 true, of 5 s
+    assert_allclose(late.as_tuple(), [2 / 5, 1 / 5, 1 / 5, 1 / 5], rtol=1e-12)
+    assert_allclose(late.as_tuple(), _brute_shares(seq, truth, 5.0, 10.0), atol=2e-3)
+    # a recogniser without the state: the same shares, irrational not applicable
+    base = commitment_shares(seq[:1] + seq[2:], truth, 10.0, irrational=False)
+    assert base.true_goal == pytest.approx(4 / 9) and base.wrong_goal == pytest.approx(4 / 9)
+    assert math.isnan(base.irrational)
+    assert all(math.isnan(v) for v in commitment_shares([], truth, 10.0).as_tuple())
+    assert isinstance(got, Commitment)
+
+
+def test_commitment_shares_of_a_window_without_duration_count_estimates() -> None:
+    seq = [est(2.0, A), est(2.0, TIE, state=UNKNOWN)]
+    got = commitment_shares(seq, [(0.0, "A")], 2.0)
+    assert_allclose(got.as_tuple(), [0.5, 0.0, 0.5, 0.0], rtol=0, atol=0)
+
+
+def test_time_to_commit_is_the_first_estimate_of_the_final_run_of_the_label() -> None:
+    seq = [est(1.0, A), est(2.0, B), est(3.0, TIE, state=UNKNOWN), est(4.5, B), est(6.0, B)]
+    assert time_to_commit(seq, "B", 0.5) == pytest.approx(4.0, rel=1e-12)
+    # right from the first estimate on: the time until that estimate, not 0
+    assert time_to_commit(seq[3:], "B", 0.5) == pytest.approx(4.0, rel=1e-12)
+    assert time_to_commit([est(0.5, B)], "B", 0.5) == 0.0
+    # ends wrong, or no estimate: never
+    assert math.isnan(time_to_commit(seq, "A", 0.0))
+    assert math.isnan(time_to_commit([], "A", 0.0))
+    # the state counts, not the best goal: unknown with B on top is no commitment
+    assert math.isnan(time_to_commit([est(1.0, B, state=UNKNOWN)], "B", 0.0))

@@ -10,6 +10,7 @@ last estimate at or before t; before its first estimate it has no answer (wrong)
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,19 +19,23 @@ from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
 
 __all__ = [
     "FRACTIONS",
+    "Commitment",
     "accuracy_at_fractions",
+    "accuracy_now_at_fractions",
     "answer_at",
+    "commitment_shares",
     "convergence_fraction",
     "detection_delays",
     "false_alarms_per_hour",
     "state_share",
+    "time_to_commit",
     "top1_credit",
     "top_goals",
     "truth_at",
 ]
 
-#: Fractions of a walk observed at which top-1 accuracy is reported.
-FRACTIONS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+#: Fractions of a walk observed at which top-1 accuracy is reported (tenths, and quarters).
+FRACTIONS: tuple[float, ...] = (0.1, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.9)
 
 Timeline = Sequence[tuple[float, str]]
 
@@ -223,3 +228,161 @@ def state_share(estimates: Sequence[Estimate], state: str = UNKNOWN, *, t_end: f
     if total <= 0:
         return float(hit.mean())
     return float(held[hit].sum() / total)
+
+
+def accuracy_now_at_fractions(
+    estimates: Sequence[Estimate],
+    truth: Timeline,
+    t0: float,
+    t1: float,
+    fractions: Sequence[float] = FRACTIONS,
+) -> NDArray[np.float64]:
+    """Top-1 credit against the goal the walker heads to at each fraction observed.
+
+    As :func:`accuracy_at_fractions`, but at fraction f the answer is scored against
+    ``truth_at(truth, t0 + f (t1 - t0))`` instead of the final label; NaN where the
+    truth then is not a goal ('unknown', 'irrational' or before the timeline starts).
+    Average over walks with ``nanmean``.
+
+    Parameters
+    ----------
+    estimates : sequence of Estimate
+    truth : sequence of (float, str)
+        The truth timeline.
+    t0, t1 : float
+        Start and end of the walk, seconds.
+    fractions : sequence of float in [0, 1]
+
+    Returns
+    -------
+    (len(fractions),) ndarray of float in [0, 1] or NaN
+    """
+    times = _times(estimates)
+    out = np.full(len(fractions), np.nan)
+    for k, f in enumerate(fractions):
+        t = t0 + f * (t1 - t0)
+        goal = truth_at(truth, t)
+        if not _is_goal(goal):
+            continue
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        out[k] = top1_credit(estimates[i] if i >= 0 else None, str(goal))
+    return out
+
+
+@dataclass(frozen=True)
+class Commitment:
+    """Shares of time by what the recogniser's most likely state says (they sum to 1).
+
+    Attributes
+    ----------
+    true_goal : float
+        The state is the goal the truth timeline names at that moment.
+    wrong_goal : float
+        The state is another goal -- also any goal while the truth is 'unknown' or
+        'irrational'.
+    unknown : float
+        The state is 'unknown'.
+    irrational : float
+        The state is 'irrational' (NaN for a recogniser without that state).
+    """
+
+    true_goal: float
+    wrong_goal: float
+    unknown: float
+    irrational: float
+
+    @classmethod
+    def nan(cls) -> Commitment:
+        return cls(float("nan"), float("nan"), float("nan"), float("nan"))
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        """``(true_goal, wrong_goal, unknown, irrational)``."""
+        return (self.true_goal, self.wrong_goal, self.unknown, self.irrational)
+
+
+def commitment_shares(
+    estimates: Sequence[Estimate],
+    truth: Timeline,
+    t_end: float,
+    *,
+    t_from: float | None = None,
+    irrational: bool = True,
+) -> Commitment:
+    """Shares of time in which the most likely state is the true goal, a wrong goal, unknown, irrational.
+
+    Time-weighted like :func:`state_share`: each estimate holds from its time until the
+    next one, the last until ``t_end``. The window runs from ``t_from`` (default: the
+    first estimate) to ``t_end``; time in it before the first estimate (no answer yet)
+    belongs to no category and is left out, so the four shares sum to 1. Estimate times
+    and truth changes are both break points, so an estimate that holds across a change
+    of the truth counts on each side of it. When the window spans no time the share of
+    estimates at ``t_from`` ... ``t_end`` is used; NaN without any estimate in it.
+
+    Parameters
+    ----------
+    estimates : sequence of Estimate
+    truth : sequence of (float, str)
+        The truth timeline (:func:`truth_at` gives the true state at each moment).
+    t_end : float
+        End of the walk, seconds.
+    t_from : float, optional
+        Start of the window, e.g. half-way through the walk for its second half.
+    irrational : bool
+        Whether the recogniser has an irrational state; False makes that share NaN
+        (such a recogniser never says it, so a 0 would be no achievement).
+
+    Returns
+    -------
+    Commitment
+    """
+    if not estimates:
+        return Commitment.nan()
+    times = _times(estimates)
+    start = max(float(times[0]), float(times[0] if t_from is None else t_from))
+    end = max(float(t_end), start)
+    shares = np.zeros(4)  # true goal, wrong goal, unknown, irrational
+
+    def category(state: str, true: str | None) -> int:
+        if state == UNKNOWN:
+            return 2
+        if state == IRRATIONAL:
+            return 3
+        return 0 if state == true else 1
+
+    if end > start:
+        inner = {float(t) for t in times if start < t < end} | {float(t) for t, _ in truth if start < t < end}
+        bounds = sorted({start, end, *inner})
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            e = estimates[int(np.searchsorted(times, a, side="right")) - 1]  # a >= the first estimate
+            shares[category(e.state, truth_at(truth, a))] += b - a
+        shares /= end - start
+    else:
+        inside = [e for e in estimates if start <= e.t <= end]
+        if not inside:
+            inside = [answer_at(estimates, start)]  # type: ignore[list-item]
+        for e in inside:
+            shares[category(e.state, truth_at(truth, e.t))] += 1.0 / len(inside)
+    return Commitment(
+        float(shares[0]), float(shares[1]), float(shares[2]), float(shares[3]) if irrational else float("nan")
+    )
+
+
+def time_to_commit(estimates: Sequence[Estimate], label: str, t0: float) -> float:
+    """Seconds from the start of the walk until the state is ``label`` for good.
+
+    The result is ``t_k - t0`` for the estimate k that follows the last estimate whose
+    state is not ``label`` (the first estimate when every state is ``label``); NaN when
+    the last estimate's state is not ``label`` or there is none. Divide by the walk's
+    duration for the fraction. Unlike :func:`convergence_fraction` (``use='state'``) an
+    answer that is right from the first estimate on still takes the time until that
+    estimate.
+    """
+    if not estimates:
+        return float("nan")
+    times = _times(estimates)
+    right = np.array([e.state == label for e in estimates])
+    if not right[-1]:
+        return float("nan")
+    wrong = np.flatnonzero(~right)
+    k = 0 if wrong.size == 0 else int(wrong[-1]) + 1
+    return float(max(times[k] - t0, 0.0))
