@@ -1,0 +1,88 @@
+"""Walking distance fields: the length of the shortest walk from every free cell to a goal.
+
+A person crossing open floor walks a straight line; round an obstacle, the shortest way
+that hugs its corners. Neither is a path along the Voronoi graph, which meanders through
+open space. The walking distance to a goal is the viscosity solution of the eikonal
+equation ``|∇D| = 1`` on the free cells with ``D = 0`` at the goal, which the fast
+marching method (scikit-fmm, second order) solves once per goal in about 0.02 µs per cell.
+Measured against exact shortest paths (a visibility graph over rectangle corners) it is
+within 1 % beyond a metre in open space, and within 2 % (median 1 %) round corners
+(``tests/test_field.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._errors import GoalError
+from ..maps import OccupancyGrid
+
+__all__ = ["walking_distance_field", "sample_field"]
+
+_SEED_CELLS = 3.0  # radius of the exact (straight-line) seed disc round the goal, cells
+
+
+def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.float32]:
+    """Walking distance from the centre of every cell to the point ``xy``, metres.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    xy : (2,) array_like
+        The goal, world metres; it must lie on a free cell.
+
+    Returns
+    -------
+    (rows, cols) ndarray of float32
+        Metres; ``inf`` on obstacle cells and on free cells that no walk reaches.
+
+    Notes
+    -----
+    Cells within a few cells of the goal (and in sight of it) take the straight-line
+    distance exactly; fast marching (second order) fills the rest of the free space
+    from that seed. Obstacle cells are masked: no walk passes through them.
+    """
+    import skfmm  # imported here: graphs that never need a field do not pay for it
+
+    p = np.asarray(xy, dtype=float).reshape(2)
+    rc = grid.world_to_continuous(p)
+    rows, cols = grid.shape
+    cell = np.floor(rc).astype(np.intp)
+    if not (0 <= cell[0] < rows and 0 <= cell[1] < cols) or not grid.free[cell[0], cell[1]]:
+        raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
+    res = grid.resolution
+    rr = np.arange(rows, dtype=float)[:, None] + 0.5 - rc[0]
+    cc = np.arange(cols, dtype=float)[None, :] + 0.5 - rc[1]
+    straight = np.hypot(rr, cc)  # cells
+    # the seed disc must not reach past a wall: keep it inside the goal's clearance
+    clear = float(grid._clearance_cells[cell[0], cell[1]])
+    r0 = float(np.clip(clear - 1.0, 0.75, _SEED_CELLS))
+    phi = np.ma.MaskedArray(straight - r0, mask=~grid.free)
+    out = np.full(grid.shape, np.inf, dtype=np.float32)
+    try:
+        d = skfmm.distance(phi, dx=1.0, order=2)
+    except ValueError:  # no zero contour in the free space (a one-cell room): straight line
+        out[grid.free] = (straight[grid.free] * res).astype(np.float32)
+        return out
+    dd = np.ma.getdata(d).astype(float) + r0
+    reached = ~np.ma.getmaskarray(d) & grid.free & np.isfinite(dd)
+    seed = (straight <= r0) & grid.free
+    dd = np.where(seed, straight, dd)
+    out[reached | seed] = (dd[reached | seed] * res).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
+def sample_field(field: NDArray[np.float32], grid: OccupancyGrid, points: ArrayLike) -> NDArray[np.float64]:
+    """Walking distance at world points (..., 2), metres: bilinear between cell centres.
+
+    Only the free (finite) neighbours take part, their weights renormalised, so a point
+    next to a wall reads the floor beside it, not the wall. ``inf`` where the point's
+    four neighbouring cell centres are all unreachable or off the map.
+    """
+    from .._jit import field_sample
+
+    pts = np.asarray(points, dtype=float)
+    rc = grid.world_to_continuous(pts.reshape(-1, 2))
+    return field_sample(np.asarray(field, np.float32)[None], rc)[:, 0].reshape(pts.shape[:-1])
