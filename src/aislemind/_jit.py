@@ -508,3 +508,96 @@ def visible_from(o0, o1, free, n_rays):
             limit = min(reach[lo], reach[(lo + 1) % n_rays])
             mask[r, c] = math.hypot(dr, dc) <= limit + 0.5
     return mask
+
+
+# -- walking distance fields and the rational walker's evidence -------------------------
+@njit(cache=True, nogil=True)
+def field_sample(fields, rc):
+    """(P, g) bilinear samples of the (g, rows, cols) fields at continuous (row, col) points.
+
+    The four cell centres round each point take part where finite (free and reached),
+    their weights renormalised; ``inf`` where none is.
+    """
+    n_goals, rows, cols = fields.shape
+    n = rc.shape[0]
+    out = np.full((n, n_goals), np.inf)
+    for i in range(n):
+        y = rc[i, 0] - 0.5
+        x = rc[i, 1] - 0.5
+        r0 = math.floor(y)
+        c0 = math.floor(x)
+        fy = y - r0
+        fx = x - c0
+        for j in range(n_goals):
+            total = 0.0
+            mass = 0.0
+            plain = 0.0
+            count = 0
+            for dr in range(2):
+                r = int(r0) + dr
+                if r < 0 or r >= rows:
+                    continue
+                wy = fy if dr else 1.0 - fy
+                for dc in range(2):
+                    c = int(c0) + dc
+                    if c < 0 or c >= cols:
+                        continue
+                    v = fields[j, r, c]
+                    if v < np.inf:
+                        w = wy * (fx if dc else 1.0 - fx)
+                        total += w * v
+                        mass += w
+                        plain += v
+                        count += 1
+            if mass > 1e-9:
+                out[i, j] = total / mass
+            elif count:  # the point sits on the centre of an unreached cell: its finite neighbours
+                out[i, j] = plain / count
+    return out
+
+
+@njit(cache=True, nogil=True)
+def rational_loglik(d_all, ok, beta):
+    """(g,) log-likelihood ratio of the real move under each goal against a random move.
+
+    A walker heading for goal j picks among the alternative moves (rows 1.. of
+    ``d_all``, (P, H, g) distances in metres, with ``ok`` (P, H)) with probability
+    ``∝ exp(−β D_j)``; a random walker picks uniformly. The ratio for the real move
+    (row 0, heading slot 0) is ``exp(−β d_j) / mean_a exp(−β D_aj)``, taken in logs
+    (alternatives that cannot reach j count with probability 0). Returned with
+    ``defined`` (g,): False where no alternative reaches j or the real pose itself
+    has no distance (no evidence; the caller treats it as a ratio of 1), and with a
+    goal the real pose cannot reach marked ``cut`` (a worst-case ratio).
+    """
+    n_pos, n_head, n_goals = d_all.shape
+    out = np.zeros(n_goals)
+    defined = np.zeros(n_goals, dtype=np.bool_)
+    cut = np.zeros(n_goals, dtype=np.bool_)
+    if not ok[0, 0]:
+        return out, defined, cut
+    for j in range(n_goals):
+        lo = np.inf
+        count = 0
+        for p in range(1, n_pos):
+            for h in range(n_head):
+                if ok[p, h]:
+                    count += 1
+                    v = d_all[p, h, j]
+                    if v < lo:
+                        lo = v
+        if count == 0 or not lo < np.inf:
+            continue
+        s = 0.0
+        for p in range(1, n_pos):
+            for h in range(n_head):
+                if ok[p, h]:
+                    v = d_all[p, h, j]
+                    if v < np.inf:
+                        s += math.exp(-beta * (v - lo))
+        d = d_all[0, 0, j]
+        defined[j] = True
+        if d < np.inf:
+            out[j] = -beta * (d - lo) - math.log(s / count)
+        else:
+            cut[j] = True
+    return out, defined, cut
