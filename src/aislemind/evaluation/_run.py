@@ -23,15 +23,19 @@ from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
 from ..graph import VoronoiGraph
 from ._metrics import (
     FRACTIONS,
+    Commitment,
     accuracy_at_fractions,
+    accuracy_now_at_fractions,
+    commitment_shares,
     convergence_fraction,
     detection_delays,
     false_alarms_per_hour,
     state_share,
+    time_to_commit,
 )
 from ._thor import Leg
 
-__all__ = ["EvaluationTable", "LegResult", "evaluate_legs", "markdown_table", "replay_leg"]
+__all__ = ["EvaluationTable", "LegResult", "evaluate_legs", "has_irrational_state", "markdown_table", "replay_leg"]
 
 
 class Recognizer(Protocol):
@@ -43,9 +47,52 @@ class Recognizer(Protocol):
 Factory = Callable[[VoronoiGraph], Recognizer]
 
 
+def has_irrational_state(recognizer: object) -> bool:
+    """Whether a recogniser can say 'irrational'.
+
+    Its ``has_irrational_state`` attribute when it has one; else False for the
+    baselines of :mod:`aislemind.evaluation._baselines` (they have no such state) and
+    True for anything else (the estimator).
+    """
+    flag = getattr(recognizer, "has_irrational_state", None)
+    if flag is not None:
+        return bool(flag)
+    from ._baselines import CostDifference, GridValueIteration
+
+    return not isinstance(recognizer, (CostDifference, GridValueIteration))
+
+
 @dataclass(frozen=True)
 class LegResult:
-    """Scores of one leg (see :mod:`aislemind.evaluation._metrics` for the definitions)."""
+    """Scores of one leg (see :mod:`aislemind.evaluation._metrics` for the definitions).
+
+    Attributes
+    ----------
+    correct : (len(fractions),) ndarray
+        Top-1 credit against the final label at each fraction observed
+        (:func:`accuracy_at_fractions`).
+    correct_now : (len(fractions),) ndarray
+        Top-1 credit against the goal the truth names at that moment, NaN where it names
+        none (:func:`accuracy_now_at_fractions`).
+    commitment, commitment_late : Commitment
+        Shares of time the most likely state is the true goal (of the moment), a wrong
+        goal, unknown, irrational (:func:`commitment_shares`), over the whole leg and
+        over its second half (from ``t0 + (t1 - t0) / 2``); irrational is NaN when
+        ``has_irrational`` is False.
+    time_to_commit : float
+        Seconds from the leg's start until the state is the final label for good
+        (:func:`time_to_commit`); NaN if never.
+    commit_fraction : float
+        ``time_to_commit`` over the leg's duration (NaN if never; 0 for a zero-length leg
+        that commits).
+    has_irrational : bool
+        Whether the recogniser has an irrational state (:func:`has_irrational_state`).
+    seconds_per_update : float
+        Mean wall time of the warm updates: every update but the leg's first, which
+        carries one-off work (compilation, caches); NaN when there is no second update.
+    n_timed : int
+        Updates in ``seconds_per_update``.
+    """
 
     source: str
     label: str
@@ -60,6 +107,13 @@ class LegResult:
     delays: tuple[float, ...]
     seconds_per_update: float
     error: str | None = None
+    correct_now: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    commitment: Commitment = field(default_factory=Commitment.nan)
+    commitment_late: Commitment = field(default_factory=Commitment.nan)
+    time_to_commit: float = float("nan")
+    commit_fraction: float = float("nan")
+    has_irrational: bool = True
+    n_timed: int = 0
 
 
 def replay_leg(
@@ -70,12 +124,14 @@ def replay_leg(
     With ``on_error='record'`` an exception in ``update`` ends the leg there: the error
     is kept in ``LegResult.error`` and the leg is scored on the estimates made before it
     (the last one holds to the end). The default re-raises: a failing update is a bug.
+    The first update of the leg is not timed (``LegResult.seconds_per_update`` is warm).
     """
     if on_error not in ("raise", "record"):
         raise ValueError(f"on_error must be 'raise' or 'record' (got {on_error!r})")
     rec = factory(graph)
     estimates: list[Estimate] = []
     spent = 0.0
+    n_timed = 0
     error = None
     for k, (t, x, y, theta) in enumerate(leg.poses):
         robots = None if leg.robots is None else leg.robots[k]
@@ -88,11 +144,16 @@ def replay_leg(
             error = f"pose {k} (t={t:.2f} s): {type(exc).__name__}: {exc}"
             break
         finally:
-            spent += time.perf_counter() - t_start
+            if k > 0:  # the first call of a leg does one-off work (compilation, caches)
+                spent += time.perf_counter() - t_start
+                n_timed += 1
         if e is not None:
             estimates.append(e)
     t0, t1 = leg.t0, leg.t1
     alarms, hours = false_alarms_per_hour(estimates, leg.truth, t_end=t1)
+    irrational = has_irrational_state(rec)
+    commit = time_to_commit(estimates, leg.label, t0)
+    span = t1 - t0
     return LegResult(
         source=leg.source,
         label=leg.label,
@@ -105,8 +166,15 @@ def replay_leg(
         alarms=alarms,
         rational_hours=hours,
         delays=tuple(detection_delays(estimates, leg.truth, t_end=t1)),
-        seconds_per_update=spent / max(len(leg.poses), 1),
+        seconds_per_update=spent / n_timed if n_timed else float("nan"),
         error=error,
+        correct_now=accuracy_now_at_fractions(estimates, leg.truth, t0, t1, fractions),
+        commitment=commitment_shares(estimates, leg.truth, t1, irrational=irrational),
+        commitment_late=commitment_shares(estimates, leg.truth, t1, t_from=t0 + 0.5 * span, irrational=irrational),
+        time_to_commit=commit,
+        commit_fraction=(commit / span if span > 0 else 0.0) if np.isfinite(commit) else float("nan"),
+        has_irrational=irrational,
+        n_timed=n_timed,
     )
 
 
@@ -133,6 +201,64 @@ class EvaluationTable:
         return np.mean([r.correct for r in self.legs], axis=0)
 
     @property
+    def accuracy_now(self) -> NDArray[np.float64]:
+        """(len(fractions),) mean over legs of the top-1 credit against the goal of the moment.
+
+        Legs whose truth names no goal at a fraction are left out there (``nanmean``); NaN
+        where no leg counts.
+        """
+        if not self.legs:
+            return np.full(len(self.fractions), np.nan)
+        return _nanmean(np.array([r.correct_now for r in self.legs], float), axis=0)
+
+    @property
+    def has_irrational(self) -> bool:
+        """Whether the recogniser can say 'irrational' (any leg says so; False without legs)."""
+        return any(r.has_irrational for r in self.legs)
+
+    @property
+    def commitment(self) -> Commitment:
+        """Mean over legs of :attr:`LegResult.commitment` (irrational NaN without that state)."""
+        return self._mean_commitment([r.commitment for r in self.legs])
+
+    @property
+    def commitment_late(self) -> Commitment:
+        """Mean over legs of :attr:`LegResult.commitment_late` (the legs' second halves)."""
+        return self._mean_commitment([r.commitment_late for r in self.legs])
+
+    def _mean_commitment(self, items: Sequence[Commitment]) -> Commitment:
+        if not items:
+            return Commitment.nan()
+        m = _nanmean(np.array([c.as_tuple() for c in items], float), axis=0)
+        return Commitment(*(float(v) for v in m))
+
+    @property
+    def committed(self) -> float:
+        """Share of legs whose state ends at the final label and stays there from some estimate on."""
+        return float(np.mean([np.isfinite(r.time_to_commit) for r in self.legs])) if self.legs else float("nan")
+
+    @property
+    def median_time_to_commit(self) -> float:
+        """Median over all legs of the seconds until the state is the final label for good.
+
+        Legs that never commit count as infinitely late, so the median is ``inf`` when
+        at least half of the legs never commit (NaN without legs).
+        """
+        return self._median_late([r.time_to_commit for r in self.legs])
+
+    @property
+    def median_commit_fraction(self) -> float:
+        """As :attr:`median_time_to_commit`, as a fraction of each leg's duration."""
+        return self._median_late([r.commit_fraction for r in self.legs])
+
+    @staticmethod
+    def _median_late(values: Sequence[float]) -> float:
+        if not values:
+            return float("nan")
+        v = np.array(values, float)
+        return float(np.median(np.where(np.isfinite(v), v, np.inf)))
+
+    @property
     def converged(self) -> float:
         """Share of legs whose answer is right at the end and stays right from some point on."""
         return float(np.mean([np.isfinite(r.convergence) for r in self.legs])) if self.legs else float("nan")
@@ -151,7 +277,13 @@ class EvaluationTable:
 
     @property
     def false_alarms_per_hour(self) -> float:
-        """Entries into 'irrational' while the truth is a goal, per hour of such time, over all legs."""
+        """Entries into 'irrational' while the truth is a goal, per hour of such time, over all legs.
+
+        NaN for a recogniser without an irrational state (it cannot raise an alarm) and
+        when there is no such time.
+        """
+        if not self.has_irrational:
+            return float("nan")
         hours = sum(r.rational_hours for r in self.legs)
         return sum(r.alarms for r in self.legs) / hours if hours > 0 else float("nan")
 
@@ -168,15 +300,26 @@ class EvaluationTable:
 
     @property
     def ms_per_update(self) -> float:
-        """Mean wall time of one update call, milliseconds (all legs, weighted by poses)."""
-        n = sum(r.n_poses for r in self.legs)
-        return 1e3 * sum(r.seconds_per_update * r.n_poses for r in self.legs) / n if n else float("nan")
+        """Mean wall time of one warm update call, milliseconds (all timed updates of all legs).
+
+        The first update of each leg is not timed (see :attr:`LegResult.seconds_per_update`).
+        """
+        timed = [r for r in self.legs if r.n_timed > 0]
+        n = sum(r.n_timed for r in timed)
+        return 1e3 * sum(r.seconds_per_update * r.n_timed for r in timed) / n if n else float("nan")
 
     def summary(self) -> dict[str, float]:
-        """The aggregates as one flat dict (accuracy keys ``acc@10`` ... ``acc@90``)."""
+        """The aggregates as one flat dict.
+
+        Keys ``acc@10`` ... ``acc@90`` (top-1 against the final label), ``now@10`` ...
+        (against the goal of the moment), ``commit_true`` / ``commit_wrong`` /
+        ``commit_unknown`` / ``commit_irrational`` and the same with ``late_`` for the
+        second halves, ``committed``, ``commit_s``, ``commit_at``, and the other properties.
+        """
         out: dict[str, float] = {
             f"acc@{round(100 * f)}": float(a) for f, a in zip(self.fractions, self.accuracy, strict=True)
         }
+        out.update({f"now@{round(100 * f)}": float(a) for f, a in zip(self.fractions, self.accuracy_now, strict=True)})
         out.update(
             converged=self.converged,
             median_convergence=self.median_convergence,
@@ -184,6 +327,9 @@ class EvaluationTable:
             false_alarms_per_hour=self.false_alarms_per_hour,
             ms_per_update=self.ms_per_update,
         )
+        for prefix, c in (("commit_", self.commitment), ("late_commit_", self.commitment_late)):
+            out.update({prefix + k: v for k, v in zip(_COMMIT_KEYS, c.as_tuple(), strict=True)})
+        out.update(committed=self.committed, commit_s=self.median_time_to_commit, commit_at=self.median_commit_fraction)
         return out
 
 
@@ -215,6 +361,16 @@ def markdown_table(tables: Sequence[EvaluationTable], *, digits: int = 2) -> str
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+_COMMIT_KEYS = ("true", "wrong", "unknown", "irrational")
+
+
+def _nanmean(x: NDArray[np.float64], axis: int) -> NDArray[np.float64]:
+    """``np.nanmean`` without the warning on all-NaN slices (they give NaN)."""
+    finite = np.isfinite(x)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(finite.any(axis=axis), np.where(finite, x, 0.0).sum(axis=axis) / finite.sum(axis=axis), np.nan)
 
 
 # -- parallel plumbing --------------------------------------------------------
