@@ -79,11 +79,12 @@ def test_happy_path(tmp_path):
 
 
 def test_robots_cut_edges(tmp_path):
-    # a robot in the middle aisle (y 7..11) of the example warehouse from t = 5 s
+    # a robot in the middle aisle (y 7..11) of the example warehouse from t = 5 s; it leaves
+    # 1 m beside it, so it cuts only for a worker wider than that
     (tmp_path / "robots.jsonl").write_text(
         '{"t": 0, "robots": []}\nnot json\n{"t": 5, "robots": [{"id": "r1", "x": 15.0, "y": 9.0}]}\n'
     )
-    base = ("graph", "--map", "example", "--resolution", 0.1, "--robots", "robots.jsonl")
+    base = ("graph", "--map", "example", "--resolution", 0.1, "--robots", "robots.jsonl", "--worker-width", 1.5)
     proc = run(*base, "--at", 6, "-o", "late.json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "aislemind: warning: robots.jsonl: 1 record skipped" in proc.stderr

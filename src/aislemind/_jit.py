@@ -413,10 +413,50 @@ def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
 
 # -- robots on the graph -------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def discs_cut(a, b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shape, reach, robots, radius):
-    """(n_edges,) which edges have a segment a[s] -> b[s] (owned by edge ``owner[s]``)
-    within ``radius`` of a robot.
+def _narrowest_gap(ax, ay, bx, by, ca, cb, px, py, radius):
+    """Smallest ``c(x) + |x - p| - radius`` over the points x of segment a -> b within
+    ``radius`` of p, metres (``inf`` if none is).
 
+    ``c`` (the clearance, metres) runs linearly from ``ca`` at a to ``cb`` at b. Along
+    the segment (arc length s) the quantity is ``ca + k s + hypot(s - s0, h)`` with
+    ``k = (cb - ca) / L``, s0 the foot of p and h its distance from the line: convex
+    in s, least at ``s0 - k h / sqrt(1 - k^2)`` when ``|k| < 1`` (else at the end it
+    falls towards), clipped to the part inside the disc.
+    """
+    dx, dy = bx - ax, by - ay
+    length = math.hypot(dx, dy)
+    if length <= 0.0:
+        d = math.hypot(px - ax, py - ay)
+        return min(ca, cb) + d - radius if d <= radius else np.inf
+    ux, uy = dx / length, dy / length
+    s0 = (px - ax) * ux + (py - ay) * uy
+    h = abs((px - ax) * uy - (py - ay) * ux)
+    if h > radius:
+        return np.inf
+    half = math.sqrt(max(radius * radius - h * h, 0.0))
+    lo = max(s0 - half, 0.0)
+    hi = min(s0 + half, length)
+    if lo > hi:  # only rounding separates the disc from the segment: its nearest point
+        lo = hi = min(max(s0, 0.0), length)
+    k = (cb - ca) / length
+    if k <= -1.0:
+        s = hi
+    elif k >= 1.0:
+        s = lo
+    else:
+        s = min(max(s0 - k * h / math.sqrt(1.0 - k * k), lo), hi)
+    return ca + k * s + math.hypot(s - s0, h) - radius
+
+
+@njit(cache=True, nogil=True)
+def discs_cut(a, b, clear_a, clear_b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shape, reach, robots, radius, width):
+    """(n_edges,) which edges robots cut: those with a segment a[s] -> b[s] (owned by
+    edge ``owner[s]``) that comes within ``radius`` of a robot where the free width
+    beside the disc is less than ``width`` (metres; ``inf``: wherever the disc meets it).
+
+    The free width beside the disc at a point x of the segment inside the disc is
+    estimated as ``c(x) + |x - p| - radius`` (see :func:`_narrowest_gap`), with the
+    clearance c interpolated linearly between ``clear_a[s]`` and ``clear_b[s]``.
     Segments are bucketed by midpoint in square cells of ``cell`` metres from
     ``origin`` (``shape`` = (ny, nx) cells; bucket i holds
     ``bucket_seg[bucket_start[i]:bucket_start[i + 1]]``); ``reach`` = radius + half the
@@ -424,6 +464,7 @@ def discs_cut(a, b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shap
     """
     out = np.zeros(n_edges, dtype=np.bool_)
     ny, nx = shape
+    every = not width < np.inf
     for r in range(robots.shape[0]):
         px, py = robots[r, 0], robots[r, 1]
         x0 = max(int(math.floor((px - reach - origin[0]) / cell)), 0)
@@ -436,7 +477,11 @@ def discs_cut(a, b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shap
                 for q in range(bucket_start[i], bucket_start[i + 1]):
                     s = bucket_seg[q]
                     e = owner[s]
-                    if not out[e] and _segment_point(a[s, 0], a[s, 1], b[s, 0], b[s, 1], px, py) <= radius:
+                    if out[e] or _segment_point(a[s, 0], a[s, 1], b[s, 0], b[s, 1], px, py) > radius:
+                        continue
+                    if every or _narrowest_gap(
+                        a[s, 0], a[s, 1], b[s, 0], b[s, 1], clear_a[s], clear_b[s], px, py, radius
+                    ) < width:
                         out[e] = True
     return out
 
@@ -512,13 +557,15 @@ def visible_from(o0, o1, free, n_rays):
 
 # -- walking distance fields and the rational walker's evidence -------------------------
 @njit(cache=True, nogil=True)
-def field_sample(fields, rc):
-    """(P, g) bilinear samples of the (g, rows, cols) fields at continuous (row, col) points.
+def field_sample(fields, cols, rc):
+    """(P, g) bilinear samples of the fields ``fields[cols]`` ((n, rows, cols) with ``cols``
+    (g,) indices) at continuous (row, col) points.
 
     The four cell centres round each point take part where finite (free and reached),
     their weights renormalised; ``inf`` where none is.
     """
-    n_goals, rows, cols = fields.shape
+    n_goals = cols.shape[0]
+    rows, n_cols = fields.shape[1], fields.shape[2]
     n = rc.shape[0]
     out = np.full((n, n_goals), np.inf)
     for i in range(n):
@@ -540,9 +587,9 @@ def field_sample(fields, rc):
                 wy = fy if dr else 1.0 - fy
                 for dc in range(2):
                     c = int(c0) + dc
-                    if c < 0 or c >= cols:
+                    if c < 0 or c >= n_cols:
                         continue
-                    v = fields[j, r, c]
+                    v = fields[cols[j], r, c]
                     if v < np.inf:
                         w = wy * (fx if dc else 1.0 - fx)
                         total += w * v

@@ -89,6 +89,7 @@ def graph(
     node_spacing: Annotated[float | None, typer.Option(help="Insert a node at least every this many metres.")] = None,
     prune: Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")] = "spurs",
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
+    worker_width: Annotated[float, typer.Option(help="Robots cut only where they leave less free width beside them, metres.")] = 0.6,
     goal_tolerance: Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")] = 0.5,
 ) -> None:
     """Build the Voronoi graph of a floorplan with path distances to the goals."""
@@ -101,7 +102,7 @@ def graph(
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         g = build_graph(fp.grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
-        dist = PathDistances(g, robot_radius=robot_radius)
+        dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
         if robots is not None:
             track, report = read_robots(robots)

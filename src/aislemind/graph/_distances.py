@@ -29,28 +29,74 @@ def segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64], p: ND
 class PathDistances:
     """Shortest path distance along the graph from every node to every goal (n x g).
 
-    Robots are discs; an edge whose polyline comes within ``robot_radius`` of a
-    robot's centre is cut. :meth:`update` recomputes the distances only when the
-    set of cut edges changed, and then only for the goals the change can affect:
-    a goal is searched again (one Dijkstra search on the graph) when a newly cut
-    edge is tight for it (``d_u + w <= d_v`` either way, so it may lie on a shortest
-    path) or a newly freed edge is not strictly slack. Otherwise its column still
-    solves the Bellman equations of the new graph exactly, so the result is
-    bit-for-bit what a fresh Dijkstra gives (tested). A goal cut off from a node is
-    ``inf`` there, never an error.
+    Robots are discs of ``robot_radius``. A robot cuts an edge only where it blocks
+    the way: where the edge's polyline passes within ``robot_radius`` of the robot's
+    centre p *and* the free width left beside the disc there is narrower than a
+    worker (``worker_width``). The edges of the Voronoi graph run along the middle of
+    the free space, so at a point x of an edge with clearance c(x) (distance to the
+    nearest obstacle, from the grid's distance transform) the free space reaches
+    about c(x) to either side; a disc at offset o = |x - p| from x leaves
+    ``c - o - r`` on its own side and ``c + o - r`` on the other, the wider side.
+    An edge is cut when, at some point x of it inside the disc,
+
+    ``c(x) + |x - p| - robot_radius < worker_width``.
+
+    - In a corridor c is constant, and the least value is at the foot of the
+      perpendicular from p: ``c + o - r`` with o the robot's offset from the centre
+      line. A robot centred in a 2 m aisle (c = 1) leaves nothing beside it and cuts;
+      one in a 6 m aisle leaves 2 m and does not; one against a wall of a 3 m aisle
+      (o = 0.45) leaves 0.95 m on the far side and does not.
+    - At a junction c is the distance to the nearest corner, so the gap is measured
+      to the corner the worker would have to squeeze past.
+    - In an open area c is large and nothing is cut. As c changes by at most 1 m per
+      metre, ``c(x) + |x - p| >= c(p)``: a robot whose centre is at least
+      ``robot_radius + worker_width`` from every obstacle never cuts an edge.
+    - The links from goals to the skeleton do not run down the middle of the free
+      space; there c underestimates the wide side and the rule errs towards cutting,
+      as the paper's rule does.
+
+    The minimum is taken along every segment (at most 0.5 m) of the simplified
+    polylines, with c interpolated linearly between the segment's ends (bilinearly
+    from the clearance map, which is accurate to about a cell). A cut edge is simply
+    removed; the short detour round a disc that cuts nothing is the caller's to add.
+    With ``worker_width = 0`` a robot cuts only where its disc reaches the walls on
+    both sides (the estimated gap is negative); with ``worker_width=None`` every edge
+    the disc meets is cut (the paper's rule, regardless of the room beside it).
+
+    :meth:`update` recomputes the distances only when the set of cut edges changed,
+    and then only for the goals the change can affect: a goal is searched again (one
+    Dijkstra search on the graph) when a newly cut edge is tight for it
+    (``d_u + w <= d_v`` either way, so it may lie on a shortest path) or a newly
+    freed edge is not strictly slack. Otherwise its column still solves the Bellman
+    equations of the new graph exactly, so the result is bit-for-bit what a fresh
+    Dijkstra gives (tested). A goal cut off from a node is ``inf`` there, never an
+    error.
 
     Parameters
     ----------
     graph : VoronoiGraph
     robot_radius : float
         Metres (the paper's 1 m by default).
+    worker_width : float or None
+        The narrowest gap a worker can pass through, metres (0.6 m by default);
+        None: the paper's rule, every edge the disc meets is cut.
+
+    Raises
+    ------
+    ParameterError
+        If ``robot_radius`` or ``worker_width`` is negative or not finite.
     """
 
-    def __init__(self, graph: VoronoiGraph, robot_radius: float = 1.0) -> None:
+    def __init__(self, graph: VoronoiGraph, robot_radius: float = 1.0, worker_width: float | None = 0.6) -> None:
         if not (np.isfinite(robot_radius) and robot_radius >= 0):
             raise ParameterError(f"robot_radius must be a non-negative number of metres (got {robot_radius})")
+        if worker_width is not None and not (np.isfinite(worker_width) and worker_width >= 0):
+            raise ParameterError(
+                f"worker_width must be a non-negative number of metres, or None for the paper's rule (got {worker_width})"
+            )
         self.graph = graph
         self.robot_radius = float(robot_radius)
+        self.worker_width = None if worker_width is None else float(worker_width)
         # imported here: skimage.measure pulls in scipy.signal (~1 s), which `import aislemind` need not pay
         from skimage.measure import approximate_polygon
 
@@ -72,6 +118,7 @@ class PathDistances:
         else:
             self._a = self._b = np.zeros((0, 2))
             self._owner = np.zeros(0, dtype=np.intp)
+        self._clear_a, self._clear_b = _clearance_at(graph, self._a), _clearance_at(graph, self._b)
         self._half = float(np.max(np.hypot(*(self._b - self._a).T), initial=0.0)) / 2
         self._bucket_segments()
         w = np.maximum(graph.edge_length, 1e-9)
@@ -91,11 +138,11 @@ class PathDistances:
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
-        """(n_edges,) which edges robots currently cut."""
+        """(n_edges,) which edges robots currently cut (see the class notes for the rule)."""
         return self._blocked
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
-        """Which edges discs at these robot positions ((k, 2), metres) would cut."""
+        """(n_edges,) which edges discs at these robot positions ((k, 2), metres) would cut."""
         from .. import _jit
 
         pts = robot_points(robots)
@@ -103,8 +150,9 @@ class PathDistances:
             return np.zeros(self.graph.n_edges, dtype=bool)
         b = self._buckets
         return _jit.discs_cut(
-            self._a, self._b, self._owner, self.graph.n_edges, b.start, b.order, b.origin, b.cell, b.shape,
-            self.robot_radius + self._half, pts, self.robot_radius,
+            self._a, self._b, self._clear_a, self._clear_b, self._owner, self.graph.n_edges,
+            b.start, b.order, b.origin, b.cell, b.shape, self.robot_radius + self._half, pts, self.robot_radius,
+            np.inf if self.worker_width is None else self.worker_width,
         )  # fmt: skip
 
     def _bucket_segments(self) -> None:
@@ -270,6 +318,18 @@ class PathDistances:
             )  # fmt: skip
         m.setflags(write=False)
         return m
+
+
+def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Clearance (metres) at world points (k, 2): the grid's distance transform, which holds
+    each cell centre's distance to the nearest obstacle, interpolated bilinearly."""
+    from scipy.ndimage import map_coordinates
+
+    grid = graph.grid
+    if len(xy) == 0:
+        return np.zeros(0)
+    rc = grid.world_to_continuous(xy) - 0.5  # cell (r, c) holds the value at its centre
+    return map_coordinates(grid.clearance, rc.T, order=1, mode="nearest")
 
 
 def robot_points(robots: ArrayLike | None) -> NDArray[np.float64]:

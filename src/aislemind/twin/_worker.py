@@ -251,7 +251,9 @@ class _Nav:
     def __init__(self, graph: VoronoiGraph, robot_radius: float) -> None:
         self.g = graph
         self.radius = robot_radius
-        self.dist = PathDistances(graph, robot_radius=robot_radius)
+        # the simulated body follows the polylines (swerving a little), so it cannot pass a
+        # robot that stands on its route: any edge the disc meets is cut (the paper's rule)
+        self.dist = PathDistances(graph, robot_radius=robot_radius, worker_width=None)
         self.col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self.nb: list[list[tuple[int, int]]] = [[] for _ in range(graph.n_nodes)]
         for e, (u, v) in enumerate(graph.edge_nodes):
