@@ -67,8 +67,12 @@ __all__ = [
     "SUITE_WORLDS",
     "Method",
     "SuiteWorld",
+    "COMPARE_AT",
     "breakdown_markdown",
     "change_kinds",
+    "commitment_markdown",
+    "comparison_markdown",
+    "comparison_rows",
     "delays_by_kind",
     "evaluate_methods",
     "evaluate_suite",
@@ -495,7 +499,13 @@ def delays_by_kind(table: EvaluationTable, legs: Sequence[Leg]) -> dict[str, lis
 
 
 def summary_row(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> dict[str, Any]:
-    """One flat row of scores: accuracy at each fraction, convergence, detection, alarms, unknown, speed."""
+    """One flat row of scores: accuracy at each fraction, convergence, detection, alarms, unknown, speed.
+
+    Then ``irrational_state`` (whether the method has one; without it the alarm rate and
+    the irrational shares are NaN), top-1 against the goal of the moment (``now@10`` ...)
+    and the commitment aggregates of :meth:`EvaluationTable.summary` (``commit_*``,
+    ``late_commit_*``, ``committed``, ``commit_s``, ``commit_at``).
+    """
     row: dict[str, Any] = {"dataset": dataset, "method": table.name, "legs": len(table.legs)}
     s = table.summary()
     row.update({k: v for k, v in s.items() if k.startswith("acc@")})
@@ -513,6 +523,9 @@ def summary_row(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> di
         ms_per_update=table.ms_per_update,
         failed=table.failed,
     )
+    row["irrational_state"] = table.has_irrational
+    row.update({k: v for k, v in s.items() if k.startswith("now@")})
+    row.update({k: v for k, v in s.items() if "commit" in k})
     return row
 
 
@@ -537,6 +550,13 @@ def leg_rows(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> list[
             delays_s=" ".join(f"{d:.2f}" for d in r.delays),
             error=r.error or "",
         )
+        if len(r.correct_now) == len(table.fractions):
+            row.update({f"now@{round(100 * f)}": float(c) for f, c in zip(table.fractions, r.correct_now, strict=True)})
+        for prefix, c in (("commit_", r.commitment), ("late_commit_", r.commitment_late)):
+            row.update(
+                {prefix + k: v for k, v in zip(("true", "wrong", "unknown", "irrational"), c.as_tuple(), strict=True)}
+            )
+        row.update(commit_s=r.time_to_commit, commit_at=r.commit_fraction)
         rows.append(row)
     return rows
 
@@ -548,7 +568,7 @@ def _fmt(v: Any, digits: int = 2) -> str:
 
 
 def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    """A markdown table of :func:`summary_row` rows (one dataset)."""
+    """A markdown table of :func:`summary_row` rows (one dataset); false alarms/h "n/a" without an irrational state."""
     if not rows:
         return ""
     acc = [k for k in rows[0] if k.startswith("acc@")]
@@ -564,7 +584,7 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
             else:
                 cells += ["n/a", "n/a"]
         cells += [
-            _fmt(r["false_alarms_per_h"], 1),
+            _fmt(r["false_alarms_per_h"], 1) if r.get("irrational_state", True) else "n/a",
             _fmt(r["unknown_share"]),
             _fmt(r["ms_per_update"]),
             str(r["failed"]),
@@ -590,22 +610,180 @@ def breakdown_markdown(tables: Sequence[EvaluationTable], legs: Sequence[Leg], k
     return "\n".join(lines)
 
 
-def save_accuracy_plot(panels: Sequence[tuple[str, Sequence[EvaluationTable], float | None]], path: str | Any) -> Any:
+#: Fractions observed at which the report compares methods.
+COMPARE_AT: tuple[float, ...] = (0.25, 0.5, 0.75, 0.9)
+
+
+def _fraction_index(fractions: Sequence[float], f: float) -> int | None:
+    k = int(np.argmin(np.abs(np.asarray(fractions, float) - f))) if len(fractions) else -1
+    return k if k >= 0 and abs(fractions[k] - f) < 1e-9 else None
+
+
+def comparison_rows(
+    dataset: str,
+    tables: Sequence[EvaluationTable],
+    fractions: Sequence[float] = COMPARE_AT,
+    *,
+    n: int = 2000,
+    seed: int = 0,
+    ci: float = 0.95,
+) -> list[dict[str, Any]]:
+    """The first table's method against every other: paired bootstrap of top-1 per fraction.
+
+    For each other method and each fraction observed (one of the tables' fractions; others
+    are skipped) the per-leg top-1 credits against the final label are paired leg by leg:
+    ``diff`` is the mean of (first - other), ``lo`` / ``hi`` its percentile bootstrap
+    interval (:func:`~aislemind.evaluation._stats.paired_bootstrap`, legs resampled) and
+    ``verdict`` says whether the first method is ``'ahead'``, ``'behind'`` or ``'not
+    distinguishable'`` (the interval includes 0).
+
+    Raises
+    ------
+    ValueError
+        When the tables were not made on the same legs in the same order.
+    """
+    from ._stats import paired_bootstrap, verdict
+
+    if len(tables) < 2:
+        return []
+    ref = tables[0]
+    rows = []
+    for tab in tables[1:]:
+        if [r.source for r in tab.legs] != [r.source for r in ref.legs]:
+            raise ValueError(f"{tab.name!r} and {ref.name!r} were not run on the same legs; they cannot be paired")
+        for f in fractions:
+            i, j = _fraction_index(ref.fractions, f), _fraction_index(tab.fractions, f)
+            if i is None or j is None:
+                continue
+            a = np.array([r.correct[i] for r in ref.legs], float)
+            b = np.array([r.correct[j] for r in tab.legs], float)
+            diff, lo, hi = paired_bootstrap(a, b, n=n, seed=seed, ci=ci)
+            rows.append(
+                {
+                    "dataset": dataset,
+                    "reference": ref.name,
+                    "method": tab.name,
+                    "fraction": float(f),
+                    "legs": int(np.sum(np.isfinite(a) & np.isfinite(b))),
+                    "reference_acc": float(np.nanmean(a)) if a.size else float("nan"),
+                    "method_acc": float(np.nanmean(b)) if b.size else float("nan"),
+                    "diff": diff,
+                    "lo": lo,
+                    "hi": hi,
+                    "verdict": verdict(lo, hi),
+                }
+            )
+    return rows
+
+
+def comparison_markdown(rows: Sequence[dict[str, Any]], *, digits: int = 2) -> str:
+    """A markdown table of :func:`comparison_rows` rows: one row per method, one column per fraction.
+
+    Each cell: the reference's top-1 minus the method's, the interval, and the verdict
+    for the reference.
+    """
+    if not rows:
+        return ""
+    fr = list(dict.fromkeys(r["fraction"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    cell = {(r["method"], r["fraction"]): r for r in rows}
+    head = [f"{rows[0]['reference']} minus", *(f"{round(100 * f)} %" for f in fr)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * len(fr)) + "|"]
+    for m in methods:
+        cells = [m]
+        for f in fr:
+            r = cell.get((m, f))
+            if r is None or not np.isfinite(r["diff"]):
+                cells.append("n/a")
+            else:
+                cells.append(f"{r['diff']:+.{digits}f} [{r['lo']:+.{digits}f}, {r['hi']:+.{digits}f}] {r['verdict']}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _fmt_share(v: float, digits: int = 2) -> str:
+    return "n/a" if not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _fmt_late(v: float, digits: int) -> str:
+    if np.isnan(v):
+        return "–"
+    return "never" if np.isinf(v) else f"{v:.{digits}f}"
+
+
+def commitment_markdown(tables: Sequence[EvaluationTable], *, digits: int = 2) -> str:
+    """Shares of time by the most likely state, whole legs and second halves, and the time to commit.
+
+    One row per method: the mean over legs of the share of time whose state is the true
+    goal of the moment, a wrong goal, unknown, irrational (n/a: the method has no such
+    state), the same over each leg's second half, the share of legs that commit to the
+    final goal for good, and the median time to commit in seconds and as a fraction of
+    the leg ("never" when at least half of the legs never commit).
+    """
+    if not tables:
+        return ""
+    head = ["method", "true goal", "wrong goal", "unknown", "irrational"]
+    head += ["2nd half: true", "wrong", "unknown", "irrational", "committed", "commit s", "commit at"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    for tab in tables:
+        cells = [tab.name]
+        cells += [_fmt_share(v, digits) for v in tab.commitment.as_tuple()]
+        cells += [_fmt_share(v, digits) for v in tab.commitment_late.as_tuple()]
+        cells += [
+            _fmt(tab.committed, digits),
+            _fmt_late(tab.median_time_to_commit, 1),
+            _fmt_late(tab.median_commit_fraction, digits),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def save_accuracy_plot(
+    panels: Sequence[tuple[str, Sequence[EvaluationTable], float | None]],
+    path: str | Any,
+    *,
+    band: float | None = 0.95,
+    n_boot: int = 1000,
+    seed: int = 0,
+) -> Any:
     """Top-1 accuracy against the fraction of the walk observed, one line per method.
 
-    ``panels``: (title, tables, chance level or None) per subplot. Returns the path.
+    ``panels``: (title, tables, chance level or None) per subplot, any number of them.
+    Around each line a shaded bootstrap band: the ``band`` percentile interval of the
+    mean over ``n_boot`` resamples of the legs (:func:`~aislemind.evaluation._stats.bootstrap_band`);
+    None draws no bands. Returns the path.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.6), squeeze=False, sharey=True)
+    from ._stats import bootstrap_band
+
+    n_panels = max(len(panels), 1)
+    cols = min(n_panels, 3)
+    grid_rows = -(-n_panels // cols)
+    fig, axes = plt.subplots(grid_rows, cols, figsize=(6.4 * cols, 5.0 * grid_rows + 0.6), squeeze=False, sharey=True)
+    flat = list(axes.ravel())
     markers = "osD^vP*X"
-    for ax, (title, tables, chance) in zip(axes[0], panels, strict=True):
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (title, tables, chance) in zip(flat, panels, strict=False):
         for i, tab in enumerate(tables):
             x = 100 * np.asarray(tab.fractions)
-            ax.plot(x, tab.accuracy, marker=markers[i % len(markers)], lw=2 if i == 0 else 1.3, label=tab.name)
+            colour = colours[i % len(colours)]
+            ax.plot(
+                x,
+                tab.accuracy,
+                marker=markers[i % len(markers)],
+                ms=4,
+                lw=2 if i == 0 else 1.3,
+                color=colour,
+                label=tab.name,
+            )
+            if band is not None and tab.legs:
+                scores = np.array([r.correct for r in tab.legs], float)
+                _, lo, hi = bootstrap_band(scores, n=n_boot, seed=seed, ci=band)
+                ax.fill_between(x, lo, hi, color=colour, alpha=0.12, lw=0)
         if chance is not None:
             ax.axhline(chance, color="0.5", ls="--", lw=1, label="chance (1 / goals)")
         ax.set_title(title)
@@ -613,12 +791,17 @@ def save_accuracy_plot(panels: Sequence[tuple[str, Sequence[EvaluationTable], fl
         ax.set_xlim(5, 95)
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("top-1 accuracy (share of legs, ties share credit)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    ncol = 2 if len(panels) == 1 else 3
-    rows = -(-len(labels) // ncol)
+    for ax in flat[len(panels) :]:
+        ax.set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("top-1 accuracy (share of legs, ties share credit)")
+    handles, labels = flat[0].get_legend_handles_labels()
+    ncol = 2 if cols == 1 else 3
+    leg_rows_ = -(-len(labels) // ncol)
+    if band is not None:
+        fig.text(0.99, 0.005, f"bands: {round(100 * band)} % bootstrap interval over legs", ha="right", fontsize=8)
     fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False, fontsize=9)
-    fig.tight_layout(rect=(0, 0.045 * rows + 0.02, 1, 1))
+    fig.tight_layout(rect=(0, (0.045 * leg_rows_ + 0.02) / grid_rows, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -695,12 +878,19 @@ def write_evaluation_report(
     output: Path,
     command: str,
 ) -> tuple[list[dict[str, Any]], list[Path]]:
-    """Write ``evaluation.md``, ``evaluation.csv``, ``legs.csv`` and the accuracy plot to ``output``.
+    """Write ``evaluation.md``, ``evaluation.csv``, ``legs.csv``, ``comparison.csv`` and the accuracy plot to ``output``.
+
+    Per section the markdown has the summary table (:func:`summary_markdown`), the first
+    method against every other at 25/50/75/90 % observed with paired bootstrap intervals
+    (:func:`comparison_markdown`), the commitment table (:func:`commitment_markdown`)
+    and, for suite legs, accuracy by behaviour and warehouse.
 
     Parameters
     ----------
     sections : sequence of (name, legs, tables)
-        One data set each (e.g. the simulated split, THÖR), with one table per method.
+        One data set each (e.g. the simulated split, THÖR), any number of them, with one
+        table per method, all on the legs in the order given; the first table is the
+        reference of the comparison.
     chance : dict
         Chance-level top-1 accuracy of each section, drawn in the plot.
     notes : sequence of str
@@ -721,7 +911,14 @@ def write_evaluation_report(
     output.mkdir(parents=True, exist_ok=True)
     summary = [summary_row(name, tab, lg) for name, lg, tabs in sections for tab in tabs]
     per_leg = [row for name, lg, tabs in sections for tab in tabs for row in leg_rows(name, tab, lg)]
-    for path, rows in ((output / "evaluation.csv", summary), (output / "legs.csv", per_leg)):
+    compared = {name: comparison_rows(name, tabs) for name, lg, tabs in sections}
+    comparisons = [row for rows in compared.values() for row in rows]
+    csvs = [(output / "evaluation.csv", summary), (output / "legs.csv", per_leg)]
+    if comparisons:
+        csvs.append((output / "comparison.csv", comparisons))
+    for path, rows in csvs:
+        if not rows:
+            continue
         with path.open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
             w.writeheader()
@@ -741,18 +938,57 @@ def write_evaluation_report(
         "of mind (truth goes from one goal to another), *wander*: starts of wandering (truth becomes",
         "irrational); *noticed*: share whose new state the recogniser's state reached before the",
         "next change, *delay*: median seconds until then (noticed ones only). *false alarms/h*:",
-        "entries into 'irrational' while the truth is a goal, per hour of such time. *unknown*: mean",
-        "share of time in the unknown state (baselines: top two goals within 0.05). *ms/update*: mean",
-        "wall time of one update. *failed*: legs where an update raised (scored on the estimates before).",
-        "Baselines have no irrational state: they never notice wandering and never raise an alarm.",
+        "entries into 'irrational' while the truth is a goal, per hour of such time (n/a: the method",
+        "has no irrational state and cannot raise one). *unknown*: mean share of time in the unknown",
+        "state (baselines: top two goals within 0.05). *ms/update*: mean wall time of one warm update",
+        "(the first update of every leg, which carries one-off work such as compilation, is not timed).",
+        "*failed*: legs where an update raised (scored on the estimates before). Baselines have no",
+        "irrational state: they never notice wandering.",
+        "",
+        "*Comparison*: the first method's top-1 minus each other method's at 25/50/75/90 % observed,",
+        "mean over the legs with a 95 % paired bootstrap interval (2000 resamples of the legs, seed 0):",
+        "*ahead* / *behind* when the interval excludes 0, else *not distinguishable*.",
+        "",
+        "*Commitment*: share of time (each estimate holds until the next, from the first estimate to",
+        "the end of the leg) in which the most likely state is the goal the worker heads to at that",
+        "moment (*true goal*), another goal (*wrong goal*, also any goal while the worker stands or",
+        "wanders), *unknown* or *irrational* (n/a without that state); the same over the second half",
+        "of each leg; *committed*: share of legs whose state is the final goal from some estimate to",
+        "the end; *commit s* / *commit at*: median seconds / fraction of the leg until then (legs",
+        "that never commit count as infinitely late: *never* when that is half of them or more).",
+        "The accuracy plot shades a 95 % bootstrap interval over legs around each line.",
         "",
     ]
     for name, lg, tabs in sections:
         rows = [r for r in summary if r["dataset"] == name]
         md += [f"## {name}", "", _legs_line(lg), "", summary_markdown(rows), ""]
+        if compared[name]:
+            md += [
+                f"Top-1 of {tabs[0].name} minus each method's, 95 % paired bootstrap interval over legs:",
+                "",
+                comparison_markdown(compared[name]),
+                "",
+            ]
+        if tabs:
+            md += [
+                "Commitment (shares of time by most likely state; time to commit):",
+                "",
+                commitment_markdown(tabs),
+                "",
+            ]
         if lg and "behaviour" in lg[0].meta:
-            md += ["Top-1 accuracy at 50 % observed, by behaviour (legs):", "", breakdown_markdown(tabs, lg, "behaviour"), ""]
-            md += ["Top-1 accuracy at 50 % observed, by warehouse (legs):", "", breakdown_markdown(tabs, lg, "world"), ""]
+            md += [
+                "Top-1 accuracy at 50 % observed, by behaviour (legs):",
+                "",
+                breakdown_markdown(tabs, lg, "behaviour"),
+                "",
+            ]
+            md += [
+                "Top-1 accuracy at 50 % observed, by warehouse (legs):",
+                "",
+                breakdown_markdown(tabs, lg, "world"),
+                "",
+            ]
         failures = [(t.name, r.source, r.error) for t in tabs for r in t.legs if r.error]
         if failures:
             md += ["Updates that raised (the leg stops there and keeps its last estimate):", ""]
@@ -763,7 +999,8 @@ def write_evaluation_report(
     if notes:
         md += ["Notes:", "", *[f"- {n}" for n in notes], ""]
     (output / "evaluation.md").write_text("\n".join(md))
-    return summary, [output / "evaluation.md", output / "evaluation.csv", output / "legs.csv", Path(plot_path)]
+    files = [output / "evaluation.md", *(path for path, rows in csvs if rows), Path(plot_path)]
+    return summary, files
 
 
 def _legs_line(legs: Sequence[Leg]) -> str:
