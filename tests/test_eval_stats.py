@@ -117,3 +117,12 @@ def test_band_matches_the_exact_distribution_of_one_column() -> None:
     _, lo, hi = bootstrap_band(x[:, None], n=40_000, seed=2)
     q = np.interp([0.025, 0.975], cdf, means)
     assert_allclose([lo[0], hi[0]], q, atol=0.1 + 1e-9)  # the atoms are 0.1 apart
+
+
+def test_docstring_examples() -> None:
+    import doctest
+
+    import aislemind.evaluation._stats as stats
+
+    result = doctest.testmod(stats)
+    assert result.attempted > 0 and result.failed == 0
