@@ -7,11 +7,14 @@ OUT ?= out
 
 .PHONY: demo test bench lint clean
 
+# The jps extra is installed without JuPedSim's viewer (PySide6, VTK, ~1.2 GB): its
+# packages, then jupedsim with --no-deps (the simulation does not need the viewer).
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (set PYTHON=...)"; exit 1; }
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,eval]'
+	$(BIN)/python -m pip install --quiet -e '.[test,eval]' 'shapely>=2' 'deprecated>=1.2'
+	$(BIN)/python -m pip install --quiet --no-deps 'jupedsim>=1.2'
 	touch $(STAMP)
 
 demo: $(STAMP)
