@@ -648,3 +648,45 @@ def rational_loglik(d_all, ok, beta):
         else:
             cut[j] = True
     return out, defined, cut
+
+
+@njit(cache=True, nogil=True)
+def round_discs(d, positions, goals, robots, radius, walk):
+    """Add to ``d`` (P, H, g) the way round each robot disc on the straight line from a
+    position to a goal it walks to straight (``walk`` (P, g) within 1 % + 5 cm of the
+    straight distance), in place.
+
+    The shortest way from A to B round a disc (centre C, radius R) that the segment
+    crosses runs along the tangents and the arc between them:
+    ``sqrt(|AC|² − R²) + sqrt(|BC|² − R²) + R (∠ACB − acos(R/|AC|) − acos(R/|BC|))``.
+    A position or goal inside a disc adds nothing (the disc is a rough outline).
+    """
+    n_pos = positions.shape[0]
+    n_head = d.shape[1]
+    n_goals = goals.shape[0]
+    for p in range(n_pos):
+        ax, ay = positions[p, 0], positions[p, 1]
+        for j in range(n_goals):
+            bx, by = goals[j, 0], goals[j, 1]
+            straight = math.hypot(bx - ax, by - ay)
+            if not walk[p, j] <= 1.01 * straight + 0.05:
+                continue  # walks round a wall: the disc is not on a straight line to it
+            extra = 0.0
+            for k in range(robots.shape[0]):
+                cx, cy = robots[k, 0], robots[k, 1]
+                if _segment_point(ax, ay, bx, by, cx, cy) >= radius:
+                    continue
+                da = math.hypot(ax - cx, ay - cy)
+                db = math.hypot(bx - cx, by - cy)
+                if da <= radius or db <= radius:
+                    continue
+                cos_ab = ((ax - cx) * (bx - cx) + (ay - cy) * (by - cy)) / (da * db)
+                angle = math.acos(min(1.0, max(-1.0, cos_ab)))
+                arc = angle - math.acos(radius / da) - math.acos(radius / db)
+                if arc > 0.0:
+                    extra += (
+                        math.sqrt(da * da - radius * radius) + math.sqrt(db * db - radius * radius) + radius * arc - straight
+                    )
+            if extra > 0.0:
+                for h in range(n_head):
+                    d[p, h, j] += extra

@@ -15,6 +15,7 @@ from .._errors import GoalError
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
 from ..graph._distances import robot_points
+from ..graph._field import walking_distance_field
 from ..io._report import SkipReport
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
@@ -88,7 +89,7 @@ class Estimator:
     # -- goals -----------------------------------------------------------------------
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
-        self._dist = PathDistances(graph, self.params.robot_radius)
+        self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
         self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
@@ -99,7 +100,23 @@ class Estimator:
             graph.goal_sight  # noqa: B018
         if self.params.distance == "geodesic":
             graph.goal_geodesic  # noqa: B018
+        if self.params.distance == "field":
+            self._fields = self._goal_fields(graph)
 
+    def _goal_fields(self, graph: VoronoiGraph) -> NDArray[np.float32]:
+        """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
+        already solved at the same place (a graph rebuilt for a goal added live) is reused."""
+        cache = getattr(self, "_field_cache", {})
+        fields = []
+        for goal in graph.goals:
+            key = (goal.x, goal.y)
+            if key not in cache:
+                cache[key] = walking_distance_field(graph.grid, key)
+            fields.append(cache[key])
+        self._field_cache = {(g.x, g.y): cache[(g.x, g.y)] for g in graph.goals}
+        if not fields:
+            return np.zeros((0, *graph.grid.shape), np.float32)
+        return np.stack(fields)
     @property
     def active_goals(self) -> tuple[str, ...]:
         """Goals currently in the model, in the order of ``Estimate.p_goals``."""
@@ -237,6 +254,8 @@ class Estimator:
         P, H = len(positions), len(headings)
         if p.distance == "euclidean":
             return np.broadcast_to(self._straight(positions, cols)[:, None, :], (P, H, len(cols))), np.ones((P, H), bool)
+        if p.distance == "field":
+            return self._field_distances(positions, headings, cols)
         centre = positions.mean(axis=0)
         spread = float(np.max(np.hypot(*(positions - centre).T)))
         rc = grid.world_to_continuous(np.vstack([positions, centre[None, :]]))  # continuous cells; last row: centre
@@ -272,6 +291,50 @@ class Estimator:
                 _jit.robots_hide(positions, goals, self._robots, p.robot_radius, seen)
             _jit.sight_shortcut(d, seen, positions, goals)
         return d, ok
+
+    def _field_distances(
+        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Walking distance (P, H, g) from the fields, plus what robots add: the graph detour
+        where they block a way, and the way round a disc on the straight line to a goal in sight."""
+        p = self.params
+        grid = self.graph.grid
+        P, H = len(positions), len(headings)
+        rc = grid.world_to_continuous(positions)
+        walk = _jit.field_sample(self._fields, cols, rc)  # (P, g)
+        ok = np.ones((P, H), bool)
+        if not len(self._robots) or not len(cols):
+            return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
+        d = np.repeat(walk[:, None, :], H, axis=1)
+        if self._dist.blocked.any():
+            detour = self._detour_by_association(positions, headings, cols)
+            if detour is not None:
+                d += detour
+        _jit.round_discs(d, positions, self._goal_xy[cols], self._robots, p.robot_radius, walk)
+        return d, ok
+
+    def _detour_by_association(
+        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
+    ) -> NDArray[np.float64] | None:
+        """(P, H, g) extra walk that robots blocking ways of the graph force, weighted by the
+        association with the Voronoi nodes in sight (0 where no node is in sight)."""
+        p = self.params
+        grid = self.graph.grid
+        centre = positions.mean(axis=0)
+        spread = float(np.max(np.hypot(*(positions - centre).T)))
+        rc = grid.world_to_continuous(np.vstack([positions, centre[None, :]]))
+        dist, idx = self._nearest(centre, p.max_candidates)
+        idx = idx[dist <= dist[0] + 2 * spread + 4.0 * p.sigma]
+        visible = self._sight(rc, spread, idx)
+        if not visible.any():
+            return None
+        node_xy = self.graph.node_xy[idx]
+        c, ok = _jit.association(positions, headings, node_xy, visible, p.sigma, p.use_heading)
+        approach = np.zeros((len(positions), len(idx)))
+        base = np.zeros((len(positions), len(cols)))
+        out = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, base)
+        out[~ok] = 0.0
+        return out
 
     def _nearest(self, xy: NDArray[np.float64], k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
         """The k nodes nearest a point: distances (metres) and node indices, nearest first."""
@@ -313,12 +376,38 @@ class Estimator:
         if out is None:
             return None
         v, defined, real_ok = _jit.motion_validation(*out, 1e-9)
-        return (v, defined) if real_ok else None
+        if not real_ok:
+            return None
+        if self.params.emission == "rational":
+            self._evidence = self._rational_evidence(out[0], out[1], l_prev, cols, r)
+        return v, defined
+
+    def _rational_evidence(
+        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], l_prev: NDArray[np.float64], cols: NDArray[np.intp], r: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """(g,) log-likelihood ratio of the move under each goal against a random move, and
+        which goals the worker is arriving at (within ``arrival_radius`` walking metres and
+        not walking away)."""
+        p = self.params
+        lam = p.rationality
+        loglik, defined, cut = _jit.rational_loglik(d_all, ok, lam)
+        loglik = np.where(defined, loglik, 0.0)
+        loglik = np.where(cut, -2.0 * lam * r, loglik)  # cut off: as the worst move there is
+        here = d_all[0, 0]
+        if p.distance == "field":
+            before = _jit.field_sample(self._fields, cols, self.graph.grid.world_to_continuous(l_prev[None, :]))[0]
+        else:
+            before = np.where(defined, np.min(np.where(ok[1:, :, None], d_all[1:], np.inf), axis=(0, 1)), np.inf)
+        with np.errstate(invalid="ignore"):
+            arriving = (here <= p.arrival_radius) & (here <= before + 0.5 * r)
+        return loglik, arriving
 
     # -- HMM (steps 10-13) ---------------------------------------------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
         p = self.params
         hmm = self._ensure_hmm(None)
+        if p.emission == "rational":
+            return self._observe_rational(t, dt, v)
         a = p.smoothing(dt)
         ids = hmm.goal_ids
         filtered: dict[str, float] = {}  # this update's filtered v of every goal validated so far
@@ -361,6 +450,42 @@ class Estimator:
             p_irrational=float(probs[g + 1]),
             state=hmm.most_likely(),
             v=vf,
+        )
+
+    def _observe_rational(self, t: float, dt: float, v: NDArray[np.float64]) -> Estimate:
+        """HMM step with the rational walker's emission (see ``Params.emission``)."""
+        p = self.params
+        hmm = self._ensure_hmm(None)
+        loglik, arriving = self._evidence
+        loglik = loglik + np.where(arriving, p.arrival_rate * dt, 0.0)
+        g = len(loglik)
+        log_b = np.empty(g + 2)
+        log_b[:g] = loglik
+        if g >= 2:
+            top = np.sort(loglik)[-2:]
+            log_b[g] = np.logaddexp(top[0], top[1]) - math.log(2.0)
+        elif g == 1:
+            log_b[g] = np.logaddexp(loglik[0], 0.0) - math.log(2.0)
+        else:
+            log_b[g] = 0.0
+        log_b[g + 1] = 0.0
+        b = np.exp(log_b - log_b.max())
+        hmm.step(b / b.sum(), *p.per_update(dt, g))
+        self.updates += 1
+        return self._estimate(t, v)
+
+    def _estimate(self, t: float, v: NDArray[np.float64]) -> Estimate:
+        hmm = self._ensure_hmm(None)
+        probs = hmm.probabilities
+        g = len(hmm.goal_ids)
+        return Estimate(
+            t=t,
+            goal_ids=tuple(hmm.goal_ids),
+            p_goals=probs[:g],
+            p_unknown=float(probs[g]),
+            p_irrational=float(probs[g + 1]),
+            state=hmm.most_likely(),
+            v=v,
         )
 
     def most_likely_path(self) -> list[str]:

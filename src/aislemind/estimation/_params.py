@@ -14,7 +14,9 @@ from .._validation import read_yaml
 
 __all__ = ["Params", "PRESETS"]
 
-Distance = Literal["paper", "approach", "sight", "euclidean", "line", "geodesic"]
+Distance = Literal["paper", "approach", "sight", "euclidean", "line", "geodesic", "field"]
+Emission = Literal["paper", "rational"]
+_DISTANCES = ("paper", "approach", "sight", "euclidean", "line", "geodesic", "field")
 
 
 @dataclass(frozen=True)
@@ -28,8 +30,15 @@ class Params:
     sigma : float
         Standard deviation of the association Gaussian, metres. The paper's
         σ² = 0.005 (σ ≈ 0.071 m) is the ``paper`` preset's value.
-    distance : {'paper', 'approach', 'sight', 'euclidean'}
-        Modulated distance to each goal: 'paper' ``c·F`` (GUIDE step 8); 'approach'
+    distance : {'field', 'paper', 'approach', 'sight', 'euclidean', 'line', 'geodesic'}
+        Distance from a pose to each goal. 'field' (the default): the walking distance,
+        read from a distance field per goal solved once on the floorplan by fast
+        marching (a straight line on open floor, the shortest way round obstacles),
+        plus the detour robots force where they block a way (``Σ c_i (F_ij − F⁰_ij)``
+        over the associated Voronoi nodes, ``inf`` when they cut the goal off), plus
+        the way round a robot disc that stands on the straight line to a goal in sight.
+        The others modulate Voronoi path distances: 'paper' ``c·F`` (the paper's
+        association-weighted path distance); 'approach'
         ``Σ c_i (|p − n_i| + F_ij)``, adding the way to each node; 'sight' as
         'approach' but the straight distance where the goal is in sight (not hidden
         by a wall or a robot disc); 'euclidean' the straight distance always (the
@@ -40,6 +49,31 @@ class Params:
         distance from each node (straight between nodes in sight of each other, see
         ``VoronoiGraph.goal_geodesic``) in place of the Voronoi path, plus the
         robots' detour as in 'line'.
+    emission : {'rational', 'paper'}
+        How a move becomes evidence. 'paper': the normalised motion validation v in
+        [0, 1] per goal, low-pass filtered, with the paper's emission
+        ``[tanh(v), tanh(1 − Δ), 0]`` or the irrational row when φ ≤ threshold.
+        'rational' (the default): a noisily rational walker heading for goal j picks
+        among the alternative moves with probability ``∝ exp(−rationality · D_j)``, a
+        random (irrational) walker uniformly; the emission of goal j is the likelihood
+        ratio of the real move, ``exp(−λ d_j) / mean_a exp(−λ D_aj)``, of irrational 1,
+        and of unknown the mean of the two best goals' (the walker heads for one of
+        them; with one goal, the mean of it and irrational). The ratio grows with the
+        metres walked, so it needs no low-pass filter and no per-rate rescaling.
+        Arrival: within ``arrival_radius`` walking metres of a goal and not walking away
+        from it, goal j's emission gains ``arrival_rate`` nats per second.
+    rationality : float
+        λ of the 'rational' emission, 1/metre: a move that loses 1/λ metres against
+        the best one is e times less likely for a walker heading to that goal.
+    arrival_radius : float
+        Metres (walking distance) within which a worker who stops or keeps approaching
+        is taken to be arriving at that goal ('rational' emission).
+    arrival_rate : float
+        Evidence for the goal being arrived at, nats per second ('rational' emission).
+    worker_width : float or None
+        A robot cuts a way of the graph only where the free width it leaves beside its
+        disc is narrower than this, metres; elsewhere the worker walks round it. None:
+        the paper's rule (every edge that meets a disc is cut).
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None
@@ -92,7 +126,12 @@ class Params:
 
     name: str = "default"
     sigma: float = 0.5
-    distance: Distance = "geodesic"
+    distance: Distance = "field"
+    emission: Emission = "rational"
+    rationality: float = 3.0
+    arrival_radius: float = 1.0
+    arrival_rate: float = 2.0
+    worker_width: float | None = 0.6
     use_heading: bool = True
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
@@ -129,8 +168,12 @@ class Params:
             v = getattr(self, name)
             need(isinstance(v, int) and not isinstance(v, bool), f"'{name}' must be a whole number (got {v!r})")
         need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
-        need(self.distance in ("paper", "approach", "sight", "euclidean", "line", "geodesic"),
-             f"'distance' must be paper, approach, sight, euclidean, line or geodesic (got {self.distance!r})")
+        need(self.distance in _DISTANCES, f"'distance' must be one of {', '.join(_DISTANCES)} (got {self.distance!r})")
+        need(self.emission in ("paper", "rational"), f"'emission' must be 'paper' or 'rational' (got {self.emission!r})")
+        need(self.rationality > 0, f"'rationality' must be positive 1/metres (got {self.rationality})")
+        need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
+        need(self.arrival_rate >= 0, f"'arrival_rate' must be >= 0 nats per second (got {self.arrival_rate})")
+        need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
         need(0 <= self.trigger_turn <= math.pi, f"'trigger_turn' must be in [0, pi] radians (got {self.trigger_turn})")
@@ -260,6 +303,8 @@ PRESETS: dict[str, Params] = {
         name="paper",
         sigma=math.sqrt(0.005),
         distance="paper",
+        emission="paper",
+        worker_width=None,
         node_spacing=None,
         rates="update",
         alpha=0.5,
@@ -272,3 +317,6 @@ PRESETS: dict[str, Params] = {
     ),
 }
 PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
+# The default of aislemind 0.1 (Voronoi walking distances, the paper's emission, robots
+# cutting every edge they touch), kept so that its figures can be reproduced.
+PRESETS["geodesic"] = Params(name="geodesic", distance="geodesic", emission="paper", worker_width=None)

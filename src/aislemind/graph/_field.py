@@ -85,4 +85,4 @@ def sample_field(field: NDArray[np.float32], grid: OccupancyGrid, points: ArrayL
 
     pts = np.asarray(points, dtype=float)
     rc = grid.world_to_continuous(pts.reshape(-1, 2))
-    return field_sample(np.asarray(field, np.float32)[None], rc)[:, 0].reshape(pts.shape[:-1])
+    return field_sample(np.asarray(field, np.float32)[None], np.zeros(1, np.intp), rc)[:, 0].reshape(pts.shape[:-1])
