@@ -82,7 +82,8 @@ def brute_force_blocked(g, robots, radius):
 
 @pytest.mark.parametrize("radius", [0.3, 1.0, 2.5])
 def test_blocked_by_matches_brute_force(graph, radius):
-    d = PathDistances(graph, robot_radius=radius)
+    # the paper's rule: every edge the disc meets (the default rule: tests/test_robot_blocking.py)
+    d = PathDistances(graph, robot_radius=radius, worker_width=None)
     rng = np.random.default_rng(7)
     cut = 0
     for _ in range(5):
@@ -95,8 +96,9 @@ def test_blocked_by_matches_brute_force(graph, radius):
     assert cut >= 5  # robots do cut edges (at 0.3 m, only those near an edge)
 
 
-def test_incremental_equals_fresh_dijkstra(graph):
-    d = PathDistances(graph)
+@pytest.mark.parametrize("worker_width", [0.6, None])
+def test_incremental_equals_fresh_dijkstra(graph, worker_width):
+    d = PathDistances(graph, worker_width=worker_width)
     rng = np.random.default_rng(3)
     nbr = [[] for _ in range(graph.n_nodes)]
     for u, v in graph.edge_nodes:

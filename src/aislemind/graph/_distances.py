@@ -66,8 +66,8 @@ class PathDistances:
     :meth:`update` recomputes the distances only when the set of cut edges changed,
     and then only for the goals the change can affect: a goal is searched again (one
     Dijkstra search on the graph) when a newly cut edge is tight for it
-    (``d_u + w <= d_v`` either way, so it may lie on a shortest path) or a newly
-    freed edge is not strictly slack. Otherwise its column still solves the Bellman
+    (``d_u + w <= d_v`` either way, to within rounding, so it may lie on a shortest
+    path) or a newly freed edge is not strictly slack. Otherwise its column still solves the Bellman
     equations of the new graph exactly, so the result is bit-for-bit what a fresh
     Dijkstra gives (tested). A goal cut off from a node is ``inf`` there, never an
     error.
@@ -177,11 +177,8 @@ class PathDistances:
         m = self._matrix
         u, v = self.graph.edge_nodes[:, 0], self.graph.edge_nodes[:, 1]
         # (k, g): for each changed edge and goal, whether the old distances stay optimal
-        with np.errstate(invalid="ignore"):
-            du, dv, w = m[u[cut]], m[v[cut]], self._w[cut, None]
-            cut_slack = ((du + w > dv) & (dv + w > du)) | (np.isinf(du) & np.isinf(dv))
-            du, dv, w = m[u[freed]], m[v[freed]], self._w[freed, None]
-            freed_slack = ((du + w > dv) & (dv + w > du)) | (np.isinf(du) & np.isinf(dv))
+        cut_slack = _slack(m[u[cut]], m[v[cut]], self._w[cut, None])
+        freed_slack = _slack(m[u[freed]], m[v[freed]], self._w[freed, None])
         stale = ~(cut_slack.all(axis=0) & freed_slack.all(axis=0))
         blocked.setflags(write=False)
         self._blocked = blocked
@@ -318,6 +315,20 @@ class PathDistances:
             )  # fmt: skip
         m.setflags(write=False)
         return m
+
+
+def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether edges of length w (metres) between nodes at distances du, dv (metres) from a
+    goal lie on no shortest path: strictly slack both ways, by more than rounding.
+
+    A chain node's distance is its end's plus a running sum of edge lengths, so
+    ``d_u + w`` and ``d_v`` of a tight edge can differ in the last bits; a margin of
+    1e-9 of the distance (plus 1e-9 m) keeps such an edge tight. Too tight a verdict
+    only costs a search.
+    """
+    with np.errstate(invalid="ignore"):
+        tol = 1e-9 * (1.0 + np.minimum(du, dv))
+        return ((du + w > dv + tol) & (dv + w > du + tol)) | (np.isinf(du) & np.isinf(dv))
 
 
 def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.float64]:
