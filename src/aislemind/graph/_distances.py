@@ -172,14 +172,12 @@ class PathDistances:
         changed = blocked != self._blocked
         if not changed.any():
             return False
-        cut = np.flatnonzero(changed & blocked)
-        freed = np.flatnonzero(changed & ~blocked)
+        # (k, g): for each changed edge (newly cut or freed: the same test) and goal, whether
+        # the old distances stay optimal
+        ch = np.flatnonzero(changed)
+        e = self.graph.edge_nodes[ch]
         m = self._matrix
-        u, v = self.graph.edge_nodes[:, 0], self.graph.edge_nodes[:, 1]
-        # (k, g): for each changed edge and goal, whether the old distances stay optimal
-        cut_slack = _slack(m[u[cut]], m[v[cut]], self._w[cut, None])
-        freed_slack = _slack(m[u[freed]], m[v[freed]], self._w[freed, None])
-        stale = ~(cut_slack.all(axis=0) & freed_slack.all(axis=0))
+        stale = ~_slack(m[e[:, 0]], m[e[:, 1]], self._w[ch, None]).all(axis=0)
         blocked.setflags(write=False)
         self._blocked = blocked
         if stale.any():
