@@ -11,8 +11,12 @@ __all__ = ["graph_to_json"]
 
 
 def graph_to_json(graph: VoronoiGraph, distances: PathDistances) -> dict[str, Any]:
-    """``{"nodes": [{id, x, y, kind}], "edges": [{u, v, length, blocked}], "goal_distances":
-    {goal_id: {node_id: metres or null}}}`` (node ids as JSON keys are strings)."""
+    """``{"nodes": [{id, x, y, kind}], "edges": [{u, v, length, clearance, blocked}], "goal_distances":
+    {goal_id: {node_id: metres or null}}}`` (node ids as JSON keys are strings).
+
+    ``blocked`` is :attr:`PathDistances.blocked`: the edges the robots of the last
+    update cut, by that object's rule (its ``robot_radius`` and ``worker_width``).
+    """
     m = distances.matrix
     return {
         "nodes": [
