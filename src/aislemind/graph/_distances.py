@@ -67,10 +67,10 @@ class PathDistances:
     and then only for the goals the change can affect: a goal is searched again (one
     Dijkstra search on the graph) when a newly cut edge is tight for it
     (``d_u + w <= d_v`` either way, to within rounding, so it may lie on a shortest
-    path) or a newly freed edge is not strictly slack. Otherwise its column still solves the Bellman
-    equations of the new graph exactly, so the result is bit-for-bit what a fresh
-    Dijkstra gives (tested). A goal cut off from a node is ``inf`` there, never an
-    error.
+    path) or a newly freed edge is not strictly slack. Otherwise its column still
+    solves the Bellman equations of the new graph exactly, so the result is
+    bit-for-bit what a fresh Dijkstra gives (tested). A goal cut off from a node is
+    ``inf`` there, never an error.
 
     Parameters
     ----------
