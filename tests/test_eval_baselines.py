@@ -29,6 +29,7 @@ def _hall() -> am.VoronoiGraph:
 RECOGNIZERS = {
     "cost-difference graph": lambda g: CostDifference(g, distance="graph"),
     "cost-difference euclidean": lambda g: CostDifference(g, distance="euclidean"),
+    "cost-difference field": lambda g: CostDifference(g, distance="field"),
     "value iteration": lambda g: GridValueIteration(g, cell=0.4),
 }
 
@@ -168,3 +169,18 @@ def test_value_iteration_replans_when_a_robot_blocks_the_way() -> None:
     assert rec.free.sum() < rec.static_free.sum()
     assert rec.replan(None) > 0.0
     assert_allclose(rec.V[np.isfinite(before)], before[np.isfinite(before)], rtol=1e-12)
+
+
+def test_cost_difference_on_walking_distances_is_the_field_plus_the_robots_detour() -> None:
+    from aislemind.graph._field import sample_field, walking_distance_field
+
+    g = _hall()
+    rec = CostDifference(g, distance="field")
+    p = np.array([7.0, 1.0])
+    want = [float(sample_field(walking_distance_field(g.grid, (goal.x, goal.y)), g.grid, p)) for goal in g.goals]
+    assert_allclose(rec._cost(p), want, rtol=1e-6)
+    # round the blocks from below the middle: longer than the straight line, by the field
+    assert rec._cost(p)[0] > math.dist(p, (1.0, 5.0)) + 0.1
+    # a robot closing the 2 m aisle between the blocks adds the graph's detour, never less than 0
+    rec.update(0.0, 7.0, 1.0, None, np.array([[7.0, 3.0]]))
+    assert np.all(rec._cost(p) >= np.array(want) - 1e-9)

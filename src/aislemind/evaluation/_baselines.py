@@ -144,6 +144,10 @@ class CostDifference:
         robots (points on a cut edge are left out). Attaching to edge points rather than
         to the nodes alone matters: junctions can be 10 m apart along a rack.
         'euclidean': the straight-line distance, robots and walls ignored.
+        'field': the walking distance (a fast-marching distance field per goal, see
+        :func:`aislemind.graph.walking_distance_field`: straight on open floor, the
+        shortest way round obstacles), plus the detour robots force on the graph
+        (the 'graph' cost with the current robots minus the same cost without them).
     robot_radius : float
         Metres, for the graph's robot-cut distances.
     k_nodes : int
@@ -164,14 +168,14 @@ class CostDifference:
         graph: VoronoiGraph,
         *,
         beta: float = 1.0,
-        distance: Literal["graph", "euclidean"] = "graph",
+        distance: Literal["graph", "euclidean", "field"] = "graph",
         robot_radius: float = 1.0,
         k_nodes: int = 16,
         spacing: float = 0.25,
         margin: float = 0.05,
     ) -> None:
-        if distance not in ("graph", "euclidean"):
-            raise ParameterError(f"distance must be 'graph' or 'euclidean' (got {distance!r})")
+        if distance not in ("graph", "euclidean", "field"):
+            raise ParameterError(f"distance must be 'graph', 'euclidean' or 'field' (got {distance!r})")
         self.graph = graph
         self.beta = _check_positive("beta", beta)
         self.distance = distance
@@ -181,8 +185,14 @@ class CostDifference:
         self.k_nodes = int(k_nodes)
         self.goal_ids = graph.goal_ids
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals], dtype=float).reshape(-1, 2)
-        self._dist = PathDistances(graph, robot_radius) if distance == "graph" else None
-        if distance == "graph":
+        self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
+        self._fields = None
+        if distance == "field":
+            from ..graph._field import walking_distance_field
+
+            self._fields = np.stack([walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals])
+            self._cols = np.arange(len(graph.goals), dtype=np.intp)
+        if self._dist is not None:
             self._samples = _edge_samples(graph, spacing)
             self._tree = cKDTree(self._samples[0]) if len(self._samples[0]) else None
             if self._tree is None:
@@ -208,11 +218,26 @@ class CostDifference:
         if self._dist is None:
             return np.hypot(*(self._goal_xy - p).T)
         idx = self._attach(p) if where is None else where
+        graph_cost = self._graph_cost(p, idx, self._dist.matrix, self._dist.blocked)
+        if self._fields is None:
+            return graph_cost
+        from .._jit import field_sample
+
+        walk = field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
+        if not self._dist.blocked.any():
+            return walk
+        free = self._graph_cost(p, idx, self._dist.free_matrix, np.zeros_like(self._dist.blocked))
+        with np.errstate(invalid="ignore"):
+            detour = np.where(np.isfinite(graph_cost), np.maximum(graph_cost - free, 0.0), np.inf)
+        return walk + np.where(np.isnan(detour), np.inf, detour)
+
+    def _graph_cost(
+        self, p: NDArray[np.float64], idx: NDArray[np.intp], F: NDArray[np.float64], blocked: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
         xy, u, v, s_u, s_v, edge = self._samples
-        F = self._dist.matrix
         via = np.minimum(s_u[idx, None] + F[u[idx]], s_v[idx, None] + F[v[idx]])
         # a point inside a cut edge cannot be left along it (nodes, edge -1, always can)
-        cut = (edge[idx] >= 0) & self._dist.blocked[np.maximum(edge[idx], 0)]
+        cut = (edge[idx] >= 0) & blocked[np.maximum(edge[idx], 0)]
         via = np.where(cut[:, None], np.inf, via)
         return np.min(np.hypot(*(xy[idx] - p).T)[:, None] + via, axis=0)
 
