@@ -9,7 +9,7 @@ import pytest
 
 from _cli import run as run_cli
 
-METHODS = 6
+METHODS = 8
 
 
 def run(*args, cwd):
@@ -18,11 +18,11 @@ def run(*args, cwd):
 
 def test_quick_run_writes_table_csv_and_plot(tmp_path):
     out = tmp_path / "eval"
-    r = run("--quick", "--no-thor", "--resolution", 0.1, "--workers", 2, "-o", out, cwd=tmp_path)
+    r = run("--quick", "--no-thor", "--no-heldout", "--resolution", 0.1, "--workers", 2, "-o", out, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     md = (out / "evaluation.md").read_text()
-    assert "| method | legs | 10 % |" in md and "## simulated (test split)" in md
-    for name in ("aislemind (default)", "paper HMM (literal)", "cost difference, graph", "value iteration"):
+    assert "| method | legs | 10 % |" in md and "## training worlds (test seeds)" in md
+    for name in ("aislemind (default)", "paper HMM (literal)", "cost difference, walking distance", "value iteration"):
         assert name in md
     with (out / "evaluation.csv").open() as fh:
         rows = list(csv.DictReader(fh))

@@ -302,8 +302,15 @@ def evaluate(
     workers: Annotated[int | None, typer.Option(help="Local processes (default: all cores).")] = None,
     cluster: Annotated[str | None, typer.Option(help="Dask scheduler address, e.g. tcp://host:8786 (needs the 'eval' extra).")] = None,
     resolution: Annotated[float, typer.Option(help="Map cell size of the simulated warehouses, metres.")] = 0.05,
+    no_heldout: Annotated[bool, typer.Option("--no-heldout", help="Skip the held-out worlds (twin workers and JuPedSim walks).")] = False,
+    no_jupedsim: Annotated[bool, typer.Option("--no-jupedsim", help="Skip the JuPedSim walks.")] = False,
 ) -> None:
-    """Benchmark the estimator, the paper's model and the baselines on simulated and THÖR walks."""
+    """Benchmark the estimator, the paper's model and the baselines.
+
+    Data sets: held-out worlds that no selection step saw, walked by the twin's workers
+    and by JuPedSim pedestrians (needs the 'jps' extra); the training worlds' held-out
+    seeds (``--split``); THÖR real walks.
+    """
     with _user_errors():
         import os
 
@@ -351,11 +358,37 @@ def evaluate(
 
         run = {"workers": workers, "cluster": cluster}
         methods = standard_methods()
+        sections = []
+        chance: dict[str, float] = {}
+
+        def simulated(name: str, legs: list) -> None:
+            if not legs:
+                return
+            sections.append((name, legs, evaluate_methods(methods, legs, log=log, **run)))
+            chance[name] = float(np.mean([1 / len(suite_world(leg.meta["world"], resolution).goals) for leg in legs]))
+
+        if not no_heldout:
+            from .evaluation._worlds import HELDOUT_WORLDS, heldout_legs
+
+            err.print(f"simulating the held-out worlds ({', '.join(HELDOUT_WORLDS)}) ...", markup=False)
+            simulated("held-out worlds, twin workers", heldout_legs(quick=quick, resolution=resolution))
+            if not no_jupedsim:
+                try:
+                    import jupedsim  # noqa: F401
+                except ImportError:
+                    notes.append("JuPedSim walks skipped: jupedsim is not installed (pip install 'aislemind[jps]')")
+                else:
+                    from .evaluation._jps import jupedsim_legs
+
+                    err.print("JuPedSim walks in the held-out worlds ...", markup=False)
+                    seeds = range(1) if quick else range(6)
+                    simulated(
+                        "held-out worlds, JuPedSim walks",
+                        [leg for w in HELDOUT_WORLDS for leg in jupedsim_legs(w, seeds, resolution=resolution)],
+                    )
         err.print(f"simulating the {'quick ' if quick else ''}suite ({split} split) ...", markup=False)
-        legs = suite_legs(split, quick, resolution=resolution, workers=workers or os.cpu_count() or 1)
-        sim_name = f"simulated ({split} split)"
-        sections = [(sim_name, legs, evaluate_methods(methods, legs, log=log, **run))]
-        chance = {sim_name: float(np.mean([1 / len(suite_world(leg.meta["world"], resolution).goals) for leg in legs]))}
+        sim_name = f"training worlds ({split} seeds)"
+        simulated(sim_name, suite_legs(split, quick, resolution=resolution, workers=workers or os.cpu_count() or 1))
         if thor_dir is not None:
             err.print(f"THÖR walks from {thor_dir} ...", markup=False)
             t_legs, graph_for, t_notes, n_goals = thor_setup(thor_dir)
@@ -365,7 +398,7 @@ def evaluate(
 
         cmd = "aislemind evaluate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "aislemind evaluate"
         summary, files = write_evaluation_report(sections, chance, notes, output, cmd)
-        out.print(summary_markdown([r for r in summary if r["dataset"] == sim_name]), markup=False)
+        out.print(summary_markdown([r for r in summary if r["dataset"] == sections[0][0]]), markup=False)
         out.print(
             f"evaluate: {sum(len(lg) for _, lg, _ in sections)} legs x {len(methods)} methods -> "
             f"{output}/ ({', '.join(f.name for f in files)})",

@@ -25,6 +25,7 @@ from ._params import Params
 __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
+_SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
 
 
 def _warn_if_many(n_goals: int) -> None:
@@ -225,7 +226,8 @@ class Estimator:
             self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
             return None
         t_ref, l_prev, th_prev, cell_prev = self._ref
-        if cell == cell_prev and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn:
+        due = p.max_interval is not None and t - t_ref >= p.max_interval
+        if cell == cell_prev and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn and not due:
             return None
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")
@@ -399,7 +401,8 @@ class Estimator:
         else:
             before = np.where(defined, np.min(np.where(ok[1:, :, None], d_all[1:], np.inf), axis=(0, 1)), np.inf)
         with np.errstate(invalid="ignore"):
-            arriving = (here <= p.arrival_radius) & (here <= before + 0.5 * r)
+            # within reach and not walking away (a tracked person standing sways by a few cm)
+            arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
         return loglik, arriving
 
     # -- HMM (steps 10-13) ---------------------------------------------------------------
@@ -461,11 +464,14 @@ class Estimator:
         g = len(loglik)
         log_b = np.empty(g + 2)
         log_b[:g] = loglik
+        # unknown: the walker heads for one of the two best goals, undecided which; its
+        # log-likelihood is the mean of theirs (with one goal: of it and a random walker), so
+        # that evidence adds up over metres walked whatever the update rate
         if g >= 2:
             top = np.sort(loglik)[-2:]
-            log_b[g] = np.logaddexp(top[0], top[1]) - math.log(2.0)
+            log_b[g] = 0.5 * (top[0] + top[1])
         elif g == 1:
-            log_b[g] = np.logaddexp(loglik[0], 0.0) - math.log(2.0)
+            log_b[g] = 0.5 * loglik[0]
         else:
             log_b[g] = 0.0
         log_b[g + 1] = 0.0

@@ -57,8 +57,8 @@ class Params:
         among the alternative moves with probability ``∝ exp(−rationality · D_j)``, a
         random (irrational) walker uniformly; the emission of goal j is the likelihood
         ratio of the real move, ``exp(−λ d_j) / mean_a exp(−λ D_aj)``, of irrational 1,
-        and of unknown the mean of the two best goals' (the walker heads for one of
-        them; with one goal, the mean of it and irrational). The ratio grows with the
+        and of unknown the geometric mean of the two best goals' (the walker heads for
+        one of them, undecided which; with one goal, of it and irrational). The ratio grows with the
         metres walked, so it needs no low-pass filter and no per-rate rescaling.
         Arrival: within ``arrival_radius`` walking metres of a goal and not walking away
         from it, goal j's emission gains ``arrival_rate`` nats per second.
@@ -83,6 +83,10 @@ class Params:
     trigger_turn : float
         Update when the heading turned more than this since the last update, radians
         (or when the worker's grid cell changed).
+    max_interval : float or None
+        Also update when this many seconds passed since the last update, even if the
+        worker stayed in the same cell: a worker standing at a goal keeps giving
+        evidence of arrival, and the estimate stays fresh. None: the paper's trigger only.
     n_positions, n_headings : int
         Alternative moves: points on the circle around the previous position, and
         headings at each (the paper's 16 and 8).
@@ -136,6 +140,7 @@ class Params:
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
     trigger_turn: float = math.pi / 8
+    max_interval: float | None = 0.5
     n_positions: int = 16
     n_headings: int = 8
     rates: Literal["update", "second"] = "second"
@@ -173,6 +178,7 @@ class Params:
         need(self.rationality > 0, f"'rationality' must be positive 1/metres (got {self.rationality})")
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
         need(self.arrival_rate >= 0, f"'arrival_rate' must be >= 0 nats per second (got {self.arrival_rate})")
+        need(self.max_interval is None or self.max_interval > 0, f"'max_interval' must be positive seconds or null (got {self.max_interval})")
         need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
@@ -305,6 +311,7 @@ PRESETS: dict[str, Params] = {
         distance="paper",
         emission="paper",
         worker_width=None,
+        max_interval=None,
         node_spacing=None,
         rates="update",
         alpha=0.5,
@@ -319,4 +326,4 @@ PRESETS: dict[str, Params] = {
 PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
 # The default of aislemind 0.1 (Voronoi walking distances, the paper's emission, robots
 # cutting every edge they touch), kept so that its figures can be reproduced.
-PRESETS["geodesic"] = Params(name="geodesic", distance="geodesic", emission="paper", worker_width=None)
+PRESETS["geodesic"] = Params(name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None)

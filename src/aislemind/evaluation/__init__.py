@@ -6,6 +6,7 @@ scores of :mod:`aislemind.evaluation._metrics`.
 """
 
 from ._baselines import CostDifference, GridValueIteration, coarse_free, coarse_grid, value_iteration
+from ._jps import jupedsim_legs
 from ._metrics import (
     FRACTIONS,
     accuracy_at_fractions,
@@ -19,6 +20,7 @@ from ._metrics import (
     truth_at,
 )
 from ._run import EvaluationTable, LegResult, evaluate_legs, markdown_table, replay_leg
+from ._stats import paired_bootstrap, verdict
 from ._suite import (
     BEHAVIOURS,
     SUITE_WORLDS,
@@ -43,8 +45,14 @@ from ._suite import (
     write_evaluation_report,
 )
 from ._thor import THOR_BEYOND, THOR_GOAL_RADIUS, Leg, ThorData, headings, join_tracklets, load_thor, thor_legs
+from ._worlds import HELDOUT_WORLDS, heldout_legs
 
 __all__ = [
+    "HELDOUT_WORLDS",
+    "heldout_legs",
+    "jupedsim_legs",
+    "paired_bootstrap",
+    "verdict",
     "BEHAVIOURS",
     "SUITE_WORLDS",
     "Method",

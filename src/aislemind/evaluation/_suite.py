@@ -445,9 +445,12 @@ class Method:
 
 
 def standard_methods() -> list[Method]:
-    """The estimator's presets ('default', 'paper', 'paper-euclidean') and every baseline.
+    """The estimator's presets and every baseline, each baseline with its tuned parameters.
 
     Presets are read when this is called, so a retuned 'default' is what gets measured.
+    The baselines' parameters were chosen by ``benchmarks/select_default.py --what
+    baselines`` on the same training data and objective as the default's (see
+    ``benchmarks/eval/selection-baselines.md``).
     """
     from ..estimation import PRESETS, Estimator
     from ._baselines import CostDifference, GridValueIteration
@@ -455,18 +458,33 @@ def standard_methods() -> list[Method]:
     def est(preset: str) -> Factory:
         return functools.partial(Estimator, params=PRESETS[preset])
 
+    b = TUNED_BASELINES
     return [
         Method("aislemind (default)", est("default"), PRESETS["default"].node_spacing),
+        Method("aislemind 0.1 default (geodesic)", est("geodesic"), PRESETS["geodesic"].node_spacing),
         Method("paper HMM (literal)", est("paper"), PRESETS["paper"].node_spacing),
         Method("paper HMM, straight-line distances", est("paper-euclidean"), PRESETS["paper-euclidean"].node_spacing),
-        Method("cost difference, graph (β=1/m)", functools.partial(CostDifference, distance="graph", beta=1.0), 1.0),
         Method(
-            "cost difference, straight line (β=1/m)",
-            functools.partial(CostDifference, distance="euclidean", beta=1.0),
+            f"cost difference, walking distance (β={b['field']:g}/m)",
+            functools.partial(CostDifference, distance="field", beta=b["field"]),
             1.0,
         ),
-        Method("value iteration, 0.4 m grid (β=2/m)", functools.partial(GridValueIteration, cell=0.4, beta=2.0), 1.0),
+        Method(f"cost difference, graph (β={b['graph']:g}/m)", functools.partial(CostDifference, distance="graph", beta=b["graph"]), 1.0),
+        Method(
+            f"cost difference, straight line (β={b['euclidean']:g}/m)",
+            functools.partial(CostDifference, distance="euclidean", beta=b["euclidean"]),
+            1.0,
+        ),
+        Method(
+            f"value iteration, {b['vi_cell']:g} m grid (β={b['vi_beta']:g}/m)",
+            functools.partial(GridValueIteration, cell=b["vi_cell"], beta=b["vi_beta"]),
+            1.0,
+        ),
     ]
+
+
+#: The baselines' parameters, chosen on training data (``benchmarks/eval/selection-baselines.md``).
+TUNED_BASELINES: dict[str, float] = {"field": 1.0, "graph": 1.0, "euclidean": 1.0, "vi_cell": 0.4, "vi_beta": 2.0}
 
 
 def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:

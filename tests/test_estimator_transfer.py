@@ -1,0 +1,119 @@
+"""What the default must get right in rooms it has never seen: open floor, robots in wide
+space, two goals in line, arrival. Hand-built maps; each case states what a worker does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import aislemind as am
+from _worlds import run, walk
+from aislemind.estimation import Estimator, Params
+from aislemind.graph import Goal, PathDistances
+from aislemind.maps import Layout
+
+RES = 0.1
+
+
+def _graph(layout, goals, params):
+    return am.build_graph(am.rasterize(layout), goals, node_spacing=params.node_spacing)
+
+
+def wide_aisle() -> Layout:
+    """A 40 m long, 6 m wide aisle (y 0..6) between two rack rows, open at both ends."""
+    return Layout(name="wide", resolution=RES, outline=[(0, 0), (40, 0), (40, 6), (0, 6)])
+
+
+def open_room() -> Layout:
+    """A 20 m x 20 m empty room with three scattered pallets."""
+    return Layout(
+        name="open",
+        resolution=RES,
+        outline=[(0, 0), (20, 0), (20, 20), (0, 20)],
+        obstacles=[[(6, 6), (7, 6), (7, 7), (6, 7)], [(13, 4), (14, 4), (14, 5), (13, 5)], [(9, 14), (10, 14), (10, 15), (9, 15)]],
+    )
+
+
+def _states(out, t_from=-np.inf, t_to=np.inf):
+    return [e.state for e in out if t_from <= e.t <= t_to]
+
+
+def test_a_robot_in_a_wide_aisle_is_walked_round_not_an_alarm():
+    p = Params.preset("default")
+    goals = (Goal("E", 38.0, 3.0), Goal("W", 2.0, 3.0))
+    g = _graph(wide_aisle(), goals, p)
+    robot = np.array([[20.0, 3.0]])
+    # the robot leaves the goal beyond reachable with a short detour
+    dist = PathDistances(g, p.robot_radius, worker_width=p.worker_width)
+    free = dist.matrix.copy()
+    dist.update(robot)
+    e = g.goal_ids.index("E")
+    assert np.all(np.isfinite(dist.matrix[:, e]))
+    assert np.nanmax(dist.matrix[:, e] - free[:, e]) < 2.0
+    # a worker walking east swerves round the robot and keeps heading for E
+    path = [(5.0, 3.0), (17.5, 3.0), (19.0, 4.6), (21.0, 4.6), (22.5, 3.0), (36.0, 3.0)]
+    out = run(Estimator(g, p), walk(path, noise=0.02), robots=robot)
+    assert "irrational" not in _states(out)
+    assert _states(out, 17.0 / 1.4 + 1.0)[-1] == "E"
+    swerve = [e for e in out if 17.5 / 1.4 <= e.t <= 22.0 / 1.4]
+    assert all(e.probabilities["irrational"] < 0.2 for e in swerve)
+
+
+def test_a_robot_in_a_narrow_aisle_blocks_it():
+    p = Params.preset("default")
+    layout = Layout(name="narrow", resolution=RES, outline=[(0, 0), (30, 0), (30, 2), (0, 2)])
+    g = _graph(layout, (Goal("E", 28.0, 1.0),), p)
+    dist = PathDistances(g, p.robot_radius, worker_width=p.worker_width)
+    dist.update(np.array([[15.0, 1.0]]))
+    west = np.flatnonzero(g.node_xy[:, 0] < 13.0)
+    assert np.all(np.isinf(dist.matrix[west, 0]))
+
+
+def test_open_floor_walking_straight_to_a_goal_commits_early():
+    p = Params.preset("default")
+    goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0), Goal("C", 2.0, 18.0), Goal("D", 10.0, 2.5))
+    g = _graph(open_room(), goals, p)
+    # north from the south-west corner, then diagonally across the room to A (no other goal ahead)
+    out = run(Estimator(g, p), walk([(2.0, 2.0), (3.0, 9.0), (17.5, 17.5)], noise=0.02))
+    t_end = out[-1].t
+    late = _states(out, 0.5 * t_end)
+    assert late.count("A") / len(late) > 0.7
+    assert not any(s in ("B", "C") for s in late)
+
+
+@pytest.mark.parametrize("stop_at", ["near", "far"])
+def test_two_goals_in_line_are_told_apart_by_where_the_worker_stops(stop_at):
+    p = Params.preset("default")
+    layout = Layout(name="aisle", resolution=RES, outline=[(0, 0), (3, 0), (3, 40), (0, 40)])
+    goals = (Goal("near", 1.5, 20.0), Goal("far", 1.5, 32.0), Goal("back", 1.5, 2.0))
+    g = _graph(layout, goals, p)
+    end = 20.0 if stop_at == "near" else 32.0
+    poses = walk([(1.5, 6.0), (1.5, end - 0.3)], noise=0.02)
+    # then stand at the goal for 3 s, swaying a little as a tracked person does
+    rng = np.random.default_rng(4)
+    t_last = poses[-1][0]
+    poses += [(t_last + 0.1 * k, 1.5 + rng.normal(0, 0.03), end - 0.3 + rng.normal(0, 0.03), np.pi / 2) for k in range(1, 31)]
+    out = run(Estimator(g, p), poses)
+    assert out[-1].state == stop_at
+    assert out[-1].probabilities[stop_at] > 0.5
+    # while both lie ahead, the model does not pick the wrong one
+    wrong = "far" if stop_at == "near" else "near"
+    assert wrong not in _states(out, 0.0, (end - 6.0) / 1.4) or stop_at == "far"
+
+
+def test_walking_away_from_every_goal_in_the_open_is_irrational():
+    p = Params.preset("default")
+    goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0))
+    g = _graph(open_room(), goals, p)
+    out = run(Estimator(g, p), walk([(14.0, 10.0), (2.0, 10.0)], noise=0.02))
+    assert out[-1].state == "irrational"
+
+
+def test_the_paper_preset_keeps_the_papers_robot_rule():
+    p = Params.preset("paper")
+    assert p.worker_width is None and p.distance == "paper" and p.emission == "paper"
+    goals = (Goal("E", 38.0, 3.0), Goal("W", 2.0, 3.0))
+    g = _graph(wide_aisle(), goals, p)
+    dist = PathDistances(g, p.robot_radius, worker_width=p.worker_width)
+    dist.update(np.array([[20.0, 3.0]]))
+    assert np.isinf(dist.matrix[g.goal_nodes[1], 0])  # the 1 m disc cuts the aisle's only Voronoi edge
