@@ -9,7 +9,8 @@ values each, two rounds), every candidate scored on the same legs.
 
 Objective (higher is better), per data set then averaged: mean top-1 at 25, 50, 75 and
 90 % observed + share of the second half of each walk in the true goal's state
-− 2 x share in a wrong goal's state − min(false alarms per hour, 20) / 100.
+− 2 x share in a wrong goal's state − min(false alarms per hour, 40) / 40 (an alarm an
+hour costs 0.025; 40 and more cost 1).
 
 The baselines get the same treatment (``--what baselines``): each family's parameters
 on a grid, scored with the same objective on the same legs, the best kept.
@@ -35,11 +36,14 @@ from aislemind.estimation import PRESETS, Estimator
 from aislemind.evaluation import evaluate_legs, evaluate_suite, suite_legs, thor_setup
 
 SEARCH = {
-    "rationality": [1.5, 3.0, 6.0, 12.0],
+    "concentration": [2.0, 4.0, 8.0],
+    "evidence_length": [0.25, 0.5, 1.0, 2.0],
+    "distraction": [0.05, 0.2, 0.4],
     "alpha": [0.2, 0.4, 0.8, 1.6],
     "beta": [0.2, 0.5, 1.0, 2.0],
     "arrival_rate": [0.5, 2.0, 8.0],
     "gamma": [0.1, 0.3, 0.9],
+    "delta": [0.5, 1.05, 2.0],
 }
 FR = (0.25, 0.5, 0.75, 0.9)
 BASELINE_GRID = {
@@ -68,7 +72,7 @@ def objective(s: dict[str, np.ndarray], rows: np.ndarray | None = None) -> float
     wrong_late = float(np.nanmean(s["wrong_late"][sel]))
     hours = float(np.sum(s["hours"][sel]))
     fa = float(np.sum(s["alarms"][sel]) / hours) if hours > 0 else 0.0
-    return acc + true_late - 2.0 * wrong_late - min(fa, 20.0) / 100.0
+    return acc + true_late - 2.0 * wrong_late - min(fa, 40.0) / 40.0
 
 
 def main(argv: list[str] | None = None) -> int:

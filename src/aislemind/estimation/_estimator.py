@@ -386,15 +386,21 @@ class Estimator:
 
     def _rational_evidence(
         self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], l_prev: NDArray[np.float64], cols: NDArray[np.intp], r: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """(g,) log-likelihood ratio of the move under each goal against a random move, and
-        which goals the worker is arriving at (within ``arrival_radius`` walking metres and
-        not walking away)."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
+        """Per direction sample, the log-likelihood ratio (g,) of the move's direction under each
+        goal against a random direction (see ``Params.emission``); which goals the worker
+        is arriving at (within ``arrival_radius`` walking metres and not walking away); and
+        how many direction samples the move is worth (metres walked / evidence_length)."""
         p = self.params
-        lam = p.rationality
-        loglik, defined, cut = _jit.rational_loglik(d_all, ok, lam)
-        loglik = np.where(defined, loglik, 0.0)
-        loglik = np.where(cut, -2.0 * lam * r, loglik)  # cut off: as the worst move there is
+        if r > 1e-9:
+            # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
+            loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
+            loglik = np.where(defined, loglik, 0.0)
+            loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: as the worst move there is
+            if p.distraction > 0:
+                loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
+        else:
+            loglik = np.zeros(len(cols))
         here = d_all[0, 0]
         if p.distance == "field":
             before = _jit.field_sample(self._fields, cols, self.graph.grid.world_to_continuous(l_prev[None, :]))[0]
@@ -403,7 +409,7 @@ class Estimator:
         with np.errstate(invalid="ignore"):
             # within reach and not walking away (a tracked person standing sways by a few cm)
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
-        return loglik, arriving
+        return loglik, arriving, r / p.evidence_length
 
     # -- HMM (steps 10-13) ---------------------------------------------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
@@ -459,22 +465,22 @@ class Estimator:
         """HMM step with the rational walker's emission (see ``Params.emission``)."""
         p = self.params
         hmm = self._ensure_hmm(None)
-        loglik, arriving = self._evidence
-        loglik = loglik + np.where(arriving, p.arrival_rate * dt, 0.0)
-        g = len(loglik)
+        sample, arriving, scale = self._evidence
+        g = len(sample)
         log_b = np.empty(g + 2)
-        log_b[:g] = loglik
-        # unknown: the walker heads for one of the two best goals, undecided which; its
-        # log-likelihood is the mean of theirs (with one goal: of it and a random walker), so
-        # that evidence adds up over metres walked whatever the update rate
+        log_b[:g] = sample
+        # unknown: the walker heads for one of the two best goals, undecided which (their
+        # mixture, per direction sample; with one goal, it or a random walker)
         if g >= 2:
-            top = np.sort(loglik)[-2:]
-            log_b[g] = 0.5 * (top[0] + top[1])
+            top = np.sort(sample)[-2:]
+            log_b[g] = np.logaddexp(top[0], top[1]) - math.log(2.0)
         elif g == 1:
-            log_b[g] = 0.5 * loglik[0]
+            log_b[g] = np.logaddexp(sample[0], 0.0) - math.log(2.0)
         else:
             log_b[g] = 0.0
         log_b[g + 1] = 0.0
+        log_b *= scale  # direction samples in this move: metres walked / evidence_length
+        log_b[:g] += np.where(arriving, p.arrival_rate * dt, 0.0)
         b = np.exp(log_b - log_b.max())
         hmm.step(b / b.sum(), *p.per_update(dt, g))
         self.updates += 1

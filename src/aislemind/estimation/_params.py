@@ -53,18 +53,32 @@ class Params:
         How a move becomes evidence. 'paper': the normalised motion validation v in
         [0, 1] per goal, low-pass filtered, with the paper's emission
         ``[tanh(v), tanh(1 − Δ), 0]`` or the irrational row when φ ≤ threshold.
-        'rational' (the default): a noisily rational walker heading for goal j picks
-        among the alternative moves with probability ``∝ exp(−rationality · D_j)``, a
-        random (irrational) walker uniformly; the emission of goal j is the likelihood
-        ratio of the real move, ``exp(−λ d_j) / mean_a exp(−λ D_aj)``, of irrational 1,
-        and of unknown the geometric mean of the two best goals' (the walker heads for
-        one of them, undecided which; with one goal, of it and irrational). The ratio grows with the
-        metres walked, so it needs no low-pass filter and no per-rate rescaling.
+        'rational' (the default): a walker heading for goal j steps in a direction
+        whose progress towards j, ``p_j = (D_j(l') − D_j(l)) / r`` per metre of the
+        step (1 straight at the goal, −1 straight away), follows a von Mises law of
+        concentration κ over the possible moves (the alternatives on the circle, so
+        walls and cut-off goals are accounted for); a random (irrational) walker picks
+        a direction uniformly. Goal j's emission is the likelihood ratio of the real
+        move, ``x_j = κ p_j − log mean_a exp(κ p_aj)``, made robust to steps that aim
+        elsewhere for a moment (a colleague, a rack face, the middle of an aisle rather
+        than the taut way round its corner) as ``log((1 − ε) e^x_j + ε)`` with ε the
+        ``distraction``, and scaled by ``r / evidence_length``:
+        evidence grows with metres walked, the same at any update rate, and a worker
+        standing still (swaying) gives none. Irrational emits 1, and unknown the
+        geometric mean of the two best goals' ratios (the walker heads for one of
+        them, undecided which; with one goal, of it and irrational).
         Arrival: within ``arrival_radius`` walking metres of a goal and not walking away
         from it, goal j's emission gains ``arrival_rate`` nats per second.
-    rationality : float
-        λ of the 'rational' emission, 1/metre: a move that loses 1/λ metres against
-        the best one is e times less likely for a walker heading to that goal.
+    concentration : float
+        κ of the 'rational' emission: how tightly a walker's direction follows the
+        shortest way to its goal (κ = 4 is about ±30°).
+    distraction : float
+        ε of the 'rational' emission, in [0, 1): the share of steps of a goal-directed
+        walker that are not aimed at its goal (they count as a random step), so no single
+        step can speak strongly against a goal.
+    evidence_length : float
+        Metres walked per independent direction sample in the 'rational' emission: a
+        walk of this length in the best direction gives ``κ − log I0(κ)`` nats.
     arrival_radius : float
         Metres (walking distance) within which a worker who stops or keeps approaching
         is taken to be arriving at that goal ('rational' emission).
@@ -132,7 +146,9 @@ class Params:
     sigma: float = 0.5
     distance: Distance = "field"
     emission: Emission = "rational"
-    rationality: float = 3.0
+    concentration: float = 4.0
+    evidence_length: float = 1.0
+    distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 2.0
     worker_width: float | None = 0.6
@@ -175,7 +191,9 @@ class Params:
         need(self.sigma > 0, f"'sigma' must be positive metres (got {self.sigma})")
         need(self.distance in _DISTANCES, f"'distance' must be one of {', '.join(_DISTANCES)} (got {self.distance!r})")
         need(self.emission in ("paper", "rational"), f"'emission' must be 'paper' or 'rational' (got {self.emission!r})")
-        need(self.rationality > 0, f"'rationality' must be positive 1/metres (got {self.rationality})")
+        need(self.concentration > 0, f"'concentration' must be positive (got {self.concentration})")
+        need(0 <= self.distraction < 1, f"'distraction' must be in [0, 1) (got {self.distraction})")
+        need(self.evidence_length > 0, f"'evidence_length' must be positive metres (got {self.evidence_length})")
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
         need(self.arrival_rate >= 0, f"'arrival_rate' must be >= 0 nats per second (got {self.arrival_rate})")
         need(self.max_interval is None or self.max_interval > 0, f"'max_interval' must be positive seconds or null (got {self.max_interval})")
