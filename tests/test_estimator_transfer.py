@@ -117,3 +117,26 @@ def test_the_paper_preset_keeps_the_papers_robot_rule():
     dist = PathDistances(g, p.robot_radius, worker_width=p.worker_width)
     dist.update(np.array([[20.0, 3.0]]))
     assert np.isinf(dist.matrix[g.goal_nodes[1], 0])  # the 1 m disc cuts the aisle's only Voronoi edge
+
+
+def test_spawned_estimators_share_the_floorplan_work_and_estimate_alone():
+    p = Params.preset("default")
+    goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0))
+    g = _graph(open_room(), goals, p)
+    first = Estimator(g, p)
+    second = first.spawn()
+    assert second._fields is first._fields and second._dist is first._dist
+    walk_a = walk([(2.0, 10.0), (17.0, 17.0)], noise=0.02, seed=1)
+    walk_b = walk([(2.0, 10.0), (17.0, 3.0)], noise=0.02, seed=2)
+    robots = np.array([[10.0, 10.0]])
+    alone_a = run(Estimator(g, p), walk_a, robots=robots)
+    alone_b = run(Estimator(g, p), walk_b, robots=robots)
+    together_a, together_b = [], []
+    for pa, pb in zip(walk_a, walk_b):  # interleaved, as a service would feed them
+        for est, pose, out in ((first, pa, together_a), (second, pb, together_b)):
+            e = est.update(*pose, robots)
+            if e is not None:
+                out.append(e)
+    for alone, together in ((alone_a, together_a), (alone_b, together_b)):
+        assert [e.state for e in alone] == [e.state for e in together]
+        np.testing.assert_allclose([e.p_goals for e in alone], [e.p_goals for e in together], rtol=0, atol=1e-12)

@@ -26,6 +26,11 @@ __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
+# what Estimator.spawn shares: parameters and the per-graph work (never written by an update)
+_SHARED = frozenset(
+    {"params", "_circle", "_headings", "graph", "_dist", "_goal_col", "_goal_xy", "_node_rc", "_node_buckets",
+     "_fields", "_field_cache"}
+)
 
 
 def _warn_if_many(n_goals: int) -> None:
@@ -75,8 +80,25 @@ class Estimator:
         self._circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # alternatives: unit circle around l'
         # slot 0 takes the real heading; the alternatives' headings follow
         self._headings = np.concatenate([[0.0], -np.pi + 2.0 * np.pi * np.arange(p.n_headings) / p.n_headings])
-        self.report = SkipReport("poses")
         self._set_graph(graph)
+        self._fresh_belief()
+
+    def spawn(self) -> Estimator:
+        """A new estimator, for another worker, that shares this one's floorplan work.
+
+        The graph, the robot-cut path distances and the walking distance fields are
+        computed once and shared (read-only; robots passed to any of the estimators cut
+        the shared distances, which every estimator then sees); the new estimator keeps
+        only its own belief and pose history. Adding a goal to one of them gives it a
+        graph of its own.
+        """
+        new = Estimator.__new__(Estimator)
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _SHARED})
+        new._fresh_belief()
+        return new
+
+    def _fresh_belief(self) -> None:
+        self.report = SkipReport("poses")
         self._hmm: IntentionHMM | None = None
         self._last_xy: NDArray[np.float64] | None = None  # last accepted pose (for headings from motion)
         self._last_t: float | None = None
@@ -107,7 +129,7 @@ class Estimator:
     def _goal_fields(self, graph: VoronoiGraph) -> NDArray[np.float32]:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
         already solved at the same place (a graph rebuilt for a goal added live) is reused."""
-        cache = getattr(self, "_field_cache", {})
+        cache = dict(getattr(self, "_field_cache", {}))
         fields = []
         for goal in graph.goals:
             key = (goal.x, goal.y)
@@ -118,6 +140,7 @@ class Estimator:
         if not fields:
             return np.zeros((0, *graph.grid.shape), np.float32)
         return np.stack(fields)
+
     @property
     def active_goals(self) -> tuple[str, ...]:
         """Goals currently in the model, in the order of ``Estimate.p_goals``."""
