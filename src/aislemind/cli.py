@@ -443,5 +443,192 @@ def main(argv: list[str] | None = None) -> int:
     return rc if isinstance(rc, int) else 0
 
 
+# ======================================================================================
+# Live service (issue 9): serve, publish. MQTT libraries are imported inside the commands.
+# ======================================================================================
+
+BrokerOpt = Annotated[
+    str | None,
+    typer.Option(help="MQTT broker mqtt://HOST:PORT or mqtts://HOST:PORT (default: an embedded broker on 127.0.0.1)."),
+]
+SiteOpt = Annotated[str, typer.Option(help="Site name: our topics live under aislemind/v1/SITE/.")]
+UserOpt = Annotated[str | None, typer.Option(help="MQTT username (the password is read from AISLEMIND_MQTT_PASSWORD).")]
+ClientIdOpt = Annotated[str | None, typer.Option(help="MQTT client id (default: aislemind-<random>).")]
+KeepaliveOpt = Annotated[int, typer.Option(help="MQTT keepalive, seconds.")]
+CaOpt = Annotated[Path | None, typer.Option(help="CA bundle for mqtts:// (default: the system's).")]
+InsecureOpt = Annotated[bool, typer.Option("--tls-insecure", help="mqtts:// without certificate checks (testing only).")]
+
+
+def _broker_settings(url: str, username, client_id, keepalive, ca_file, insecure):
+    from .service._mqtt import BrokerSettings
+
+    return BrokerSettings.from_url(
+        url, username=username, client_id=client_id, keepalive=keepalive,
+        ca_file=None if ca_file is None else str(ca_file), insecure=insecure,
+    )
+
+
+def _run_async(main_coro_factory) -> None:
+    """Run ``main_coro_factory(stop)`` on a fresh loop; SIGINT / SIGTERM set ``stop``."""
+    import asyncio
+    import signal
+
+    async def runner() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):  # pragma: no cover - not on the main thread / Windows
+                pass
+        await main_coro_factory(stop)
+
+    asyncio.run(runner())
+
+
+@app.command()
+def serve(
+    map: MapOpt,
+    goals: Annotated[str | None, typer.Option(help="Starting goals YAML (default: a built-in map's own goals).")] = None,
+    broker: BrokerOpt = None,
+    site: SiteOpt = "default",
+    map_id: Annotated[str | None, typer.Option(help="Refuse positions and poses whose mapId differs.")] = None,
+    params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
+    preset: Annotated[str, typer.Option(help="Parameter preset: default or paper.")] = "default",
+    vda_prefix: Annotated[list[str] | None, typer.Option(help="VDA 5050 topic prefix to read robots from (repeatable; default uagv/v2 and vda5050/v3).")] = None,
+    robot_stale: Annotated[float, typer.Option(help="Seconds an OFFLINE / CONNECTIONBROKEN robot stays an obstacle.")] = 10.0,
+    worker_timeout: Annotated[float, typer.Option(help="Seconds without a pose before a worker is dropped.")] = 30.0,
+    shard: Annotated[str, typer.Option(help="I/N: estimate only the workers whose id hashes into share I of N.")] = "1/1",
+    corridor_width: Annotated[float, typer.Option(help="Corridor width round the predicted path, metres.")] = 1.2,
+    stats_interval: Annotated[float, typer.Option(help="Seconds between service/stats messages.")] = 5.0,
+    username: UserOpt = None,
+    client_id: ClientIdOpt = None,
+    keepalive: KeepaliveOpt = 30,
+    ca_file: CaOpt = None,
+    tls_insecure: InsecureOpt = False,
+    duration: Annotated[float | None, typer.Option(help="Stop cleanly after this many seconds (default: run until SIGINT/SIGTERM).")] = None,
+    resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No log lines on stderr.")] = False,
+) -> None:
+    """Estimate every worker's intention live: VDA 5050 robots and worker poses in over MQTT, intentions out."""
+    with _user_errors():
+        import logging
+
+        from ._errors import ParameterError
+        from .estimation import Params
+        from .graph import load_goals
+        from .maps import load_map
+        from .service import DEFAULT_VDA_PREFIXES, Engine, EngineConfig, parse_shard
+
+        logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="aislemind: %(message)s", stream=sys.stderr)
+        if duration is not None and not duration > 0:
+            raise ParameterError(f"--duration must be positive (got {duration})")
+        cfg = EngineConfig(
+            site=site, map_id=map_id, robot_stale=robot_stale, worker_timeout=worker_timeout, shard=parse_shard(shard),
+            corridor_width=corridor_width, vda_prefixes=tuple(vda_prefix) if vda_prefix else DEFAULT_VDA_PREFIXES,
+        )
+        base = Params.preset(preset)
+        prm = Params.from_yaml(params, base) if params is not None else base
+        fp = load_map(map, resolution=resolution)
+        goals_path = resolve_goals(goals, map)
+        goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
+        engine = Engine(fp.grid, goal_list, prm, cfg)
+        settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+
+        async def main_(stop) -> None:
+            import asyncio
+            import contextlib
+
+            from .service._broker import embedded_broker
+            from .service._mqtt import BrokerSettings, Service
+
+            async with contextlib.AsyncExitStack() as stack:
+                b = settings
+                if b is None:
+                    port = await stack.enter_async_context(embedded_broker())
+                    b = BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
+                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                svc = Service(engine, b, stats_interval=stats_interval)
+                err.print(
+                    f"aislemind: serving site {site!r} (shard {shard}) on {b.url}: {len(engine.goals)} goals, "
+                    f"topics under aislemind/v1/{site}/", markup=False,
+                )
+                if duration is not None:
+                    asyncio.get_running_loop().call_later(duration, stop.set)
+                await svc.run(stop)
+                st = engine.stats
+                out.print(
+                    f"serve: {sum(st.messages_in.values())} messages in, {st.intentions} intentions out, "
+                    f"{sum(st.rejected.values())} rejected, {svc.reconnects} reconnects", markup=False,
+                )
+
+        _run_async(main_)
+
+
+@app.command()
+def publish(
+    scenario: Annotated[str, typer.Argument(help="Scenario YAML, or a built-in scenario name (lab-1, lab-2, large-known, ...).")],
+    broker: BrokerOpt = None,
+    site: SiteOpt = "default",
+    speed: Annotated[float, typer.Option(help="Times real time (0: as fast as possible).")] = 1.0,
+    worker_id: Annotated[str, typer.Option(help="Worker id in the pose topics.")] = "w1",
+    manufacturer: Annotated[str, typer.Option(help="VDA 5050 manufacturer of the twin's robots.")] = "twin",
+    map_id: Annotated[str | None, typer.Option(help="mapId of every position (default: the scenario's warehouse).")] = None,
+    start: Annotated[str | None, typer.Option(help="Wall-clock time of the run's t = 0, ISO 8601 UTC (default: now).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed (default: the scenario's own).")] = None,
+    username: UserOpt = None,
+    client_id: ClientIdOpt = None,
+    keepalive: KeepaliveOpt = 30,
+    ca_file: CaOpt = None,
+    tls_insecure: InsecureOpt = False,
+) -> None:
+    """Play a digital-twin scenario onto MQTT: robots as VDA 5050 2.1.0, the worker's poses and the truth."""
+    with _user_errors():
+        from ._errors import ParameterError
+        from .service._publish import plan_messages, start_time
+        from .twin import load_scenario
+        from .twin import simulate as run_sim
+
+        if not (np.isfinite(speed) and speed >= 0):
+            raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
+        if not worker_id or any(ch in worker_id for ch in "/+#"):
+            raise ParameterError(f"--worker-id must be one topic level without / + # (got {worker_id!r})")
+        sc = load_scenario(scenario)
+        result = run_sim(sc, rng=None if seed is None else np.random.default_rng(seed))
+        plan = plan_messages(result, site=site, worker_id=worker_id, manufacturer=manufacturer, map_id=map_id,
+                             start_us=start_time(start))
+        settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+
+        async def main_(stop) -> None:
+            import asyncio
+            import contextlib
+
+            from .service._broker import embedded_broker
+            from .service._mqtt import BrokerSettings
+            from .service._publish import publish_run
+
+            async with contextlib.AsyncExitStack() as stack:
+                b = settings
+                if b is None:
+                    port = await stack.enter_async_context(embedded_broker())
+                    b = BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
+                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                task = asyncio.create_task(publish_run(plan, b, speed=speed))
+                stopper = asyncio.create_task(stop.wait())
+                await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
+                stopper.cancel()
+                if not task.done():
+                    task.cancel()
+                    out.print("publish: stopped", markup=False)
+                    return
+                n = task.result()
+                out.print(
+                    f"publish {sc.name}: {n} messages ({len(result)} poses, {len(plan.robots)} robots) to {b.url}, "
+                    f"site {site!r}", markup=False,
+                )
+
+        _run_async(main_)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -1,0 +1,473 @@
+"""The service's engine: one site's template estimator, one spawned estimator per worker.
+
+No network here: :meth:`Engine.handle` takes a topic and a raw payload and returns what to
+publish, so the engine is tested without a broker and the MQTT adapter stays thin.
+
+Sharing. The template :class:`~aislemind.estimation.Estimator` owns the graph, the robot-cut
+path distances and the walking distance fields; each worker's estimator is spawned from it
+and keeps only its belief. Robot messages only mark the fleet as changed; before the next
+pose update the robots are applied once to the shared distances (not once per worker), and
+every worker's estimator sees the same array. Live goals build a new template in the
+background (the fields of goals that did not move are reused) and each worker's belief is
+carried over to an estimator spawned from it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+import zlib
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._errors import GoalError, ParameterError
+from ._messages import (
+    RESERVED_GOAL_IDS,
+    Rejected,
+    format_timestamp,
+    parse_connection,
+    parse_goal,
+    parse_pose,
+    parse_robot_position,
+)
+
+if TYPE_CHECKING:
+    from ..estimation import Estimate, Estimator, Params
+    from ..graph import Goal
+    from ..maps import OccupancyGrid
+
+__all__ = ["Engine", "EngineConfig", "Outgoing", "parse_shard", "shard_of"]
+
+TOPIC_ROOT = "aislemind/v1"
+DEFAULT_VDA_PREFIXES = ("uagv/v2", "vda5050/v3")
+_DAY_US = 86_400 * 1_000_000
+
+
+def shard_of(worker_id: str, n: int) -> int:
+    """The shard (1..n) a worker id hashes into (CRC-32 of its UTF-8 bytes: stable across
+    processes, machines and Python versions)."""
+    return zlib.crc32(worker_id.encode("utf-8")) % n + 1
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``'I/N'`` (1 <= I <= N) as ``(I, N)``."""
+    try:
+        i_s, n_s = text.split("/")
+        i, n = int(i_s), int(n_s)
+    except ValueError:
+        raise ParameterError(f"--shard must be I/N, e.g. 1/2 (got {text!r})") from None
+    if not (n >= 1 and 1 <= i <= n):
+        raise ParameterError(f"--shard I/N needs 1 <= I <= N (got {text!r})")
+    return i, n
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """What the service is told on the command line.
+
+    Attributes
+    ----------
+    site : str
+        Our topics live under ``aislemind/v1/SITE/``.
+    map_id : str or None
+        Positions naming another ``mapId`` are refused; None accepts any.
+    robot_stale : float
+        Seconds a robot reported OFFLINE / CONNECTIONBROKEN stays an obstacle at its last position.
+    worker_timeout : float
+        Seconds without a pose after which a worker (and its belief) is dropped.
+    shard : (int, int)
+        ``(I, N)``: estimate only the workers whose id hashes into share I of N.
+    corridor_width : float
+        Width of the keep-out corridor round the predicted path, metres (sent in every intention).
+    vda_prefixes : tuple of str
+        VDA 5050 topic prefixes (``interfaceName/majorVersion``) to read robots from.
+    """
+
+    site: str = "default"
+    map_id: str | None = None
+    robot_stale: float = 10.0
+    worker_timeout: float = 30.0
+    shard: tuple[int, int] = (1, 1)
+    corridor_width: float = 1.2
+    vda_prefixes: tuple[str, ...] = DEFAULT_VDA_PREFIXES
+
+    def __post_init__(self) -> None:
+        if not self.site or any(ch in self.site for ch in "/+#"):
+            raise ParameterError(f"--site must be one topic level without / + # (got {self.site!r})")
+        for name in ("robot_stale", "worker_timeout", "corridor_width"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name.replace('_', '-')} must be a positive number (got {v})")
+        for p in self.vda_prefixes:
+            if not p or any(ch in p for ch in "+#") or p.startswith(TOPIC_ROOT):
+                raise ParameterError(f"bad VDA 5050 prefix {p!r}")
+
+    @property
+    def base(self) -> str:
+        return f"{TOPIC_ROOT}/{self.site}"
+
+    def subscriptions(self) -> list[tuple[str, int]]:
+        """(topic filter, QoS) the service subscribes to."""
+        subs = [(f"{self.base}/workers/+/pose", 1), (f"{self.base}/goals/+", 1)]
+        for p in self.vda_prefixes:
+            subs += [(f"{p}/+/+/state", 0), (f"{p}/+/+/visualization", 0), (f"{p}/+/+/connection", 1)]
+        return subs
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    """A message to publish: topic, JSON-able payload, QoS, retain."""
+
+    topic: str
+    payload: dict
+    qos: int = 0
+    retain: bool = False
+
+
+@dataclass
+class _Worker:
+    est: Estimator
+    seen: float  # monotonic seconds of the last accepted pose
+    last_us: int  # timestamp of the last accepted pose
+    header_id: int = 0
+
+
+@dataclass
+class _Robot:
+    xy: tuple[float, float]
+    offline_since: float | None = None
+
+
+@dataclass
+class _Stats:
+    messages_in: Counter = field(default_factory=Counter)
+    rejected: Counter = field(default_factory=Counter)
+    ignored: Counter = field(default_factory=Counter)
+    intentions: int = 0
+    errors: int = 0
+    latency: deque = field(default_factory=lambda: deque(maxlen=20000))
+    engine_time: deque = field(default_factory=lambda: deque(maxlen=20000))
+
+
+class Engine:
+    """One site's estimators, robots and goals.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The floorplan.
+    goals : sequence of Goal
+        The starting goal set (``--goals``).
+    params : Params, optional
+        Estimator parameters (default: ``Params.preset('default')``).
+    config : EngineConfig, optional
+    clock : callable, optional
+        Monotonic seconds (default ``time.monotonic``), for the worker timeout and robot staleness.
+    """
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        goals: tuple[Goal, ...] | list[Goal] = (),
+        params: Params | None = None,
+        config: EngineConfig | None = None,
+        clock=time.monotonic,
+    ) -> None:
+        from ..estimation import Estimator, Params
+
+        self.grid = grid
+        self.params = params or Params()
+        self.config = config or EngineConfig()
+        self.clock = clock
+        self.goals: dict[str, Goal] = {}
+        for g in goals:
+            self._check_goal_id(g.id)
+            self.goals[g.id] = g
+        if len(self.goals) > self.params.max_goals:
+            raise GoalError(f"{len(self.goals)} goals; the model holds at most {self.params.max_goals}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.template: Estimator = Estimator(self._graph(tuple(self.goals.values())), self.params)
+        self.workers: dict[str, _Worker] = {}
+        self.robots: dict[str, _Robot] = {}
+        self._robots_arr = np.zeros((0, 2))
+        self._robots_dirty = False
+        self.wanted: dict[str, Goal] = dict(self.goals)  # the goal set asked for (applied by rebuild)
+        self.origin_us: int | None = None
+        self.stats = _Stats()
+        self.started = clock()
+
+    # -- goals -----------------------------------------------------------------------
+    @staticmethod
+    def _check_goal_id(gid: str) -> None:
+        if gid in RESERVED_GOAL_IDS:
+            raise GoalError(f"goal id {gid!r} is reserved (the states 'unknown' and 'irrational')")
+
+    def _graph(self, goals: tuple[Goal, ...]):
+        from ..graph import build_graph
+
+        return build_graph(self.grid, goals, node_spacing=self.params.node_spacing)
+
+    @property
+    def goals_pending(self) -> bool:
+        """Whether the goal set asked for differs from the one in use."""
+        return self.wanted != self.goals
+
+    def build_template(self, goals: tuple[Goal, ...]) -> Estimator:
+        """A new template estimator for ``goals``, reusing the walking distance fields of goals
+        that did not move. Pure computation, safe in a worker thread while the loop goes on."""
+        new = self.template.spawn()  # shares the field cache; _set_graph then gives it its own graph
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            new._set_graph(self._graph(goals))
+        return new
+
+    def install(self, goals: tuple[Goal, ...], template: Estimator) -> None:
+        """Use ``template`` (built for ``goals`` by :meth:`build_template`) from now on; every
+        worker's belief moves to an estimator spawned from it (goals added start fresh in it,
+        goals removed give their probability to unknown, goals moved keep theirs)."""
+        from ..estimation._estimator import _SHARED
+
+        old_ids, new_ids = list(self.goals), [g.id for g in goals]
+        added = [g for g in new_ids if g not in old_ids]
+        removed = [g for g in old_ids if g not in new_ids]
+        template._dist.update(self._robots_arr)
+        template._robots = self._robots_arr
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for w in self.workers.values():
+                est = template.spawn()
+                est.__dict__.update({k: v for k, v in w.est.__dict__.items() if k not in _SHARED})
+                if est._hmm is not None:
+                    for gid in removed:
+                        if gid in est._hmm.goal_ids:
+                            est.remove_goal(gid)
+                    for gid in added:
+                        if gid not in est._hmm.goal_ids:
+                            est.add_goal(gid)
+                w.est = est
+        self.template = template
+        self.goals = {g.id: g for g in goals}
+
+    def rebuild_now(self) -> bool:
+        """Apply the goal set asked for, in this thread; returns whether anything changed."""
+        if not self.goals_pending:
+            return False
+        goals = tuple(self.wanted.values())
+        self.install(goals, self.build_template(goals))
+        return True
+
+    def _on_goal(self, gid: str, payload: bytes) -> None:
+        from ..graph import Goal
+
+        msg = parse_goal(gid, payload, self.config.map_id)
+        if msg.removed:
+            self.wanted.pop(gid, None)
+            return
+        cur = self.wanted.get(gid)
+        if cur is not None and (cur.x, cur.y) == (msg.x, msg.y):
+            return
+        xy = np.array([msg.x, msg.y])
+        if not (bool(self.grid.contains(xy)) and bool(self.grid.is_free(xy))):
+            raise Rejected("goal_not_on_floor")
+        if cur is None and len(self.wanted) >= self.params.max_goals:
+            raise Rejected("too_many_goals")
+        self.wanted[gid] = Goal(gid, float(msg.x), float(msg.y))
+
+    # -- robots ----------------------------------------------------------------------
+    def _on_robot(self, rid: str, kind: str, payload: bytes) -> None:
+        now = self.clock()
+        if kind == "connection":
+            state = parse_connection(payload)
+            r = self.robots.get(rid)
+            if r is not None:
+                r.offline_since = (r.offline_since or now) if state == "offline" else None
+            return
+        msg = parse_robot_position(rid, payload, self.config.map_id)
+        if msg.x is None:
+            self.stats.ignored[msg.why or "no_position"] += 1
+            return
+        r = self.robots.get(rid)
+        xy = (msg.x, msg.y)
+        if r is None:
+            self.robots[rid] = _Robot(xy)  # type: ignore[arg-type]
+            self._robots_dirty = True
+        else:
+            r.offline_since = None
+            if r.xy != xy:
+                r.xy = xy  # type: ignore[assignment]
+                self._robots_dirty = True
+
+    def robot_positions(self) -> np.ndarray:
+        """(k, 2) the robots now in force (first-seen order), metres."""
+        return np.array([r.xy for r in self.robots.values()], dtype=float).reshape(-1, 2)
+
+    def _apply_robots(self) -> None:
+        """Robots changed since the last pose: cut the shared distances once."""
+        if not self._robots_dirty:
+            return
+        self._robots_dirty = False
+        arr = self.robot_positions()
+        if np.array_equal(arr, self._robots_arr):
+            return
+        self._robots_arr = arr
+        self.template._dist.update(arr)
+        self.template._robots = arr
+
+    # -- workers ---------------------------------------------------------------------
+    def owns(self, worker_id: str) -> bool:
+        """Whether this instance's shard estimates ``worker_id``."""
+        i, n = self.config.shard
+        return n == 1 or shard_of(worker_id, n) == i
+
+    def seconds(self, t_us: int) -> float:
+        """A pose timestamp as estimator time: seconds since UTC midnight of the first pose's day
+        (exact decimal fractions stay exact: 10:00:00.100 gives 36000.1, as a file would)."""
+        if self.origin_us is None:
+            self.origin_us = t_us - t_us % _DAY_US
+        return (t_us - self.origin_us) / 1e6
+
+    def _on_pose(self, wid: str, payload: bytes) -> Outgoing | None:
+        if not self.owns(wid):
+            self.stats.ignored["other_shard"] += 1
+            return None
+        msg = parse_pose(payload, self.config.map_id)
+        w = self.workers.get(wid)
+        if w is not None and msg.t_us <= w.last_us:
+            raise Rejected("time_going_back")
+        now = self.clock()
+        self._apply_robots()
+        t = self.seconds(msg.t_us)
+        t0 = time.perf_counter()
+        if w is None:
+            w = _Worker(self.template.spawn(), now, msg.t_us)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                w.est._robots = self._robots_arr
+                e = w.est.update(t, msg.x, msg.y, msg.theta)
+            self.workers[wid] = w
+        else:
+            w.est._robots = self._robots_arr
+            e = w.est.update(t, msg.x, msg.y, msg.theta)
+        w.seen, w.last_us = now, msg.t_us
+        if e is None:
+            self.stats.engine_time.append(time.perf_counter() - t0)
+            return None
+        out = self._intention(wid, w, e, msg.t_us)
+        self.stats.engine_time.append(time.perf_counter() - t0)
+        return out
+
+    def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
+        from ._path import goal_field, predicted_path
+
+        path: list[tuple[float, float]] = []
+        if e.state not in RESERVED_GOAL_IDS:
+            est = w.est
+            f = goal_field(est, e.state)
+            if f is not None and est._last_xy is not None:
+                goal = est.graph.goals[est._goal_col[e.state]]
+                path = predicted_path(self.grid, f, est._last_xy, (goal.x, goal.y))
+        w.header_id += 1
+        payload = {
+            "headerId": w.header_id,
+            "timestamp": format_timestamp(time.time_ns() // 1000),
+            "poseTimestamp": format_timestamp(t_us),
+            "workerId": wid,
+            "state": e.state,
+            "goals": {g: float(p) for g, p in zip(e.goal_ids, e.p_goals)},
+            "unknown": float(e.p_unknown),
+            "irrational": float(e.p_irrational),
+            "predictedPath": [{"x": x, "y": y} for x, y in path],
+            "corridorWidth": self.config.corridor_width,
+        }
+        if self.config.map_id is not None:
+            payload["mapId"] = self.config.map_id
+        self.stats.intentions += 1
+        return Outgoing(f"{self.config.base}/workers/{wid}/intention", payload)
+
+    # -- the router ------------------------------------------------------------------
+    def classify(self, topic: str) -> tuple[str, str] | None:
+        """(kind, id) of a topic: kind pose / goal / state / visualization / connection and the
+        worker, goal or robot (``manufacturer/serialNumber``) id; None for a foreign topic."""
+        base = self.config.base + "/"
+        if topic.startswith(base):
+            rest = topic[len(base):].split("/")
+            if len(rest) == 3 and rest[0] == "workers" and rest[2] == "pose" and rest[1]:
+                return "pose", rest[1]
+            if len(rest) == 2 and rest[0] == "goals":
+                return "goal", rest[1]
+            return None
+        for p in self.config.vda_prefixes:
+            if topic.startswith(p + "/"):
+                rest = topic[len(p) + 1:].split("/")
+                if len(rest) == 3 and rest[2] in ("state", "visualization", "connection"):
+                    return rest[2], f"{rest[0]}/{rest[1]}"
+        return None
+
+    def handle(self, topic: str, payload: bytes) -> Outgoing | None:
+        """Take one MQTT message; return the intention to publish, if any.
+
+        Never raises for a bad message: it is counted in ``stats.rejected`` by reason
+        (and a bug in an update is counted in ``stats.errors``, the worker kept).
+        """
+        kind_id = self.classify(topic)
+        if kind_id is None:
+            self.stats.rejected["bad_topic"] += 1
+            return None
+        kind, ident = kind_id
+        self.stats.messages_in[kind] += 1
+        try:
+            if kind == "pose":
+                return self._on_pose(ident, payload)
+            if kind == "goal":
+                self._on_goal(ident, payload)
+            else:
+                self._on_robot(ident, kind, payload)
+        except Rejected as exc:
+            self.stats.rejected[exc.reason] += 1
+        except Exception:  # noqa: BLE001 - a bug must not stop the service; counted
+            self.stats.errors += 1
+        return None
+
+    def tick(self) -> None:
+        """Drop workers silent for ``worker_timeout`` and robots offline for ``robot_stale`` seconds."""
+        now = self.clock()
+        for wid in [w for w, s in self.workers.items() if now - s.seen > self.config.worker_timeout]:
+            del self.workers[wid]
+        for rid in [r for r, s in self.robots.items() if s.offline_since is not None and now - s.offline_since >= self.config.robot_stale]:
+            del self.robots[rid]
+            self._robots_dirty = True
+
+    def stats_payload(self, reconnects: int = 0) -> dict:
+        """The ``service/stats`` message: counters since start, latency percentiles (ms) over
+        the last 20 000 updates."""
+        s = self.stats
+
+        def pct(d: deque) -> dict:
+            if not d:
+                return {"p50": None, "p99": None, "samples": 0}
+            a = np.fromiter(d, float) * 1e3
+            return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "samples": len(a)}
+
+        i, n = self.config.shard
+        return {
+            "timestamp": format_timestamp(time.time_ns() // 1000),
+            "site": self.config.site,
+            "shard": f"{i}/{n}",
+            "uptime": round(self.clock() - self.started, 3),
+            "messagesIn": dict(s.messages_in),
+            "rejected": dict(s.rejected),
+            "ignored": dict(s.ignored),
+            "intentionsOut": s.intentions,
+            "errors": s.errors,
+            "reconnects": reconnects,
+            "workers": len(self.workers),
+            "robots": len(self.robots),
+            "goals": list(self.goals),
+            "latencyMs": pct(s.latency),
+            "engineMs": pct(s.engine_time),
+        }

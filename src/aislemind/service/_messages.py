@@ -1,0 +1,256 @@
+"""Parsing and building the service's messages: worker poses, goals, VDA 5050 robot messages.
+
+Every parser takes the raw MQTT payload (bytes) and returns a small record, or raises
+:class:`Rejected` with one of the stable reasons in :data:`REASONS`, which the service
+counts in its stats. Nothing here touches an estimator.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+__all__ = [
+    "MAX_PAYLOAD",
+    "REASONS",
+    "RESERVED_GOAL_IDS",
+    "GoalMsg",
+    "PoseMsg",
+    "Rejected",
+    "RobotMsg",
+    "format_timestamp",
+    "parse_connection",
+    "parse_goal",
+    "parse_json",
+    "parse_pose",
+    "parse_robot_position",
+    "parse_timestamp",
+]
+
+MAX_PAYLOAD = 64 * 1024  # bytes: larger payloads are refused unread
+
+# stable keys of the stats' "rejected" counts (a message refused and counted)
+REASONS = {
+    "oversized": "payload over 64 KiB",
+    "not_json": "payload is not a UTF-8 JSON document",
+    "wrong_type": "not a JSON object, a field missing or of the wrong type",
+    "non_finite": "a NaN or infinite number",
+    "bad_timestamp": "timestamp not ISO 8601 UTC",
+    "unknown_map_id": "mapId differs from the service's --map-id",
+    "time_going_back": "pose timestamp not after the worker's previous pose",
+    "reserved_goal_id": "goal id 'unknown' or 'irrational'",
+    "goal_not_on_floor": "goal off the map or inside an obstacle",
+    "too_many_goals": "more live goals than the model holds",
+    "bad_topic": "topic not in the service's topic tree",
+}
+
+RESERVED_GOAL_IDS = frozenset({"unknown", "irrational"})
+_OFFLINE = frozenset({"OFFLINE", "CONNECTIONBROKEN", "CONNECTION_BROKEN"})
+_CONNECTION_STATES = _OFFLINE | {"ONLINE", "HIBERNATING"}
+
+
+class Rejected(Exception):
+    """A message refused; ``reason`` is a key of :data:`REASONS`."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _no_constant(name: str) -> float:
+    raise Rejected("non_finite")
+
+
+def parse_json(payload: bytes) -> object:
+    """The JSON document in ``payload``; NaN / Infinity literals and numbers that overflow
+    to infinity are refused (``non_finite``), as are payloads over :data:`MAX_PAYLOAD`."""
+    if len(payload) > MAX_PAYLOAD:
+        raise Rejected("oversized")
+    try:
+        return json.loads(payload, parse_constant=_no_constant)
+    except Rejected:
+        raise
+    except (ValueError, UnicodeDecodeError, RecursionError):
+        raise Rejected("not_json") from None
+
+
+def _object(doc: object) -> dict:
+    if not isinstance(doc, dict):
+        raise Rejected("wrong_type")
+    return doc
+
+
+def _number(obj: dict, key: str, required: bool = True) -> float | None:
+    v = obj.get(key)
+    if v is None:
+        if required:
+            raise Rejected("wrong_type")
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise Rejected("wrong_type")
+    f = float(v)
+    if not math.isfinite(f):
+        raise Rejected("non_finite")
+    return f
+
+
+def _string(obj: dict, key: str) -> str | None:
+    v = obj.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, str):
+        raise Rejected("wrong_type")
+    return v
+
+
+_EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+
+
+def parse_timestamp(s: object) -> int:
+    """An ISO 8601 timestamp (``2026-12-15T10:00:00.100Z``; an offset other than Z is
+    converted to UTC) as integer microseconds since 1970-01-01 UTC.
+
+    A timestamp without a zone is refused (``bad_timestamp``): VDA 5050 times are UTC.
+    """
+    if not isinstance(s, str):
+        raise Rejected("wrong_type")
+    text = s.strip()
+    if text.endswith(("Z", "z")):
+        text = text[:-1] + "+00:00"
+    # Python 3.11 reads at most 6 fractional digits: cut longer fractions (sub-microsecond)
+    if "." in text:
+        head, _, rest = text.partition(".")
+        digits = len(rest) - len(rest.lstrip("0123456789"))
+        if digits > 6:
+            text = f"{head}.{rest[:6]}{rest[digits:]}"
+    try:
+        dt = datetime.fromisoformat(text)
+    except ValueError:
+        raise Rejected("bad_timestamp") from None
+    if dt.tzinfo is None or "T" not in text.upper():
+        raise Rejected("bad_timestamp")
+    delta = dt - _EPOCH
+    return (delta.days * 86400 + delta.seconds) * 1_000_000 + delta.microseconds
+
+
+def format_timestamp(us: int) -> str:
+    """Integer microseconds since 1970 UTC as ISO 8601 with milliseconds or, when they do
+    not suffice, microseconds: ``2026-12-15T10:00:00.100Z``."""
+    s, frac = divmod(int(us), 1_000_000)
+    base = datetime.fromtimestamp(s, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
+    return f"{base}.{frac // 1000:03d}Z" if frac % 1000 == 0 else f"{base}.{frac:06d}Z"
+
+
+@dataclass(frozen=True)
+class PoseMsg:
+    """A worker pose: ``t_us`` microseconds since 1970 UTC, metres, radians."""
+
+    t_us: int
+    timestamp: str
+    x: float
+    y: float
+    theta: float | None
+    map_id: str | None
+    header_id: int | None
+
+
+def parse_pose(payload: bytes, map_id: str | None = None) -> PoseMsg:
+    """A pose message ``{"timestamp", "x", "y", "theta"?, "mapId"?, "headerId"?}``.
+
+    Raises :class:`Rejected` (``unknown_map_id`` when it names a map other than ``map_id``).
+    """
+    obj = _object(parse_json(payload))
+    ts = obj.get("timestamp")
+    t_us = parse_timestamp(ts)
+    x, y = _number(obj, "x"), _number(obj, "y")
+    theta = _number(obj, "theta", required=False)
+    mid = _string(obj, "mapId")
+    hid = obj.get("headerId")
+    if hid is not None and (isinstance(hid, bool) or not isinstance(hid, int)):
+        raise Rejected("wrong_type")
+    if map_id is not None and mid is not None and mid != map_id:
+        raise Rejected("unknown_map_id")
+    return PoseMsg(t_us, ts, x, y, theta, mid, hid)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class GoalMsg:
+    """A live goal: position in metres, or ``removed`` for an empty retained payload."""
+
+    goal_id: str
+    x: float | None
+    y: float | None
+
+    @property
+    def removed(self) -> bool:
+        return self.x is None
+
+
+def parse_goal(goal_id: str, payload: bytes, map_id: str | None = None) -> GoalMsg:
+    """A goal message ``{"x", "y", "mapId"?}``; an empty payload removes the goal."""
+    if goal_id in RESERVED_GOAL_IDS:
+        raise Rejected("reserved_goal_id")
+    if not goal_id:
+        raise Rejected("bad_topic")
+    if len(payload) == 0:
+        return GoalMsg(goal_id, None, None)
+    obj = _object(parse_json(payload))
+    x, y = _number(obj, "x"), _number(obj, "y")
+    mid = _string(obj, "mapId")
+    if map_id is not None and mid is not None and mid != map_id:
+        raise Rejected("unknown_map_id")
+    return GoalMsg(goal_id, x, y)
+
+
+@dataclass(frozen=True)
+class RobotMsg:
+    """A robot position from a VDA 5050 ``state`` or ``visualization`` message (metres);
+    ``None`` fields when the message carries no usable position (``why`` says so)."""
+
+    robot_id: str
+    x: float | None
+    y: float | None
+    why: str | None = None  # no_position, not_localized
+
+
+def parse_robot_position(robot_id: str, payload: bytes, map_id: str | None = None) -> RobotMsg:
+    """The position in a VDA 5050 2.x (``agvPosition``, ``positionInitialized``) or 3.0
+    (``mobileRobotPosition``, ``localized``) ``state`` / ``visualization`` message.
+
+    The fields read are checked against the official schemas' types (an equivalent model
+    of the part we use): x, y, theta numbers, mapId a string, the flag a boolean. A position
+    on another map than ``map_id`` raises ``unknown_map_id``; a position not initialised /
+    not localised is returned without coordinates (``why='not_localized'``).
+    """
+    obj = _object(parse_json(payload))
+    pos = obj.get("agvPosition")
+    flag_key = "positionInitialized"
+    if pos is None:
+        pos = obj.get("mobileRobotPosition")
+        flag_key = "localized"
+    if pos is None:
+        return RobotMsg(robot_id, None, None, "no_position")
+    pos = _object(pos)
+    x, y = _number(pos, "x"), _number(pos, "y")
+    _number(pos, "theta", required=False)
+    mid = _string(pos, "mapId")
+    flag = pos.get(flag_key)
+    if flag is not None and not isinstance(flag, bool):
+        raise Rejected("wrong_type")
+    if map_id is not None and mid != map_id:
+        raise Rejected("unknown_map_id")
+    if flag is False:
+        return RobotMsg(robot_id, None, None, "not_localized")
+    return RobotMsg(robot_id, x, y)
+
+
+def parse_connection(payload: bytes) -> str:
+    """The ``connectionState`` of a VDA 5050 ``connection`` message: ``'online'`` (ONLINE,
+    HIBERNATING: still there) or ``'offline'`` (OFFLINE, CONNECTIONBROKEN, CONNECTION_BROKEN)."""
+    obj = _object(parse_json(payload))
+    state = obj.get("connectionState")
+    if not isinstance(state, str) or state not in _CONNECTION_STATES:
+        raise Rejected("wrong_type")
+    return "offline" if state in _OFFLINE else "online"

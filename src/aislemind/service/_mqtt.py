@@ -1,0 +1,231 @@
+"""The MQTT side of ``aislemind serve``: connection, health, stats, reconnect with backoff.
+
+One asyncio loop, one MQTT connection (aiomqtt over paho-mqtt). Messages are handled one
+by one in arrival order by the :class:`~aislemind.service.Engine`; goal changes rebuild the
+template estimator in a worker thread while poses keep flowing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import os
+import ssl
+import time
+import uuid
+from dataclasses import dataclass
+from urllib.parse import urlsplit
+
+from .._errors import ParameterError
+from ._engine import Engine
+from ._messages import format_timestamp
+
+__all__ = ["BrokerSettings", "Service", "make_client"]
+
+log = logging.getLogger("aislemind.service")
+
+PASSWORD_ENV = "AISLEMIND_MQTT_PASSWORD"
+
+
+@dataclass(frozen=True)
+class BrokerSettings:
+    """Where and how to connect.
+
+    Attributes
+    ----------
+    host : str
+    port : int
+    tls : bool
+        ``mqtts://`` URLs (default port 8883).
+    username, password : str or None
+        The password comes from ``AISLEMIND_MQTT_PASSWORD`` (never from the command line).
+    client_id : str or None
+        None: ``aislemind-<random>``.
+    keepalive : int
+        Seconds.
+    ca_file : str or None
+        CA bundle for TLS (default: the system's).
+    insecure : bool
+        TLS without certificate checks (testing only).
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 1883
+    tls: bool = False
+    username: str | None = None
+    password: str | None = None
+    client_id: str | None = None
+    keepalive: int = 30
+    ca_file: str | None = None
+    insecure: bool = False
+
+    @classmethod
+    def from_url(cls, url: str, **kw) -> BrokerSettings:
+        """``mqtt://HOST[:PORT]`` or ``mqtts://HOST[:PORT]``; the password is read from the environment."""
+        parts = urlsplit(url)
+        if parts.scheme not in ("mqtt", "mqtts", "tcp", "ssl") or not parts.hostname:
+            raise ParameterError(f"--broker must be mqtt://HOST:PORT or mqtts://HOST:PORT (got {url!r})")
+        tls = parts.scheme in ("mqtts", "ssl")
+        try:
+            port = parts.port or (8883 if tls else 1883)
+        except ValueError:
+            raise ParameterError(f"--broker: bad port in {url!r}") from None
+        if kw.get("keepalive", 30) < 1:
+            raise ParameterError(f"--keepalive must be at least 1 second (got {kw['keepalive']})")
+        if kw.get("username") and kw.get("password") is None:
+            kw["password"] = os.environ.get(PASSWORD_ENV)
+        return cls(host=parts.hostname, port=port, tls=tls, **kw)
+
+    @property
+    def url(self) -> str:
+        return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
+
+
+def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, client_id: str | None = None, **kw):
+    """An ``aiomqtt.Client`` for ``b`` (not yet connected), with a retained QoS 1 last will."""
+    import aiomqtt
+
+    tls_context = None
+    if b.tls:
+        tls_context = ssl.create_default_context(cafile=b.ca_file)
+        if b.insecure:
+            tls_context.check_hostname = False
+            tls_context.verify_mode = ssl.CERT_NONE
+    return aiomqtt.Client(
+        b.host,
+        b.port,
+        username=b.username,
+        password=b.password,
+        identifier=client_id or b.client_id or f"aislemind-{uuid.uuid4().hex[:12]}",
+        keepalive=b.keepalive,
+        will=None if will is None else aiomqtt.Will(will[0], will[1], qos=1, retain=True),
+        tls_context=tls_context,
+        timeout=5.0,
+        **kw,
+    )
+
+
+def _dump(payload: dict) -> bytes:
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+class Service:
+    """``aislemind serve``: the engine on an MQTT broker, for as long as the shift lasts.
+
+    Parameters
+    ----------
+    engine : Engine
+    broker : BrokerSettings
+    stats_interval : float
+        Seconds between ``service/stats`` messages (and worker / robot expiry checks).
+    max_backoff : float
+        Upper bound of the reconnect delay, seconds (it starts at 0.1 s and doubles).
+    """
+
+    def __init__(self, engine: Engine, broker: BrokerSettings, stats_interval: float = 5.0, max_backoff: float = 1.0) -> None:
+        if not stats_interval > 0:
+            raise ParameterError(f"--stats-interval must be positive (got {stats_interval})")
+        self.engine = engine
+        self.broker = broker
+        self.stats_interval = stats_interval
+        self.max_backoff = max_backoff
+        self.reconnects = 0
+        self.connections = 0
+        self.connected = asyncio.Event()
+        self._rebuild: asyncio.Task | None = None
+
+    @property
+    def health_topic(self) -> str:
+        return f"{self.engine.config.base}/service"
+
+    def _health(self, state: str) -> bytes:
+        return _dump({"state": state, "timestamp": format_timestamp(time.time_ns() // 1000), "shard": "/".join(map(str, self.engine.config.shard))})
+
+    async def run(self, stop: asyncio.Event | None = None) -> None:
+        """Serve until ``stop`` is set (then publish OFFLINE and disconnect cleanly)."""
+        import aiomqtt
+
+        stop = stop or asyncio.Event()
+        backoff = 0.1
+        while not stop.is_set():
+            try:
+                client = make_client(self.broker, will=(self.health_topic, _dump({"state": "CONNECTIONBROKEN"})))
+                async with client:
+                    self.connections += 1
+                    backoff = 0.1
+                    await client.subscribe([(t, q) for t, q in self.engine.config.subscriptions()])
+                    await client.publish(self.health_topic, self._health("ONLINE"), qos=1, retain=True)
+                    log.info("connected to %s, subscribed", self.broker.url)
+                    self.connected.set()
+                    await self._session(client, stop)
+                    if stop.is_set():
+                        await client.publish(self.health_topic, self._health("OFFLINE"), qos=1, retain=True)
+                        await self._publish_stats(client)
+            except aiomqtt.MqttError as exc:
+                self.connected.clear()
+                if stop.is_set():
+                    break
+                self.reconnects += 1
+                log.warning("broker %s: %s; reconnecting in %.1f s", self.broker.url, exc, backoff)
+                try:
+                    await asyncio.wait_for(stop.wait(), backoff)
+                except TimeoutError:
+                    pass
+                backoff = min(2 * backoff, self.max_backoff)
+        self.connected.clear()
+        if self._rebuild is not None:
+            self._rebuild.cancel()
+
+    async def _session(self, client, stop: asyncio.Event) -> None:
+        """Consume messages and publish stats until stop or a broken connection (re-raised)."""
+        consume = asyncio.create_task(self._consume(client))
+        ticker = asyncio.create_task(self._ticker(client))
+        stopper = asyncio.create_task(stop.wait())
+        try:
+            done, _ = await asyncio.wait({consume, ticker, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in (consume, ticker, stopper):
+                t.cancel()
+            await asyncio.gather(consume, ticker, stopper, return_exceptions=True)
+        for t in done:
+            if t is not stopper and t.exception() is not None:
+                raise t.exception()  # type: ignore[misc]
+
+    async def _consume(self, client) -> None:
+        eng = self.engine
+        lat = eng.stats.latency
+        async for message in client.messages:
+            t0 = time.perf_counter()
+            out = eng.handle(message.topic.value, bytes(message.payload) if message.payload is not None else b"")
+            if out is not None:
+                await client.publish(out.topic, _dump(out.payload), qos=out.qos, retain=out.retain)
+                lat.append(time.perf_counter() - t0)
+            if eng.goals_pending and (self._rebuild is None or self._rebuild.done()):
+                self._rebuild = asyncio.create_task(self._rebuild_goals())
+
+    async def _rebuild_goals(self) -> None:
+        """Build templates for the goal set asked for until it stops changing (a retained burst
+        of goals at subscribe time gives one rebuild, not one per goal)."""
+        eng = self.engine
+        await asyncio.sleep(0.05)
+        while eng.goals_pending:
+            goals = tuple(eng.wanted.values())
+            try:
+                template = await asyncio.to_thread(eng.build_template, goals)
+            except Exception as exc:  # noqa: BLE001 - a goal the graph cannot take: refuse the change
+                log.warning("goal set %s refused: %s", [g.id for g in goals], exc)
+                eng.stats.rejected["goal_not_on_floor"] += 1
+                eng.wanted = dict(eng.goals)
+                return
+            eng.install(goals, template)
+            log.info("goals now %s", list(eng.goals))
+
+    async def _ticker(self, client) -> None:
+        while True:
+            await asyncio.sleep(self.stats_interval)
+            self.engine.tick()
+            await self._publish_stats(client)
+
+    async def _publish_stats(self, client) -> None:
+        await client.publish(f"{self.health_topic}/stats", _dump(self.engine.stats_payload(self.reconnects)), qos=0)

@@ -1,0 +1,130 @@
+"""The predicted walking path: steepest descent on a goal's walking distance field.
+
+The estimator's default model keeps one walking distance field per goal (metres to the
+goal from every free cell, fast marching). Walking downhill on it from the worker's cell
+is the shortest walk to the goal round the floorplan's obstacles; the cell chain is
+thinned to a polyline (Ramer-Douglas-Peucker) for the intention message. Robots are not
+in the fields: the path is the way on free floor (robots that block a way change the
+probabilities, not this polyline).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["goal_field", "predicted_path"]
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@njit(cache=True, nogil=True)
+def _descend(field: NDArray[np.float32], r: int, c: int, max_steps: int) -> NDArray[np.int64]:  # pragma: no cover - jit
+    """Cells (n, 2) of the 8-neighbour steepest descent from (r, c) until no neighbour is lower."""
+    rows, cols = field.shape
+    out = np.empty((max_steps + 1, 2), np.int64)
+    out[0, 0], out[0, 1] = r, c
+    n = 1
+    f = field[r, c]
+    while n <= max_steps:
+        best, br, bc = 0.0, -1, -1
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                rr, cc = r + dr, c + dc
+                if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+                    continue
+                v = field[rr, cc]
+                if not (v < f):
+                    continue
+                slope = (f - v) / (_SQRT2 if dr != 0 and dc != 0 else 1.0)
+                if slope > best:
+                    best, br, bc = slope, rr, cc
+        if br < 0:
+            break
+        r, c, f = br, bc, field[br, bc]
+        out[n, 0], out[n, 1] = r, c
+        n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True)
+def _simplify(pts: NDArray[np.float64], tol: float) -> NDArray[np.bool_]:  # pragma: no cover - jit
+    """Ramer-Douglas-Peucker: which points of the polyline (n, 2) to keep at tolerance ``tol``."""
+    n = len(pts)
+    keep = np.zeros(n, np.bool_)
+    if n == 0:
+        return keep
+    keep[0] = True
+    keep[n - 1] = True
+    stack = np.empty((n, 2), np.int64)
+    top = 0
+    stack[0, 0], stack[0, 1] = 0, n - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        a, b = stack[top, 0], stack[top, 1]
+        if b - a < 2:
+            continue
+        ax, ay = pts[a, 0], pts[a, 1]
+        dx, dy = pts[b, 0] - ax, pts[b, 1] - ay
+        ln = math.hypot(dx, dy)
+        worst, wi = -1.0, -1
+        for i in range(a + 1, b):
+            px, py = pts[i, 0] - ax, pts[i, 1] - ay
+            d = abs(dx * py - dy * px) / ln if ln > 0 else math.hypot(px, py)
+            if d > worst:
+                worst, wi = d, i
+        if worst > tol:
+            keep[wi] = True
+            stack[top, 0], stack[top, 1] = a, wi
+            stack[top + 1, 0], stack[top + 1, 1] = wi, b
+            top += 2
+    return keep
+
+
+def goal_field(estimator, goal_id: str) -> NDArray[np.float32] | None:
+    """The walking distance field (rows, cols; metres) of ``goal_id`` in an estimator with
+    the 'field' distance, read-only; None when the estimator keeps no fields."""
+    fields = getattr(estimator, "_fields", None)
+    col = estimator._goal_col.get(goal_id)
+    if fields is None or col is None or col >= len(fields):
+        return None
+    return fields[col]
+
+
+def predicted_path(grid, field: NDArray[np.float32], start_xy, goal_xy, tolerance: float | None = None) -> list[tuple[float, float]]:
+    """The walking path from ``start_xy`` to ``goal_xy`` down ``field``, as world points (metres).
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    field : (rows, cols) ndarray of float32
+        Walking distance to the goal, metres (``inf`` off the free floor).
+    start_xy, goal_xy : (2,) array_like
+        The worker and the goal, metres.
+    tolerance : float, optional
+        How far the thinned polyline may leave the cell chain, metres (default: two cells).
+
+    Returns
+    -------
+    list of (x, y)
+        From the worker to the goal, both included; empty when the worker's cell does not
+        reach the goal (off the map, or the field is infinite there).
+    """
+    rc = grid.world_to_continuous(np.asarray(start_xy, float))
+    r, c = int(math.floor(rc[0])), int(math.floor(rc[1]))
+    rows, cols = field.shape
+    if not (0 <= r < rows and 0 <= c < cols) or not math.isfinite(float(field[r, c])):
+        return []
+    cells = _descend(field, r, c, rows * cols)
+    pts = grid.cell_to_world(cells)
+    pts[0] = np.asarray(start_xy, float)
+    pts = np.vstack([pts, np.asarray(goal_xy, float)[None, :]])
+    tol = 2.0 * grid.resolution if tolerance is None else float(tolerance)
+    keep = _simplify(pts, tol)
+    return [(float(x), float(y)) for x, y in pts[keep]]
