@@ -223,7 +223,8 @@ class Engine:
         new = self.template.spawn()  # shares the field cache; _set_graph then gives it its own graph
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            new._set_graph(self._graph(goals))
+            # the same GVD with the goals relinked, as Estimator.add_goal does
+            new._set_graph(self.template.graph.with_goals(goals))
         return new
 
     def install(self, goals: tuple[Goal, ...], template: Estimator) -> None:

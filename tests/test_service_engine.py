@@ -1,0 +1,365 @@
+"""The service engine without a broker: equal to the offline estimator, malformed messages
+counted and harmless, robots and workers expiring, live goals, shards, the predicted path."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from aislemind.estimation import Estimator
+from aislemind.graph import Goal, build_graph
+from aislemind.service import Engine, EngineConfig, format_timestamp, parse_shard, shard_of
+from aislemind.service._messages import MAX_PAYLOAD, REASONS
+from aislemind.service._path import goal_field, predicted_path
+from aislemind.service._publish import plan_messages
+from aislemind.service._schemas import load_schema, validator
+from aislemind.twin import simulate
+
+DAY0 = 1_797_292_800_000_000  # 2026-12-15T00:00:00Z, microseconds
+
+
+@pytest.fixture(scope="module")
+def lab1():
+    return simulate("lab-1")
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def reference(result, poses: list[tuple[float, float, float, float]] | None = None):
+    """The offline path (as ``aislemind estimate`` / ``replay_estimator``) on the given poses."""
+    est = Estimator(build_graph(result.scenario.floorplan.grid, result.goals, node_spacing=1.0))
+    track = result.robots
+    frame, out = -2, []
+    rows = poses if poses is not None else list(zip(result.t, result.xy[:, 0], result.xy[:, 1], result.theta))
+    for t, x, y, th in rows:
+        rob = None
+        k = track.frame_index(float(t))
+        if k != frame:
+            frame, rob = k, track.at(float(t))
+        e = est.update(float(t), float(x), float(y), float(th), rob)
+        if e is not None:
+            out.append(e)
+    return out
+
+
+def feed(engine: Engine, plan) -> list[dict]:
+    out = []
+    for _, topic, payload in plan.messages:
+        if topic.endswith("/truth"):  # not subscribed by the service
+            continue
+        o = engine.handle(topic, json.dumps(payload).encode())
+        if o is not None:
+            out.append(o.payload)
+    return out
+
+
+def assert_same(intentions: list[dict], ref) -> None:
+    assert len(intentions) == len(ref)
+    for a, e in zip(intentions, ref):
+        assert a["state"] == e.state
+        assert list(a["goals"]) == list(e.goal_ids)
+        np.testing.assert_allclose([a["goals"][g] for g in e.goal_ids], e.p_goals, rtol=0, atol=1e-9)
+        assert abs(a["unknown"] - e.p_unknown) <= 1e-9 and abs(a["irrational"] - e.p_irrational) <= 1e-9
+
+
+def test_service_engine_equals_offline_on_lab1(lab1):
+    plan = plan_messages(lab1, start_us=DAY0)
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    got = feed(eng, plan)
+    ref = reference(lab1)
+    assert len(ref) > 400
+    assert_same(got, ref)
+    assert eng.stats.rejected == {} and eng.stats.errors == 0
+    assert eng.stats.messages_in["pose"] == len(lab1)
+    # the robots were cut once per change on the shared distances, and the worker saw them
+    assert len(eng.robots) == 2
+    assert any(a["state"] not in ("unknown", "irrational") for a in got)
+
+
+def test_service_intentions_and_stats_validate(lab1):
+    plan = plan_messages(lab1, start_us=DAY0)
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(map_id="lab"))
+    got = feed(eng, plan)
+    v = validator(load_schema("intention"))
+    for a in got:
+        v.validate(a)
+        total = sum(a["goals"].values()) + a["unknown"] + a["irrational"]
+        assert abs(total - 1.0) < 1e-9
+        assert (a["predictedPath"] == []) == (a["state"] in ("unknown", "irrational"))
+    validator(load_schema("stats")).validate(eng.stats_payload())
+    pv = validator(load_schema("pose"))
+    tv = validator(load_schema("truth"))
+    for _, topic, payload in plan.messages:
+        if topic.endswith("/pose"):
+            pv.validate(payload)
+        elif topic.endswith("/truth"):
+            tv.validate(payload)
+
+
+def test_service_publisher_vda_messages_validate_against_official_schemas(lab1):
+    from aislemind.service._schemas import vda_schema
+
+    plan = plan_messages(lab1, start_us=DAY0)
+    vals = {k: validator(vda_schema("2.1.0", k)) for k in ("state", "visualization", "connection")}
+    seen = set()
+    for _, topic, payload in plan.messages:
+        kind = topic.rsplit("/", 1)[1]
+        if topic.startswith("uagv/v2/"):
+            vals[kind].validate(payload)
+            seen.add(kind)
+        else:
+            assert topic.startswith("aislemind/v1/default/workers/w1/")
+    assert {"state", "visualization"} <= seen
+
+
+def pose(ts_us: int, x: float, y: float, theta: float | None = None, **extra) -> bytes:
+    d = {"timestamp": format_timestamp(ts_us), "x": x, "y": y, **extra}
+    if theta is not None:
+        d["theta"] = theta
+    return json.dumps(d).encode()
+
+
+MALFORMED = [
+    ("not_json", b"{not json"),
+    ("not_json", b"\xff\xfe"),
+    ("wrong_type", b"[1, 2]"),
+    ("wrong_type", b'{"timestamp": "2026-12-15T00:00:01Z", "x": "1", "y": 2}'),
+    ("wrong_type", b'{"timestamp": "2026-12-15T00:00:01Z", "x": true, "y": 2}'),
+    ("wrong_type", b'{"timestamp": "2026-12-15T00:00:01Z", "y": 2}'),
+    ("wrong_type", b'{"timestamp": 17, "x": 1, "y": 2}'),
+    ("non_finite", b'{"timestamp": "2026-12-15T00:00:01Z", "x": NaN, "y": 2}'),
+    ("non_finite", b'{"timestamp": "2026-12-15T00:00:01Z", "x": 1e999, "y": 2}'),
+    ("non_finite", b'{"timestamp": "2026-12-15T00:00:01Z", "x": 1, "y": 2, "theta": -Infinity}'),
+    ("bad_timestamp", b'{"timestamp": "yesterday", "x": 1, "y": 2}'),
+    ("bad_timestamp", b'{"timestamp": "2026-12-15T00:00:01", "x": 1, "y": 2}'),
+    ("oversized", json.dumps({"timestamp": "2026-12-15T00:00:01Z", "x": 1, "y": 2, "pad": "x" * MAX_PAYLOAD}).encode()),
+    ("unknown_map_id", b'{"timestamp": "2099-12-15T00:00:01Z", "x": 1, "y": 2, "mapId": "other"}'),
+    ("time_going_back", b'{"timestamp": "2000-01-01T00:00:00Z", "x": 1, "y": 2}'),
+]
+
+
+def test_service_malformed_poses_counted_belief_untouched(lab1):
+    """Every malformed class between good poses: counted by reason, and the worker's intentions
+    equal the offline estimates on the good poses alone."""
+    plan = plan_messages(lab1, start_us=DAY0)
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(map_id="lab"))
+    topic = "aislemind/v1/default/workers/w1/pose"
+    got, expect = [], Counter_()
+    n_pose = 0
+    for _, tp, payload in plan.messages:
+        if tp.endswith("/truth"):
+            continue
+        o = eng.handle(tp, json.dumps(payload).encode())
+        if o is not None:
+            got.append(o.payload)
+        if tp == topic:
+            n_pose += 1
+            if n_pose >= 3 and n_pose % 20 == 0:
+                reason, bad = MALFORMED[(n_pose // 20) % len(MALFORMED)]
+                # a repeat of the last pose is time going back too
+                for r, b in ((reason, bad), ("time_going_back", json.dumps(payload).encode())):
+                    assert eng.handle(topic, b) is None
+                    expect[r] += 1
+    for reason, bad in MALFORMED:  # each class at least once
+        eng.handle(topic, bad)
+        expect[reason] += 1
+    assert dict(eng.stats.rejected) == dict(expect)
+    assert set(eng.stats.rejected) <= set(REASONS)
+    assert_same(got, reference(lab1))
+
+
+class Counter_(dict):
+    def __missing__(self, key):
+        return 0
+
+
+def test_service_malformed_robot_and_goal_messages(lab1):
+    grid = lab1.scenario.floorplan.grid
+    eng = Engine(grid, lab1.goals, config=EngineConfig(map_id="lab"))
+    vda = "uagv/v2/acme/r1/state"
+    cases = [
+        (vda, b"nope", "not_json"),
+        (vda, b'{"agvPosition": {"x": "a", "y": 1, "theta": 0, "mapId": "lab", "positionInitialized": true}}', "wrong_type"),
+        (vda, b'{"agvPosition": {"x": 1, "y": 1e999, "theta": 0, "mapId": "lab", "positionInitialized": true}}', "non_finite"),
+        (vda, b'{"agvPosition": {"x": 1, "y": 1, "theta": 0, "mapId": "floor2", "positionInitialized": true}}', "unknown_map_id"),
+        (vda, b'{"agvPosition": {"x": 1, "y": 1, "theta": 0, "mapId": "lab", "positionInitialized": "yes"}}', "wrong_type"),
+        ("vda5050/v3/acme/r1/connection", b'{"connectionState": "MAYBE"}', "wrong_type"),
+        ("aislemind/v1/default/goals/unknown", b'{"x": 5, "y": 5}', "reserved_goal_id"),
+        ("aislemind/v1/default/goals/irrational", b"", "reserved_goal_id"),
+        ("aislemind/v1/default/goals/G", b'{"x": -50, "y": 5}', "goal_not_on_floor"),
+        ("aislemind/v1/default/goals/G", b'{"x": 5}', "wrong_type"),
+        ("aislemind/v1/default/goals/G", b'{"x": 5, "y": NaN}', "non_finite"),
+        ("aislemind/v1/default/workers/w1/nope", b"{}", "bad_topic"),
+    ]
+    for topic, payload, reason in cases:
+        before = eng.stats.rejected[reason]
+        assert eng.handle(topic, payload) is None
+        assert eng.stats.rejected[reason] == before + 1, (topic, payload)
+    assert eng.robots == {} and not eng.goals_pending
+
+
+def test_service_vda_versions_localisation_and_stale_robots(lab1):
+    clock = Clock()
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(robot_stale=10.0), clock=clock)
+    p2 = {"agvPosition": {"x": 12.0, "y": 11.0, "theta": 0.0, "mapId": "lab", "positionInitialized": True}}
+    p3 = {"mobileRobotPosition": {"x": 4.0, "y": 4.2, "theta": 0.0, "mapId": "lab", "localized": True}}
+    eng.handle("uagv/v2/acme/a/visualization", json.dumps(p2).encode())
+    eng.handle("vda5050/v3/acme/b/state", json.dumps(p3).encode())
+    p3_lost = {"mobileRobotPosition": {**p3["mobileRobotPosition"], "localized": False, "x": 9.0}}
+    eng.handle("vda5050/v3/acme/c/state", json.dumps(p3_lost).encode())
+    eng.handle("uagv/v2/acme/d/state", b'{"headerId": 1}')  # a state without a position
+    assert list(eng.robots) == ["acme/a", "acme/b"]
+    assert eng.stats.ignored == {"not_localized": 1, "no_position": 1}
+    np.testing.assert_array_equal(eng.robot_positions(), [[12.0, 11.0], [4.0, 4.2]])
+    eng.handle("uagv/v2/acme/a/connection", b'{"connectionState": "CONNECTIONBROKEN"}')
+    eng.handle("vda5050/v3/acme/b/connection", b'{"connectionState": "CONNECTION_BROKEN"}')
+    clock.t += 9.0
+    eng.tick()
+    assert list(eng.robots) == ["acme/a", "acme/b"]  # kept as obstacles for robot_stale seconds
+    eng.handle("vda5050/v3/acme/b/state", json.dumps(p3).encode())  # b is back
+    clock.t += 1.5
+    eng.tick()
+    assert list(eng.robots) == ["acme/b"]
+    eng.handle("vda5050/v3/acme/b/connection", b'{"connectionState": "OFFLINE"}')
+    clock.t += 10.0
+    eng.tick()
+    assert eng.robots == {}
+
+
+def test_service_robots_applied_once_per_change_not_per_worker(lab1, monkeypatch):
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    calls = []
+    dist = eng.template._dist
+    orig = dist.update
+    monkeypatch.setattr(dist, "update", lambda r: calls.append(len(r)) or orig(r))
+    for k in range(5):  # five workers
+        eng.handle(f"aislemind/v1/default/workers/w{k}/pose", pose(DAY0, 1.5, 13.6))
+    eng.handle("uagv/v2/acme/a/visualization", json.dumps({"agvPosition": {"x": 12.0, "y": 11.0, "theta": 0.0, "mapId": "lab", "positionInitialized": True}}).encode())
+    for k in range(5):
+        eng.handle(f"aislemind/v1/default/workers/w{k}/pose", pose(DAY0 + 100_000, 1.6, 13.6))
+    assert calls == [1]
+    assert all(w.est._robots is eng._robots_arr for w in eng.workers.values())
+
+
+def test_service_worker_timeout_drops_belief(lab1):
+    clock = Clock()
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(worker_timeout=30.0), clock=clock)
+    eng.handle("aislemind/v1/default/workers/a/pose", pose(DAY0, 1.5, 13.6))
+    eng.handle("aislemind/v1/default/workers/b/pose", pose(DAY0, 1.5, 13.6))
+    clock.t += 20
+    eng.handle("aislemind/v1/default/workers/b/pose", pose(DAY0 + 20_000_000, 1.6, 13.6))
+    clock.t += 15
+    eng.tick()
+    assert list(eng.workers) == ["b"]
+
+
+def test_service_live_goals_add_move_remove(lab1):
+    """Goals changed live: a new template, each worker's belief carried over; the result equals
+    an estimator that had the same goal changes applied directly."""
+    grid = lab1.scenario.floorplan.grid
+    plan = plan_messages(lab1, start_us=DAY0)
+    eng = Engine(grid, lab1.goals)
+    ref = Estimator(build_graph(grid, lab1.goals, node_spacing=1.0))
+    track, frame = lab1.robots, -2
+    changes = {150: ("add", Goal("R113", 18.5, 6.0)), 300: ("remove", "R17")}
+    for t, topic, payload in plan.messages:
+        if topic.endswith("/truth"):
+            continue
+        if not topic.endswith("/pose"):
+            eng.handle(topic, json.dumps(payload).encode())
+            continue
+        k = int(payload["headerId"])
+        if k in changes:
+            what, g = changes[k]
+            if what == "add":
+                eng.handle("aislemind/v1/default/goals/R113", json.dumps({"x": g.x, "y": g.y}).encode())
+                ref.add_goal(g)
+            else:
+                eng.handle(f"aislemind/v1/default/goals/{g}", b"")
+                ref.remove_goal(g)
+            assert eng.goals_pending
+            assert eng.rebuild_now()
+        out = eng.handle(topic, json.dumps(payload).encode())
+        fi = track.frame_index(t)
+        rob = None
+        if fi != frame:
+            frame, rob = fi, track.at(t)
+        e = ref.update(t, payload["x"], payload["y"], payload["theta"], rob)
+        assert (out is None) == (e is None)
+        if e is not None:
+            assert_same([out.payload], [e])
+    assert list(eng.goals) == ["R117", "R108", "R113"]
+    # moving a goal keeps its id (and its probability) and gives it a new field
+    f_before = goal_field(eng.template, "R113").copy()
+    eng.handle("aislemind/v1/default/goals/R113", b'{"x": 14.0, "y": 13.6}')
+    eng.rebuild_now()
+    assert list(eng.goals) == ["R117", "R108", "R113"] and (eng.goals["R113"].x, eng.goals["R113"].y) == (14.0, 13.6)
+    assert not np.array_equal(goal_field(eng.template, "R113"), f_before)
+    # the same position again changes nothing
+    eng.handle("aislemind/v1/default/goals/R113", b'{"x": 14.0, "y": 13.6}')
+    assert not eng.goals_pending
+
+
+def test_service_reserved_goal_ids_refused_at_start(lab1):
+    from aislemind import GoalError
+
+    with pytest.raises(GoalError, match="reserved"):
+        Engine(lab1.scenario.floorplan.grid, [Goal("unknown", 1.5, 1.4)])
+
+
+def test_service_shards_partition_workers():
+    ids = [f"worker-{k}" for k in range(400)]
+    for n in (1, 2, 3, 7):
+        owners = [[i for i in range(1, n + 1) if shard_of(w, n) == i] for w in ids]
+        assert all(len(o) == 1 for o in owners)
+        if n > 1:
+            counts = np.bincount([o[0] for o in owners], minlength=n + 1)[1:]
+            assert counts.min() > 400 / n * 0.6  # every shard gets a fair share
+    assert parse_shard("2/3") == (2, 3)
+    from aislemind import ParameterError
+
+    for bad in ("0/2", "3/2", "a/b", "1"):
+        with pytest.raises(ParameterError):
+            parse_shard(bad)
+
+
+def test_service_predicted_path_walks_down_the_field(lab1):
+    grid = lab1.scenario.floorplan.grid
+    eng = Engine(grid, lab1.goals)
+    est = eng.template
+    for g in lab1.goals:
+        f = goal_field(est, g.id)
+        for start in [(1.5, 13.6), (18.5, 1.4), (12.0, 11.0), (16.0, 1.4)]:
+            path = predicted_path(grid, f, start, (g.x, g.y))
+            assert path[0] == start and path[-1] == (g.x, g.y)
+            pts = np.array(path)
+            assert grid.is_free(pts).all()
+            # every straight piece of the thinned path stays on free floor (within a cell)
+            for a, b in zip(pts[:-1], pts[1:]):
+                n = max(2, int(math.hypot(*(b - a)) / grid.resolution) + 1)
+                seg = a + np.linspace(0, 1, n)[:, None] * (b - a)
+                q, moved = grid.nearest_free(seg)
+                assert np.max(moved) <= 2.5 * grid.resolution
+            # its length is the walking distance (the field is a distance: no shorter walk exists)
+            length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+            d = float(f[grid.cell_of(*start)])
+            assert d - 3 * grid.resolution <= length <= 1.05 * d + 3 * grid.resolution
+
+
+def test_service_timestamps_round_trip():
+    from aislemind.service import parse_timestamp
+
+    for us in (DAY0, DAY0 + 100_000, DAY0 + 123_456, 0, 1_700_000_000_123_000):
+        assert parse_timestamp(format_timestamp(us)) == us
+    assert format_timestamp(DAY0 + 100_000) == "2026-12-15T00:00:00.100Z"
+    assert parse_timestamp("2026-12-15T01:00:00.1+01:00") == DAY0 + 100_000
+    assert parse_timestamp("2026-12-15T00:00:00.1234567Z") == DAY0 + 123_456
