@@ -11,6 +11,7 @@ import asyncio
 import json
 import logging
 import os
+import socket
 import ssl
 import time
 import uuid
@@ -102,6 +103,9 @@ def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, cli
         will=None if will is None else aiomqtt.Will(will[0], will[1], qos=1, retain=True),
         tls_context=tls_context,
         timeout=5.0,
+        # small messages go out at once: without this, Nagle's algorithm and the peer's
+        # delayed ACK hold an intention that follows another for ~40 ms
+        socket_options=((socket.IPPROTO_TCP, socket.TCP_NODELAY, 1),),
         **kw,
     )
 
