@@ -147,20 +147,27 @@ def one_run(host: str, port: int, result, n_workers: int, seconds: float) -> dic
         steps = int(seconds * 10)
         cpu0, wall0 = proc.cpu_times(), time.perf_counter()
         n_sent = n_robot = 0
+        # every sender at its own phase within the 100 ms period (headsets and robots are not
+        # synchronised): robot r at r/24 of the period, worker w at (w + 0.5)/N
         for s in range(steps):
-            tick = wall0 + s * 0.1
-            delay = tick - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            ts = format_timestamp(base_us + s * 100_000)
             k = track.frame_index(float(result.t[s % n]))
-            for rid, (x, y) in zip(track.ids[k], track.frames[k]):
-                pub.publish(f"uagv/v2/bench/{rid}/visualization", json.dumps({
-                    "agvPosition": {"x": float(x), "y": float(y), "theta": 0.0, "mapId": "large", "positionInitialized": True}}))
-                n_robot += 1
-            for w in range(n_workers):
-                i = (offsets[w] + s) % n
-                wid = f"w{w}"
+            robots = list(zip(track.ids[k], track.frames[k]))
+            sched = sorted([(j / max(1, len(robots)), 0, j) for j in range(len(robots))]
+                           + [((w + 0.5) / n_workers, 1, w) for w in range(n_workers)])
+            for phase, kind, j in sched:
+                delay = wall0 + (s + phase) * 0.1 - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                if kind == 0:
+                    rid, (x, y) = robots[j]
+                    pub.publish(f"uagv/v2/bench/{rid}/visualization", json.dumps({
+                        "agvPosition": {"x": float(x), "y": float(y), "theta": 0.0, "mapId": "large", "positionInitialized": True}}))
+                    n_robot += 1
+                    continue
+                i = (offsets[j] + s) % n
+                wid = f"w{j}"
+                us = base_us + s * 100_000 + int(phase * 100_000)
+                ts = format_timestamp(us)
                 sent[(wid, ts)] = time.perf_counter()
                 pub.publish(f"aislemind/v1/{site}/workers/{wid}/pose", json.dumps(
                     {"timestamp": ts, "x": float(result.xy[i, 0]), "y": float(result.xy[i, 1]), "theta": float(result.theta[i])}))

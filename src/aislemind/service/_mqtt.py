@@ -199,14 +199,25 @@ class Service:
     async def _consume(self, client) -> None:
         eng = self.engine
         lat = eng.stats.latency
-        async for message in client.messages:
-            t0 = time.perf_counter()
-            out = eng.handle(message.topic.value, bytes(message.payload) if message.payload is not None else b"")
-            if out is not None:
-                await client.publish(out.topic, _dump(out.payload), qos=out.qos, retain=out.retain)
-                lat.append(time.perf_counter() - t0)
-            if eng.goals_pending and (self._rebuild is None or self._rebuild.done()):
-                self._rebuild = asyncio.create_task(self._rebuild_goals())
+        # aiomqtt's iterator costs a task per message; a burst already queued is taken
+        # straight from its queue (the same messages in the same order)
+        queue = getattr(client, "_queue", None)
+        async for first in client.messages:
+            message = first
+            while True:
+                t0 = time.perf_counter()
+                out = eng.handle(message.topic.value, bytes(message.payload) if message.payload is not None else b"")
+                if out is not None:
+                    await client.publish(out.topic, _dump(out.payload), qos=out.qos, retain=out.retain)
+                    lat.append(time.perf_counter() - t0)
+                if eng.goals_pending and (self._rebuild is None or self._rebuild.done()):
+                    self._rebuild = asyncio.create_task(self._rebuild_goals())
+                if queue is None:
+                    break
+                try:
+                    message = queue.get_nowait()
+                except asyncio.QueueEmpty:
+                    break
 
     async def _rebuild_goals(self) -> None:
         """Build templates for the goal set asked for until it stops changing (a retained burst
