@@ -76,8 +76,8 @@ def _walks():
 
 def offline_update_ms(result) -> float:
     """Median per-update time of the offline estimator on the walk (warm), milliseconds."""
-    from aislemind.twin import estimator_graph
     from aislemind.estimation import Estimator
+    from aislemind.twin import estimator_graph
 
     est = Estimator(estimator_graph(result))
     track, frame, times = result.robots, -2, []

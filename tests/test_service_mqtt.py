@@ -13,12 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from _service import Mosquitto, Probe, ServiceThread, clear_retained, discover_broker, unique, wait_health
 from aislemind.service import Engine, EngineConfig, shard_of
 from aislemind.service._publish import plan_messages
 from aislemind.service._schemas import load_schema, validator
 from aislemind.twin import simulate
-
-from _service import Mosquitto, Probe, ServiceThread, clear_retained, discover_broker, unique, wait_health
 from test_service_engine import DAY0, MALFORMED, assert_same, reference
 
 EXE = Path(sys.executable).with_name("aislemind")
@@ -163,7 +162,7 @@ def test_service_live_goals_and_malformed_over_mqtt(broker, lab1, plan):
         probe.publish(f"{goal_topic}/irrational", {"x": 1.5, "y": 1.4}, qos=1)
         pose_topic = f"aislemind/v1/{site}/workers/w1/pose"
         sent = send_plan(probe, plan, site)
-        for reason, bad in MALFORMED:
+        for _reason, bad in MALFORMED:
             probe.publish(pose_topic, bad)
         # the offline estimator with the same goal added before the first pose
         from aislemind.estimation import Estimator

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 __all__ = [
     "MAX_PAYLOAD",
@@ -105,7 +105,7 @@ def _string(obj: dict, key: str) -> str | None:
     return v
 
 
-_EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 
 
 def parse_timestamp(s: object) -> int:
@@ -139,7 +139,7 @@ def format_timestamp(us: int) -> str:
     """Integer microseconds since 1970 UTC as ISO 8601 with milliseconds or, when they do
     not suffice, microseconds: ``2026-12-15T10:00:00.100Z``."""
     s, frac = divmod(int(us), 1_000_000)
-    base = datetime.fromtimestamp(s, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
+    base = datetime.fromtimestamp(s, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S")
     return f"{base}.{frac // 1000:03d}Z" if frac % 1000 == 0 else f"{base}.{frac:06d}Z"
 
 

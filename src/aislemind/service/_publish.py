@@ -177,7 +177,7 @@ async def publish_run(plan: PublishPlan, broker: BrokerSettings, speed: float = 
             n += 1
             if on_progress is not None and i % 500 == 0:
                 on_progress(i)
-        for k, serial in enumerate(plan.robots):
+        for serial in plan.robots:
             await side[serial].publish(conn_topic(serial), json.dumps(vda_connection(1, now(), plan.manufacturer, serial, "OFFLINE")), qos=1, retain=True)
             n += 1
     return n
