@@ -319,6 +319,17 @@ def test_service_embedded_broker_end_to_end(lab1, plan):
         v.validate(a)
 
 
+def test_service_live_demo_runs_on_the_embedded_broker():
+    from _cli import run
+
+    proc = run("live-demo", "lab-1", "--speed", "0", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "embedded MQTT broker" in proc.stderr
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("live-demo lab-1: 486 poses in, ")
+    assert int(last.split(", ")[1].split()[0]) > 400  # intentions out
+
+
 def test_service_cli_errors():
     from _cli import assert_one_line_error, run
 
@@ -327,4 +338,5 @@ def test_service_cli_errors():
     assert_one_line_error(run("serve", "--map", "lab", "--site", "a/b", "--broker", "mqtt://127.0.0.1:1"), "--site")
     assert_one_line_error(run("publish", "lab-1", "--speed", "-1", "--broker", "mqtt://127.0.0.1:1"), "--speed")
     assert_one_line_error(run("publish", "lab-1", "--start", "noon", "--broker", "mqtt://127.0.0.1:1"), "--start")
+    assert_one_line_error(run("live-demo", "--speed", "-2"), "--speed")
 

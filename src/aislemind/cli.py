@@ -630,5 +630,78 @@ def publish(
         _run_async(main_)
 
 
+@app.command("live-demo")
+def live_demo(
+    scenario: Annotated[str, typer.Argument(help="Scenario YAML, or a built-in scenario name.")] = "lab-1",
+    broker: BrokerOpt = None,
+    site: SiteOpt = "demo",
+    speed: Annotated[float, typer.Option(help="Times real time (0: as fast as possible).")] = 1.0,
+) -> None:
+    """The whole live pipeline in one process: a broker (embedded by default), serve, and a twin run published onto it."""
+    with _user_errors():
+        import json as json_
+
+        from ._errors import ParameterError
+        from .service import Engine, EngineConfig
+        from .service._publish import plan_messages
+        from .twin import load_scenario
+        from .twin import simulate as run_sim
+
+        if not (np.isfinite(speed) and speed >= 0):
+            raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
+        sc = load_scenario(scenario)
+        result = run_sim(sc)
+        plan = plan_messages(result, site=site, manufacturer=f"{site}-twin")
+        engine = Engine(sc.floorplan.grid, result.goals, config=EngineConfig(site=site))
+        settings = None if broker is None else _broker_settings(broker, None, None, 30, None, False)
+
+        async def main_(stop) -> None:
+            import asyncio
+            import contextlib
+
+            from .service._broker import embedded_broker
+            from .service._messages import parse_timestamp
+            from .service._mqtt import BrokerSettings, Service, make_client
+            from .service._publish import publish_run
+
+            async with contextlib.AsyncExitStack() as stack:
+                b = settings
+                if b is None:
+                    port = await stack.enter_async_context(embedded_broker())
+                    b = BrokerSettings(port=port)
+                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                svc = Service(engine, b, stats_interval=2.0)
+                serve_task = asyncio.create_task(svc.run(stop))
+                watch = await stack.enter_async_context(make_client(b))
+                await watch.subscribe(f"aislemind/v1/{site}/#")
+                truth = "-"
+                shown = -1.0
+                pub_task = None
+                async for m in watch.messages:
+                    topic = m.topic.value
+                    doc = json_.loads(m.payload) if m.payload else {}
+                    if topic.endswith("/service") and doc.get("state") == "ONLINE" and pub_task is None:
+                        pub_task = asyncio.create_task(publish_run(plan, b, speed=speed))
+                    elif topic.endswith("/truth"):
+                        truth = doc["truth"]
+                    elif topic.endswith("/intention"):
+                        pt = doc["poseTimestamp"]
+                        sec = parse_timestamp(pt) / 1e6
+                        if shown < 0 or abs(sec - shown) >= 1.0:
+                            shown = sec
+                            p = max([*doc["goals"].values(), doc["unknown"], doc["irrational"]])
+                            out.print(f"{pt}  truth {truth:10s} estimate {doc['state']:10s} p={p:.2f}  "
+                                      f"path {len(doc['predictedPath'])} points", markup=False)
+                    if stop.is_set() or (pub_task is not None and pub_task.done()):
+                        break
+                await asyncio.sleep(0.5)
+                stop.set()
+                await serve_task
+                st = engine.stats
+                out.print(f"live-demo {sc.name}: {st.messages_in.get('pose', 0)} poses in, {st.intentions} intentions out", markup=False)
+
+        _run_async(main_)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
