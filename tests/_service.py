@@ -150,10 +150,10 @@ def clear_retained(host: str, port: int, topics: list[str]) -> None:
 class ServiceThread:
     """``Service.run`` on its own event loop in a thread, stopped cleanly by :meth:`stop`."""
 
-    def __init__(self, engine, host: str, port: int, **kw) -> None:
+    def __init__(self, engine, host: str, port: int, settings=None, **kw) -> None:
         from aislemind.service._mqtt import BrokerSettings, Service
 
-        self.service = Service(engine, BrokerSettings(host=host, port=port), **kw)
+        self.service = Service(engine, settings or BrokerSettings(host=host, port=port), **kw)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Event | None = None
         self._started = threading.Event()
@@ -195,9 +195,11 @@ class Mosquitto:
         self.port = port or free_port()
         self.proc: subprocess.Popen | None = None
 
-    def start(self) -> None:
+    def start(self, config: str | None = None) -> None:
+        """Start it: ``-p PORT``, or with ``config`` (a mosquitto.conf path) if given."""
         assert self.exe is not None
-        self.proc = subprocess.Popen([self.exe, "-p", str(self.port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        args = ["-c", config] if config else ["-p", str(self.port)]
+        self.proc = subprocess.Popen([self.exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         end = time.monotonic() + 10
         while time.monotonic() < end:
             with socket.socket() as s:

@@ -279,6 +279,70 @@ def test_service_broker_restart_keeps_beliefs(lab1, plan):
     assert svc.error is None
 
 
+def test_service_tls_and_password(lab1, plan, tmp_path, monkeypatch):
+    """mqtts:// with a CA file and a username, the password from AISLEMIND_MQTT_PASSWORD, on a
+    Mosquitto of our own that refuses anonymous clients; a wrong password only retries."""
+    import shutil
+
+    import paho.mqtt.client as mqtt
+
+    from aislemind.service._mqtt import BrokerSettings
+
+    mq = Mosquitto()
+    if mq.exe is None or not shutil.which("openssl") or not shutil.which("mosquitto_passwd"):
+        pytest.skip("needs mosquitto, mosquitto_passwd and openssl")
+    crt, key, pw = tmp_path / "server.crt", tmp_path / "server.key", tmp_path / "pw"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj", "/CN=127.0.0.1",
+                    "-addext", "subjectAltName=IP:127.0.0.1", "-keyout", str(key), "-out", str(crt)],
+                   check=True, capture_output=True)
+    subprocess.run(["mosquitto_passwd", "-b", "-c", str(pw), "svc", "s3cret"], check=True, capture_output=True)
+    conf = tmp_path / "mosquitto.conf"
+    import getpass
+
+    # as root, mosquitto would switch to its own user, who cannot read pytest's tmp_path: stay us
+    conf.write_text(f"user {getpass.getuser()}\nlistener {mq.port} 127.0.0.1\ncafile {crt}\ncertfile {crt}\nkeyfile {key}\n"
+                    f"allow_anonymous false\npassword_file {pw}\n")
+    mq.start(str(conf))
+    svcs = []
+    try:
+        monkeypatch.setenv("AISLEMIND_MQTT_PASSWORD", "wrong")
+        bad = BrokerSettings.from_url(f"mqtts://127.0.0.1:{mq.port}", username="svc", ca_file=str(crt))
+        monkeypatch.setenv("AISLEMIND_MQTT_PASSWORD", "s3cret")
+        good = BrokerSettings.from_url(f"mqtts://127.0.0.1:{mq.port}", username="svc", ca_file=str(crt))
+        assert good.tls and good.password == "s3cret" and bad.password == "wrong"
+        eng_bad = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site="tlsbad"))
+        svcs.append(ServiceThread(eng_bad, "", 0, settings=bad))
+        eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site="tls"))
+        svcs.append(ServiceThread(eng, "", 0, settings=good))
+        q: list = []
+        c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=unique("tlsprobe-"))
+        c.tls_set(ca_certs=str(crt))
+        c.username_pw_set("svc", "s3cret")
+        c.on_message = lambda cl, u, m: q.append((m.topic, bytes(m.payload)))
+        c.connect("127.0.0.1", mq.port)
+        c.loop_start()
+        c.subscribe("aislemind/v1/#", qos=1)
+        deadline = time.monotonic() + 30
+        while not any(t == "aislemind/v1/tls/service" and b"ONLINE" in p for t, p in q) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        for _, topic, payload in plan.messages[:120]:
+            if topic.endswith("/pose"):
+                c.publish("aislemind/v1/tls/workers/w1/pose", json.dumps(payload)).wait_for_publish(5)
+        while not any(t.endswith("/intention") for t, _ in q) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        c.loop_stop()
+        c.disconnect()
+        assert any(t == "aislemind/v1/tls/service" and b"ONLINE" in p for t, p in q)
+        assert any(t == "aislemind/v1/tls/workers/w1/intention" for t, _ in q)
+        assert not any(t.startswith("aislemind/v1/tlsbad/") for t, _ in q)
+        assert svcs[0].service.connections == 0 and svcs[0].service.reconnects >= 1
+    finally:
+        for s in svcs:
+            s.stop()
+        mq.stop()
+    assert all(s.error is None for s in svcs)
+
+
 def test_service_embedded_broker_end_to_end(lab1, plan):
     """``serve`` without ``--broker``: the embedded amqtt broker carries poses in and intentions out."""
     import asyncio
