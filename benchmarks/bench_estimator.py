@@ -59,9 +59,11 @@ _STAGES = (
     ("sight lines to candidate nodes", "est", ("_sight",)),
     ("alternatives on the circle", "est", ("_alternatives",)),
     ("candidate nodes", "jit", ("nearest_nodes",)),
-    ("association, distances, validation (compiled)", "jit",
-     ("association", "motion_distances", "geodesic_walk", "robots_hide", "sight_shortcut", "motion_validation")),
-    ("filter on v + HMM step", "est", ("_observe",)),
+    ("walking distances from the fields (compiled)", "jit", ("field_sample",)),
+    ("robots' detours: association and graph detour, discs (compiled)", "jit",
+     ("association", "motion_distances", "round_discs")),
+    ("validation and evidence (compiled)", "jit", ("motion_validation", "rational_loglik")),
+    ("emission + HMM step", "est", ("_observe",)),
 )
 
 
@@ -166,9 +168,11 @@ def run() -> list[dict]:
         rows.append({"section": SECTION, "case": f"preset {preset} ({g.n_nodes} nodes)", "metric": "update time",
                      "median": float(np.median(times)) * 1e3, "p99": float(np.percentile(times, 99)) * 1e3, "unit": "ms",
                      "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est._dist.recomputations} distance "
-                             f"recomputations each); medians per walk {walks} ms; target <= 1 ms median"})
+                             f"recomputations each); medians per walk {walks} ms; target <= 0.5 ms median (default)"})
         rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",
-                     "median": setup, "unit": "s", "note": "goal visibility rasters and walking distances (5 goals), path distances"})
+                     "median": setup, "unit": "s",
+                     "note": "default: walking distance fields (5 goals, fast marching at 5 cm) and path distances; "
+                             "paper: path distances; target <= 3 s"})
         if preset == "default":
             rows += _profile(g, params, poses, frames)
             rows += _history()

@@ -9,7 +9,7 @@ values each, two rounds), every candidate scored on the same legs.
 
 Objective (higher is better), per data set then averaged: mean top-1 at 25, 50, 75 and
 90 % observed + share of the second half of each walk in the true goal's state
-− 2 x share in a wrong goal's state − min(false alarms per hour, 40) / 40 (an alarm an
+− 3 x share in a wrong goal's state − min(false alarms per hour, 40) / 40 (an alarm an
 hour costs 0.025; 40 and more cost 1).
 
 The baselines get the same treatment (``--what baselines``): each family's parameters
@@ -47,10 +47,10 @@ SEARCH = {
 }
 FR = (0.25, 0.5, 0.75, 0.9)
 BASELINE_GRID = {
-    "cost difference, walking distance": ("CostDifference", {"distance": "field"}, {"beta": [0.25, 0.5, 1.0, 2.0, 4.0, 8.0]}),
-    "cost difference, graph": ("CostDifference", {"distance": "graph"}, {"beta": [0.25, 0.5, 1.0, 2.0, 4.0, 8.0]}),
-    "cost difference, straight line": ("CostDifference", {"distance": "euclidean"}, {"beta": [0.25, 0.5, 1.0, 2.0, 4.0, 8.0]}),
-    "value iteration": ("GridValueIteration", {}, {"beta": [1.0, 2.0, 4.0], "cell": [0.25, 0.4]}),
+    "cost difference, walking distance": ("CostDifference", {"distance": "field"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
+    "cost difference, graph": ("CostDifference", {"distance": "graph"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
+    "cost difference, straight line": ("CostDifference", {"distance": "euclidean"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
+    "value iteration": ("GridValueIteration", {}, {"beta": [0.25, 0.5, 1.0, 2.0], "cell": [0.25, 0.4]}),
 }
 
 
@@ -72,7 +72,7 @@ def objective(s: dict[str, np.ndarray], rows: np.ndarray | None = None) -> float
     wrong_late = float(np.nanmean(s["wrong_late"][sel]))
     hours = float(np.sum(s["hours"][sel]))
     fa = float(np.sum(s["alarms"][sel]) / hours) if hours > 0 else 0.0
-    return acc + true_late - 2.0 * wrong_late - min(fa, 40.0) / 40.0
+    return acc + true_late - 3.0 * wrong_late - min(fa, 40.0) / 40.0
 
 
 def main(argv: list[str] | None = None) -> int:

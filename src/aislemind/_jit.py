@@ -623,6 +623,10 @@ def rational_loglik(d_all, ok, beta):
     if not ok[0, 0]:
         return out, defined, cut
     for j in range(n_goals):
+        if not d_all[0, 0, j] < np.inf:  # the worker itself is cut off from j: worst case
+            defined[j] = True
+            cut[j] = True
+            continue
         lo = np.inf
         count = 0
         for p in range(1, n_pos):
@@ -641,12 +645,8 @@ def rational_loglik(d_all, ok, beta):
                     v = d_all[p, h, j]
                     if v < np.inf:
                         s += math.exp(-beta * (v - lo))
-        d = d_all[0, 0, j]
         defined[j] = True
-        if d < np.inf:
-            out[j] = -beta * (d - lo) - math.log(s / count)
-        else:
-            cut[j] = True
+        out[j] = -beta * (d_all[0, 0, j] - lo) - math.log(s / count)
     return out, defined, cut
 
 

@@ -351,9 +351,13 @@ class Estimator:
         dist, idx = self._nearest(centre, p.max_candidates)
         idx = idx[dist <= dist[0] + 2 * spread + 4.0 * p.sigma]
         visible = self._sight(rc, spread, idx)
+        node_xy = self.graph.node_xy[idx]
+        # a robot disc hides the nodes behind it: the worker cannot associate with (and walk
+        # to) the far side of the robot that blocks the way
+        visible = np.ascontiguousarray(visible)
+        _jit.robots_hide(positions, node_xy, self._robots, p.robot_radius, visible)
         if not visible.any():
             return None
-        node_xy = self.graph.node_xy[idx]
         c, ok = _jit.association(positions, headings, node_xy, visible, p.sigma, p.use_heading)
         approach = np.zeros((len(positions), len(idx)))
         base = np.zeros((len(positions), len(cols)))

@@ -146,11 +146,11 @@ class Params:
     sigma: float = 0.5
     distance: Distance = "field"
     emission: Emission = "rational"
-    concentration: float = 4.0
-    evidence_length: float = 1.0
+    concentration: float = 2.0
+    evidence_length: float = 0.25
     distraction: float = 0.2
     arrival_radius: float = 1.0
-    arrival_rate: float = 2.0
+    arrival_rate: float = 3.0
     worker_width: float | None = 0.6
     use_heading: bool = True
     node_spacing: float | None = 1.0
@@ -160,10 +160,10 @@ class Params:
     n_positions: int = 16
     n_headings: int = 8
     rates: Literal["update", "second"] = "second"
-    alpha: float = 1.6
+    alpha: float = 0.8
     beta: float = 0.2
-    gamma: float = 0.3
-    delta: float = 1.05
+    gamma: float = 0.1
+    delta: float = 2.0
     lowpass: float = 0.2
     irrational_window: float = 1.0
     irrational_threshold: float = 0.5
@@ -344,4 +344,7 @@ PRESETS: dict[str, Params] = {
 PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
 # The default of aislemind 0.1 (Voronoi walking distances, the paper's emission, robots
 # cutting every edge they touch), kept so that its figures can be reproduced.
-PRESETS["geodesic"] = Params(name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None)
+PRESETS["geodesic"] = Params(
+    name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None,
+    alpha=1.6, beta=0.2, gamma=0.3, delta=1.05,
+)
