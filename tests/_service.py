@@ -3,7 +3,8 @@
 The broker: ``AISLEMIND_TEST_MQTT`` (``mqtt://HOST:PORT``, what ``.ci/run`` passes), else a
 Mosquitto at 127.0.0.1:1883 when one listens, else an embedded amqtt broker started for the
 session (the test summary says so: ``test_service_broker_is_mosquitto`` is skipped with the
-reason, and a line is added to the terminal summary).
+reason, and a line is added to the terminal summary). ``AISLEMIND_TEST_MQTT=embedded`` forces
+the embedded broker.
 """
 
 from __future__ import annotations
@@ -66,6 +67,9 @@ class _EmbeddedThread:
 
 def discover_broker() -> tuple[BrokerInfo, _EmbeddedThread | None]:
     url = os.environ.get(ENV)
+    if url == "embedded":  # force the fallback (to test it on a machine with Mosquitto)
+        emb = _EmbeddedThread()
+        return BrokerInfo("127.0.0.1", emb.port, "embedded", f"{ENV}=embedded: the service tests ran on the embedded amqtt broker"), emb
     if url:
         p = urlsplit(url)
         return BrokerInfo(p.hostname or "127.0.0.1", p.port or 1883, "mosquitto", f"{ENV}={url}"), None
