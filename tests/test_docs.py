@@ -27,4 +27,4 @@ def test_readme_python_examples_run():
     assert set(ns["e"].probabilities) == {"north", "south", "unknown", "irrational"}
     assert sum(ns["e"].probabilities.values()) == pytest.approx(1.0)
     assert ns["est"].active_goals == ("south", "dock")
-    assert ns["dist"].blocked.any()  # the robot at (10.5, 9.0) sits on the cross aisle
+    assert ns["dist"].blocked.any()  # the robot at (10.5, 5.0) leaves 0.5 m each side in a 3 m aisle
