@@ -484,7 +484,7 @@ def standard_methods() -> list[Method]:
 
 
 #: The baselines' parameters, chosen on training data (``benchmarks/eval/selection-baselines.md``).
-TUNED_BASELINES: dict[str, float] = {"field": 1.0, "graph": 1.0, "euclidean": 1.0, "vi_cell": 0.4, "vi_beta": 2.0}
+TUNED_BASELINES: dict[str, float] = {"field": 0.125, "graph": 0.25, "euclidean": 0.0625, "vi_cell": 0.4, "vi_beta": 0.25}
 
 
 def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:
