@@ -140,3 +140,33 @@ def test_spawned_estimators_share_the_floorplan_work_and_estimate_alone():
     for alone, together in ((alone_a, together_a), (alone_b, together_b)):
         assert [e.state for e in alone] == [e.state for e in together]
         np.testing.assert_allclose([e.p_goals for e in alone], [e.p_goals for e in together], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("distance", ["field", "geodesic", "paper", "sight", "euclidean", "line", "approach"])
+def test_the_rational_emission_with_any_distance_survives_standing_and_turning(distance):
+    p = Params.preset("default").replace(distance=distance)
+    goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0))
+    g = _graph(open_room(), goals, p)
+    est = Estimator(g, p)
+    poses = walk([(2.0, 10.0), (9.0, 12.0)], noise=0.0)
+    t = poses[-1][0]
+    # stand still for 2 s (heartbeat updates with r = 0), then turn on the spot
+    poses += [(t + 0.1 * k, 9.0, 12.0, 0.3) for k in range(1, 21)]
+    poses += [(t + 2.0 + 0.1 * k, 9.0, 12.0, 0.3 + 0.5 * k) for k in range(1, 6)]
+    out = run(est, poses)
+    assert len(out) > 10
+    for e in out:
+        assert np.isfinite(e.p_goals).all() and abs(sum(e.probabilities.values()) - 1.0) < 1e-9
+
+
+def test_spawned_estimators_see_the_robots_any_of_them_was_given():
+    p = Params.preset("default")
+    layout = Layout(name="narrow", resolution=RES, outline=[(0, 0), (30, 0), (30, 2), (0, 2)])
+    g = _graph(layout, (Goal("E", 28.0, 1.0), Goal("W", 2.0, 1.0)), p)
+    first = Estimator(g, p)
+    second = first.spawn()
+    robot = np.array([[15.0, 1.0]])  # closes the 2 m aisle
+    first.update(0.0, 5.0, 1.0, 0.0, robot)
+    assert second._robots.shape == (1, 2) and np.isinf(second._dist.matrix[g.node_xy[:, 0] < 13.0][:, 0]).all()
+    out = run(second, walk([(5.0, 1.0), (12.0, 1.0)]))  # robots=None: the known ones
+    assert all(e.probabilities["E"] < 0.2 for e in out[5:])

@@ -608,7 +608,9 @@ def rational_loglik(d_all, ok, beta):
     """(g,) log-likelihood ratio of the real move under each goal against a random move.
 
     A walker heading for goal j picks among the alternative moves (rows 1.. of
-    ``d_all``, (P, H, g) distances in metres, with ``ok`` (P, H)) with probability
+    ``d_all``, (P, H, g) distances in metres, with ``ok`` (P, H); heading slot 0 is the
+    real pose's, so the alternatives are rows 1.. and slots 1.., as in
+    :func:`motion_validation`) with probability
     ``∝ exp(−β D_j)``; a random walker picks uniformly. The ratio for the real move
     (row 0, heading slot 0) is ``exp(−β d_j) / mean_a exp(−β D_aj)``, taken in logs
     (alternatives that cannot reach j count with probability 0). Returned with
@@ -630,7 +632,7 @@ def rational_loglik(d_all, ok, beta):
         lo = np.inf
         count = 0
         for p in range(1, n_pos):
-            for h in range(n_head):
+            for h in range(1, n_head):
                 if ok[p, h]:
                     count += 1
                     v = d_all[p, h, j]
@@ -640,7 +642,7 @@ def rational_loglik(d_all, ok, beta):
             continue
         s = 0.0
         for p in range(1, n_pos):
-            for h in range(n_head):
+            for h in range(1, n_head):
                 if ok[p, h]:
                     v = d_all[p, h, j]
                     if v < np.inf:

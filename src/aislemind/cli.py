@@ -134,7 +134,7 @@ def estimate(
     goals: Annotated[str | None, typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
     robots: Annotated[Path | None, typer.Option(help="Robots JSON Lines file.")] = None,
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
-    preset: Annotated[str, typer.Option(help="Parameter preset: default or paper.")] = "default",
+    preset: Annotated[str, typer.Option(help="Parameter preset: default, paper, paper-euclidean or geodesic (aislemind 0.1).")] = "default",
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
 ) -> None:
     """Estimate the worker's intention at every update of a pose file."""
@@ -494,7 +494,7 @@ def serve(
     site: SiteOpt = "default",
     map_id: Annotated[str | None, typer.Option(help="Refuse positions and poses whose mapId differs.")] = None,
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
-    preset: Annotated[str, typer.Option(help="Parameter preset: default or paper.")] = "default",
+    preset: Annotated[str, typer.Option(help="Parameter preset: default, paper, paper-euclidean or geodesic (aislemind 0.1).")] = "default",
     vda_prefix: Annotated[list[str] | None, typer.Option(help="VDA 5050 topic prefix to read robots from (repeatable; default uagv/v2 and vda5050/v3).")] = None,
     robot_stale: Annotated[float, typer.Option(help="Seconds an OFFLINE / CONNECTIONBROKEN robot stays an obstacle.")] = 10.0,
     worker_timeout: Annotated[float, typer.Option(help="Seconds without a pose before a worker is dropped.")] = 30.0,

@@ -26,10 +26,11 @@ __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
-# what Estimator.spawn shares: parameters and the per-graph work (never written by an update)
+# what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
+# robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
-    {"params", "_circle", "_headings", "graph", "_dist", "_goal_col", "_goal_xy", "_node_rc", "_node_buckets",
-     "_fields", "_field_cache"}
+    {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
+     "_node_buckets", "_fields", "_field_cache"}
 )
 
 
@@ -83,12 +84,21 @@ class Estimator:
         self._set_graph(graph)
         self._fresh_belief()
 
+    @property
+    def _robots(self) -> NDArray[np.float64]:
+        """(k, 2) robot positions the shared path distances are cut for, metres."""
+        return self._robot_box[0]
+
+    @_robots.setter
+    def _robots(self, pts: NDArray[np.float64]) -> None:
+        self._robot_box[0] = pts
+
     def spawn(self) -> Estimator:
         """A new estimator, for another worker, that shares this one's floorplan work.
 
         The graph, the robot-cut path distances and the walking distance fields are
-        computed once and shared (read-only; robots passed to any of the estimators cut
-        the shared distances, which every estimator then sees); the new estimator keeps
+        computed once and shared (robots passed to any of the estimators cut the shared
+        distances and become the robots every one of them sees); the new estimator keeps
         only its own belief and pose history. Adding a goal to one of them gives it a
         graph of its own.
         """
@@ -106,13 +116,15 @@ class Estimator:
         self._ref: tuple[float, NDArray[np.float64], float, tuple[int, int]] | None = None  # t, l', θ', cell at the last update
         self._vf: dict[str, float] = {}
         self._window: deque[tuple[float, dict[str, float]]] = deque()
-        self._robots = np.zeros((0, 2))
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
         self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
+        # the robots the distances were cut for: one box, shared with spawned estimators as the
+        # distances are (a new graph, for a goal added live, takes the positions along)
+        self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
         self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
@@ -408,11 +420,17 @@ class Estimator:
         if not real_ok:
             return None
         if self.params.emission == "rational":
-            self._evidence = self._rational_evidence(out[0], out[1], l_prev, cols, r)
+            self._evidence = self._rational_evidence(out[0], out[1], xy, l_prev, cols, r)
         return v, defined
 
     def _rational_evidence(
-        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], l_prev: NDArray[np.float64], cols: NDArray[np.intp], r: float
+        self,
+        d_all: NDArray[np.float64],
+        ok: NDArray[np.bool_],
+        xy: NDArray[np.float64],
+        l_prev: NDArray[np.float64],
+        cols: NDArray[np.intp],
+        r: float,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
         """Per direction sample, the log-likelihood ratio (g,) of the move's direction under each
         goal against a random direction (see ``Params.emission``); which goals the worker
@@ -423,16 +441,24 @@ class Estimator:
             # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
             loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
             loglik = np.where(defined, loglik, 0.0)
-            loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: as the worst move there is
+            loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: below any move on open floor
             if p.distraction > 0:
                 loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
         else:
             loglik = np.zeros(len(cols))
-        here = d_all[0, 0]
         if p.distance == "field":
-            before = _jit.field_sample(self._fields, cols, self.graph.grid.world_to_continuous(l_prev[None, :]))[0]
+            # the bare walking distance at both ends of the move (robots' detours left out:
+            # a worker standing at a goal beside a robot is still standing at it)
+            grid = self.graph.grid
+            ends = _jit.field_sample(self._fields, cols, grid.world_to_continuous(np.vstack([xy, l_prev])))
+            here, before = ends[0], ends[1]
         else:
-            before = np.where(defined, np.min(np.where(ok[1:, :, None], d_all[1:], np.inf), axis=(0, 1)), np.inf)
+            # the alternatives lie on a circle round l': their mean distance stands for D(l')
+            here = d_all[0, 0]
+            alt = np.where(ok[1:, 1:, None], d_all[1:, 1:], np.nan)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # no finite alternative: nan, no arrival
+                before = np.nanmean(np.where(np.isfinite(alt), alt, np.nan).reshape(-1, len(cols)), axis=0)
         with np.errstate(invalid="ignore"):
             # within reach and not walking away (a tracked person standing sways by a few cm)
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)

@@ -65,8 +65,8 @@ class Params:
         ``distraction``, and scaled by ``r / evidence_length``:
         evidence grows with metres walked, the same at any update rate, and a worker
         standing still (swaying) gives none. Irrational emits 1, and unknown the
-        geometric mean of the two best goals' ratios (the walker heads for one of
-        them, undecided which; with one goal, of it and irrational).
+        mixture (the mean of the likelihood ratios) of the two best goals (the walker
+        heads for one of them, undecided which; with one goal, of it and irrational).
         Arrival: within ``arrival_radius`` walking metres of a goal and not walking away
         from it, goal j's emission gains ``arrival_rate`` nats per second.
     concentration : float
@@ -274,7 +274,7 @@ class Params:
 
     @classmethod
     def preset(cls, name: str) -> Params:
-        """A named preset: 'default' or 'paper' (see :data:`PRESETS`)."""
+        """A named preset: 'default', 'paper', 'paper-euclidean' or 'geodesic' (see :data:`PRESETS`)."""
         try:
             return PRESETS[name]
         except KeyError:

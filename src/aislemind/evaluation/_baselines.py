@@ -135,7 +135,7 @@ class CostDifference:
         Its ``goals`` are the hypotheses.
     beta : float
         Rationality, 1/m: a detour of 1/beta metres divides the odds by e.
-    distance : {'graph', 'euclidean'}
+    distance : {'graph', 'euclidean', 'field'}
         'graph': the cost from a point p is ``|p - q| + min(s + F[u, g], L - s + F[v, g])``
         minimised over the ``k_nodes`` nearest points q of the graph visible from p
         (sampled every ``spacing`` metres along the edges and at every node; all of them
@@ -145,11 +145,12 @@ class CostDifference:
         to the nodes alone matters: junctions can be 10 m apart along a rack.
         'euclidean': the straight-line distance, robots and walls ignored.
         'field': the walking distance (a fast-marching distance field per goal, see
-        :func:`aislemind.graph.walking_distance_field`: straight on open floor, the
+        ``aislemind.graph._field.walking_distance_field``: straight on open floor, the
         shortest way round obstacles), plus the detour robots force on the graph
         (the 'graph' cost with the current robots minus the same cost without them).
     robot_radius : float
-        Metres, for the graph's robot-cut distances.
+        Metres, for the graph's robot-cut distances (a robot cuts an edge only where it
+        leaves less than a worker's width, 0.6 m, beside it: the estimator's rule).
     k_nodes : int
         How many nearest graph points to try for the attachment (graph variant).
     spacing : float
@@ -190,7 +191,8 @@ class CostDifference:
         if distance == "field":
             from ..graph._field import walking_distance_field
 
-            self._fields = np.stack([walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals])
+            fields = [walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals]
+            self._fields = np.stack(fields) if fields else np.zeros((0, *graph.grid.shape), np.float32)
             self._cols = np.arange(len(graph.goals), dtype=np.intp)
         if self._dist is not None:
             self._samples = _edge_samples(graph, spacing)

@@ -4,7 +4,7 @@ A person crossing open floor walks a straight line; round an obstacle, the short
 that hugs its corners. Neither is a path along the Voronoi graph, which meanders through
 open space. The walking distance to a goal is the viscosity solution of the eikonal
 equation ``|∇D| = 1`` on the free cells with ``D = 0`` at the goal, which the fast
-marching method (scikit-fmm, second order) solves once per goal in about 0.02 µs per cell.
+marching method (scikit-fmm, second order) solves once per goal in about 0.2 µs per cell.
 Measured against exact shortest paths (a visibility graph over rectangle corners) it is
 within 1 % beyond a metre in open space, and within 2 % (median 1 %) round corners
 (``tests/test_field.py``).
@@ -62,8 +62,10 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     out = np.full(grid.shape, np.inf, dtype=np.float32)
     try:
         d = skfmm.distance(phi, dx=1.0, order=2)
-    except ValueError:  # no zero contour in the free space (a one-cell room): straight line
-        out[grid.free] = (straight[grid.free] * res).astype(np.float32)
+    except ValueError:  # no zero contour in the free space (the goal's pocket is its seed): only the seed
+        seed = (straight <= r0) & grid.free
+        out[seed] = (straight[seed] * res).astype(np.float32)
+        out.setflags(write=False)
         return out
     dd = np.ma.getdata(d).astype(float) + r0
     reached = ~np.ma.getmaskarray(d) & grid.free & np.isfinite(dd)
