@@ -235,6 +235,23 @@ def test_service_vda_versions_localisation_and_stale_robots(lab1):
     assert eng.robots == {}
 
 
+def test_service_manufacturers_scope_the_fleet(lab1):
+    """--manufacturer: robots of other fleets on a shared broker are neither subscribed nor obstacles."""
+    from aislemind._errors import ParameterError
+
+    cfg = EngineConfig(manufacturers=("acme",))
+    assert ("uagv/v2/acme/+/state", 0) in cfg.subscriptions() and not any("/+/+/" in t for t, _ in cfg.subscriptions())
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=cfg)
+    pos = {"agvPosition": {"x": 12.0, "y": 11.0, "theta": 0.0, "mapId": "lab", "positionInitialized": True}}
+    eng.handle("uagv/v2/acme/a/visualization", json.dumps(pos).encode())
+    eng.handle("uagv/v2/other/a/visualization", json.dumps(pos).encode())
+    eng.handle("uagv/v2/other/a/connection", b'{"connectionState": "OFFLINE"}')
+    assert list(eng.robots) == ["acme/a"] and eng.stats.ignored == {"other_manufacturer": 2}
+    assert ("uagv/v2/+/+/state", 0) in EngineConfig().subscriptions()  # default: every robot on the broker
+    with pytest.raises(ParameterError, match="--manufacturer"):
+        EngineConfig(manufacturers=("a/b",))
+
+
 def test_service_robots_applied_once_per_change_not_per_worker(lab1, monkeypatch):
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
     calls = []

@@ -87,9 +87,10 @@ def test_service_end_to_end_publish_serve_equals_offline(broker, lab1, tmp_path)
     goals = tmp_path / "goals.yaml"
     goals.write_text("goals:\n" + "".join(f"  - {{id: {g.id}, x: {g.x}, y: {g.y}}}\n" for g in lab1.goals))
     probe = Probe(broker.host, broker.port, [f"aislemind/v1/{site}/#"])
+    # --manufacturer: only this run's robots, not those of a run of the suite beside this one
     serve = subprocess.Popen(
         [str(EXE), "serve", "--map", "lab", "--goals", str(goals), "--broker", url, "--site", site, "--map-id", "lab",
-         "--stats-interval", "0.5", "--quiet"],
+         "--stats-interval", "0.5", "--quiet", "--manufacturer", site],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -149,7 +150,9 @@ def test_service_live_goals_and_malformed_over_mqtt(broker, lab1, plan):
     every malformed class is counted and the worker's intentions stay those of the offline
     estimator on the good poses."""
     site = unique("goals")
-    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, map_id="lab"))
+    # only this test's robots (send_plan publishes them as manufacturer ``site``): a run of the
+    # suite beside this one on the same broker must not put its robots in our fleet
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, map_id="lab", manufacturers=(site,)))
     probe = Probe(broker.host, broker.port, [f"aislemind/v1/{site}/#"])
     goal_topic = f"aislemind/v1/{site}/goals"
     # a retained goal already on the broker before the service starts
@@ -187,7 +190,8 @@ def test_service_live_goals_and_malformed_over_mqtt(broker, lab1, plan):
         probe.publish(pose_topic, {"timestamp": "2026-12-15T00:01:00Z", "x": 1.5, "y": 1.4, "theta": 0.0})
         probe.publish(pose_topic, {"timestamp": "2026-12-15T00:01:00.600Z", "x": 1.6, "y": 1.4, "theta": 0.0})
         last = intentions(probe, 1, timeout=30)
-        while "R113" in last[-1]["goals"]:
+        # up to the last pose's intention: the stats below count every pose only once it is handled
+        while last[-1]["poseTimestamp"] != "2026-12-15T00:01:00.600Z":
             last = intentions(probe, 1)
         assert set(last[-1]["goals"]) == {"R117", "R17", "R108"}
         stats = svc.call(lambda: eng.stats_payload())

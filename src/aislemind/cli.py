@@ -496,6 +496,7 @@ def serve(
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
     preset: Annotated[str, typer.Option(help="Parameter preset: default, paper, paper-euclidean or geodesic (aislemind 0.1).")] = "default",
     vda_prefix: Annotated[list[str] | None, typer.Option(help="VDA 5050 topic prefix to read robots from (repeatable; default uagv/v2 and vda5050/v3).")] = None,
+    manufacturer: Annotated[list[str] | None, typer.Option(help="Read only this VDA 5050 manufacturer's robots (repeatable; default: every robot on the broker).")] = None,
     robot_stale: Annotated[float, typer.Option(help="Seconds an OFFLINE / CONNECTIONBROKEN robot stays an obstacle.")] = 10.0,
     worker_timeout: Annotated[float, typer.Option(help="Seconds without a pose before a worker is dropped.")] = 30.0,
     shard: Annotated[str, typer.Option(help="I/N: estimate only the workers whose id hashes into share I of N.")] = "1/1",
@@ -526,6 +527,7 @@ def serve(
         cfg = EngineConfig(
             site=site, map_id=map_id, robot_stale=robot_stale, worker_timeout=worker_timeout, shard=parse_shard(shard),
             corridor_width=corridor_width, vda_prefixes=tuple(vda_prefix) if vda_prefix else DEFAULT_VDA_PREFIXES,
+            manufacturers=tuple(manufacturer or ()),
         )
         base = Params.preset(preset)
         prm = Params.from_yaml(params, base) if params is not None else base

@@ -85,6 +85,10 @@ class EngineConfig:
         Width of the keep-out corridor round the predicted path, metres (sent in every intention).
     vda_prefixes : tuple of str
         VDA 5050 topic prefixes (``interfaceName/majorVersion``) to read robots from.
+    manufacturers : tuple of str
+        Read only these manufacturers' robots (the ``manufacturer`` topic level); empty: every
+        robot on the broker. A broker shared by several fleets or sites needs it: otherwise
+        another fleet's robots become obstacles here.
     """
 
     site: str = "default"
@@ -94,6 +98,7 @@ class EngineConfig:
     shard: tuple[int, int] = (1, 1)
     corridor_width: float = 1.2
     vda_prefixes: tuple[str, ...] = DEFAULT_VDA_PREFIXES
+    manufacturers: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.site or any(ch in self.site for ch in "/+#"):
@@ -105,6 +110,9 @@ class EngineConfig:
         for p in self.vda_prefixes:
             if not p or any(ch in p for ch in "+#") or p.startswith(TOPIC_ROOT):
                 raise ParameterError(f"bad VDA 5050 prefix {p!r}")
+        for m in self.manufacturers:
+            if not m or any(ch in m for ch in "/+#"):
+                raise ParameterError(f"--manufacturer must be one topic level without / + # (got {m!r})")
 
     @property
     def base(self) -> str:
@@ -114,7 +122,8 @@ class EngineConfig:
         """(topic filter, QoS) the service subscribes to."""
         subs = [(f"{self.base}/workers/+/pose", 1), (f"{self.base}/goals/+", 1)]
         for p in self.vda_prefixes:
-            subs += [(f"{p}/+/+/state", 0), (f"{p}/+/+/visualization", 0), (f"{p}/+/+/connection", 1)]
+            for m in self.manufacturers or ("+",):
+                subs += [(f"{p}/{m}/+/state", 0), (f"{p}/{m}/+/visualization", 0), (f"{p}/{m}/+/connection", 1)]
         return subs
 
 
@@ -421,6 +430,9 @@ class Engine:
             return None
         kind, ident = kind_id
         self.stats.messages_in[kind] += 1
+        if kind not in ("pose", "goal") and self.config.manufacturers and ident.split("/", 1)[0] not in self.config.manufacturers:
+            self.stats.ignored["other_manufacturer"] += 1
+            return None
         try:
             if kind == "pose":
                 return self._on_pose(ident, payload)
