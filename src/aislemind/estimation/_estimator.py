@@ -502,17 +502,7 @@ class Estimator:
             # self-transition 1 - delta beats unknown's 1 - g beta - gamma), so hold it.
             hmm.hold()
         self.updates += 1
-        probs = hmm.probabilities
-        g = len(hmm.goal_ids)
-        return Estimate(
-            t=t,
-            goal_ids=tuple(hmm.goal_ids),
-            p_goals=probs[:g],
-            p_unknown=float(probs[g]),
-            p_irrational=float(probs[g + 1]),
-            state=hmm.most_likely(),
-            v=vf,
-        )
+        return self._estimate(t, vf)
 
     def _observe_rational(self, t: float, dt: float, v: NDArray[np.float64]) -> Estimate:
         """HMM step with the rational walker's emission (see ``Params.emission``)."""
