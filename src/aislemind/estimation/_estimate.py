@@ -30,7 +30,8 @@ class Estimate:
     state : str
         The most likely state: a goal id, ``'unknown'`` or ``'irrational'``.
     v : (g,) ndarray of float
-        Motion validation of each active goal in [0, 1] (filtered); NaN-free.
+        Motion validation of each active goal in [0, 1], NaN-free: low-pass filtered with
+        the paper's emission, this update's value with the rational one.
     """
 
     t: float

@@ -110,20 +110,25 @@ class Params:
     alpha, beta, gamma, delta : float
         Goal → unknown; unknown → each goal; unknown → irrational; irrational → unknown.
     lowpass : float
+        Used by the 'paper' emission only.
         First-order low-pass filter on v. With ``rates='update'`` the smoothing
         coefficient per update in (0, 1] (1 = no filtering); with ``rates='second'``
         a time constant in seconds (0 = no filtering).
     irrational_window : float
+        Used by the 'paper' emission only.
         φ averages the filtered v over this many seconds of updates (the paper's m:
         irrational after about 1 s of approaching no goal).
     irrational_threshold : float
+        Used by the 'paper' emission only.
         φ above it: goal-directed emission; at or below: irrational emission.
     evidence_step : float or None
+        Used by the 'paper' emission only.
         Metres walked that carry one full update's worth of evidence: the emission
         of an update is raised to the power ``min(1, moved / evidence_step)``, so a
         worker standing or turning on the spot gives little evidence and the model
         behaves the same at any sensor rate. None: every update counts fully (paper).
     evidence_gain : float
+        Used by the 'paper' emission only.
         Exponent on each update's emission row (after ``evidence_step``): 1 is the
         paper's emission; above 1 sharpens the tanh(v) likelihood, which spans only
         [0, 0.76].
