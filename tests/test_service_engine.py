@@ -16,7 +16,7 @@ from aislemind.service._messages import MAX_PAYLOAD, REASONS
 from aislemind.service._path import goal_field, predicted_path
 from aislemind.service._publish import plan_messages
 from aislemind.service._schemas import load_schema, validator
-from aislemind.twin import simulate
+from aislemind.twin import replay_estimator, simulate
 
 DAY0 = 1_797_292_800_000_000  # 2026-12-15T00:00:00Z, microseconds
 
@@ -35,20 +35,8 @@ class Clock:
 
 
 def reference(result, poses: list[tuple[float, float, float, float]] | None = None):
-    """The offline path (as ``aislemind estimate`` / ``replay_estimator``) on the given poses."""
-    est = Estimator(build_graph(result.scenario.floorplan.grid, result.goals, node_spacing=1.0))
-    track = result.robots
-    frame, out = -2, []
-    rows = poses if poses is not None else list(zip(result.t, result.xy[:, 0], result.xy[:, 1], result.theta))
-    for t, x, y, th in rows:
-        rob = None
-        k = track.frame_index(float(t))
-        if k != frame:
-            frame, rob = k, track.at(float(t))
-        e = est.update(float(t), float(x), float(y), float(th), rob)
-        if e is not None:
-            out.append(e)
-    return out
+    """The offline path (``replay_estimator``, as ``aislemind estimate``) on the given poses."""
+    return replay_estimator(result, graph=build_graph(result.scenario.floorplan.grid, result.goals, node_spacing=1.0), poses=poses)
 
 
 def feed(engine: Engine, plan) -> list[dict]:

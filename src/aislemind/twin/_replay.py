@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 from ..graph import build_graph
@@ -25,12 +26,17 @@ def estimator_graph(result: SimulationResult, params: Params | None = None) -> V
 
 
 def replay_estimator(
-    result: SimulationResult, params: Params | None = None, graph: VoronoiGraph | None = None
+    result: SimulationResult,
+    params: Params | None = None,
+    graph: VoronoiGraph | None = None,
+    poses: Iterable[tuple[float, float, float, float]] | None = None,
 ) -> list[Estimate]:
     """Feed a run's tracked poses and robot frames to a fresh :class:`~aislemind.estimation.Estimator`.
 
     Robots are passed whenever their frame changes, as ``aislemind estimate`` does.
-    Returns the estimates of the updates that the trigger let through.
+    ``poses`` ((t s, x m, y m, theta rad) rows) replaces the run's own poses, e.g. the
+    poses a service received. Returns the estimates of the updates that the trigger let
+    through.
     """
     from ..estimation import Estimator
 
@@ -38,7 +44,8 @@ def replay_estimator(
     track = result.robots
     frame = -2
     out = []
-    for t, (x, y), th in zip(result.t, result.xy, result.theta, strict=True):
+    rows = zip(result.t, result.xy[:, 0], result.xy[:, 1], result.theta, strict=True) if poses is None else poses
+    for t, x, y, th in rows:
         rob = None
         if len(track):
             k = track.frame_index(float(t))
