@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -459,6 +459,18 @@ CaOpt = Annotated[Path | None, typer.Option(help="CA bundle for mqtts:// (defaul
 InsecureOpt = Annotated[bool, typer.Option("--tls-insecure", help="mqtts:// without certificate checks (testing only).")]
 
 
+async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, keepalive: int) -> Any:
+    """The broker to use: ``settings``, or (None) an embedded broker entered on ``stack``."""
+    if settings is not None:
+        return settings
+    from .service._broker import embedded_broker
+    from .service._mqtt import BrokerSettings
+
+    port = await stack.enter_async_context(embedded_broker())
+    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+    return BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
+
+
 def _broker_settings(url: str, username, client_id, keepalive, ca_file, insecure):
     from .service._mqtt import BrokerSettings
 
@@ -541,15 +553,10 @@ def serve(
             import asyncio
             import contextlib
 
-            from .service._broker import embedded_broker
-            from .service._mqtt import BrokerSettings, Service
+            from .service._mqtt import Service
 
             async with contextlib.AsyncExitStack() as stack:
-                b = settings
-                if b is None:
-                    port = await stack.enter_async_context(embedded_broker())
-                    b = BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
-                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                b = await _broker_or_embedded(stack, settings, client_id, keepalive)
                 svc = Service(engine, b, stats_interval=stats_interval)
                 err.print(
                     f"aislemind: serving site {site!r} (shard {shard}) on {b.url}: {len(engine.goals)} goals, "
@@ -605,16 +612,10 @@ def publish(
             import asyncio
             import contextlib
 
-            from .service._broker import embedded_broker
-            from .service._mqtt import BrokerSettings
             from .service._publish import publish_run
 
             async with contextlib.AsyncExitStack() as stack:
-                b = settings
-                if b is None:
-                    port = await stack.enter_async_context(embedded_broker())
-                    b = BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
-                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                b = await _broker_or_embedded(stack, settings, client_id, keepalive)
                 task = asyncio.create_task(publish_run(plan, b, speed=speed))
                 stopper = asyncio.create_task(stop.wait())
                 await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
@@ -661,17 +662,12 @@ def live_demo(
             import asyncio
             import contextlib
 
-            from .service._broker import embedded_broker
             from .service._messages import parse_timestamp
-            from .service._mqtt import BrokerSettings, Service, make_client
+            from .service._mqtt import Service, make_client
             from .service._publish import publish_run
 
             async with contextlib.AsyncExitStack() as stack:
-                b = settings
-                if b is None:
-                    port = await stack.enter_async_context(embedded_broker())
-                    b = BrokerSettings(port=port)
-                    err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
+                b = await _broker_or_embedded(stack, settings, None, 30)
                 svc = Service(engine, b, stats_interval=2.0)
                 serve_task = asyncio.create_task(svc.run(stop))
                 watch = await stack.enter_async_context(make_client(b))

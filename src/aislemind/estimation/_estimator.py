@@ -148,10 +148,14 @@ class Estimator:
             if key not in cache:
                 cache[key] = walking_distance_field(graph.grid, key)
             fields.append(cache[key])
-        self._field_cache = {(g.x, g.y): cache[(g.x, g.y)] for g in graph.goals}
         if not fields:
+            self._field_cache = {}
             return np.zeros((0, *graph.grid.shape), np.float32)
-        return np.stack(fields)
+        stack = np.stack(fields)
+        stack.setflags(write=False)
+        # the cache keeps views of the stack's rows, so each field is held once
+        self._field_cache = {(g.x, g.y): stack[i] for i, g in enumerate(graph.goals)}
+        return stack
 
     @property
     def active_goals(self) -> tuple[str, ...]:
