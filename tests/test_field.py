@@ -119,3 +119,24 @@ def test_a_goal_beside_a_wall_does_not_leak_through_it():
     exact = float(_exact(boxes, [4.97, 3.0], [[5.1, 3.0]], hall=(10.0, 8.0))[0])
     assert d == pytest.approx(exact, rel=0.02)
     assert exact > 5.0
+
+
+def test_the_way_round_a_robot_disc_equals_the_walk_round_it_on_the_grid():
+    from aislemind._jit import round_discs
+
+    # a 1 m disc as an obstacle on open floor: the field's walk round it is the reference
+    grid0 = _grid(12.0, 8.0, [])
+    yc, xc = np.mgrid[0:grid0.shape[0], 0:grid0.shape[1]]
+    centre = np.array([6.0, 4.0])
+    free = np.hypot((xc + 0.5) * RES - centre[0], (yc + 0.5) * RES - centre[1]) > 1.0
+    grid = OccupancyGrid(free, RES)
+    goal = np.array([10.5, 4.3])
+    field = walking_distance_field(grid, goal)
+    starts = np.array([[1.5, 3.7], [2.0, 4.0], [2.5, 4.6], [1.0, 3.2]])
+    walk = sample_field(field, grid, starts)
+    straight = np.hypot(*(starts - goal).T)
+    d = np.repeat(straight[:, None, None], 2, axis=1)  # (P, H, 1): the straight distance
+    round_discs(d, starts, goal[None, :], centre[None, :], 1.0, straight[:, None])
+    assert np.all(walk > straight + 0.05)  # the disc is in the way of every start
+    np.testing.assert_allclose(d[:, 0, 0], walk, rtol=0.02)
+    np.testing.assert_allclose(d[:, 1, 0], d[:, 0, 0])
