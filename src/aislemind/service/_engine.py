@@ -209,6 +209,7 @@ class Engine:
         self.origin_us: int | None = None
         self.stats = _Stats()
         self.started = clock()
+        self.latest: dict[str, dict] = {}  # worker id: its last intention payload (for the dashboard)
 
     # -- goals -----------------------------------------------------------------------
     @staticmethod
@@ -397,6 +398,7 @@ class Engine:
         if self.config.map_id is not None:
             payload["mapId"] = self.config.map_id
         self.stats.intentions += 1
+        self.latest[wid] = payload
         return Outgoing(f"{self.config.base}/workers/{wid}/intention", payload)
 
     # -- the router ------------------------------------------------------------------
@@ -451,6 +453,7 @@ class Engine:
         now = self.clock()
         for wid in [w for w, s in self.workers.items() if now - s.seen > self.config.worker_timeout]:
             del self.workers[wid]
+            self.latest.pop(wid, None)
         for rid in [r for r, s in self.robots.items() if s.offline_since is not None and now - s.offline_since >= self.config.robot_stale]:
             del self.robots[rid]
             self._robots_dirty = True
