@@ -210,6 +210,9 @@ class Engine:
         self.stats = _Stats()
         self.started = clock()
         self.latest: dict[str, dict] = {}  # worker id: its last intention payload (for the dashboard)
+        # observers (the recorder, the Foxglove bridge): on_input(topic, payload) before a message is
+        # handled, on_output(Outgoing) after, on_goals(goals) when a goal set is installed, on_tick()
+        self.taps: list = []
 
     # -- goals -----------------------------------------------------------------------
     @staticmethod
@@ -263,6 +266,8 @@ class Engine:
                 w.est = est
         self.template = template
         self.goals = {g.id: g for g in goals}
+        for tap in self.taps:
+            tap.on_goals(goals)
 
     def rebuild_now(self) -> bool:
         """Apply the goal set asked for, in this thread; returns whether anything changed."""
@@ -425,7 +430,17 @@ class Engine:
 
         Never raises for a bad message: it is counted in ``stats.rejected`` by reason
         (and a bug in an update is counted in ``stats.errors``, the worker kept).
+        The :attr:`taps` see the message before and the intention after.
         """
+        for tap in self.taps:
+            tap.on_input(topic, payload)
+        out = self._route(topic, payload)
+        if out is not None:
+            for tap in self.taps:
+                tap.on_output(out)
+        return out
+
+    def _route(self, topic: str, payload: bytes) -> Outgoing | None:
         kind_id = self.classify(topic)
         if kind_id is None:
             self.stats.rejected["bad_topic"] += 1
@@ -450,6 +465,8 @@ class Engine:
 
     def tick(self) -> None:
         """Drop workers silent for ``worker_timeout`` and robots offline for ``robot_stale`` seconds."""
+        for tap in self.taps:
+            tap.on_tick()
         now = self.clock()
         for wid in [w for w, s in self.workers.items() if now - s.seen > self.config.worker_timeout]:
             del self.workers[wid]
