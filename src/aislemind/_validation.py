@@ -1,29 +1,189 @@
-"""Turning pydantic validation errors and YAML problems into one-line messages."""
+"""The one input-checking layer: YAML that cannot blow up, one-line messages that never
+print a whole bad value, plain numbers, robot arrays, map sizes and output paths.
+
+Everything here raises a project error (:mod:`aislemind._errors`) with a one-line
+message; the command line prints it and exits 2.
+"""
 
 from __future__ import annotations
 
+import math
+import os
+import re
+import stat
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
+import numpy as np
 import yaml
-from pydantic import BaseModel, ValidationError
+from numpy.typing import NDArray
+from pydantic import BaseModel, BeforeValidator, ValidationError
 
-from ._errors import AislemindError
+from ._errors import AislemindError, InputError, MapError
 
 M = TypeVar("M", bound=BaseModel)
 
+__all__ = [
+    "DEFAULT_MAX_CELLS",
+    "MAX_YAML_BYTES",
+    "MAX_YAML_NODES",
+    "Real",
+    "as_robots",
+    "check_map_size",
+    "check_number",
+    "cut",
+    "max_cells",
+    "parse_decimal",
+    "prepare_output",
+    "read_yaml",
+    "validate",
+    "write_text",
+]
+
+# -- messages ---------------------------------------------------------------------------
+_CUT = 60
+
+
+def cut(value: object, limit: int = _CUT) -> str:
+    """``repr(value)`` on one line, cut to about ``limit`` characters (a bad value can be huge).
+
+    Containers are not rendered whole first: a deeply nested or aliased value costs at
+    most ``limit`` characters of work per level shown.
+    """
+    text = _short_repr(value, limit)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _short_repr(value: object, limit: int, depth: int = 0) -> str:
+    if depth > 4:
+        return "…"
+    if isinstance(value, (list, tuple)):
+        open_, close = ("[", "]") if isinstance(value, list) else ("(", ")")
+        parts: list[str] = []
+        size = 0
+        for v in value:
+            if size > limit:
+                parts.append("…")
+                break
+            s = _short_repr(v, limit, depth + 1)
+            parts.append(s)
+            size += len(s) + 2
+        return open_ + ", ".join(parts) + close
+    if isinstance(value, Mapping):
+        parts = []
+        size = 0
+        for k, v in value.items():
+            if size > limit:
+                parts.append("…")
+                break
+            s = f"{_short_repr(k, limit, depth + 1)}: {_short_repr(v, limit, depth + 1)}"
+            parts.append(s)
+            size += len(s) + 2
+        return "{" + ", ".join(parts) + "}"
+    if isinstance(value, str) and len(value) > 4 * limit:
+        value = value[: 4 * limit]
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 4 * limit:
+        return f"<a {value.bit_length()}-bit integer>"
+    try:
+        return repr(value)
+    except Exception:  # noqa: BLE001 - a hostile __repr__
+        return f"<{type(value).__name__}>"
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+# -- YAML ---------------------------------------------------------------------------------
+MAX_YAML_BYTES = 16 * 1024 * 1024
+"""Largest YAML file read (maps, layouts, goals, parameters, scenarios are far smaller)."""
+MAX_YAML_NODES = 1_000_000
+"""Most values a YAML document may expand to, aliases counted each time they are used."""
+_MAX_YAML_DEPTH = 200
+
 
 def read_yaml(path: str | Path, error: type[AislemindError]) -> Any:
-    """Parse a YAML file, raising ``error`` with a one-line message on failure."""
+    """Parse a YAML file, raising ``error`` with a one-line message on failure.
+
+    Refused in one line: a file larger than :data:`MAX_YAML_BYTES`, a document that
+    expands to more than :data:`MAX_YAML_NODES` values through anchors and aliases
+    ("billion laughs"), nesting deeper than 200 levels, and recursive aliases.
+    """
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as fh:
+            if stat.S_ISREG(os.fstat(fh.fileno()).st_mode) and os.fstat(fh.fileno()).st_size > MAX_YAML_BYTES:
+                raise error(f"{path}: file too large for a YAML document ({os.fstat(fh.fileno()).st_size} bytes, limit {MAX_YAML_BYTES})")
+            raw = fh.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise error(f"{path}: cannot read file ({exc.strerror or exc})") from None
+    if len(raw) > MAX_YAML_BYTES:
+        raise error(f"{path}: file too large for a YAML document (more than {MAX_YAML_BYTES} bytes)")
     try:
-        return yaml.safe_load(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    return load_yaml_text(text, str(path), error)
+
+
+def load_yaml_text(text: str, where: str, error: type[AislemindError]) -> Any:
+    """:func:`yaml.safe_load` with the limits of :func:`read_yaml`."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_expansion(node, where, error)
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
-        raise error(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
+        raise error(f"{where}: not valid YAML ({_one_line(str(exc), 200)})") from None
+    except RecursionError:
+        raise error(f"{where}: YAML nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def _check_expansion(root: yaml.Node, where: str, error: type[AislemindError]) -> None:
+    """Refuse documents that expand (aliases counted at every use) beyond the limits."""
+    memo: dict[int, tuple[int, int]] = {}  # node -> (expanded size, height)
+    active: set[int] = set()
+
+    def walk(node: yaml.Node, depth: int) -> tuple[int, int]:
+        key = id(node)
+        if key in memo:
+            total, height = memo[key]
+        else:
+            if key in active:
+                raise error(f"{where}: recursive YAML alias (a value that contains itself)")
+            if depth > _MAX_YAML_DEPTH:
+                raise error(f"{where}: YAML nested deeper than {_MAX_YAML_DEPTH} levels")
+            if isinstance(node, yaml.SequenceNode):
+                children: list[yaml.Node] = list(node.value)
+            elif isinstance(node, yaml.MappingNode):
+                children = [n for pair in node.value for n in pair]
+            else:
+                children = []
+            active.add(key)
+            total, height = 1, 0
+            for child in children:
+                s, h = walk(child, depth + 1)
+                total += s
+                height = max(height, h + 1)
+                if total > MAX_YAML_NODES:
+                    raise error(
+                        f"{where}: YAML document expands to more than {MAX_YAML_NODES} values "
+                        "(anchors and aliases used over and over: a 'billion laughs' document?)"
+                    )
+            active.discard(key)
+            memo[key] = (total, height)
+        if depth + height > _MAX_YAML_DEPTH:
+            raise error(f"{where}: YAML nested deeper than {_MAX_YAML_DEPTH} levels")
+        return total, height
+
+    walk(root, 0)
 
 
 def validate(model: type[M], data: Any, where: str, error: type[AislemindError]) -> M:
@@ -31,9 +191,190 @@ def validate(model: type[M], data: Any, where: str, error: type[AislemindError])
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-        msg = first["msg"]
-        more = len(exc.errors()) - 1
+        errors = exc.errors(include_url=False, include_input=False)
+        first = errors[0]
+        loc = ".".join(cut(p, 40) if not isinstance(p, (str, int)) else str(p)[:40] for p in first["loc"]) or "(top level)"
+        msg = _one_line(first["msg"], 200)
+        more = len(errors) - 1
         tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
         raise error(f"{where}: field '{loc}': {msg}{tail}") from None
+    except RecursionError:
+        raise error(f"{where}: data nested too deeply") from None
+
+
+def _no_bool(v: object) -> object:
+    if isinstance(v, bool):
+        raise ValueError("must be a number, not true/false")
+    return v
+
+
+Real = Annotated[float, BeforeValidator(_no_bool)]
+"""A pydantic float that refuses ``true`` / ``false`` (pydantic reads them as 1.0 / 0.0)."""
+
+
+# -- numbers ------------------------------------------------------------------------------
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.ASCII | re.IGNORECASE)
+
+
+def parse_decimal(text: str) -> float:
+    """A plain decimal number (``12``, ``-0.5``, ``1e3``, ``nan``, ``inf``) as float.
+
+    Refuses what :class:`float` also accepts but no data file means: ``1_000``,
+    non-ASCII digits, embedded blanks. Raises ValueError.
+    """
+    s = text.strip()
+    if len(s) > 400 or not _DECIMAL.fullmatch(s):
+        raise ValueError(f"not a plain decimal number: {cut(text)}")
+    return float(s)
+
+
+def real_number(value: object, name: str, error: type[AislemindError] = InputError, *, finite: bool = True) -> float:
+    """``value`` as float when it is a real number (int or float, not bool, not str); else ``error``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise error(f"{name} must be a number (got {cut(value)})")
+    try:
+        out = float(value)
+    except OverflowError:
+        raise error(f"{name} is too large (got {cut(value)})") from None
+    if finite and not math.isfinite(out):
+        raise error(f"{name} must be finite (got {cut(value)})")
+    return out
+
+
+def check_number(
+    name: str, value: float | None, *, lo: float | None = None, hi: float | None = None,
+    lo_open: bool = False, error: type[AislemindError] = InputError,
+) -> float | None:
+    """A command-line or API number: finite and within [lo, hi] (``lo_open``: > lo). None passes."""
+    if value is None:
+        return None
+    v = real_number(value, name, error)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise error(f"{name} must be {'>' if lo_open else '>='} {lo:g} (got {v:g})")
+    if hi is not None and v > hi:
+        raise error(f"{name} must be <= {hi:g} (got {v:g})")
+    return v
+
+
+# -- robots -------------------------------------------------------------------------------
+def as_robots(robots: object, report: Any = None) -> NDArray[np.float64]:
+    """Robot positions as a (k, 2) float array in metres, or :class:`InputError`.
+
+    Accepted: None (no robots), an empty sequence, a (k, 2) array or sequence of
+    (x, y) pairs, one (x, y) pair. Refused: strings, mappings, iterators and
+    generators (they would be consumed), ragged or non-numeric rows, any other
+    shape. Rows with a NaN or infinite value are dropped and counted in ``report``
+    (a :class:`~aislemind.io.SkipReport`) when given.
+    """
+    if robots is None:
+        return np.zeros((0, 2))
+    if isinstance(robots, (str, bytes, bytearray, Mapping)) or not isinstance(robots, (Sequence, np.ndarray)):
+        if not hasattr(robots, "__array__"):
+            raise InputError(f"robots must be a (k, 2) array of x, y metres (got a {type(robots).__name__}: {cut(robots)})")
+    try:
+        pts = np.asarray(robots, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"robots must be a (k, 2) array of x, y numbers ({_one_line(str(exc), 80)})") from None
+    if pts.size == 0:
+        return np.zeros((0, 2))
+    if pts.ndim == 1 and pts.shape[0] == 2:
+        pts = pts[None, :]
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InputError(f"robots must be a (k, 2) array of x, y metres (got shape {pts.shape})")
+    ok = np.isfinite(pts).all(axis=1)
+    if not ok.all():
+        if report is not None:
+            for _ in range(int((~ok).sum())):
+                report.add("robot position with a NaN or infinite value (dropped)")
+        pts = pts[ok]
+    return np.ascontiguousarray(pts)
+
+
+# -- map sizes ----------------------------------------------------------------------------
+DEFAULT_MAX_CELLS = 40_000_000
+"""Largest grid built by default: about 4 GB of working memory for the graph (about 100
+bytes a cell). Raise it with ``max_cells=``, ``--max-cells`` or ``AISLEMIND_MAX_CELLS``."""
+BYTES_PER_CELL = 100
+_MAX_EXTENT = 1e9  # metres: beyond, float64 metres lose the map's resolution
+
+
+def max_cells(value: int | None = None) -> int:
+    """The cell limit in force: ``value``, else ``$AISLEMIND_MAX_CELLS``, else the default."""
+    if value is None:
+        env = os.environ.get("AISLEMIND_MAX_CELLS")
+        if env is None or not env.strip():
+            return DEFAULT_MAX_CELLS
+        try:
+            value = int(parse_decimal(env))
+        except (ValueError, OverflowError):
+            raise InputError(f"AISLEMIND_MAX_CELLS must be a whole number of cells (got {cut(env)})") from None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InputError(f"max_cells must be a positive whole number (got {cut(value)})")
+    return int(value)
+
+
+def check_map_size(where: str, rows: float, cols: float, resolution: float, limit: int | None = None) -> None:
+    """Refuse, before allocating, a grid of ``rows`` x ``cols`` cells beyond the cell limit."""
+    lim = max_cells(limit)
+    cells = float(rows) * float(cols)
+    if not math.isfinite(cells) or cells > lim:
+        if not math.isfinite(cells):
+            dims = "an unbounded number of cells"
+        elif cols == 1:
+            dims = f"{rows:.0f} cells"
+        else:
+            dims = f"{rows:.0f} x {cols:.0f} cells"
+        gb = cells * BYTES_PER_CELL / 1e9
+        need = f", about {gb:.1f} GB to build the graph" if math.isfinite(gb) else ""
+        raise MapError(
+            f"{where}: the map is {dims} at {resolution:g} m{need}; the limit is {lim} cells "
+            f"(about {lim * BYTES_PER_CELL / 1e9:.1f} GB; raise it with --max-cells or AISLEMIND_MAX_CELLS)"
+        )
+
+
+def check_map_frame(where: str, resolution: float, origin: Sequence[float], rows: int, cols: int) -> None:
+    """Refuse a resolution or origin that puts the map beyond float precision (1e9 m)."""
+    if not (math.isfinite(resolution) and 0 < resolution <= 1000.0):
+        raise MapError(f"{where}: resolution must be between 0 and 1000 m a cell (got {resolution:g})")
+    ox, oy = float(origin[0]), float(origin[1])
+    reach = max(abs(ox), abs(oy)) + max(rows, cols) * resolution * 1.5
+    if not (math.isfinite(reach) and reach <= _MAX_EXTENT):
+        raise MapError(f"{where}: origin ({ox:g}, {oy:g}) and size put the map beyond {_MAX_EXTENT:g} m of the world origin")
+
+
+# -- outputs ------------------------------------------------------------------------------
+def prepare_output(path: str | Path, *inputs: str | Path | None, what: str = "output") -> Path:
+    """Check an output path before any work: not a directory, not one of ``inputs``, and
+    its folder creatable (made if missing). Raises :class:`InputError`."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory (give a file name for the {what})")
+    for src in inputs:
+        if src is None:
+            continue
+        try:
+            same = path.exists() and Path(src).exists() and os.path.samefile(path, src)
+        except OSError:
+            same = False
+        if same:
+            raise InputError(f"{path}: the {what} would overwrite the input {src}")
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{path}: cannot create the folder {parent}: a file of that name exists") from None
+    except NotADirectoryError:
+        raise InputError(f"{path}: cannot create the folder {parent}: part of the path is a file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot create the folder {parent} ({exc.strerror or exc})") from None
+    return path
+
+
+def write_text(path: str | Path, text: str, what: str = "output") -> None:
+    """Write a whole text file; an OS error (disk full, permission) becomes :class:`InputError`."""
+    path = Path(path)
+    try:
+        with path.open("w") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write the {what} ({exc.strerror or exc})") from None

@@ -11,8 +11,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 
 from .._errors import MapError
+from .._validation import check_map_frame
 
 __all__ = ["OccupancyGrid"]
+
+_FAR = 2.0**53  # cells: any coordinate beyond lies far outside every grid
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +64,9 @@ class OccupancyGrid:
             unk.setflags(write=False)
             object.__setattr__(self, "unknown", unk)
         ox, oy, yaw = (float(v) for v in self.origin)
+        if not all(math.isfinite(v) for v in (ox, oy, yaw)):
+            raise MapError(f"{self.source}: origin must be finite (got ({ox:g}, {oy:g}, {yaw:g}))")
+        check_map_frame(self.source, float(self.resolution), (ox, oy), *free.shape)
         object.__setattr__(self, "origin", (ox, oy, yaw))
         object.__setattr__(self, "_cos", float(np.cos(yaw)))
         object.__setattr__(self, "_sin", float(np.sin(yaw)))
@@ -99,14 +105,21 @@ class OccupancyGrid:
         """
         ox, oy, _ = self.origin
         dx, dy = x - ox, y - oy
-        return (
-            math.floor((-self._sin * dx + self._cos * dy) / self.resolution),
-            math.floor((self._cos * dx + self._sin * dy) / self.resolution),
-        )
+        r = (-self._sin * dx + self._cos * dy) / self.resolution
+        c = (self._cos * dx + self._sin * dy) / self.resolution
+        # far off the map (1e308 overflows to inf) or NaN: a cell outside the grid, not OverflowError
+        if not (-_FAR < r < _FAR and -_FAR < c < _FAR):
+            return (-1, -1)
+        return math.floor(r), math.floor(c)
 
     def world_to_cell(self, xy: ArrayLike) -> NDArray[np.int64]:
         """World points (..., 2) in metres to integer (row, col) cells (may be outside the grid)."""
-        return np.floor(self.world_to_continuous(xy)).astype(np.int64)
+        rc = self.world_to_continuous(xy)
+        # far off the map, inf or NaN: a cell outside the grid (casting those to int is undefined)
+        far = ~(np.abs(rc) < _FAR).all(axis=-1)
+        if far.any():
+            rc[far] = -1.0
+        return np.floor(rc).astype(np.int64)
 
     def cell_to_world(self, rc: ArrayLike) -> NDArray[np.float64]:
         """Integer or continuous (row, col) (..., 2) to world metres; integers map to cell centres."""

@@ -10,12 +10,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from skimage.draw import polygon as draw_polygon
 
 from .._errors import MapError
-from .._validation import read_yaml, validate
+from .._validation import Real, check_map_size, read_yaml, validate
 from ._grid import OccupancyGrid
 
 __all__ = ["Layout", "LayoutNode", "Rack", "Wall", "load_layout", "rasterize"]
 
-Point = tuple[float, float]
+Point = tuple[Real, Real]
 
 
 class _Model(BaseModel):
@@ -25,11 +25,11 @@ class _Model(BaseModel):
 class Rack(_Model):
     """A rack: a rectangle centred on (x, y), ``width`` along x and ``depth`` along y before ``yaw``."""
 
-    x: float
-    y: float
-    width: float = Field(gt=0)
-    depth: float = Field(gt=0)
-    yaw: float = 0.0
+    x: Real
+    y: Real
+    width: Real = Field(gt=0)
+    depth: Real = Field(gt=0)
+    yaw: Real = 0.0
     id: str | None = None
 
     def corners(self) -> np.ndarray:
@@ -44,15 +44,15 @@ class Wall(_Model):
     """A wall: a polyline of ``points`` drawn ``thickness`` metres thick."""
 
     points: list[Point] = Field(min_length=2)
-    thickness: float = Field(default=0.2, gt=0)
+    thickness: Real = Field(default=0.2, gt=0)
 
 
 class LayoutNode(_Model):
     """A node of the robot network. Kinds: R walkable, S under a rack, P picking station."""
 
     id: str
-    x: float
-    y: float
+    x: Real
+    y: Real
     kind: Literal["R", "S", "P"] = "R"
 
     @field_validator("id", mode="before")
@@ -95,7 +95,7 @@ class Layout(_Model):
     """
 
     name: str = "layout"
-    resolution: float = Field(default=0.05, gt=0)
+    resolution: Real = Field(default=0.05, gt=0)
     outline: list[Point] = Field(min_length=3)
     racks: list[Rack] = Field(default_factory=list)
     walls: list[Wall] = Field(default_factory=list)
@@ -133,20 +133,28 @@ def _segment_quad(a: np.ndarray, b: np.ndarray, half: float) -> np.ndarray:
     return np.array([a - ext + nrm, b + ext + nrm, b + ext - nrm, a - ext - nrm])
 
 
-def rasterize(layout: Layout, resolution: float | None = None) -> OccupancyGrid:
+def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int | None = None) -> OccupancyGrid:
     """Rasterise a layout to an :class:`OccupancyGrid` (a cell is free when its centre is).
 
-    The grid covers the outline's bounding box with a one-cell obstacle margin.
+    The grid covers the outline's bounding box with a one-cell obstacle margin. A grid
+    of more than ``max_cells`` cells (default: ``$AISLEMIND_MAX_CELLS`` or 40 million,
+    about 4 GB to build the graph) is refused before anything is allocated.
     """
-    res = float(resolution if resolution is not None else layout.resolution)
+    res = resolution if resolution is not None else layout.resolution
+    if isinstance(res, bool) or not isinstance(res, (int, float, np.floating)):
+        raise MapError(f"{layout.name}: resolution must be a number of metres (got {type(res).__name__})")
+    res = float(res)
     if not np.isfinite(res) or res <= 0:
         raise MapError(f"{layout.name}: resolution must be positive (got {res})")
     xmin, ymin, xmax, ymax = layout.bounds()
+    if not all(np.isfinite([xmin, ymin, xmax, ymax])):
+        raise MapError(f"{layout.name}: the outline must have finite coordinates")
     origin = (xmin - res, ymin - res, 0.0)
-    cols = int(np.ceil((xmax - xmin) / res)) + 2
-    rows = int(np.ceil((ymax - ymin) / res)) + 2
-    if rows * cols > 400_000_000:
-        raise MapError(f"{layout.name}: {rows} x {cols} cells at {res} m is too large to rasterise")
+    with np.errstate(over="ignore"):
+        cols_f = np.ceil((xmax - xmin) / res) + 2
+        rows_f = np.ceil((ymax - ymin) / res) + 2
+    check_map_size(layout.name, rows_f, cols_f, res, max_cells)
+    cols, rows = int(cols_f), int(rows_f)
 
     def to_rc(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # skimage.draw.polygon tests integer pixel coordinates, i.e. cell centres

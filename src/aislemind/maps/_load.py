@@ -34,7 +34,7 @@ def builtin_maps() -> dict[str, Path]:
     return dict(sorted(out.items()))
 
 
-def load_map(source: str | Path, *, resolution: float | None = None) -> Floorplan:
+def load_map(source: str | Path, *, resolution: float | None = None, max_cells: int | None = None) -> Floorplan:
     """Load a floorplan from a ROS map YAML, a layout YAML, or a built-in layout name.
 
     Parameters
@@ -45,6 +45,9 @@ def load_map(source: str | Path, *, resolution: float | None = None) -> Floorpla
         Cell size in metres for rasterising a vector layout (default: the layout's
         own, 5 cm unless it says otherwise). Ignored for ROS maps, whose
         resolution is fixed by their image.
+    max_cells : int, optional
+        Refuse, before allocating it, a grid of more cells (default:
+        ``$AISLEMIND_MAX_CELLS`` or 40 million, about 4 GB to build the graph).
     """
     path = Path(source)
     if not path.exists():
@@ -56,8 +59,8 @@ def load_map(source: str | Path, *, resolution: float | None = None) -> Floorpla
             raise MapError(f"{source}: no such map file, and not a built-in layout (built-in: {known})")
     doc = read_yaml(path, MapError)
     if isinstance(doc, dict) and "image" in doc:
-        return Floorplan(grid=load_ros_map(path, doc), path=path)
+        return Floorplan(grid=load_ros_map(path, doc, max_cells=max_cells), path=path)
     if isinstance(doc, dict) and ("outline" in doc or "layout" in doc):
         layout = load_layout(path, doc)
-        return Floorplan(grid=rasterize(layout, resolution), layout=layout, path=path)
+        return Floorplan(grid=rasterize(layout, resolution, max_cells=max_cells), layout=layout, path=path)
     raise MapError(f"{path}: neither a ROS map (no field 'image') nor a vector layout (no field 'outline')")

@@ -5,11 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import math
+import re
+import warnings
+
 import numpy as np
-import yaml
 from PIL import Image, UnidentifiedImageError
 
 from .._errors import MapError
+from .._validation import check_map_frame, check_map_size, cut, parse_decimal, read_yaml
+from .._warnings import AislemindWarning
 from ._grid import OccupancyGrid
 
 __all__ = ["load_ros_map", "occupancy_from_image"]
@@ -82,16 +87,31 @@ def _field(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> An
 
 def _number(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> float:
     value = _field(doc, name, path, default)
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise MapError(f"{path}: field '{name}' must be a number (got {value!r})") from None
+    out = _as_number(value)
+    if out is None:
+        raise MapError(f"{path}: field '{name}' must be a number (got {cut(value)})")
     if not np.isfinite(out):
-        raise MapError(f"{path}: field '{name}' must be finite (got {value!r})")
+        raise MapError(f"{path}: field '{name}' must be finite (got {cut(value)})")
     return out
 
 
-def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> OccupancyGrid:
+def _as_number(value: object) -> float | None:
+    """A YAML number as float; also a plain decimal string (YAML 1.1 reads ``1e-2`` as a
+    string, and map_server accepts it). None for anything else (``true``, lists, ...)."""
+    if isinstance(value, str):
+        try:
+            return parse_decimal(value)
+        except ValueError:
+            return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cells: int | None = None) -> OccupancyGrid:
     """Load a ROS map_server map (YAML + PGM/PNG) as an :class:`OccupancyGrid`.
 
     Follows map_server's conventions: ``image`` is relative to the YAML file, row 0 of
@@ -107,6 +127,9 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> Occupan
         The YAML file.
     doc : dict, optional
         The already parsed YAML (to avoid reading it twice).
+    max_cells : int, optional
+        Refuse an image of more pixels, before decoding it (default:
+        ``$AISLEMIND_MAX_CELLS`` or 40 million, about 4 GB to build the graph).
 
     Raises
     ------
@@ -115,12 +138,7 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> Occupan
     """
     path = Path(path)
     if doc is None:
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise MapError(f"{path}: cannot read map file ({exc.strerror or exc})") from None
-        except yaml.YAMLError as exc:
-            raise MapError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+        doc = read_yaml(path, MapError)
     if not isinstance(doc, dict):
         raise MapError(f"{path}: a ROS map YAML must be a mapping with 'image' and 'resolution'")
     image_name = _field(doc, "image", path)
@@ -131,16 +149,16 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> Occupan
         raise MapError(f"{path}: field 'resolution' must be positive (got {resolution})")
     origin = _field(doc, "origin", path, [0.0, 0.0, 0.0])
     if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
-        raise MapError(f"{path}: field 'origin' must be [x, y, yaw] (got {origin!r})")
-    try:
-        origin_t = tuple(float(v) for v in origin) + ((0.0,) if len(origin) == 2 else ())
-    except (TypeError, ValueError):
-        raise MapError(f"{path}: field 'origin' must hold numbers (got {origin!r})") from None
+        raise MapError(f"{path}: field 'origin' must be [x, y, yaw] (got {cut(origin)})")
+    values = [_as_number(v) for v in origin]
+    if any(v is None for v in values):
+        raise MapError(f"{path}: field 'origin' must hold numbers (got {cut(origin)})")
+    origin_t = tuple(values) + ((0.0,) if len(origin) == 2 else ())
     if not all(np.isfinite(origin_t)):
-        raise MapError(f"{path}: field 'origin' must be finite (got {origin!r})")
+        raise MapError(f"{path}: field 'origin' must be finite (got {cut(origin)})")
     negate = _field(doc, "negate", path, 0)
     if negate not in (0, 1, True, False):
-        raise MapError(f"{path}: field 'negate' must be 0 or 1 (got {negate!r})")
+        raise MapError(f"{path}: field 'negate' must be 0 or 1 (got {cut(negate)})")
     occ_th = _number(doc, "occupied_thresh", path, 0.65)
     free_th = _number(doc, "free_thresh", path, 0.196)
     if not 0.0 <= free_th <= occ_th <= 1.0:
@@ -150,18 +168,32 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> Occupan
         )
     mode = _field(doc, "mode", path, "trinary")
     if not isinstance(mode, str) or mode.lower() not in _MODES:
-        raise MapError(f"{path}: field 'mode' must be one of {', '.join(_MODES)} (got {mode!r})")
+        raise MapError(f"{path}: field 'mode' must be one of {', '.join(_MODES)} (got {cut(mode)})")
     mode = mode.lower()
 
     image_path = (path.parent / image_name) if not Path(image_name).is_absolute() else Path(image_name)
     try:
-        with Image.open(image_path) as img:
-            img.load()
-            pixels, has_alpha = _pixels(img)
+        with warnings.catch_warnings():
+            # the size is checked against our own limit below, before decoding
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(image_path) as img:
+                cols, rows = img.size
+                check_map_size(f"{path}: image {image_path.name}", rows, cols, resolution, max_cells)
+                check_map_frame(str(path), resolution, origin_t, rows, cols)
+                img.load()
+                pixels, has_alpha = _pixels(img)
+    except MapError:
+        raise
     except FileNotFoundError:
         raise MapError(f"{path}: field 'image': file {image_path} not found") from None
-    except (UnidentifiedImageError, OSError, ValueError) as exc:
-        raise MapError(f"{path}: field 'image': cannot read {image_path} ({exc})") from None
+    except Image.DecompressionBombError as exc:
+        # Pillow refuses before we see the size (beyond twice its own limit): say it our way
+        m = re.search(r"\((\d+) pixels\)", str(exc))
+        if m:
+            check_map_size(f"{path}: image {image_path.name}", int(m.group(1)), 1, resolution, max_cells)
+        raise MapError(f"{path}: field 'image': {image_path.name} is too large to decode ({cut(str(exc), 120)})") from None
+    except (UnidentifiedImageError, OSError, ValueError, MemoryError) as exc:
+        raise MapError(f"{path}: field 'image': cannot read {image_path} ({cut(str(exc), 120)})") from None
 
     value = occupancy_from_image(
         pixels, negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th, mode=mode, has_alpha=has_alpha
@@ -174,7 +206,27 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None) -> Occupan
         unknown = value == -1
     if not free.any():
         raise MapError(f"{path}: the map has no free cell (check 'negate', 'free_thresh' and the image)")
+    _warn_grey_free(path, pixels, bool(negate), free_th, mode)
     return OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
+
+
+def _warn_grey_free(path: Path, pixels: np.ndarray, negate: bool, free_th: float, mode: str) -> None:
+    """Say once when ``free_thresh`` makes grey pixels free that map_server's default
+    (0.196) leaves unknown: the unknown grey 205, anti-aliased outlines."""
+    default = 0.196
+    if mode == "raw" or free_th <= default:
+        return
+    px = pixels if pixels.ndim == 2 else pixels[..., 0]
+    value = 255 - px.astype(np.int16) if negate else px.astype(np.int16)
+    occ_lo, occ_hi = default, free_th  # occ = (255 - value) / 255 in [default, free_th): grey now free
+    n = int(np.count_nonzero((value <= 255 - occ_lo * 255) & (value > 255 - occ_hi * 255)))
+    if n:
+        warnings.warn(
+            f"{path}: free_thresh {free_th:g} makes {n} grey pixels free that map_server's default "
+            f"{default} leaves unknown (e.g. the unknown grey 205): unmapped space counts as floor",
+            AislemindWarning,
+            stacklevel=3,
+        )
 
 
 def _pixels(img: Image.Image) -> tuple[np.ndarray, bool]:
