@@ -457,6 +457,36 @@ ClientIdOpt = Annotated[str | None, typer.Option(help="MQTT client id (default: 
 KeepaliveOpt = Annotated[int, typer.Option(help="MQTT keepalive, seconds.")]
 CaOpt = Annotated[Path | None, typer.Option(help="CA bundle for mqtts:// (default: the system's).")]
 InsecureOpt = Annotated[bool, typer.Option("--tls-insecure", help="mqtts:// without certificate checks (testing only).")]
+HttpOpt = Annotated[str | None, typer.Option(help="Serve the dashboard and its API at HOST:PORT (loopback unless a token is given).")]
+HttpTokenOpt = Annotated[str | None, typer.Option(help="Bearer token for the dashboard's API and WebSocket (default: AISLEMIND_HTTP_TOKEN).")]
+HttpFpsOpt = Annotated[float, typer.Option(help="Dashboard live frames per second.")]
+
+
+def _http_settings(http: str | None, token: str | None, fps: float, *, optional: bool = False) -> Any:
+    """``--http`` as the dashboard's settings (None: no dashboard); checked before anything starts."""
+    if http is None or http.lower() in ("off", "none", ""):
+        return None
+    from .service._http import parse_http, web_available
+
+    if not web_available():
+        if optional:
+            err.print("aislemind: warning: no dashboard: the web extra is not installed (pip install 'aislemind[web]')", markup=False)
+            return None
+        from ._errors import ParameterError
+
+        raise ParameterError("--http needs the web extra: pip install 'aislemind[web]'")
+    return parse_http(http, token, fps)
+
+
+async def _run_service(svc: Any, http_settings: Any, stop: Any, any_port: bool = False) -> None:
+    """``svc.run(stop)``, with the dashboard beside it on the same loop when ``http_settings`` is given."""
+    if http_settings is None:
+        await svc.run(stop)
+        return
+    from .service._http import serve_with_dashboard
+
+    await serve_with_dashboard(svc, http_settings, stop, lambda url: err.print(f"aislemind: dashboard on {url}", markup=False),
+                               any_port=any_port)
 
 
 async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, keepalive: int) -> Any:
@@ -514,6 +544,9 @@ def serve(
     shard: Annotated[str, typer.Option(help="I/N: estimate only the workers whose id hashes into share I of N.")] = "1/1",
     corridor_width: Annotated[float, typer.Option(help="Corridor width round the predicted path, metres.")] = 1.2,
     stats_interval: Annotated[float, typer.Option(help="Seconds between service/stats messages.")] = 5.0,
+    http: HttpOpt = None,
+    http_token: HttpTokenOpt = None,
+    http_fps: HttpFpsOpt = 5.0,
     username: UserOpt = None,
     client_id: ClientIdOpt = None,
     keepalive: KeepaliveOpt = 30,
@@ -548,6 +581,7 @@ def serve(
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         engine = Engine(fp.grid, goal_list, prm, cfg)
         settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+        http_settings = _http_settings(http, http_token, http_fps)
 
         async def main_(stop) -> None:
             import asyncio
@@ -564,7 +598,7 @@ def serve(
                 )
                 if duration is not None:
                     asyncio.get_running_loop().call_later(duration, stop.set)
-                await svc.run(stop)
+                await _run_service(svc, http_settings, stop)
                 st = engine.stats
                 out.print(
                     f"serve: {sum(st.messages_in.values())} messages in, {st.intentions} intentions out, "
@@ -639,8 +673,10 @@ def live_demo(
     broker: BrokerOpt = None,
     site: SiteOpt = "demo",
     speed: Annotated[float, typer.Option(help="Times real time (0: as fast as possible).")] = 1.0,
+    http: Annotated[str, typer.Option(help="Dashboard at HOST:PORT ('off': none; a free port when 8080 is taken).")] = "127.0.0.1:8080",
+    keep_open: Annotated[bool, typer.Option(help="After the run, keep the service and dashboard up until Ctrl-C.")] = False,
 ) -> None:
-    """The whole live pipeline in one process: a broker (embedded by default), serve, and a twin run published onto it."""
+    """The whole live pipeline in one process: a broker (embedded by default), serve, the dashboard, and a twin run published onto it."""
     with _user_errors():
         import json as json_
 
@@ -657,6 +693,7 @@ def live_demo(
         plan = plan_messages(result, site=site, manufacturer=f"{site}-twin")
         engine = Engine(sc.floorplan.grid, result.goals, config=EngineConfig(site=site))
         settings = None if broker is None else _broker_settings(broker, None, None, 30, None, False)
+        http_settings = _http_settings(http, None, 5.0, optional=True)
 
         async def main_(stop) -> None:
             import asyncio
@@ -669,7 +706,7 @@ def live_demo(
             async with contextlib.AsyncExitStack() as stack:
                 b = await _broker_or_embedded(stack, settings, None, 30)
                 svc = Service(engine, b, stats_interval=2.0)
-                serve_task = asyncio.create_task(svc.run(stop))
+                serve_task = asyncio.create_task(_run_service(svc, http_settings, stop, any_port=True))
                 watch = await stack.enter_async_context(make_client(b))
                 await watch.subscribe(f"aislemind/v1/{site}/#")
                 truth = "-"
@@ -693,6 +730,9 @@ def live_demo(
                     if stop.is_set() or (pub_task is not None and pub_task.done()):
                         break
                 await asyncio.sleep(0.5)
+                if keep_open and http_settings is not None and not stop.is_set():
+                    out.print("live-demo: run finished; the dashboard stays up (Ctrl-C to stop)", markup=False)
+                    await stop.wait()
                 stop.set()
                 await serve_task
                 st = engine.stats

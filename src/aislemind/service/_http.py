@@ -1,0 +1,725 @@
+"""The dashboard of ``aislemind serve --http HOST:PORT``: a web page, a JSON API and a WebSocket.
+
+FastAPI (Starlette) under uvicorn, run inside the service's own asyncio loop, so every
+handler reads the :class:`~aislemind.service.Engine` between two MQTT messages and needs
+no lock. Nothing here is imported by ``import aislemind``: the web libraries (the ``web``
+extra) are imported when a dashboard is built.
+
+Live frames. A snapshot of the site (workers, robots, goals, cut edges) is built and
+serialised once per tick (``fps`` per second, only while a page is open) and offered to
+every WebSocket client. Each client holds at most one frame: a frame not yet sent when the
+next one comes is dropped (counted), and the send waits on the socket's own flow control,
+so a slow tab costs the service one pending frame, never a queue.
+
+Goals. ``PUT /api/goals/{id}`` and ``DELETE /api/goals/{id}`` do not touch the engine:
+they publish the retained goal message ``aislemind/v1/SITE/goals/ID`` (an empty payload
+removes it), which every instance of the site, this one included, reads.
+
+Security. Loopback by default. A token (``--http-token`` or ``AISLEMIND_HTTP_TOKEN``) is
+required to bind any other address; when set, the API, ``/metrics`` and the WebSocket want
+it as ``Authorization: Bearer TOKEN`` or ``?token=TOKEN``. The page and ``/healthz`` are
+open (the page holds no data; it asks for the token).
+"""
+
+import asyncio
+import contextlib
+import hmac
+import io
+import ipaddress
+import json
+import logging
+import math
+import os
+import socket
+import time
+from dataclasses import dataclass
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .._errors import GoalError, ParameterError
+from ._messages import RESERVED_GOAL_IDS
+
+if TYPE_CHECKING:
+    from ._engine import Engine
+    from ._mqtt import BrokerSettings, Service
+
+__all__ = ["TOKEN_ENV", "Dashboard", "HttpSettings", "parse_http", "serve_with_dashboard", "web_available"]
+
+log = logging.getLogger("aislemind.service")
+
+TOKEN_ENV = "AISLEMIND_HTTP_TOKEN"
+MAX_GOAL_ID = 64
+
+
+@dataclass(frozen=True)
+class HttpSettings:
+    """Where the dashboard listens.
+
+    Attributes
+    ----------
+    host : str
+        Address to bind (``127.0.0.1`` by default; anything else needs ``token``).
+    port : int
+        TCP port (0: the OS picks one; :attr:`Dashboard.url` then tells which).
+    token : str or None
+        Bearer token required on the API, ``/metrics`` and the WebSocket.
+    fps : float
+        Live frames per second sent to each page.
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8080
+    token: str | None = None
+    fps: float = 5.0
+
+    @property
+    def loopback(self) -> bool:
+        return _is_loopback(self.host)
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def parse_http(text: str, token: str | None = None, fps: float = 5.0) -> HttpSettings:
+    """``HOST:PORT`` (or ``:PORT``, ``PORT``; IPv6 as ``[::1]:PORT``) as :class:`HttpSettings`.
+
+    Parameters
+    ----------
+    text : str
+        The ``--http`` value.
+    token : str, optional
+        ``--http-token``; None reads ``AISLEMIND_HTTP_TOKEN``.
+    fps : float
+        Live frames per second.
+
+    Raises
+    ------
+    ParameterError
+        A malformed address, or a non-loopback address without a token.
+    """
+    if token is None:
+        token = os.environ.get(TOKEN_ENV) or None
+    raw = text.strip()
+    host, sep, port_s = raw.rpartition(":")
+    if not sep:
+        host, port_s = "", raw
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ParameterError(f"--http must be HOST:PORT, e.g. 127.0.0.1:8080 (got {text!r})") from None
+    if not 0 <= port <= 65535:
+        raise ParameterError(f"--http: port must be 0..65535 (got {port})")
+    if not (math.isfinite(fps) and 0 < fps <= 30):
+        raise ParameterError(f"--http-fps must be in (0, 30] (got {fps})")
+    if token is not None and (not token.strip() or len(token) < 8):
+        raise ParameterError("--http-token must be at least 8 characters")
+    settings = HttpSettings(host, port, token, fps)
+    if not settings.loopback and token is None:
+        raise ParameterError(
+            f"--http {text}: binding beyond loopback needs a token (--http-token or {TOKEN_ENV})"
+        )
+    return settings
+
+
+def web_available() -> bool:
+    """Whether the ``web`` extra (FastAPI, uvicorn, prometheus-client) is installed."""
+    try:
+        import fastapi  # noqa: F401
+        import prometheus_client  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _need_web() -> None:
+    if not web_available():
+        raise ParameterError("--http needs the web extra: pip install 'aislemind[web]'")
+
+
+class _Client:
+    """One WebSocket page: at most one frame waiting."""
+
+    __slots__ = ("frame", "ready", "sent", "dropped")
+
+    def __init__(self) -> None:
+        self.frame: str | None = None
+        self.ready = asyncio.Event()
+        self.sent = 0
+        self.dropped = 0
+
+    def offer(self, frame: str) -> bool:
+        """Hold ``frame`` for sending; returns False when it replaced one not yet sent."""
+        replaced = self.frame is not None
+        self.frame = frame
+        self.ready.set()
+        return not replaced
+
+
+def _r(v: float, nd: int = 3) -> float:
+    return round(float(v), nd)
+
+
+def map_png(engine: "Engine") -> bytes:
+    """The floorplan as a PNG, one pixel per cell, north up (row 0 of the grid at the bottom):
+    free floor white, obstacles dark grey, unknown cells light grey."""
+    from PIL import Image
+
+    grid = engine.grid
+    img = np.full(grid.shape, 70, np.uint8)
+    if grid.unknown is not None:
+        img[grid.unknown] = 190
+    img[grid.free] = 255
+    buf = io.BytesIO()
+    Image.fromarray(img[::-1]).save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def map_info(engine: "Engine", version: int) -> dict:
+    """The static part of the page: the grid's geometry and the Voronoi graph (world metres)."""
+    from ._path import _simplify
+
+    g = engine.template.graph
+    grid = engine.grid
+    rows, cols = grid.shape
+    tol = grid.resolution
+    edges = []
+    for poly in g.edge_polylines:
+        pts = np.ascontiguousarray(poly, dtype=np.float64)
+        if len(pts) > 2:
+            pts = pts[_simplify(pts, tol)]
+        edges.append([[_r(x, 2), _r(y, 2)] for x, y in pts])
+    return {
+        "site": engine.config.site,
+        "version": version,
+        "rows": rows,
+        "cols": cols,
+        "resolution": grid.resolution,
+        "origin": list(grid.origin),
+        "robotRadius": engine.params.robot_radius,
+        "nodes": [[_r(x, 2), _r(y, 2), k] for (x, y), k in zip(g.node_xy, g.node_kind)],
+        "edges": edges,
+    }
+
+
+def worker_view(engine: "Engine", wid: str) -> dict:
+    """One worker as the page and ``GET /api/workers`` show it: position, heading and the
+    last intention (state, probabilities, predicted path), or nulls before the first one."""
+    w = engine.workers[wid]
+    est = w.est
+    xy = est._last_xy
+    heading = getattr(est, "_heading", None)
+    it = engine.latest.get(wid)
+    probs = None
+    if it is not None:
+        probs = {g: _r(p, 4) for g, p in it["goals"].items()}
+        probs["unknown"] = _r(it["unknown"], 4)
+        probs["irrational"] = _r(it["irrational"], 4)
+    return {
+        "id": wid,
+        "x": None if xy is None else _r(xy[0]),
+        "y": None if xy is None else _r(xy[1]),
+        "heading": None if heading is None or not math.isfinite(heading) else _r(heading),
+        "state": None if it is None else it["state"],
+        "p": probs,
+        "headerId": None if it is None else it["headerId"],
+        "poseTimestamp": None if it is None else it["poseTimestamp"],
+        "path": [] if it is None else [[_r(q["x"], 2), _r(q["y"], 2)] for q in it["predictedPath"]],
+    }
+
+
+def robots_view(engine: "Engine") -> list[dict]:
+    """The robots now in force: id (``manufacturer/serialNumber``), position, offline flag."""
+    return [
+        {"id": rid, "x": _r(r.xy[0]), "y": _r(r.xy[1]), "offline": r.offline_since is not None}
+        for rid, r in engine.robots.items()
+    ]
+
+
+def goals_view(engine: "Engine") -> list[dict]:
+    """The goals asked for (the retained goal messages read), each with ``applied``: whether
+    the estimators already use it at that position."""
+    out = []
+    for gid, g in engine.wanted.items():
+        cur = engine.goals.get(gid)
+        out.append({"id": gid, "x": _r(g.x), "y": _r(g.y), "applied": cur is not None and (cur.x, cur.y) == (g.x, g.y)})
+    return out
+
+
+class Dashboard:
+    """The web page, API and WebSocket of one service.
+
+    Parameters
+    ----------
+    engine : Engine
+        The service's engine (read on the loop the dashboard runs on).
+    broker : BrokerSettings
+        Where goal changes are published.
+    settings : HttpSettings
+    service : Service, optional
+        For ``/healthz`` (MQTT connected or not) and the reconnect count.
+    """
+
+    def __init__(self, engine: "Engine", broker: "BrokerSettings", settings: HttpSettings, service: "Service | None" = None) -> None:
+        _need_web()
+        self.engine = engine
+        self.broker = broker
+        self.settings = settings
+        self.service = service
+        self.clients: set[_Client] = set()
+        self.frames_built = 0
+        self.frames_sent = 0
+        self.frames_dropped = 0
+        self.frame_seconds = 0.0
+        self._graph_version = 0
+        self._template = None
+        self._png: bytes | None = None
+        self._map: dict | None = None
+        self._server = None
+        self._sock: socket.socket | None = None
+        self._port: int | None = None
+        self.app = self._build_app()
+
+    # -- state -----------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        """``http://HOST:PORT/`` once bound (the port the OS picked for port 0)."""
+        host, port = self.settings.host, self._port or self.settings.port
+        shown = f"[{host}]" if ":" in host else host
+        return f"http://{shown}:{port}/"
+
+    def graph_version(self) -> int:
+        """A number that changes whenever the engine installs a new template (goal set)."""
+        if self.engine.template is not self._template:
+            self._template = self.engine.template
+            self._graph_version += 1
+            self._map = None
+        return self._graph_version
+
+    def snapshot(self) -> dict:
+        """One live frame: every worker, robot and goal, and the edges robots cut."""
+        eng = self.engine
+        version = self.graph_version()
+        blocked = getattr(eng.template._dist, "blocked", None)
+        return {
+            "type": "frame",
+            "t": time.time(),
+            "graphVersion": version,
+            "workers": [worker_view(eng, wid) for wid in eng.workers],
+            "robots": robots_view(eng),
+            "goals": goals_view(eng),
+            "cut": [] if blocked is None else np.flatnonzero(blocked).tolist(),
+            "intentionsOut": eng.stats.intentions,
+            "fps": self.settings.fps,
+        }
+
+    def _frame_text(self) -> str:
+        t0 = time.perf_counter()
+        text = json.dumps(self.snapshot(), separators=(",", ":"), allow_nan=False)
+        self.frame_seconds += time.perf_counter() - t0
+        self.frames_built += 1
+        return text
+
+    # -- the app ---------------------------------------------------------------------
+    def _authorized(self, headers, query) -> bool:
+        token = self.settings.token
+        if token is None:
+            return True
+        given = query.get("token")
+        auth = headers.get("authorization", "")
+        if auth.lower().startswith("bearer "):
+            given = auth[7:].strip()
+        return given is not None and hmac.compare_digest(given.encode(), token.encode())
+
+    def _build_app(self):
+        from fastapi import Depends, FastAPI, Request, WebSocket
+        from fastapi.exceptions import RequestValidationError
+        from fastapi.responses import JSONResponse, Response
+        from pydantic import BaseModel, ConfigDict
+        from starlette.exceptions import HTTPException as StarletteHTTPException
+        from starlette.websockets import WebSocketDisconnect
+
+        app = FastAPI(title="aislemind dashboard", docs_url=None, redoc_url=None, openapi_url=None)
+        eng = self.engine
+
+        class GoalBody(BaseModel):
+            model_config = ConfigDict(extra="forbid")
+            x: float
+            y: float
+
+        class ApiError(Exception):
+            def __init__(self, status: int, message: str) -> None:
+                super().__init__(message)
+                self.status, self.message = status, message
+
+        def error(status: int, message: str) -> JSONResponse:
+            return JSONResponse({"error": message}, status_code=status)
+
+        @app.exception_handler(ApiError)
+        async def _api_error(request, exc: ApiError):
+            return error(exc.status, exc.message)
+
+        @app.exception_handler(_Unavailable)
+        async def _unavailable(request, exc: _Unavailable):
+            return error(503, str(exc))
+
+        @app.exception_handler(StarletteHTTPException)
+        async def _http_error(request, exc):
+            msg = {404: "not found", 405: "method not allowed"}.get(exc.status_code, str(exc.detail))
+            return error(exc.status_code, msg)
+
+        @app.exception_handler(RequestValidationError)
+        async def _validation_error(request, exc: RequestValidationError):
+            errs = exc.errors()
+            if errs:
+                e = errs[0]
+                where = ".".join(str(p) for p in e.get("loc", ()) if p != "body") or "body"
+                msg = f"{where}: {e.get('msg', 'invalid')}"
+            else:
+                msg = "invalid request"
+            return error(422, msg.replace("\n", " "))
+
+        @app.exception_handler(Exception)
+        async def _bug(request, exc):  # noqa: ARG001 - logged, never shown
+            log.exception("dashboard: internal error")
+            return error(500, "internal error")
+
+        def auth(request: Request) -> None:
+            if not self._authorized(request.headers, request.query_params):
+                raise ApiError(401, "missing or wrong token (Authorization: Bearer TOKEN or ?token=TOKEN)")
+
+        static = resources.files("aislemind.service") / "static"
+
+        def asset(name: str, media: str) -> Response:
+            return Response((static / name).read_bytes(), media_type=media, headers={"Cache-Control": "no-cache"})
+
+        @app.get("/", include_in_schema=False)
+        async def index():
+            return asset("index.html", "text/html; charset=utf-8")
+
+        @app.get("/static/dashboard.js", include_in_schema=False)
+        async def js():
+            return asset("dashboard.js", "text/javascript; charset=utf-8")
+
+        @app.get("/static/dashboard.css", include_in_schema=False)
+        async def css():
+            return asset("dashboard.css", "text/css; charset=utf-8")
+
+        @app.get("/favicon.ico", include_in_schema=False)
+        async def favicon():
+            return Response(status_code=204)
+
+        @app.get("/healthz")
+        async def healthz():
+            svc = self.service
+            mqtt_ok = svc is None or svc.connected.is_set()
+            body = {
+                "status": "ok" if mqtt_ok else "degraded",
+                "mqtt": "connected" if mqtt_ok else "disconnected",
+                "site": eng.config.site,
+                "workers": len(eng.workers),
+                "robots": len(eng.robots),
+                "goals": len(eng.goals),
+                "uptime": round(eng.clock() - eng.started, 3),
+            }
+            return JSONResponse(body, status_code=200 if mqtt_ok else 503)
+
+        @app.get("/metrics", dependencies=[Depends(auth)])
+        async def metrics():
+            from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+
+            return Response(generate_latest(self._registry), media_type=CONTENT_TYPE_LATEST)
+
+        @app.get("/api/map", dependencies=[Depends(auth)])
+        async def api_map():
+            version = self.graph_version()
+            if self._map is None or self._map["version"] != version:
+                self._map = map_info(eng, version)
+            return self._map
+
+        @app.get("/api/map.png", dependencies=[Depends(auth)])
+        async def api_map_png():
+            if self._png is None:
+                self._png = map_png(eng)
+            return Response(self._png, media_type="image/png")
+
+        @app.get("/api/workers", dependencies=[Depends(auth)])
+        async def api_workers():
+            return [worker_view(eng, wid) for wid in eng.workers]
+
+        @app.get("/api/workers/{worker_id}", dependencies=[Depends(auth)])
+        async def api_worker(worker_id: str):
+            if worker_id not in eng.workers:
+                raise ApiError(404, f"no worker {worker_id!r}")
+            return worker_view(eng, worker_id)
+
+        @app.get("/api/robots", dependencies=[Depends(auth)])
+        async def api_robots():
+            return robots_view(eng)
+
+        @app.get("/api/goals", dependencies=[Depends(auth)])
+        async def api_goals():
+            return goals_view(eng)
+
+        @app.get("/api/goals/{goal_id}", dependencies=[Depends(auth)])
+        async def api_goal(goal_id: str):
+            for g in goals_view(eng):
+                if g["id"] == goal_id:
+                    return g
+            raise ApiError(404, f"no goal {goal_id!r}")
+
+        @app.put("/api/goals/{goal_id}", dependencies=[Depends(auth)], status_code=202)
+        async def put_goal(goal_id: str, body: GoalBody):
+            try:
+                x, y = self.check_goal(goal_id, body.x, body.y)
+            except GoalError as exc:
+                raise ApiError(409 if "at most" in str(exc) else 422, str(exc)) from None
+            payload: dict[str, Any] = {"x": x, "y": y}
+            if eng.config.map_id is not None:
+                payload["mapId"] = eng.config.map_id
+            await self.publish_goal(goal_id, json.dumps(payload).encode())
+            await self._wait(lambda: (g := eng.wanted.get(goal_id)) is not None and (g.x, g.y) == (x, y))
+            return {"id": goal_id, "x": x, "y": y, "topic": self.goal_topic(goal_id)}
+
+        @app.delete("/api/goals/{goal_id}", dependencies=[Depends(auth)], status_code=202)
+        async def delete_goal(goal_id: str):
+            if goal_id not in eng.wanted:
+                raise ApiError(404, f"no goal {goal_id!r}")
+            await self.publish_goal(goal_id, b"")
+            await self._wait(lambda: goal_id not in eng.wanted)
+            return {"id": goal_id, "removed": True, "topic": self.goal_topic(goal_id)}
+
+        @app.websocket("/ws")
+        async def ws(websocket: WebSocket):
+            if not self._authorized(websocket.headers, websocket.query_params):
+                await websocket.close(code=1008)
+                return
+            await websocket.accept()
+            client = _Client()
+            self.clients.add(client)
+            client.offer(self._frame_text())
+            sender = asyncio.create_task(self._send_loop(websocket, client))
+            try:
+                while True:
+                    msg = await websocket.receive()
+                    if msg["type"] == "websocket.disconnect":
+                        break
+            except WebSocketDisconnect:
+                pass
+            finally:
+                self.clients.discard(client)
+                sender.cancel()
+                with contextlib.suppress(BaseException):
+                    await sender
+
+        self._registry = self._make_registry()
+        return app
+
+    def goal_topic(self, goal_id: str) -> str:
+        return f"{self.engine.config.base}/goals/{goal_id}"
+
+    def check_goal(self, goal_id: str, x: float, y: float) -> tuple[float, float]:
+        """A goal the service would take: a valid topic level, not reserved, finite, on the free
+        floor, within the model's goal count. Raises :class:`GoalError` otherwise."""
+        if not goal_id or len(goal_id) > MAX_GOAL_ID or any(ch in goal_id for ch in "/+#") or not goal_id.isprintable():
+            raise GoalError(f"goal id must be 1-{MAX_GOAL_ID} printable characters without / + # (got {goal_id!r})")
+        if goal_id in RESERVED_GOAL_IDS:
+            raise GoalError(f"goal id {goal_id!r} is reserved (the states 'unknown' and 'irrational')")
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise GoalError("goal x and y must be finite numbers")
+        eng = self.engine
+        xy = np.array([x, y])
+        if not (bool(eng.grid.contains(xy)) and bool(eng.grid.is_free(xy))):
+            raise GoalError(f"goal {goal_id!r} at ({x:g}, {y:g}) is off the map or inside an obstacle")
+        if goal_id not in eng.wanted and len(eng.wanted) >= eng.params.max_goals:
+            raise GoalError(f"{len(eng.wanted)} goals already; the model holds at most {eng.params.max_goals}")
+        return float(x), float(y)
+
+    async def publish_goal(self, goal_id: str, payload: bytes) -> None:
+        """Publish the retained goal message (QoS 1) on a short connection of its own."""
+        import aiomqtt
+
+        from ._mqtt import make_client
+
+        try:
+            async with make_client(self.broker) as c:
+                await c.publish(self.goal_topic(goal_id), payload, qos=1, retain=True)
+        except aiomqtt.MqttError as exc:
+            raise _Unavailable(f"MQTT broker {self.broker.url}: {exc}") from None
+
+    async def _wait(self, done, timeout: float = 2.0) -> bool:
+        """Wait (a little) until the engine has read our own goal message back."""
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            await asyncio.sleep(0.01)
+        return True
+
+    # -- metrics ---------------------------------------------------------------------
+    def _make_registry(self):
+        from prometheus_client import CollectorRegistry
+        from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, SummaryMetricFamily
+
+        dash = self
+
+        class _Collector:
+            def collect(self):
+                eng = dash.engine
+                st = eng.stats
+                c = CounterMetricFamily("aislemind_messages_in", "MQTT messages read, by kind", labels=["kind"])
+                for k, v in sorted(st.messages_in.items()):
+                    c.add_metric([k], v)
+                yield c
+                c = CounterMetricFamily("aislemind_messages_rejected", "Messages refused, by reason", labels=["reason"])
+                for k, v in sorted(st.rejected.items()):
+                    c.add_metric([k], v)
+                yield c
+                c = CounterMetricFamily("aislemind_messages_ignored", "Messages ignored, by reason", labels=["reason"])
+                for k, v in sorted(st.ignored.items()):
+                    c.add_metric([k], v)
+                yield c
+                yield CounterMetricFamily("aislemind_intentions", "Intentions published", value=st.intentions)
+                yield CounterMetricFamily("aislemind_errors", "Updates that raised (a bug; the worker is kept)", value=st.errors)
+                svc = dash.service
+                yield CounterMetricFamily("aislemind_mqtt_reconnects", "MQTT reconnects", value=0 if svc is None else svc.reconnects)
+                yield GaugeMetricFamily("aislemind_mqtt_connected", "1 while the MQTT session is up",
+                                        value=1 if svc is None or svc.connected.is_set() else 0)
+                yield GaugeMetricFamily("aislemind_workers", "Workers tracked", value=len(eng.workers))
+                yield GaugeMetricFamily("aislemind_robots", "Robots in force", value=len(eng.robots))
+                yield GaugeMetricFamily("aislemind_goals", "Goals in use", value=len(eng.goals))
+                lat = np.fromiter(st.latency, float)
+                yield SummaryMetricFamily("aislemind_update_latency_seconds",
+                                          "Pose in to intention published, over the last 20000 updates",
+                                          count_value=len(lat), sum_value=float(lat.sum()))
+                yield GaugeMetricFamily("aislemind_dashboard_clients", "Open dashboard WebSockets", value=len(dash.clients))
+                yield CounterMetricFamily("aislemind_dashboard_frames_built", "Live frames built", value=dash.frames_built)
+                yield CounterMetricFamily("aislemind_dashboard_frames_sent", "Live frames sent to pages", value=dash.frames_sent)
+                yield CounterMetricFamily("aislemind_dashboard_frames_dropped",
+                                          "Live frames dropped for a page still busy with the previous one",
+                                          value=dash.frames_dropped)
+                yield CounterMetricFamily("aislemind_dashboard_frame_build_seconds", "Time spent building live frames",
+                                          value=dash.frame_seconds)
+
+        reg = CollectorRegistry(auto_describe=False)
+        reg.register(_Collector())
+        return reg
+
+    # -- running ---------------------------------------------------------------------
+    async def _send_loop(self, websocket, client: _Client) -> None:
+        while True:
+            await client.ready.wait()
+            client.ready.clear()
+            frame, client.frame = client.frame, None
+            if frame is None:
+                continue
+            await websocket.send_text(frame)
+            client.sent += 1
+            self.frames_sent += 1
+
+    async def _broadcast(self) -> None:
+        period = 1.0 / self.settings.fps
+        while True:
+            await asyncio.sleep(period)
+            if not self.clients:
+                continue
+            frame = self._frame_text()
+            for c in list(self.clients):
+                if not c.offer(frame):
+                    c.dropped += 1
+                    self.frames_dropped += 1
+
+    def bind(self) -> None:
+        """Bind the listening socket now (so a taken port is a one-line error at startup)."""
+        if self._sock is not None:
+            return
+        host = self.settings.host
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, self.settings.port))
+        except OSError as exc:
+            sock.close()
+            raise ParameterError(f"--http {host}:{self.settings.port}: cannot listen ({exc.strerror or exc})") from None
+        sock.listen(128)
+        sock.setblocking(False)
+        self._sock = sock
+        self._port = int(sock.getsockname()[1])
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Serve until ``stop`` is set (binds first if :meth:`bind` was not called)."""
+        import uvicorn
+
+        class _Server(uvicorn.Server):
+            @contextlib.contextmanager
+            def capture_signals(self):  # the CLI's loop owns SIGINT / SIGTERM
+                yield
+
+        self.bind()
+        config = uvicorn.Config(
+            self.app, log_level="warning", lifespan="off", ws="websockets-sansio", ws_max_size=64 * 1024,
+            access_log=False, timeout_graceful_shutdown=2,
+        )
+        self._server = server = _Server(config)
+        serving = asyncio.create_task(server.serve(sockets=[self._sock]))
+        ticker = asyncio.create_task(self._broadcast())
+        stopper = asyncio.create_task(stop.wait())
+        try:
+            await asyncio.wait({serving, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            ticker.cancel()
+            server.should_exit = True
+            stopper.cancel()
+            with contextlib.suppress(BaseException):
+                await asyncio.wait_for(serving, 5)
+            if self._sock is not None:
+                self._sock.close()
+        if serving.done() and not serving.cancelled() and serving.exception() is not None:
+            raise serving.exception()  # type: ignore[misc]
+
+
+class _Unavailable(Exception):
+    """The broker could not take a goal message (answered 503)."""
+
+
+async def serve_with_dashboard(service: "Service", settings: HttpSettings, stop: asyncio.Event, announce=None,
+                               any_port: bool = False) -> "Dashboard":
+    """Run ``service`` and its dashboard on this loop until ``stop`` is set.
+
+    Parameters
+    ----------
+    service : Service
+    settings : HttpSettings
+    stop : asyncio.Event
+    announce : callable, optional
+        Called with the dashboard's URL once it listens.
+    any_port : bool
+        When the port is taken, listen on one the OS picks instead of failing (``live-demo``).
+
+    Returns
+    -------
+    Dashboard
+        The dashboard that ran (its counters).
+    """
+    dash = Dashboard(service.engine, service.broker, settings, service)
+    try:
+        dash.bind()
+    except ParameterError:
+        if not any_port:
+            raise
+        dash.settings = HttpSettings(settings.host, 0, settings.token, settings.fps)
+        dash.bind()
+    if announce is not None:
+        announce(dash.url)
+    await asyncio.gather(service.run(stop), dash.run(stop))
+    return dash
