@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections import deque
 
@@ -142,12 +143,16 @@ class Estimator:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
         already solved at the same place (a graph rebuilt for a goal added live) is reused."""
         cache = dict(getattr(self, "_field_cache", {}))
-        fields = []
-        for goal in graph.goals:
-            key = (goal.x, goal.y)
-            if key not in cache:
-                cache[key] = walking_distance_field(graph.grid, key)
-            fields.append(cache[key])
+        todo = list(dict.fromkeys((g.x, g.y) for g in graph.goals if (g.x, g.y) not in cache))
+        if len(todo) > 1:
+            # fast marching releases the GIL: one thread per core solves the goals side by side
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(min(len(todo), os.cpu_count() or 1)) as pool:
+                cache.update(zip(todo, pool.map(lambda key: walking_distance_field(graph.grid, key), todo)))
+        else:
+            cache.update((key, walking_distance_field(graph.grid, key)) for key in todo)
+        fields = [cache[(g.x, g.y)] for g in graph.goals]
         if not fields:
             self._field_cache = {}
             return np.zeros((0, *graph.grid.shape), np.float32)

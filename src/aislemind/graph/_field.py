@@ -52,26 +52,34 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols) or not grid.free[cell[0], cell[1]]:
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
     res = grid.resolution
-    rr = np.arange(rows, dtype=float)[:, None] + 0.5 - rc[0]
-    cc = np.arange(cols, dtype=float)[None, :] + 0.5 - rc[1]
-    straight = np.hypot(rr, cc)  # cells
     # the seed disc must not reach past a wall: keep it inside the goal's clearance
     clear = float(grid._clearance_cells[cell[0], cell[1]])
     r0 = float(np.clip(clear - 1.0, 0.75, _SEED_CELLS))
-    phi = np.ma.MaskedArray(straight - r0, mask=~grid.free)
+    # the straight distance is needed only in a window round the seed disc: fast marching
+    # reads the level set's values next to its zero contour, and only the sign elsewhere
+    h = int(np.ceil(r0)) + 3
+    r_lo, r_hi = max(cell[0] - h, 0), min(cell[0] + h + 1, rows)
+    c_lo, c_hi = max(cell[1] - h, 0), min(cell[1] + h + 1, cols)
+    win = (slice(r_lo, r_hi), slice(c_lo, c_hi))
+    rr = np.arange(r_lo, r_hi, dtype=float)[:, None] + 0.5 - rc[0]
+    cc = np.arange(c_lo, c_hi, dtype=float)[None, :] + 0.5 - rc[1]
+    straight = np.hypot(rr, cc)  # cells, in the window
+    level = np.full(grid.shape, float(h), dtype=float)
+    level[win] = straight - r0
+    free = grid.free
+    seed = np.zeros(grid.shape, dtype=bool)
+    seed[win] = (straight <= r0) & free[win]
     out = np.full(grid.shape, np.inf, dtype=np.float32)
     try:
-        d = skfmm.distance(phi, dx=1.0, order=2)
+        d = skfmm.distance(np.ma.MaskedArray(level, mask=~free), dx=1.0, order=2)
     except ValueError:  # no zero contour in the free space (the goal's pocket is its seed): only the seed
-        seed = (straight <= r0) & grid.free
-        out[seed] = (straight[seed] * res).astype(np.float32)
+        out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
         out.setflags(write=False)
         return out
-    dd = np.ma.getdata(d).astype(float) + r0
-    reached = ~np.ma.getmaskarray(d) & grid.free & np.isfinite(dd)
-    seed = (straight <= r0) & grid.free
-    dd = np.where(seed, straight, dd)
-    out[reached | seed] = (dd[reached | seed] * res).astype(np.float32)
+    data = np.ma.getdata(d)
+    reached = ~np.ma.getmaskarray(d) & free & np.isfinite(data)
+    np.multiply(data + r0, res, out=out, where=reached, casting="same_kind")
+    out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
     out.setflags(write=False)
     return out
 
