@@ -10,12 +10,16 @@ from typing import TYPE_CHECKING
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .._errors import GoalError
-from .._validation import read_yaml, validate
+from .._validation import Real, cut, read_yaml, real_number, validate
 
 if TYPE_CHECKING:
     from ..maps import Layout
 
-__all__ = ["Goal", "load_goals", "goals_from_data"]
+__all__ = ["Goal", "RESERVED_IDS", "load_goals", "goals_from_data"]
+
+RESERVED_IDS = frozenset({"unknown", "irrational"})
+"""Names of the estimator's own states: a goal of that name would clash in every output."""
+_MAX_ID = 200
 
 
 @dataclass(frozen=True)
@@ -30,6 +34,12 @@ class Goal:
         Position, metres.
     added_at, removed_at : float or None
         When the goal becomes known / stops being a goal, seconds (None: always).
+
+    Raises
+    ------
+    GoalError
+        An id that is not a non-empty string or is reserved (``unknown``,
+        ``irrational``); a position or time that is not a finite real number.
     """
 
     id: str
@@ -37,6 +47,22 @@ class Goal:
     y: float
     added_at: float | None = None
     removed_at: float | None = None
+
+    def __post_init__(self) -> None:
+        gid = self.id
+        if not isinstance(gid, str):
+            raise GoalError(f"goal id must be a string (got {type(gid).__name__} {cut(gid)})")
+        if not gid.strip() or len(gid) > _MAX_ID or not gid.isprintable():
+            raise GoalError(f"goal id must be 1 to {_MAX_ID} printable characters (got {cut(gid)})")
+        if gid in RESERVED_IDS:
+            raise GoalError(f"goal id {gid!r} is reserved for the estimator's own state; rename the goal")
+        for name in ("x", "y", "added_at", "removed_at"):
+            v = getattr(self, name)
+            if v is None and name in ("added_at", "removed_at"):
+                continue
+            object.__setattr__(self, name, real_number(v, f"goal {cut(gid)}: {name}", GoalError))
+        if self.added_at is not None and self.removed_at is not None and self.removed_at <= self.added_at:
+            raise GoalError(f"goal {cut(gid)}: removed_at must come after added_at")
 
     def active(self, t: float) -> bool:
         """Whether the goal is a hypothesis at time ``t`` (seconds)."""
@@ -48,11 +74,11 @@ class Goal:
 class _GoalIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     id: str
-    x: float | None = None
-    y: float | None = None
+    x: Real | None = None
+    y: Real | None = None
     node: str | None = None
-    added_at: float | None = None
-    removed_at: float | None = None
+    added_at: Real | None = None
+    removed_at: Real | None = None
 
     @field_validator("id", "node", mode="before")
     @classmethod
@@ -63,13 +89,15 @@ class _GoalIn(BaseModel):
     def _where(self) -> _GoalIn:
         has_xy = self.x is not None and self.y is not None
         if has_xy == (self.node is not None):
-            raise ValueError(f"goal {self.id!r} needs either x and y, or node")
+            raise ValueError(f"goal {cut(self.id)} needs either x and y, or node")
+        if self.id in RESERVED_IDS:
+            raise ValueError(f"goal id {self.id!r} is reserved for the estimator's own state; rename the goal")
         for name in ("x", "y", "added_at", "removed_at"):
             v = getattr(self, name)
             if v is not None and not math.isfinite(v):
-                raise ValueError(f"goal {self.id!r}: {name} must be finite")
+                raise ValueError(f"goal {cut(self.id)}: {name} must be finite")
         if self.added_at is not None and self.removed_at is not None and self.removed_at <= self.added_at:
-            raise ValueError(f"goal {self.id!r}: removed_at must come after added_at")
+            raise ValueError(f"goal {cut(self.id)}: removed_at must come after added_at")
         return self
 
 
@@ -80,9 +108,11 @@ class _GoalsIn(BaseModel):
     @model_validator(mode="after")
     def _unique(self) -> _GoalsIn:
         ids = [g.id for g in self.goals]
+        seen: set[str] = set()
         for i in ids:
-            if ids.count(i) > 1:
-                raise ValueError(f"duplicate goal id {i!r}")
+            if i in seen:
+                raise ValueError(f"duplicate goal id {cut(i)}")
+            seen.add(i)
         return self
 
 
@@ -95,16 +125,19 @@ def goals_from_data(data: object, where: str, layout: Layout | None = None) -> t
     for g in parsed.goals:
         if g.node is not None:
             if layout is None:
-                raise GoalError(f"{where}: goal {g.id!r} names node {g.node!r}, but the map has no node network")
+                raise GoalError(f"{where}: goal {cut(g.id)} names node {cut(g.node)}, but the map has no node network")
             try:
                 n = layout.node(g.node)
             except KeyError:
-                raise GoalError(f"{where}: goal {g.id!r} names node {g.node!r}, which the layout does not have") from None
+                raise GoalError(f"{where}: goal {cut(g.id)} names node {cut(g.node)}, which the layout does not have") from None
             x, y = n.x, n.y
         else:
             assert g.x is not None and g.y is not None
             x, y = g.x, g.y
-        out.append(Goal(g.id, float(x), float(y), g.added_at, g.removed_at))
+        try:
+            out.append(Goal(g.id, float(x), float(y), g.added_at, g.removed_at))
+        except GoalError as exc:
+            raise GoalError(f"{where}: {exc}") from None
     return tuple(out)
 
 
