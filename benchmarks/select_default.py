@@ -19,6 +19,8 @@ Usage::
 
     .venv/bin/python benchmarks/select_default.py --thor ../shared/data/thor -o benchmarks/eval/selection.md
     .venv/bin/python benchmarks/select_default.py --what baselines --thor ../shared/data/thor -o benchmarks/eval/selection-baselines.md
+    .venv/bin/python benchmarks/select_default.py --what baselines --only "progress over the last seconds" \
+        --only "share of the walking distance covered" --thor ../shared/data/thor -o benchmarks/eval/selection-rules.md
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ BASELINE_GRID = {
     "cost difference, graph": ("CostDifference", {"distance": "graph"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
     "cost difference, straight line": ("CostDifference", {"distance": "euclidean"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
     "value iteration": ("GridValueIteration", {}, {"beta": [0.25, 0.5, 1.0, 2.0], "cell": [0.25, 0.4]}),
+    "progress over the last seconds": ("ProgressRule", {"rule": "recent"}, {"window": [0.5, 1.0, 1.5, 2.0, 3.0]}),
+    "share of the walking distance covered": ("ProgressRule", {"rule": "covered"}, {}),
 }
 
 
@@ -83,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--cache", default="benchmarks/eval/.selection-cache.json")
     ap.add_argument("--what", choices=("default", "baselines"), default="default")
+    ap.add_argument("--only", action="append", metavar="FAMILY", help="with --what baselines: tune only this family (repeatable)")
     args = ap.parse_args(argv)
     if args.what == "baselines":
         return select_baselines(args, argv)
@@ -196,6 +201,8 @@ def select_baselines(args, argv) -> int:
     ]
     chosen = []
     for name, (cls, fixed, grid) in BASELINE_GRID.items():
+        if args.only and name not in args.only:
+            continue
         best = None
         for values in itertools.product(*grid.values()):
             kw = {**fixed, **dict(zip(grid, values))}

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 
 import aislemind as am
 from aislemind.estimation import UNKNOWN
-from aislemind.evaluation import CostDifference, GridValueIteration, coarse_free, value_iteration
+from aislemind.evaluation import CostDifference, GridValueIteration, ProgressRule, coarse_free, value_iteration
 from aislemind.twin import generate_warehouse
 
 
@@ -31,6 +31,8 @@ RECOGNIZERS = {
     "cost-difference euclidean": lambda g: CostDifference(g, distance="euclidean"),
     "cost-difference field": lambda g: CostDifference(g, distance="field"),
     "value iteration": lambda g: GridValueIteration(g, cell=0.4),
+    "recent progress": lambda g: ProgressRule(g, rule="recent", window=1.0),
+    "share covered": lambda g: ProgressRule(g, rule="covered"),
 }
 
 
@@ -79,6 +81,39 @@ def test_robot_cutting_the_aisle_changes_graph_cost_difference() -> None:
     assert a is not None and b is not None
     # with the lower aisle cut towards B, moving right is worse evidence for B
     assert b.p_goals[1] < a.p_goals[1]
+
+
+def test_progress_rules_differ_on_a_walk_that_turns_back() -> None:
+    # along the lower aisle: 4 s towards A (left), then 2 s back towards B (right), 1 m/s
+    g = _hall()
+    xs = np.concatenate([np.linspace(7.0, 3.0, 21), np.linspace(3.0, 5.0, 11)[1:]])
+    recent, covered = ProgressRule(g, rule="recent", window=1.0), ProgressRule(g, rule="covered")
+    for i, x in enumerate(xs):
+        a = recent.update(0.2 * i, float(x), 1.0)
+        b = covered.update(0.2 * i, float(x), 1.0)
+    assert a is not None and b is not None
+    assert a.state == "B"  # the last second walked towards B
+    assert b.state == "A"  # but the walker is still closer to A than where it started
+    assert_allclose(a.p_goals, [0.0, 1.0])
+    assert a.p_unknown == a.p_irrational == 0.0
+
+
+def test_progress_rule_ties_before_any_progress_and_skips_bad_poses() -> None:
+    rec = ProgressRule(_hall(), rule="recent")
+    est = rec.update(0.0, 7.0, 1.0)
+    assert est is not None
+    assert_allclose(est.p_goals, [0.5, 0.5])
+    assert est.state == UNKNOWN
+    assert rec.update(0.1, float("nan"), 1.0) is None
+    assert rec.update(0.2, 500.0, 1.0) is None  # off the map: no walking distance
+    assert rec.skipped == 2
+
+
+def test_progress_rule_refuses_unknown_rule_and_bad_window() -> None:
+    with pytest.raises(am.ParameterError, match="rule"):
+        ProgressRule(_hall(), rule="nearest")  # type: ignore[arg-type]
+    with pytest.raises(am.ParameterError, match="window"):
+        ProgressRule(_hall(), window=0.0)
 
 
 pose = st.tuples(st.floats(-3.0, 17.0), st.floats(-3.0, 9.0))

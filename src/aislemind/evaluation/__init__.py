@@ -5,7 +5,7 @@ Baselines share the estimator's online interface (``update(t, x, y, theta, robot
 scores of :mod:`aislemind.evaluation._metrics`.
 """
 
-from ._baselines import CostDifference, GridValueIteration, coarse_free, coarse_grid, value_iteration
+from ._baselines import CostDifference, GridValueIteration, ProgressRule, coarse_free, coarse_grid, value_iteration
 from ._jps import jupedsim_legs
 from ._metrics import (
     FRACTIONS,
@@ -78,6 +78,7 @@ __all__ = [
     "THOR_BEYOND",
     "THOR_GOAL_RADIUS",
     "CostDifference",
+    "ProgressRule",
     "EvaluationTable",
     "GridValueIteration",
     "Leg",

@@ -2,6 +2,9 @@
 
 * :class:`CostDifference` -- cost-difference goal recognition (Ramirez & Geffner 2010;
   Masters & Sardina 2017) on the Voronoi-graph path distances or on straight lines.
+* :class:`ProgressRule` -- the one-line rules the estimator must beat: the goal with the
+  most walking-distance progress over the last seconds, or with the largest fraction of
+  its starting walking distance covered.
 * :class:`GridValueIteration` -- value iteration on a grid MDP with a Boltzmann policy
   and a Bayesian filter over goals (Petkovic et al. 2018, the authors' earlier approach),
   which must replan whenever a robot moves.
@@ -15,6 +18,7 @@ goal, or ``'unknown'`` when the two most probable goals are within ``margin``.
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Literal
 
 import numpy as np
@@ -28,7 +32,7 @@ from ..graph import PathDistances, VoronoiGraph
 from ..graph._distances import robot_points
 from ..maps import OccupancyGrid
 
-__all__ = ["CostDifference", "GridValueIteration", "coarse_free", "coarse_grid", "value_iteration"]
+__all__ = ["CostDifference", "GridValueIteration", "ProgressRule", "coarse_free", "coarse_grid", "value_iteration"]
 
 
 def _finite_pose(t: float, x: float, y: float) -> NDArray[np.float64] | None:
@@ -277,6 +281,87 @@ class CostDifference:
         prob = _posterior(log_w)
         score = np.exp(-self.beta * np.maximum(cd, 0.0))
         return _estimate(t, self.goal_ids, prob, score, self.margin)
+
+
+# ---------------------------------------------------------------------------
+# one-line rules on walking distances
+# ---------------------------------------------------------------------------
+class ProgressRule:
+    """The goal a one-line rule on walking distances picks: a floor any model must clear.
+
+    Both rules read the walking distance ``D_g`` to each goal from a fast-marching
+    distance field per goal (the estimator's default distance, robots ignored).
+
+    * ``rule='recent'``: the goal with the most progress ``D_g(x(t - window)) − D_g(x(t))``
+      over the last ``window`` seconds (the oldest pose at most ``window`` old).
+    * ``rule='covered'``: the goal with the largest share of its starting walking distance
+      already covered, ``(D_g(x_0) − D_g(x(t))) / D_g(x_0)``.
+
+    The picked goal gets probability 1 (shared on an exact tie); there is no unknown or
+    irrational state, ``state`` is the picked goal (``'unknown'`` on a tie).
+
+    Parameters
+    ----------
+    graph : VoronoiGraph
+        Its ``goals`` are the hypotheses and its grid the floorplan.
+    rule : {'recent', 'covered'}
+    window : float
+        Seconds of recent walk for ``rule='recent'``.
+
+    Attributes
+    ----------
+    skipped : int
+        Poses ignored because they were not finite or not on the map.
+    """
+
+    def __init__(self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5) -> None:
+        if rule not in ("recent", "covered"):
+            raise ParameterError(f"rule must be 'recent' or 'covered' (got {rule!r})")
+        from ..graph._field import walking_distance_field
+
+        self.graph = graph
+        self.rule = rule
+        self.window = _check_positive("window", window)
+        self.goal_ids = graph.goal_ids
+        fields = [walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals]
+        self._fields = np.stack(fields) if fields else np.zeros((0, *graph.grid.shape), np.float32)
+        self._cols = np.arange(len(graph.goals), dtype=np.intp)
+        self._history: deque[tuple[float, NDArray[np.float64]]] = deque()
+        self._start: NDArray[np.float64] | None = None
+        self.skipped = 0
+
+    def _walking(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        from .._jit import field_sample
+
+        return field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
+
+    def update(
+        self, t: float, x: float, y: float, theta: float | None = None, robots: ArrayLike | None = None
+    ) -> Estimate | None:
+        """Take one pose (metres, seconds; ``theta`` and ``robots`` are ignored) and return the estimate."""
+        p = _finite_pose(t, x, y)
+        d = None if p is None else self._walking(p)
+        if d is None or not np.isfinite(d).any():
+            self.skipped += 1
+            return None
+        if self._start is None:
+            self._start = d
+        self._history.append((float(t), d))
+        while len(self._history) > 1 and self._history[1][0] <= t - self.window:
+            self._history.popleft()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if self.rule == "recent":
+                score = self._history[0][1] - d
+            else:
+                score = (self._start - d) / self._start
+        score = np.where(np.isfinite(score), score, -np.inf)
+        prob = np.zeros(len(score))
+        if len(score) and np.isfinite(score.max()):
+            best = score >= score.max()
+            prob[best] = 1.0 / best.sum()
+        else:
+            prob[:] = 1.0 / max(len(score), 1)
+        return _estimate(t, self.goal_ids, prob, prob, 0.0)
 
 
 # ---------------------------------------------------------------------------

@@ -57,9 +57,9 @@ def has_irrational_state(recognizer: object) -> bool:
     flag = getattr(recognizer, "has_irrational_state", None)
     if flag is not None:
         return bool(flag)
-    from ._baselines import CostDifference, GridValueIteration
+    from ._baselines import CostDifference, GridValueIteration, ProgressRule
 
-    return not isinstance(recognizer, (CostDifference, GridValueIteration))
+    return not isinstance(recognizer, (CostDifference, GridValueIteration, ProgressRule))
 
 
 @dataclass(frozen=True)
