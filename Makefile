@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (set PYTHON=...)"; exit 1; }
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,eval,web]' 'shapely>=2' 'deprecated>=1.2'
+	$(BIN)/python -m pip install --quiet -e '.[test,eval,web,ros]' 'shapely>=2' 'deprecated>=1.2'
 	$(BIN)/python -m pip install --quiet --no-deps 'jupedsim>=1.2'
 	touch $(STAMP)
 

@@ -555,6 +555,9 @@ def serve(
     duration: Annotated[float | None, typer.Option(help="Stop cleanly after this many seconds (default: run until SIGINT/SIGTERM).")] = None,
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
     quiet: Annotated[bool, typer.Option(help="No log lines on stderr.")] = False,
+    record: Annotated[Path | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
+    record_max_bytes: Annotated[int, typer.Option(help="Start the next recording file before one passes this size, bytes.")] = 256 * 1024 * 1024,
+    record_keep: Annotated[int | None, typer.Option(help="Keep only the newest N recording files (default: all).")] = None,
 ) -> None:
     """Estimate every worker's intention live: VDA 5050 robots and worker poses in over MQTT, intentions out."""
     with _user_errors():
@@ -590,6 +593,11 @@ def serve(
             from .service._mqtt import Service
 
             async with contextlib.AsyncExitStack() as stack:
+                if record is not None:
+                    from .service._record import Recorder
+
+                    rec = stack.enter_context(Recorder(record, engine, max_bytes=record_max_bytes, keep=record_keep))
+                    err.print(f"aislemind: recording to {rec.files[0]} (next files every {record_max_bytes} bytes)", markup=False)
                 b = await _broker_or_embedded(stack, settings, client_id, keepalive)
                 svc = Service(engine, b, stats_interval=stats_interval)
                 err.print(
@@ -739,6 +747,41 @@ def live_demo(
                 out.print(f"live-demo {sc.name}: {st.messages_in.get('pose', 0)} poses in, {st.intentions} intentions out", markup=False)
 
         _run_async(main_)
+
+
+# ======================================================================================
+# Recordings (issue 10): replay. The mcap package is imported inside the command.
+# ======================================================================================
+
+
+@app.command()
+def replay(
+    recording: Annotated[Path, typer.Argument(help="Recording of 'serve --record': FILE.mcap (its FILE-0001.mcap, ... in order) or one file.")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Intentions to write, JSON Lines.")] = None,
+    params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides) instead of the recorded ones.")] = None,
+) -> None:
+    """Re-estimate a recording offline: the same intentions the service published (or new ones with --params)."""
+    with _user_errors():
+        from .estimation import Params
+        from .service._replay import compare_intentions, open_recording, recording_size
+        from .service._replay import replay as run_replay
+
+        rec = open_recording(recording)
+        prm = Params.from_yaml(params, rec.params()) if params is not None else None
+        total = recording_size(rec.paths)
+        res = run_replay(recording, prm, progress=lambda it: _progress(it, total, "replaying"))
+        if output is not None:
+            output.parent.mkdir(parents=True, exist_ok=True)
+            with output.open("w") as fh:
+                for payload in res.intentions:
+                    fh.write(json.dumps(payload, separators=(",", ":")) + "\n")
+        diff = compare_intentions(res.intentions, res.recorded)
+        same = "equal to the recorded ones" if diff <= 1e-9 else (
+            f"largest probability difference {diff:.3g} from the recorded ones" if np.isfinite(diff) else "differing from the recorded ones")
+        out.print(
+            f"replay: {len(rec.paths)} file(s), {res.messages} messages, {len(res.intentions)} intentions "
+            f"({len(res.recorded)} recorded; {same})" + (f" -> {output}" if output is not None else ""), markup=False,
+        )
 
 
 if __name__ == "__main__":  # pragma: no cover
