@@ -368,3 +368,23 @@ def test_service_timestamps_round_trip():
     assert format_timestamp(DAY0 + 100_000) == "2026-12-15T00:00:00.100Z"
     assert parse_timestamp("2026-12-15T01:00:00.1+01:00") == DAY0 + 100_000
     assert parse_timestamp("2026-12-15T00:00:00.1234567Z") == DAY0 + 123_456
+
+
+def test_service_path_memo_equals_predicted_path(lab1):
+    """The worker's reused cell chain gives exactly predict_path's points, and is reused."""
+    from aislemind.service._path import PathMemo
+
+    grid = lab1.scenario.floorplan.grid
+    eng = Engine(grid, lab1.goals)
+    est = eng.template
+    hits = 0
+    for g in lab1.goals:
+        f, col = goal_field(est, g.id), est._goal_col[g.id]
+        memo = PathMemo()
+        for xy in lab1.xy[::2]:
+            start = (float(xy[0]), float(xy[1]))
+            before = None if memo.cells is None else (memo.cells, memo.pos)
+            got = memo.path(grid, goal_field(est, g.id), start, (g.x, g.y), est._fields, col)
+            hits += before is not None and memo.cells is before[0]
+            assert got == predicted_path(grid, f, start, (g.x, g.y))
+    assert hits > 0

@@ -34,6 +34,7 @@ from ._messages import (
     parse_pose,
     parse_robot_position,
 )
+from ._path import PathMemo, goal_field
 
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
@@ -143,6 +144,7 @@ class _Worker:
     seen: float  # monotonic seconds of the last accepted pose
     last_us: int  # timestamp of the last accepted pose
     header_id: int = 0
+    memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
 
 
 @dataclass
@@ -378,15 +380,14 @@ class Engine:
         return out
 
     def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
-        from ._path import goal_field, predicted_path
-
         path: list[tuple[float, float]] = []
         if e.state not in RESERVED_GOAL_IDS:
             est = w.est
             f = goal_field(est, e.state)
             if f is not None and est._last_xy is not None:
                 goal = est.graph.goals[est._goal_col[e.state]]
-                path = predicted_path(self.grid, f, est._last_xy, (goal.x, goal.y))
+                # predicted_path's points; the worker's last cell chain is reused when it can be
+                path = w.memo.path(self.grid, f, est._last_xy, (goal.x, goal.y), est._fields, est._goal_col[e.state])
         w.header_id += 1
         payload = {
             "headerId": w.header_id,

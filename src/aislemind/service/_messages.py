@@ -12,6 +12,11 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
+try:  # a fast JSON parser (Apache-2.0 OR MIT); the standard library's when it is missing
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - orjson is a dependency
+    _orjson = None
+
 __all__ = [
     "MAX_PAYLOAD",
     "REASONS",
@@ -68,6 +73,19 @@ def parse_json(payload: bytes) -> object:
     to infinity are refused (``non_finite``), as are payloads over :data:`MAX_PAYLOAD`."""
     if len(payload) > MAX_PAYLOAD:
         raise Rejected("oversized")
+    if _orjson is not None:
+        # orjson accepts a subset of what json.loads does (no NaN / Infinity literals, no BOM,
+        # no lone surrogates, UTF-8 only): anything it refuses goes to json.loads below, so the
+        # verdict and its reason are the standard library's. An integer beyond 64 bits comes
+        # back as a float: parse_pose re-reads a document whose headerId is one.
+        try:
+            return _orjson.loads(payload)
+        except _orjson.JSONDecodeError:
+            pass
+    return _stdlib_json(payload)
+
+
+def _stdlib_json(payload: bytes) -> object:
     try:
         return json.loads(payload, parse_constant=_no_constant)
     except Rejected:
@@ -135,11 +153,18 @@ def parse_timestamp(s: object) -> int:
     return (delta.days * 86400 + delta.seconds) * 1_000_000 + delta.microseconds
 
 
+_SECONDS: dict[int, str] = {}  # whole seconds since 1970: their ISO 8601 text
+
+
 def format_timestamp(us: int) -> str:
     """Integer microseconds since 1970 UTC as ISO 8601 with milliseconds or, when they do
     not suffice, microseconds: ``2026-12-15T10:00:00.100Z``."""
     s, frac = divmod(int(us), 1_000_000)
-    base = datetime.fromtimestamp(s, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S")
+    base = _SECONDS.get(s)
+    if base is None:  # once per second of poses (every intention formats two timestamps)
+        if len(_SECONDS) >= 4096:
+            _SECONDS.clear()
+        base = _SECONDS[s] = datetime.fromtimestamp(s, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S")
     return f"{base}.{frac // 1000:03d}Z" if frac % 1000 == 0 else f"{base}.{frac:06d}Z"
 
 
@@ -162,6 +187,8 @@ def parse_pose(payload: bytes, map_id: str | None = None) -> PoseMsg:
     Raises :class:`Rejected` (``unknown_map_id`` when it names a map other than ``map_id``).
     """
     obj = _object(parse_json(payload))
+    if isinstance(obj.get("headerId"), float) and _orjson is not None:
+        obj = _object(_stdlib_json(payload))  # an integer beyond 64 bits, read as a float by orjson
     ts = obj.get("timestamp")
     t_us = parse_timestamp(ts)
     x, y = _number(obj, "x"), _number(obj, "y")

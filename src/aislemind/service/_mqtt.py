@@ -110,7 +110,16 @@ def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, cli
     )
 
 
+try:  # a fast JSON serialiser (Apache-2.0 OR MIT); the standard library's when it is missing
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - orjson is a dependency
+    _orjson = None
+
+
 def _dump(payload: dict) -> bytes:
+    """``payload`` as compact JSON (orjson: ~10x faster than json.dumps, the same values)."""
+    if _orjson is not None:
+        return _orjson.dumps(payload)
     return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
 
 

@@ -11,12 +11,13 @@ probabilities, not this polyline).
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["goal_field", "predicted_path"]
+__all__ = ["PathMemo", "goal_field", "predicted_path"]
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -50,6 +51,24 @@ def _descend(field: NDArray[np.float32], r: int, c: int, max_steps: int) -> NDAr
         out[n, 0], out[n, 1] = r, c
         n += 1
     return out[:n]
+
+
+@njit(cache=True, nogil=True)
+def _polyline(cells: NDArray[np.int64], sx: float, sy: float, gx: float, gy: float, ox: float, oy: float,
+              res: float, cos: float, sin: float, tol: float) -> NDArray[np.float64]:  # pragma: no cover - jit
+    """The cell chain as world points (cell centres, as ``OccupancyGrid.cell_to_world``) with the
+    first replaced by the start (sx, sy) and the goal (gx, gy) appended, thinned by :func:`_simplify`."""
+    n = len(cells)
+    pts = np.empty((n + 1, 2))
+    for i in range(n):
+        u = (cells[i, 1] + 0.5) * res
+        v = (cells[i, 0] + 0.5) * res
+        pts[i, 0] = ox + cos * u - sin * v
+        pts[i, 1] = oy + sin * u + cos * v
+    pts[0, 0], pts[0, 1] = sx, sy
+    pts[n, 0], pts[n, 1] = gx, gy
+    keep = _simplify(pts, tol)
+    return pts[keep]
 
 
 @njit(cache=True, nogil=True)
@@ -116,15 +135,73 @@ def predicted_path(grid, field: NDArray[np.float32], start_xy, goal_xy, toleranc
         From the worker to the goal, both included; empty when the worker's cell does not
         reach the goal (off the map, or the field is infinite there).
     """
+    cells = _chain_from(grid, field, start_xy)
+    if cells is None:
+        return []
+    return _thin(grid, cells, start_xy, goal_xy, tolerance)
+
+
+def _start_cell(grid, start_xy) -> tuple[int, int]:
     rc = grid.world_to_continuous(np.asarray(start_xy, float))
-    r, c = int(math.floor(rc[0])), int(math.floor(rc[1]))
+    return int(math.floor(rc[0])), int(math.floor(rc[1]))
+
+
+def _chain_from(grid, field, start_xy, r: int | None = None, c: int | None = None) -> NDArray[np.int64] | None:
+    if r is None or c is None:
+        r, c = _start_cell(grid, start_xy)
     rows, cols = field.shape
     if not (0 <= r < rows and 0 <= c < cols) or not math.isfinite(float(field[r, c])):
-        return []
-    cells = _descend(field, r, c, rows * cols)
-    pts = grid.cell_to_world(cells)
-    pts[0] = np.asarray(start_xy, float)
-    pts = np.vstack([pts, np.asarray(goal_xy, float)[None, :]])
+        return None
+    return _descend(field, r, c, rows * cols)
+
+
+def _thin(grid, cells, start_xy, goal_xy, tolerance: float | None) -> list[tuple[float, float]]:
     tol = 2.0 * grid.resolution if tolerance is None else float(tolerance)
-    keep = _simplify(pts, tol)
-    return [(float(x), float(y)) for x, y in pts[keep]]
+    ox, oy, _ = grid.origin
+    pts = _polyline(cells, float(start_xy[0]), float(start_xy[1]), float(goal_xy[0]), float(goal_xy[1]),
+                    float(ox), float(oy), float(grid.resolution), float(grid._cos), float(grid._sin), tol)
+    return list(map(tuple, pts.tolist()))
+
+
+class PathMemo:
+    """One worker's last cell chain, so that the next predicted path usually costs no descent.
+
+    The steepest descent from a cell is fixed by the field, so from a cell on the last chain
+    (a worker walking towards the goal steps along it) the new chain is that chain's tail: the
+    result equals :func:`predicted_path` exactly, and only the thinning is redone.
+    """
+
+    __slots__ = ("owner", "col", "cells", "pos")
+    LOOKAHEAD = 32  # cells of the last chain searched for the worker's new cell
+
+    def __init__(self) -> None:
+        self.owner: weakref.ref | None = None
+        self.col = -1
+        self.cells: NDArray[np.int64] | None = None
+        self.pos = 0
+
+    def path(self, grid, field, start_xy, goal_xy, owner, col: int, tolerance: float | None = None) -> list[tuple[float, float]]:
+        """:func:`predicted_path` (the same points), reusing the last chain when ``field`` is
+        row ``col`` of the same array ``owner`` (the estimator's field stack) as last time."""
+        r, c = _start_cell(grid, start_xy)
+        cells = None
+        if self.cells is not None and self.col == col and self.owner is not None and self.owner() is owner:
+            k = _find(self.cells, self.pos, r, c, self.LOOKAHEAD)
+            if k >= 0:
+                self.pos = k
+                cells = self.cells[k:]
+        if cells is None:
+            cells = _chain_from(grid, field, start_xy, r, c)
+            self.owner, self.col, self.cells, self.pos = weakref.ref(owner), col, cells, 0
+            if cells is None:
+                return []
+        return _thin(grid, cells, start_xy, goal_xy, tolerance)
+
+
+@njit(cache=True, nogil=True)
+def _find(cells: NDArray[np.int64], start: int, r: int, c: int, lookahead: int) -> int:  # pragma: no cover - jit
+    """Index of cell (r, c) in ``cells[start:start + lookahead]``, or -1."""
+    for i in range(start, min(len(cells), start + lookahead)):
+        if cells[i, 0] == r and cells[i, 1] == c:
+            return i
+    return -1
