@@ -15,7 +15,7 @@ from .._buckets import bucket_points
 from .._errors import GoalError
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
-from ..graph._distances import robot_points
+from .._validation import as_goal_arg, as_robots, check_estimator_args
 from ..graph._field import walking_distance_field
 from ..io._report import SkipReport
 from ._estimate import Estimate
@@ -76,6 +76,7 @@ class Estimator:
     """
 
     def __init__(self, graph: VoronoiGraph, params: Params | None = None) -> None:
+        check_estimator_args(graph, params)  # InputError, not an AttributeError deep inside
         self.params = params or Params()
         p = self.params
         ang = 2.0 * np.pi * np.arange(p.n_positions) / p.n_positions
@@ -169,6 +170,7 @@ class Estimator:
 
     def add_goal(self, goal: Goal | str) -> None:
         """Make a goal active now (GUIDE step 14). A new :class:`Goal` is linked into the graph."""
+        goal = as_goal_arg(goal)  # GoalError for anything but a Goal or an id
         gid = goal if isinstance(goal, str) else goal.id
         if gid not in self._goal_col:
             if isinstance(goal, str):
@@ -227,7 +229,7 @@ class Estimator:
         try:
             t, x, y = float(t), float(x), float(y)
             theta_f = None if theta is None else float(theta)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             self.report.add("pose with a non-numeric value")
             return None
         if not (math.isfinite(t) and math.isfinite(x) and math.isfinite(y)) or (theta_f is not None and not math.isfinite(theta_f)):
@@ -237,7 +239,7 @@ class Estimator:
             self.report.add("pose whose time does not advance")
             return None
         if robots is not None:
-            pts = robot_points(robots)
+            pts = as_robots(robots, self.report)  # InputError for a bad shape; NaN rows dropped and counted
             if not np.array_equal(pts, self._robots):  # fleets often report unchanged positions
                 self._robots = pts
                 self._dist.update(pts)
