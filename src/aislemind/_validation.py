@@ -11,7 +11,8 @@ import math
 import os
 import re
 import stat
-from collections.abc import Mapping, Sequence
+from collections import deque
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -23,6 +24,7 @@ from pydantic import BaseModel, BeforeValidator, ValidationError
 from ._errors import AislemindError, InputError, MapError
 
 M = TypeVar("M", bound=BaseModel)
+T = TypeVar("T")
 
 __all__ = [
     "DEFAULT_MAX_CELLS",
@@ -37,6 +39,7 @@ __all__ = [
     "parse_decimal",
     "prepare_output",
     "read_yaml",
+    "skip_time_outliers",
     "validate",
     "write_text",
 ]
@@ -378,3 +381,87 @@ def write_text(path: str | Path, text: str, what: str = "output") -> None:
             fh.write(text)
     except OSError as exc:
         raise InputError(f"{path}: cannot write the {what} ({exc.strerror or exc})") from None
+
+
+# -- time stamps ----------------------------------------------------------------------------
+OUTLIER_WINDOW = 10
+"""Records looked ahead to tell a glitched time stamp from a real jump of the clock."""
+
+
+def skip_time_outliers(
+    records: Iterable[tuple[float, T]], report: Any = None, reason: str = "record whose time is far ahead of the records after it (an outlier)",
+    window: int = OUTLIER_WINDOW,
+) -> Iterator[tuple[float, T]]:
+    """Drop records whose time stamp runs far ahead of the records that follow (a glitch
+    such as t = 1e9 in a 10 Hz stream), so that one bad stamp does not become the clock
+    that every later record is behind.
+
+    ``records`` yields ``(t, item)``. A record at time t is an outlier when one of the
+    next ``window`` records, at u, lies between the last record kept (at s) and it, and
+    t is more than :data:`OUTLIER_RATIO` times farther ahead of u than u is of s. A
+    small step back (jitter, one late record) is left to the caller's "time does not
+    advance" rule. Records are yielded in order, lazily (at most ``window + 1`` held);
+    outliers are counted in ``report`` (``report.add(reason, line)``, the line from
+    ``item[0]``). Non-finite times pass through for the caller to count.
+    """
+    buf: deque[tuple[float, T]] = deque()
+    last = -math.inf
+    it = iter(records)
+    exhausted = False
+    while True:
+        while not exhausted and len(buf) <= window:
+            try:
+                buf.append(next(it))
+            except StopIteration:
+                exhausted = True
+        if not buf:
+            return
+        t, item = buf.popleft()
+        if math.isfinite(t) and t > last and _ahead(t, last, [u for u, _ in buf]):
+            if report is not None:
+                report.add(reason, _line_of(item))
+            continue
+        if math.isfinite(t) and t > last:
+            last = t
+        yield t, item
+
+
+OUTLIER_RATIO = 10.0
+
+
+def _ahead(t: float, last: float, later: list[float]) -> bool:
+    """Whether t runs far ahead of the later times, seen from the last kept time."""
+    below = [u for u in later if math.isfinite(u) and last < u < t]
+    if not below:
+        return False
+    lo = last if math.isfinite(last) else min(below)  # the first record: pace from the ones after it
+    return any(u > lo and t - u > OUTLIER_RATIO * (u - lo) for u in below)
+
+
+def _line_of(item: object) -> int | None:
+    line = getattr(item, "line", None)
+    if line is None and isinstance(item, tuple) and item and isinstance(item[0], int):
+        line = item[0]
+    return line if isinstance(line, int) else None
+
+
+# -- the estimator's arguments ---------------------------------------------------------------
+def check_estimator_args(graph: object, params: object) -> None:
+    """``Estimator(graph, params)``: a :class:`VoronoiGraph` and a :class:`Params` (or None)."""
+    from .estimation._params import Params
+    from .graph import VoronoiGraph
+
+    if not isinstance(graph, VoronoiGraph):
+        raise InputError(f"Estimator needs a VoronoiGraph (build_graph(grid, goals)), not {type(graph).__name__}")
+    if params is not None and not isinstance(params, Params):
+        raise InputError(f"Estimator params must be a Params (Params.preset(name)), not {type(params).__name__}")
+
+
+def as_goal_arg(goal: object) -> Any:
+    """``add_goal(goal)``: a :class:`Goal` or the id (str) of one in the graph; else GoalError."""
+    from ._errors import GoalError
+    from .graph import Goal
+
+    if isinstance(goal, (Goal, str)):
+        return goal
+    raise GoalError(f"add_goal needs a Goal or a goal id (str), not {type(goal).__name__} {cut(goal)}")

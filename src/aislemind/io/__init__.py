@@ -3,11 +3,12 @@
 from ._graph_json import graph_to_json
 from ._poses import EstimateWriter, Poses, read_poses, write_poses
 from ._report import SkipReport
-from ._robots import RobotTrack, read_robots, write_robots
+from ._robots import RobotStream, RobotTrack, read_robots, write_robots
 
 __all__ = [
     "EstimateWriter",
     "Poses",
+    "RobotStream",
     "RobotTrack",
     "SkipReport",
     "graph_to_json",

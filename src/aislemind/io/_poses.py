@@ -5,7 +5,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
@@ -14,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import InputError
+from .._validation import cut, parse_decimal, skip_time_outliers
 from ._report import SkipReport
 
 if TYPE_CHECKING:
@@ -24,29 +26,40 @@ __all__ = ["Poses", "read_poses", "write_poses", "EstimateWriter"]
 
 @dataclass(frozen=True, eq=False)
 class Poses:
-    """A worker's poses: t (s), x, y (m), theta (rad; NaN where the file had none)."""
+    """A worker's poses: t (s), x, y (m), theta (rad; NaN where the file had none).
+
+    ``theta_blank`` marks the rows whose theta cell was empty: their heading is the
+    direction of motion, as for a file without a theta column.
+    """
 
     t: NDArray[np.float64]
     x: NDArray[np.float64]
     y: NDArray[np.float64]
     theta: NDArray[np.float64]
     has_theta: bool
+    theta_blank: NDArray[np.bool_] | None = None
 
     def __len__(self) -> int:
         return len(self.t)
 
     def rows(self):
-        """Iterate ``(t, x, y, theta or None)``."""
-        for t, x, y, th in zip(self.t, self.x, self.y, self.theta):
-            yield float(t), float(x), float(y), (float(th) if self.has_theta else None)
+        """Iterate ``(t, x, y, theta or None)``; None: the direction of motion."""
+        blank = self.theta_blank if self.theta_blank is not None else np.zeros(len(self.t), bool)
+        for t, x, y, th, b in zip(self.t, self.x, self.y, self.theta, blank):
+            yield float(t), float(x), float(y), (float(th) if self.has_theta and not b else None)
 
 
 def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
     """Read a poses CSV with header ``t,x,y[,theta]`` (seconds, metres, radians).
 
-    Rows that cannot be parsed (wrong number of fields, a non-numeric value) are
-    skipped and counted. NaN and infinite values are kept: the estimator skips
-    and counts them, as it does time going backwards and poses off the floor.
+    UTF-8, with or without a byte order mark. Values must be plain decimal numbers
+    (``12``, ``-0.5``, ``1e3``; ``nan`` and ``inf`` too): rows that cannot be parsed
+    (wrong number of fields, anything else such as ``1_000``) are skipped and
+    counted. An empty theta cell means "the direction of motion". A row whose time
+    runs ahead of the rows after it (a glitched stamp such as t = 1e9) is skipped
+    and counted, so that it does not become the clock that every later row is
+    behind. NaN and infinite values are kept: the estimator skips and counts them,
+    as it does time going backwards and poses off the floor.
 
     Raises
     ------
@@ -56,7 +69,7 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
     path = Path(path)
     report = SkipReport(path.name)
     try:
-        fh = path.open(newline="")
+        fh = path.open(newline="", encoding="utf-8-sig")
     except OSError as exc:
         raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
     with fh:
@@ -66,15 +79,19 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
         except StopIteration:
             raise InputError(f"{path}: empty poses file (expected a header t,x,y[,theta])") from None
         except (csv.Error, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: not a CSV file ({exc})") from None
+            raise InputError(f"{path}: not a CSV file ({cut(str(exc), 120)})") from None
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
         names = [h.strip().lower() for h in header]
         missing = [c for c in ("t", "x", "y") if c not in names]
         if missing:
-            raise InputError(f"{path}: missing column {', '.join(repr(m) for m in missing)} (header is {','.join(header)})")
+            raise InputError(
+                f"{path}: missing column {', '.join(repr(m) for m in missing)} (header is {cut(','.join(header), 120)})"
+            )
         it, ix, iy = names.index("t"), names.index("x"), names.index("y")
         ith = names.index("theta") if "theta" in names else None
-        cols: list[list[float]] = [[], [], [], []]
-        try:
+
+        def parsed():
             for lineno, row in enumerate(reader, start=2):
                 if not row or all(not c.strip() for c in row):
                     continue
@@ -82,17 +99,29 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
                     report.add("row with the wrong number of fields", lineno)
                     continue
                 try:
-                    vals = [float(row[i]) for i in (it, ix, iy)]
-                    th = float(row[ith]) if ith is not None and row[ith].strip() else math.nan
+                    vals = [parse_decimal(row[i]) for i in (it, ix, iy)]
+                    blank = ith is None or not row[ith].strip()
+                    th = math.nan if blank else parse_decimal(row[ith])
                 except ValueError:
-                    report.add("row with a non-numeric value", lineno)
+                    report.add("row with a non-numeric value (only plain decimal numbers are read)", lineno)
                     continue
-                for c, v in zip(cols, [*vals, th]):
+                yield vals[0], (lineno, vals[1], vals[2], th, blank)
+
+        cols: list[list[float]] = [[], [], [], []]
+        blanks: list[bool] = []
+        try:
+            for t, (_, x, y, th, blank) in skip_time_outliers(
+                parsed(), report, "row whose time is far ahead of the rows after it (an outlier)"
+            ):
+                for c, v in zip(cols, (t, x, y, th)):
                     c.append(v)
+                blanks.append(blank)
         except (csv.Error, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: unreadable CSV ({exc})") from None
+            raise InputError(f"{path}: unreadable CSV ({cut(str(exc), 120)})") from None
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
     arr = [np.array(c, dtype=float) for c in cols]
-    return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None), report
+    return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.array(blanks, dtype=bool)), report
 
 
 def write_poses(path: str | Path, t: Sequence[float], x: Sequence[float], y: Sequence[float], theta: Sequence[float]) -> None:
@@ -116,13 +145,32 @@ class EstimateWriter:
         self.path = Path(path)
         self.goal_ids = list(goal_ids)
         self.jsonl = self.path.suffix.lower() in (".jsonl", ".json", ".ndjson")
-        self._fh: IO[str] = self.path.open("w", newline="")
-        if not self.jsonl:
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow(["t", "state", *(f"p_{g}" for g in self.goal_ids), "p_unknown", "p_irrational"])
+        try:
+            self._fh: IO[str] = self.path.open("w", newline="")
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write the estimates ({exc.strerror or exc})") from None
         self.count = 0
+        with self._os_errors():
+            if not self.jsonl:
+                self._csv = csv.writer(self._fh)
+                self._csv.writerow(["t", "state", *(f"p_{g}" for g in self.goal_ids), "p_unknown", "p_irrational"])
+
+    @contextmanager
+    def _os_errors(self) -> Iterator[None]:
+        try:
+            yield
+        except OSError as exc:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            raise InputError(f"{self.path}: cannot write the estimates ({exc.strerror or exc})") from None
 
     def write(self, e: Estimate) -> None:
+        with self._os_errors():
+            self._write(e)
+
+    def _write(self, e: Estimate) -> None:
         if self.jsonl:
             rec = {
                 "t": round(e.t, 6),
@@ -140,7 +188,9 @@ class EstimateWriter:
         self.count += 1
 
     def close(self) -> None:
-        self._fh.close()
+        if not self._fh.closed:
+            with self._os_errors():
+                self._fh.close()
 
     def __enter__(self) -> EstimateWriter:
         return self
