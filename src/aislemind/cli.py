@@ -463,10 +463,11 @@ HttpFpsOpt = Annotated[float, typer.Option(help="Dashboard live frames per secon
 
 
 def _http_settings(http: str | None, token: str | None, fps: float, *, optional: bool = False) -> Any:
-    """``--http`` as the dashboard's settings (None: no dashboard); checked before anything starts."""
+    """``--http`` as the dashboard's settings (None: no dashboard), its socket bound before anything
+    starts; ``optional`` (live-demo): no dashboard without the web extra, any free port if this one is taken."""
     if http is None or http.lower() in ("off", "none", ""):
         return None
-    from .service._http import parse_http, web_available
+    from .service._http import listen, parse_http, web_available
 
     if not web_available():
         if optional:
@@ -475,18 +476,17 @@ def _http_settings(http: str | None, token: str | None, fps: float, *, optional:
         from ._errors import ParameterError
 
         raise ParameterError("--http needs the web extra: pip install 'aislemind[web]'")
-    return parse_http(http, token, fps)
+    return listen(parse_http(http, token, fps), any_port=optional)
 
 
-async def _run_service(svc: Any, http_settings: Any, stop: Any, any_port: bool = False) -> None:
+async def _run_service(svc: Any, http_settings: Any, stop: Any) -> None:
     """``svc.run(stop)``, with the dashboard beside it on the same loop when ``http_settings`` is given."""
     if http_settings is None:
         await svc.run(stop)
         return
     from .service._http import serve_with_dashboard
 
-    await serve_with_dashboard(svc, http_settings, stop, lambda url: err.print(f"aislemind: dashboard on {url}", markup=False),
-                               any_port=any_port)
+    await serve_with_dashboard(svc, http_settings, stop, lambda url: err.print(f"aislemind: dashboard on {url}", markup=False))
 
 
 async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, keepalive: int) -> Any:
@@ -714,7 +714,7 @@ def live_demo(
             async with contextlib.AsyncExitStack() as stack:
                 b = await _broker_or_embedded(stack, settings, None, 30)
                 svc = Service(engine, b, stats_interval=2.0)
-                serve_task = asyncio.create_task(_run_service(svc, http_settings, stop, any_port=True))
+                serve_task = asyncio.create_task(_run_service(svc, http_settings, stop))
                 watch = await stack.enter_async_context(make_client(b))
                 await watch.subscribe(f"aislemind/v1/{site}/#")
                 truth = "-"

@@ -32,7 +32,7 @@ import math
 import os
 import socket
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from ._engine import Engine
     from ._mqtt import BrokerSettings, Service
 
-__all__ = ["TOKEN_ENV", "Dashboard", "HttpSettings", "parse_http", "serve_with_dashboard", "web_available"]
+__all__ = ["TOKEN_ENV", "Dashboard", "HttpSettings", "listen", "parse_http", "serve_with_dashboard", "web_available"]
 
 log = logging.getLogger("aislemind.service")
 
@@ -67,12 +67,15 @@ class HttpSettings:
         Bearer token required on the API, ``/metrics`` and the WebSocket.
     fps : float
         Live frames per second sent to each page.
+    sock : socket.socket or None
+        A listening socket already bound to ``host:port`` (see :func:`listen`).
     """
 
     host: str = "127.0.0.1"
     port: int = 8080
     token: str | None = None
     fps: float = 5.0
+    sock: socket.socket | None = field(default=None, repr=False, compare=False)
 
     @property
     def loopback(self) -> bool:
@@ -128,6 +131,42 @@ def parse_http(text: str, token: str | None = None, fps: float = 5.0) -> HttpSet
             f"--http {text}: binding beyond loopback needs a token (--http-token or {TOKEN_ENV})"
         )
     return settings
+
+
+def listen(settings: HttpSettings, any_port: bool = False) -> HttpSettings:
+    """``settings`` with a socket bound and listening, so that a taken port is a one-line
+    error before the service starts.
+
+    Parameters
+    ----------
+    settings : HttpSettings
+    any_port : bool
+        When the port is taken, listen on one the OS picks instead (``live-demo``).
+
+    Raises
+    ------
+    ParameterError
+        The address cannot be bound (taken, not an address of this machine, ...).
+    """
+    if settings.sock is not None:
+        return settings
+    host = settings.host
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    ports = [settings.port, 0] if any_port and settings.port != 0 else [settings.port]
+    for k, port in enumerate(ports):
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            sock.close()
+            if k + 1 < len(ports):
+                continue
+            raise ParameterError(f"--http {host}:{settings.port}: cannot listen ({exc.strerror or exc})") from None
+        sock.listen(128)
+        sock.setblocking(False)
+        return replace(settings, port=int(sock.getsockname()[1]), sock=sock)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def web_available() -> bool:
@@ -639,22 +678,12 @@ class Dashboard:
                     self.frames_dropped += 1
 
     def bind(self) -> None:
-        """Bind the listening socket now (so a taken port is a one-line error at startup)."""
+        """Bind the listening socket now, if :func:`listen` has not (a taken port: :class:`ParameterError`)."""
         if self._sock is not None:
             return
-        host = self.settings.host
-        family = socket.AF_INET6 if ":" in host else socket.AF_INET
-        sock = socket.socket(family, socket.SOCK_STREAM)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind((host, self.settings.port))
-        except OSError as exc:
-            sock.close()
-            raise ParameterError(f"--http {host}:{self.settings.port}: cannot listen ({exc.strerror or exc})") from None
-        sock.listen(128)
-        sock.setblocking(False)
-        self._sock = sock
-        self._port = int(sock.getsockname()[1])
+        self.settings = listen(self.settings)
+        self._sock = self.settings.sock
+        self._port = self.settings.port
 
     async def run(self, stop: asyncio.Event) -> None:
         """Serve until ``stop`` is set (binds first if :meth:`bind` was not called)."""
@@ -692,8 +721,8 @@ class _Unavailable(Exception):
     """The broker could not take a goal message (answered 503)."""
 
 
-async def serve_with_dashboard(service: "Service", settings: HttpSettings, stop: asyncio.Event, announce=None,
-                               any_port: bool = False) -> "Dashboard":
+async def serve_with_dashboard(service: "Service", settings: HttpSettings, stop: asyncio.Event,
+                               announce=None) -> "Dashboard":
     """Run ``service`` and its dashboard on this loop until ``stop`` is set.
 
     Parameters
@@ -703,8 +732,6 @@ async def serve_with_dashboard(service: "Service", settings: HttpSettings, stop:
     stop : asyncio.Event
     announce : callable, optional
         Called with the dashboard's URL once it listens.
-    any_port : bool
-        When the port is taken, listen on one the OS picks instead of failing (``live-demo``).
 
     Returns
     -------
@@ -712,13 +739,7 @@ async def serve_with_dashboard(service: "Service", settings: HttpSettings, stop:
         The dashboard that ran (its counters).
     """
     dash = Dashboard(service.engine, service.broker, settings, service)
-    try:
-        dash.bind()
-    except ParameterError:
-        if not any_port:
-            raise
-        dash.settings = HttpSettings(settings.host, 0, settings.token, settings.fps)
-        dash.bind()
+    dash.bind()
     if announce is not None:
         announce(dash.url)
     await asyncio.gather(service.run(stop), dash.run(stop))
