@@ -19,7 +19,7 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from ._errors import AislemindError, GoalError
+from ._errors import AislemindError, GoalError, ParameterError
 
 app = typer.Typer(
     add_completion=False,
@@ -75,6 +75,10 @@ def resolve_goals(goals: str | None, map_source: str) -> Path | None:
 
 
 MapOpt = Annotated[str, typer.Option("--map", "-m", help="ROS map YAML, layout YAML, or a built-in layout name.")]
+MaxCellsOpt = Annotated[
+    int | None,
+    typer.Option(help="Refuse maps of more cells, before allocating (default: $AISLEMIND_MAX_CELLS or 40000000, about 4 GB).", min=1),
+]
 
 
 @app.command()
@@ -91,27 +95,36 @@ def graph(
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
     worker_width: Annotated[float, typer.Option(help="Robots cut only where they leave less free width beside them, metres.")] = 0.6,
     goal_tolerance: Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")] = 0.5,
+    max_cells: MaxCellsOpt = None,
 ) -> None:
     """Build the Voronoi graph of a floorplan with path distances to the goals."""
     with _user_errors():
+        from ._validation import check_number, prepare_output, write_text
         from .graph import PathDistances, build_graph, load_goals
-        from .io import graph_to_json, read_robots
+        from .io import RobotStream, graph_to_json
         from .maps import load_map
 
-        fp = load_map(map, resolution=resolution)
+        check_number("--at", at, error=ParameterError)
+        for name, v in (("--goal-tolerance", goal_tolerance), ("--robot-radius", robot_radius), ("--worker-width", worker_width)):
+            check_number(name, v, lo=0, error=ParameterError)
+        for name, v in (("--node-spacing", node_spacing), ("--resolution", resolution)):
+            check_number(name, v, lo=0, lo_open=True, error=ParameterError)
+        prepare_output(output, robots, what="graph")
+        if png is not None:
+            prepare_output(png, robots, what="picture")
+        fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         g = build_graph(fp.grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
         if robots is not None:
-            track, report = read_robots(robots)
-            if report:
-                err.print(f"aislemind: warning: {report.summary()}", markup=False)
-            robot_xy = track.at(at)
+            with RobotStream(robots) as track:  # read up to --at only
+                robot_xy = track.at(at)
+            if track.report:
+                err.print(f"aislemind: warning: {track.report.summary()}", markup=False)
             dist.update(robot_xy)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(graph_to_json(g, dist)))
+        write_text(output, json.dumps(graph_to_json(g, dist)), "graph")
         n_blocked = int(dist.blocked.sum())
         out.print(
             f"graph: {g.n_nodes} nodes, {g.n_edges} edges, {g.cycle_rank()} independent cycles, "
@@ -121,7 +134,6 @@ def graph(
         if png is not None:
             from .viz import save_graph_png
 
-            png.parent.mkdir(parents=True, exist_ok=True)
             save_graph_png(g, png, robots=robot_xy, robot_radius=robot_radius, blocked=dist.blocked)
             out.print(f"picture -> {png}", markup=False)
 
@@ -136,17 +148,22 @@ def estimate(
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
     preset: Annotated[str, typer.Option(help="Parameter preset: default, paper, paper-euclidean or geodesic (aislemind 0.1).")] = "default",
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    max_cells: MaxCellsOpt = None,
 ) -> None:
     """Estimate the worker's intention at every update of a pose file."""
     with _user_errors():
         from .estimation import Estimator, Params
         from .graph import build_graph, load_goals
-        from .io import EstimateWriter, read_poses, read_robots
+        from .io import EstimateWriter, RobotStream, read_poses
         from .maps import load_map
 
         base = Params.preset(preset)
         prm = Params.from_yaml(params, base) if params is not None else base
-        fp = load_map(map, resolution=resolution)
+        from ._validation import check_number, prepare_output
+
+        check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
+        prepare_output(output, poses, robots, what="estimates")
+        fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         if goals_path is None:
             raise GoalError(f"{map}: no goals given (use --goals GOALS.yaml)")
@@ -154,13 +171,13 @@ def estimate(
         g = build_graph(fp.grid, goal_list, node_spacing=prm.node_spacing)
         pose_data, pose_report = read_poses(poses)
         track = None
+        reports = [pose_report]
         if robots is not None:
-            track, robot_report = read_robots(robots)
-            if robot_report:
-                err.print(f"aislemind: warning: {robot_report.summary()}", markup=False)
+            track = RobotStream(robots)  # read in step with the poses: bounded memory
+            reports.append(track.report)  # complete once the poses are done: printed after them
         est = Estimator(g, prm)
-        output.parent.mkdir(parents=True, exist_ok=True)
         frame = -2
+        quiet = 0  # poses taken that did not trigger an update
         with EstimateWriter(output, [gl.id for gl in g.goals]) as writer:
             for t, x, y, th in _progress(pose_data.rows(), len(pose_data), "estimating"):
                 rob = None
@@ -168,14 +185,22 @@ def estimate(
                     k = track.frame_index(t) if np.isfinite(t) else frame
                     if k != frame:
                         frame, rob = k, track.at(t)
+                before = est.report.total
                 e = est.update(t, x, y, th, rob)
                 if e is not None:
                     writer.write(e)
+                elif est.report.total == before:
+                    quiet += 1
         est.report.source = str(poses.name)
-        for rep in (pose_report, est.report):
+        for rep in (*reports, est.report):
             if rep:
                 err.print(f"aislemind: warning: {rep.summary()}", markup=False)
-        out.print(f"estimate: {len(pose_data)} poses, {writer.count} updates -> {output}", markup=False)
+        skipped = len(pose_data) - writer.count - quiet
+        out.print(
+            f"estimate: {len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
+            f"(same cell, no turn), {skipped} skipped or re-referenced (see the warnings) -> {output}",
+            markup=False,
+        )
 
 
 def _progress(items, total: int, label: str):
