@@ -140,18 +140,23 @@ def graph(
 
 @app.command()
 def estimate(
-    map: MapOpt,
-    poses: Annotated[Path, typer.Option(help="Poses CSV with header t,x,y[,theta] (s, m, rad).")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Estimates to write: .csv or .jsonl.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Estimates to write: .csv or .jsonl (one per person for people_msgs: OUT-NAME.csv).")],
+    map: Annotated[str | None, typer.Option("--map", "-m", help="ROS map YAML, layout YAML, or a built-in layout name (or --map-topic).")] = None,
+    poses: Annotated[Path | None, typer.Option(help="Poses CSV with header t,x,y[,theta] (s, m, rad).")] = None,
     goals: Annotated[str | None, typer.Option(help="Goals YAML (default: a built-in map's own goals).")] = None,
     robots: Annotated[Path | None, typer.Option(help="Robots JSON Lines file.")] = None,
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides).")] = None,
     preset: Annotated[str, typer.Option(help="Parameter preset: default, paper, paper-euclidean or geodesic (aislemind 0.1).")] = "default",
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    bag: Annotated[Path | None, typer.Option(help="ROS bag instead of --poses / --robots: rosbag2 directory or file (sqlite3, MCAP) or ROS 1 .bag.")] = None,
+    pose_topic: Annotated[str | None, typer.Option(help="Bag topic of the worker poses (PoseStamped, PoseWithCovarianceStamped, Odometry or people_msgs/People).")] = None,
+    robots_topic: Annotated[list[str] | None, typer.Option(help="Bag topic of robot positions (Odometry / PoseStamped per robot, or PoseArray); repeatable.")] = None,
+    map_topic: Annotated[str | None, typer.Option(help="Bag topic of a nav_msgs/OccupancyGrid floorplan (when no --map).")] = None,
     max_cells: MaxCellsOpt = None,
 ) -> None:
-    """Estimate the worker's intention at every update of a pose file."""
+    """Estimate the worker's intention at every update of a pose file or a ROS bag."""
     with _user_errors():
+        from ._errors import MapError, ParameterError
         from .estimation import Estimator, Params
         from .graph import build_graph, load_goals
         from .io import EstimateWriter, RobotStream, read_poses
@@ -163,44 +168,71 @@ def estimate(
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         prepare_output(output, poses, robots, what="estimates")
-        fp = load_map(map, resolution=resolution, max_cells=max_cells)
-        goals_path = resolve_goals(goals, map)
+        sets, reports, track, grid = {}, [], None, None
+        if bag is not None:
+            from .io._bag import read_bag
+
+            if poses is not None or robots is not None:
+                raise ParameterError("--bag replaces --poses and --robots (use --pose-topic, --robots-topic)")
+            if map is not None and map_topic is not None:
+                raise ParameterError("give --map or --map-topic, not both")
+            data = read_bag(bag, pose_topic or "", robots_topic or (), map_topic)
+            sets, track, grid = data.workers, data.robots, data.grid
+            reports.append(data.report)
+        elif poses is None:
+            raise ParameterError("give --poses POSES.csv or --bag BAG --pose-topic TOPIC")
+        if map is None and grid is None:
+            raise MapError("no floorplan: give --map (or --map-topic with --bag)")
+        fp = load_map(map, resolution=resolution, max_cells=max_cells) if map is not None else None
+        goals_path = resolve_goals(goals, map if map is not None else "")
         if goals_path is None:
-            raise GoalError(f"{map}: no goals given (use --goals GOALS.yaml)")
-        goal_list = load_goals(goals_path, fp.layout)
-        g = build_graph(fp.grid, goal_list, node_spacing=prm.node_spacing)
-        pose_data, pose_report = read_poses(poses)
-        track = None
-        reports = [pose_report]
-        if robots is not None:
-            track = RobotStream(robots)  # read in step with the poses: bounded memory
-            reports.append(track.report)  # complete once the poses are done: printed after them
-        est = Estimator(g, prm)
-        frame = -2
-        quiet = 0  # poses taken that did not trigger an update
-        with EstimateWriter(output, [gl.id for gl in g.goals]) as writer:
-            for t, x, y, th in _progress(pose_data.rows(), len(pose_data), "estimating"):
-                rob = None
-                if track is not None:
-                    k = track.frame_index(t) if np.isfinite(t) else frame
-                    if k != frame:
-                        frame, rob = k, track.at(t)
-                before = est.report.total
-                e = est.update(t, x, y, th, rob)
-                if e is not None:
-                    writer.write(e)
-                elif est.report.total == before:
-                    quiet += 1
-        est.report.source = str(poses.name)
-        for rep in (*reports, est.report):
-            if rep:
-                err.print(f"aislemind: warning: {rep.summary()}", markup=False)
-        skipped = len(pose_data) - writer.count - quiet
-        out.print(
-            f"estimate: {len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
-            f"(same cell, no turn), {skipped} skipped or re-referenced (see the warnings) -> {output}",
-            markup=False,
-        )
+            raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
+        goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
+        g = build_graph(fp.grid if fp is not None else grid, goal_list, node_spacing=prm.node_spacing)
+        if poses is not None:
+            pose_data, pose_report = read_poses(poses)
+            sets, reports = {poses.name: pose_data}, [pose_report]
+            if robots is not None:
+                track = RobotStream(robots)  # read in step with the poses: bounded memory
+                reports.append(track.report)  # complete once the poses are done: printed after them
+        per_person = bag is not None and data.people
+        for name, pose_data in sets.items():
+            dest = output.with_name(f"{output.stem}-{_file_safe(name)}{output.suffix}") if per_person else output
+            est = Estimator(g, prm)
+            frame = -2
+            quiet = 0  # poses taken that did not trigger an update
+            with EstimateWriter(dest, [gl.id for gl in g.goals]) as writer:
+                for t, x, y, th in _progress(pose_data.rows(), len(pose_data), "estimating"):
+                    rob = None
+                    if track is not None:
+                        k = track.frame_index(t) if np.isfinite(t) else frame
+                        if k != frame:
+                            frame, rob = k, track.at(t)
+                    before = est.report.total
+                    e = est.update(t, x, y, th, rob)
+                    if e is not None:
+                        writer.write(e)
+                    elif est.report.total == before:
+                        quiet += 1
+            est.report.source = name
+            for rep in (*reports, est.report):
+                if rep:
+                    err.print(f"aislemind: warning: {rep.summary()}", markup=False)
+            reports = []
+            who = f"{name}: " if per_person else ""
+            skipped = len(pose_data) - writer.count - quiet
+            out.print(
+                f"estimate: {who}{len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
+                f"(same cell, no turn), {skipped} skipped or re-referenced (see the warnings) -> {dest}",
+                markup=False,
+            )
+
+
+def _file_safe(name: str) -> str:
+    """A person's name as part of a file name."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "person"
 
 
 def _progress(items, total: int, label: str):
