@@ -80,9 +80,4 @@ def graph_for(layout: Layout, goals, params: am.estimation.Params):
 
 
 def run(est, poses, robots=None):
-    out = []
-    for t, x, y, th in poses:
-        e = est.update(t, x, y, th, robots)
-        if e is not None:
-            out.append(e)
-    return out
+    return est.run(poses, robots)

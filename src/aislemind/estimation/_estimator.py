@@ -6,13 +6,14 @@ import math
 import os
 import warnings
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _jit
 from .._buckets import bucket_points
-from .._errors import GoalError
+from .._errors import GoalError, InputError
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
 from .._validation import as_goal_arg, as_robots, check_estimator_args
@@ -33,6 +34,18 @@ _SHARED = frozenset(
     {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
      "_node_buckets", "_fields", "_field_cache"}
 )
+
+
+def _is_points(robots: object) -> bool:
+    """Whether ``robots`` is one frame of robot positions ((k, 2) numbers) rather than a
+    sequence of frames (one per pose, entries arrays or None)."""
+    if isinstance(robots, np.ndarray):
+        return robots.dtype != object and (robots.ndim == 2 or robots.size == 0)
+    try:
+        a = np.asarray(robots, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return a.ndim == 2 or a.size == 0
 
 
 def _warn_if_many(n_goals: int) -> None:
@@ -239,10 +252,7 @@ class Estimator:
             self.report.add("pose whose time does not advance")
             return None
         if robots is not None:
-            pts = as_robots(robots, self.report)  # InputError for a bad shape; NaN rows dropped and counted
-            if not np.array_equal(pts, self._robots):  # fleets often report unchanged positions
-                self._robots = pts
-                self._dist.update(pts)
+            self.update_robots(robots)  # fleets often report unchanged positions: a no-op then
         grid = self.graph.grid
         xy = np.array([x, y])
         cell = grid.cell_of(x, y)
@@ -553,6 +563,52 @@ class Estimator:
             state=hmm.most_likely(),
             v=v,
         )
+
+    def run(self, poses: ArrayLike, robots: ArrayLike | Sequence[ArrayLike | None] | None = None) -> list[Estimate]:
+        """Feed a whole walk, pose by pose, and return the estimates the trigger let through.
+
+        The batch form of :meth:`update` (as filterpy's ``batch_filter``): the belief
+        carries on from any earlier update, and later updates carry on from this one.
+
+        Parameters
+        ----------
+        poses : (n, 3) or (n, 4) array_like
+            Rows ``t [s], x [m], y [m]`` and optionally ``theta [rad]``; a NaN theta means
+            the direction of motion (as ``theta=None`` in :meth:`update`).
+        robots : None, (k, 2) array_like, or sequence of n of them
+            None: the robots already known stay. One (k, 2) array: the same robots for
+            every pose. A sequence (one entry per pose): each pose's robots, an entry
+            None keeping the previous ones.
+
+        Returns
+        -------
+        list of Estimate
+        """
+        rows = np.asarray(poses, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] not in (3, 4):
+            raise InputError(f"poses must be an (n, 3) or (n, 4) array of t, x, y[, theta] (got shape {rows.shape})")
+        per_pose = robots is not None and not _is_points(robots)
+        if per_pose:
+            frames = list(robots)  # type: ignore[arg-type]
+            if len(frames) != len(rows):
+                raise InputError(f"{len(frames)} robot frames for {len(rows)} poses: give one per pose, or one for all")
+        elif robots is not None:
+            self.update_robots(robots)
+        out = []
+        for k, row in enumerate(rows):
+            theta = None if len(row) == 3 or math.isnan(row[3]) else float(row[3])
+            e = self.update(float(row[0]), float(row[1]), float(row[2]), theta, frames[k] if per_pose else None)
+            if e is not None:
+                out.append(e)
+        return out
+
+    def update_robots(self, robots: ArrayLike) -> None:
+        """Set the robots' positions ((k, 2) metres; empty: none) without a pose; the next
+        :meth:`update` uses them. Path distances are recomputed only when they changed."""
+        pts = as_robots(robots, self.report)  # InputError for a bad shape; NaN rows dropped and counted
+        if not np.array_equal(pts, self._robots):
+            self._robots = pts
+            self._dist.update(pts)
 
     def most_likely_path(self) -> list[str]:
         """The most likely state sequence so far, one label per returned estimate (Viterbi)."""

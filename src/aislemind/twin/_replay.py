@@ -5,6 +5,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
+import numpy as np
+from numpy.typing import NDArray
+
 from ..graph import build_graph
 from ._worker import STANDING, WANDERING
 
@@ -42,19 +45,16 @@ def replay_estimator(
 
     est = Estimator(graph if graph is not None else estimator_graph(result, params), params)
     track = result.robots
+    rows = np.column_stack([result.t, result.xy, result.theta]) if poses is None else np.asarray(list(poses), float).reshape(-1, 4)
+    if not len(track):
+        return est.run(rows)
+    frames: list[NDArray[np.float64] | None] = []
     frame = -2
-    out = []
-    rows = zip(result.t, result.xy[:, 0], result.xy[:, 1], result.theta, strict=True) if poses is None else poses
-    for t, x, y, th in rows:
-        rob = None
-        if len(track):
-            k = track.frame_index(float(t))
-            if k != frame:
-                frame, rob = k, track.at(float(t))
-        e = est.update(float(t), float(x), float(y), float(th), rob)
-        if e is not None:
-            out.append(e)
-    return out
+    for t in rows[:, 0]:
+        k = track.frame_index(float(t))
+        frames.append(track.at(float(t)) if k != frame else None)
+        frame = k
+    return est.run(rows, frames)
 
 
 def truth_timeline(result: SimulationResult) -> list[tuple[float, str]]:

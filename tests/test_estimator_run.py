@@ -1,0 +1,75 @@
+"""Estimator.run, the batch entry point: the same estimates as feeding update() pose by pose."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from _worlds import FORK_GOALS, fork_layout, graph_for, walk
+from aislemind import InputError
+from aislemind.estimation import Estimator, Params
+
+PARAMS = Params.preset("default")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return graph_for(fork_layout(), FORK_GOALS, PARAMS)
+
+
+def _by_update(est, rows, frames):
+    out = []
+    for row, rob in zip(rows, frames):
+        th = None if len(row) == 3 or math.isnan(row[3]) else float(row[3])
+        e = est.update(float(row[0]), float(row[1]), float(row[2]), th, rob)
+        if e is not None:
+            out.append(e)
+    return out
+
+
+def _same(a, b):
+    assert len(a) == len(b) > 5
+    for x, y in zip(a, b):
+        assert x.t == y.t and x.state == y.state
+        assert_array_equal(x.p_goals, y.p_goals)
+        assert x.p_unknown == y.p_unknown and x.p_irrational == y.p_irrational
+
+
+def test_run_equals_updates_with_robot_frames_per_pose(graph):
+    rows = np.array(walk([(3, 10), (11, 10), (11, 18.5)]))
+    frames = [None] * len(rows)
+    frames[0] = np.array([[11.0, 4.0]])
+    frames[len(rows) // 2] = np.array([[11.0, 3.0], [15.0, 10.0]])
+    _same(Estimator(graph, PARAMS).run(rows, frames), _by_update(Estimator(graph, PARAMS), rows, frames))
+
+
+def test_run_with_one_robot_frame_and_without_headings(graph):
+    rows = np.array(walk([(3, 10), (11, 10), (19, 10)]))[:, :3]  # t, x, y: heading from motion
+    robots = np.array([[11.0, 4.0]])
+    ref = _by_update(Estimator(graph, PARAMS), rows, [robots] * len(rows))
+    _same(Estimator(graph, PARAMS).run(rows, robots), ref)
+    nan_theta = np.column_stack([rows, np.full(len(rows), np.nan)])
+    _same(Estimator(graph, PARAMS).run(nan_theta, robots), ref)
+
+
+def test_run_carries_the_belief_on(graph):
+    rows = np.array(walk([(3, 10), (11, 10), (11, 18.5)]))
+    whole = Estimator(graph, PARAMS).run(rows)
+    est = Estimator(graph, PARAMS)
+    half = len(rows) // 2
+    _same(est.run(rows[:half]) + est.run(rows[half:]), whole)
+
+
+@pytest.mark.parametrize("poses", [np.zeros((4, 2)), np.zeros(4), np.zeros((3, 5))])
+def test_run_refuses_poses_of_the_wrong_shape(graph, poses):
+    with pytest.raises(InputError, match="poses must be an"):
+        Estimator(graph, PARAMS).run(poses)
+
+
+def test_run_refuses_a_frame_count_that_does_not_match(graph):
+    rows = np.array(walk([(3, 10), (11, 10)]))
+    with pytest.raises(InputError, match="robot frames for"):
+        Estimator(graph, PARAMS).run(rows, [None, np.zeros((1, 2))])
