@@ -450,10 +450,12 @@ def standard_methods() -> list[Method]:
     Presets are read when this is called, so a retuned 'default' is what gets measured.
     The baselines' parameters were chosen by ``benchmarks/select_default.py --what
     baselines`` on the same training data and objective as the default's (see
-    ``benchmarks/eval/selection-baselines.md``).
+    ``benchmarks/eval/selection-baselines.md`` and ``selection-rules.md``). The two
+    one-line rules (:class:`~aislemind.evaluation.ProgressRule`) are the floor a model
+    must clear.
     """
     from ..estimation import PRESETS, Estimator
-    from ._baselines import CostDifference, GridValueIteration
+    from ._baselines import CostDifference, GridValueIteration, ProgressRule
 
     def est(preset: str) -> Factory:
         return functools.partial(Estimator, params=PRESETS[preset])
@@ -480,11 +482,24 @@ def standard_methods() -> list[Method]:
             functools.partial(GridValueIteration, cell=b["vi_cell"], beta=b["vi_beta"]),
             1.0,
         ),
+        Method(
+            f"rule: most walking progress over the last {b['recent_window']:g} s",
+            functools.partial(ProgressRule, rule="recent", window=b["recent_window"]),
+            1.0,
+        ),
+        Method("rule: largest share of the walking distance covered", functools.partial(ProgressRule, rule="covered"), 1.0),
     ]
 
 
 #: The baselines' parameters, chosen on training data (``benchmarks/eval/selection-baselines.md``).
-TUNED_BASELINES: dict[str, float] = {"field": 0.125, "graph": 0.25, "euclidean": 0.0625, "vi_cell": 0.4, "vi_beta": 0.25}
+TUNED_BASELINES: dict[str, float] = {
+    "field": 0.125,
+    "graph": 0.25,
+    "euclidean": 0.0625,
+    "vi_cell": 0.4,
+    "vi_beta": 0.25,
+    "recent_window": 1.5,  # benchmarks/eval/selection-rules.md
+}
 
 
 def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:
