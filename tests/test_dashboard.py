@@ -426,3 +426,268 @@ def test_slow_websocket_client_gets_dropped_frames_not_a_queue(broker, lab1):
         probe.close()
         dt.stop()
         clear_retained(broker.host, broker.port, [f"aislemind/v1/{site}/service"])
+
+
+# ---- the page in a real browser ---------------------------------------------------------
+
+READ_PAGE = """() => ({
+  workers: [...document.querySelectorAll('#workers .worker')].map((r) => ({
+    id: r.dataset.id, header: r.dataset.header === '' ? null : Number(r.dataset.header), state: r.dataset.state,
+    p: Object.fromEntries([...r.querySelectorAll('.seg')].map((s) => [s.dataset.k, Number(s.dataset.p)])),
+  })),
+  robots: [...document.querySelectorAll('#robots li')].map((li) => ({id: li.dataset.id, x: Number(li.dataset.x), y: Number(li.dataset.y)})),
+  goals: [...document.querySelectorAll('#goals li')].map((li) => li.dataset.id),
+  count: Number(document.getElementById('n-workers').textContent),
+  drawn: window.dashboard.state.drawn,
+  frames: window.dashboard.state.frames,
+  renderMs: window.dashboard.state.renderMs,
+})"""
+
+
+class Recorder:
+    """Everything a probe receives, with its arrival time (monotonic), read in a thread."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.probe = probe
+        self.intentions: dict[tuple[str, int], tuple[float, dict]] = {}
+        self.robots: dict[str, list[tuple[float, float, float]]] = {}
+        self.goals: dict[str, bytes] = {}
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        import queue
+
+        while not self._stop.is_set():
+            try:
+                topic, payload, _ = self.probe.q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            t = time.monotonic()
+            with self.lock:
+                if topic.endswith("/intention"):
+                    doc = json.loads(payload)
+                    self.intentions[(doc["workerId"], doc["headerId"])] = (t, doc)
+                elif topic.endswith("/visualization"):
+                    doc = json.loads(payload)
+                    rid = f"{doc['manufacturer']}/{doc['serialNumber']}"
+                    self.robots.setdefault(rid, []).append((t, doc["agvPosition"]["x"], doc["agvPosition"]["y"]))
+                elif "/goals/" in topic:
+                    self.goals[topic.rsplit("/", 1)[1]] = payload
+
+    def newest_header(self, wid: str, before: float) -> int | None:
+        with self.lock:
+            hs = [h for (w, h), (t, _) in self.intentions.items() if w == wid and t <= before]
+        return max(hs) if hs else None
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(5)
+
+
+def launch(p):
+    return p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox", "--disable-gpu"])
+
+
+def save_screenshot(page, tmp_path: Path, name: str) -> Path:
+    """The page as a PNG in tmp_path (and in AISLEMIND_DASHBOARD_SCREENSHOTS/, when set)."""
+    shot = tmp_path / name
+    page.screenshot(path=str(shot))
+    data = shot.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    where = os.environ.get("AISLEMIND_DASHBOARD_SCREENSHOTS")
+    if where:
+        Path(where).mkdir(parents=True, exist_ok=True)
+        (Path(where) / name).write_bytes(data)
+    return shot
+
+
+@needs_browser
+def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click(broker, lab1, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    site = unique("dash-test-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port)
+    probe = Probe(broker.host, broker.port, [f"aislemind/v1/{site}/workers/+/intention", f"uagv/v2/{site}/+/visualization",
+                                             f"aislemind/v1/{site}/goals/+"])
+    rec = Recorder(probe)
+    pub = subprocess.Popen([str(EXE), "publish", "lab-1", "--broker", broker.url, "--site", site, "--manufacturer", site,
+                            "--worker-id", "w1", "--speed", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with sync_playwright() as p:
+            browser = launch(p)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 720})
+                errors: list[str] = []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(dt.url)
+                page.wait_for_selector('#status[data-state="live"]', timeout=20_000)
+                page.wait_for_selector('.worker[data-id="w1"]:not([data-header=""])', timeout=60_000)
+                checked = 0
+                for _ in range(25):
+                    t = time.monotonic()
+                    shown = page.evaluate(READ_PAGE)
+                    assert shown["count"] == len(shown["workers"]) == shown["drawn"]["workers"] == 1
+                    (w,) = shown["workers"]
+                    with rec.lock:
+                        t_it, it = rec.intentions[("w1", w["header"])]  # shown: one the service published
+                    want = {**it["goals"], "unknown": it["unknown"], "irrational": it["irrational"]}
+                    assert w["state"] == it["state"] and set(w["p"]) == set(want)
+                    for k, v in want.items():
+                        assert abs(w["p"][k] - v) <= 1e-4, (k, w["p"][k], v)
+                    older = rec.newest_header("w1", t - 1.0)
+                    assert older is None or w["header"] >= older, f"page {w['header']} is over a second behind {older}"
+                    # robots: the ids published, each where it was at most a second ago
+                    with rec.lock:
+                        seen = {r: list(v) for r, v in rec.robots.items()}
+                    settled = {r for r, v in seen.items() if v[0][0] <= t - 1.0}
+                    ids = {r["id"] for r in shown["robots"]}
+                    assert settled <= ids <= set(seen), (ids, set(seen))
+                    for r in shown["robots"]:
+                        hist = seen[r["id"]]
+                        recent = [(x, y) for (tr, x, y) in hist if tr >= t - 1.0]
+                        before = [(x, y) for (tr, x, y) in hist if tr < t - 1.0][-1:]
+                        assert any(abs(r["x"] - x) < 1e-3 and abs(r["y"] - y) < 1e-3 for x, y in recent + before), r
+                    assert shown["drawn"]["robots"] == len(shown["robots"]) >= 1
+                    checked += 1
+                    time.sleep(0.2)
+                assert checked == 25
+                # add a goal by clicking on the map
+                page.click("#add-goal")
+                page.fill("#goal-id", "clicked")
+                box = page.locator("#map").bounding_box()
+                sx, sy = page.evaluate("window.dashboard.worldToScreen(13.8, 13.5)")
+                page.mouse.click(box["x"] + sx, box["y"] + sy)
+                end = time.monotonic() + 30
+                while True:
+                    with rec.lock:
+                        got = [d for (_, d) in rec.intentions.values() if "clicked" in d["goals"]]
+                    if got:
+                        break
+                    assert time.monotonic() < end, "the clicked goal never reached the intentions"
+                    time.sleep(0.1)
+                goal = json.loads(rec.goals["clicked"])
+                assert abs(goal["x"] - 13.8) < 0.1 and abs(goal["y"] - 13.5) < 0.1
+                page.wait_for_selector('#goals li[data-id="clicked"]:not(.pending)', timeout=10_000)
+                page.click('.worker[data-id="w1"]')
+                page.wait_for_selector("#detail:not([hidden]) .bar", timeout=5_000)
+                time.sleep(1.5)  # some history
+                save_screenshot(page, tmp_path, "dashboard.png")
+                assert errors == []
+            finally:
+                browser.close()
+    finally:
+        if pub.poll() is None:
+            pub.send_signal(signal.SIGINT)
+            try:
+                pub.wait(15)
+            except subprocess.TimeoutExpired:
+                pub.kill()
+                pub.wait(5)
+        rec.stop()
+        probe.close()
+        dt.stop()
+        clear_retained(broker.host, broker.port, retained_goal_topics(site, ["clicked"]) + [f"aislemind/v1/{site}/service"]
+                       + [f"uagv/v2/{site}/{r}/connection" for r in ("parked", "mobile")])
+
+
+@needs_browser
+def test_page_with_200_workers(broker, lab1, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    site = unique("dash-test-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site))
+    dt = DashThread(eng, broker.host, broker.port, fps=5.0)
+    probe = Probe(broker.host, broker.port)
+    crowd = Crowd(probe, site, lab1, 200, hz=2.0)
+    stop = threading.Event()
+
+    def feed() -> None:
+        while not stop.is_set():
+            t0 = time.monotonic()
+            crowd.tick()
+            stop.wait(max(0.0, 0.5 - (time.monotonic() - t0)))
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    feeder.start()
+    try:
+        with sync_playwright() as p:
+            browser = launch(p)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 720})
+                errors: list[str] = []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(dt.url)
+                page.wait_for_function("document.querySelectorAll('#workers .worker').length === 200", timeout=60_000)
+                a = page.evaluate(READ_PAGE)
+                t0 = time.monotonic()
+                time.sleep(4.0)
+                b = page.evaluate(READ_PAGE)
+                rate = (b["frames"] - a["frames"]) / (time.monotonic() - t0)
+                assert b["count"] == len(b["workers"]) == b["drawn"]["workers"] == 200
+                assert sum(1 for w in b["workers"] if w["header"] is not None) == 200
+                lat = dt.call(lambda: np.fromiter(eng.stats.latency, float))
+                built = dt.call(lambda: dt.dash.frame_seconds / max(dt.dash.frames_built, 1))
+                print(f"200 workers: page {rate:.1f} frames/s, render {b['renderMs']:.1f} ms, frame build {1e3 * built:.1f} ms, "
+                      f"update latency p50 {1e3 * np.percentile(lat, 50):.1f} ms p99 {1e3 * np.percentile(lat, 99):.1f} ms")
+                assert rate >= 3.5, rate
+                assert b["renderMs"] < 100
+                # the page agrees with the service: each shown worker's state is the engine's last intention
+                # or a newer one (the page is a frame behind at most)
+                latest = dt.call(lambda: {w: (d["headerId"], d["state"]) for w, d in eng.latest.items()})
+                shown = {w["id"]: w["header"] for w in b["workers"]}
+                assert all(latest[w][0] - 2 <= h <= latest[w][0] for w, h in shown.items())
+                save_screenshot(page, tmp_path, "dashboard-200.png")
+                assert errors == []
+            finally:
+                browser.close()
+    finally:
+        stop.set()
+        feeder.join(10)
+        probe.close()
+        dt.stop()
+        clear_retained(broker.host, broker.port, [f"aislemind/v1/{site}/service"])
+
+
+def test_import_aislemind_does_not_import_the_web_libraries():
+    code = ("import sys, aislemind, aislemind.service, aislemind.cli, aislemind.service._http; "
+            "print(sorted(m for m in ('fastapi', 'starlette', 'uvicorn', 'prometheus_client', 'playwright') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_live_demo_starts_the_dashboard_and_prints_its_url():
+    proc = subprocess.Popen([str(EXE), "live-demo", "lab-1", "--speed", "0", "--site", unique("dash-test-"), "--keep-open"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = None
+        end = time.monotonic() + 90
+        while url is None and time.monotonic() < end:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            if "dashboard on " in line:
+                url = line.split("dashboard on ", 1)[1].strip()
+        assert url is not None and url.startswith("http://127.0.0.1:"), proc.stderr.read() if proc.poll() is not None else url
+        while time.monotonic() < end:
+            line = proc.stdout.readline()
+            assert line, "live-demo ended before the run finished"
+            if line.startswith("live-demo: run finished"):
+                break
+        status, _, body = http("GET", url + "api/workers")
+        (w,) = json.loads(body)
+        assert status == 200 and w["id"] == "w1" and w["headerId"] > 400
+        status, _, body = http("GET", url + "api/robots")
+        assert status == 200 and len(json.loads(body)) >= 1
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0
+        assert out.strip().splitlines()[-1].startswith("live-demo lab-1: 486 poses in, ")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)

@@ -123,6 +123,13 @@
       if (i === 0) ctx.moveTo(sx, sy); else ctx.lineTo(sx, sy);
     }
   }
+  function label(text, x, y, color) {
+    ctx.lineWidth = 3;
+    ctx.strokeStyle = "rgba(255,255,255,.85)";
+    ctx.strokeText(text, x, y);
+    ctx.fillStyle = color;
+    ctx.fillText(text, x, y);
+  }
   function draw() {
     const t0 = performance.now();
     const v = state.view, m = state.map, f = state.frame;
@@ -162,8 +169,7 @@
       ctx.lineWidth = 2;
       ctx.strokeStyle = r.offline ? "#777" : "#e67e00";
       ctx.stroke();
-      ctx.fillStyle = "#7a4100";
-      ctx.fillText(r.id.split("/").pop(), sx + rr + 2, sy + 4);
+      label(r.id.split("/").pop(), sx + rr + 2, sy + 4, "#7a4100");
       state.drawn.robots++;
     }
     // goals: a labelled square in the goal's colour (hollow while not yet applied)
@@ -174,9 +180,8 @@
       ctx.strokeStyle = c;
       ctx.fillStyle = c;
       if (g.applied) ctx.fillRect(sx - 6, sy - 6, 12, 12); else ctx.strokeRect(sx - 6, sy - 6, 12, 12);
-      ctx.fillStyle = "#111";
       ctx.font = "bold 12px system-ui, sans-serif";
-      ctx.fillText(g.id, sx + 8, sy - 6);
+      label(g.id, sx + 8, sy - 6, "#111");
       state.drawn.goals++;
     }
     // predicted paths, then workers on top
@@ -213,8 +218,7 @@
       ctx.lineWidth = 1.5;
       ctx.strokeStyle = "#fff";
       ctx.stroke();
-      ctx.fillStyle = "#222";
-      ctx.fillText(w.id, sx + 7, sy + 12);
+      label(w.id, sx + 7, sy + 12, "#222");
       state.drawn.workers++;
     }
     state.renderMs = performance.now() - t0;
