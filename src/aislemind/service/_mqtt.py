@@ -1,7 +1,8 @@
 """The MQTT side of ``aislemind serve``: connection, health, stats, reconnect with backoff.
 
-One asyncio loop, one MQTT connection (aiomqtt over paho-mqtt). Messages are handled one
-by one in arrival order by the :class:`~aislemind.service.Engine`; goal changes rebuild the
+One asyncio loop, one MQTT connection (paho-mqtt driven by the loop, :mod:`._wire`: every
+message already received taken at once, the intentions written together). Messages are
+handled in arrival order by the :class:`~aislemind.service.Engine`; goal changes rebuild the
 template estimator in a worker thread while poses keep flowing.
 """
 
@@ -22,7 +23,7 @@ from .._errors import ParameterError
 from ._engine import Engine
 from ._messages import format_timestamp
 
-__all__ = ["BrokerSettings", "Service", "make_client"]
+__all__ = ["BrokerSettings", "Service", "make_client", "service_client"]
 
 log = logging.getLogger("aislemind.service")
 
@@ -83,16 +84,33 @@ class BrokerSettings:
         return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
 
 
+def _tls_context(b: BrokerSettings) -> ssl.SSLContext | None:
+    if not b.tls:
+        return None
+    ctx = ssl.create_default_context(cafile=b.ca_file)
+    if b.insecure:
+        ctx.check_hostname = False
+        ctx.verify_mode = ssl.CERT_NONE
+    return ctx
+
+
+def service_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, client_id: str | None = None):
+    """The service's own connection (:class:`~aislemind.service._wire.WireClient`: paho-mqtt
+    on the loop, messages in and out in batches), not yet connected; retained QoS 1 last will."""
+    from ._wire import WireClient
+
+    return WireClient(
+        b.host, b.port, client_id=client_id or b.client_id, keepalive=b.keepalive, username=b.username,
+        password=b.password, will=will, tls_context=_tls_context(b), timeout=5.0,
+    )
+
+
 def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, client_id: str | None = None, **kw):
-    """An ``aiomqtt.Client`` for ``b`` (not yet connected), with a retained QoS 1 last will."""
+    """An ``aiomqtt.Client`` for ``b`` (not yet connected), with a retained QoS 1 last will
+    (the publisher, the dashboard's goal editor, tests; the service itself uses :func:`service_client`)."""
     import aiomqtt
 
-    tls_context = None
-    if b.tls:
-        tls_context = ssl.create_default_context(cafile=b.ca_file)
-        if b.insecure:
-            tls_context.check_hostname = False
-            tls_context.verify_mode = ssl.CERT_NONE
+    tls_context = _tls_context(b)
     return aiomqtt.Client(
         b.host,
         b.port,
@@ -136,6 +154,9 @@ class Service:
         Upper bound of the reconnect delay, seconds (it starts at 0.1 s and doubles).
     """
 
+    FLUSH_EVERY = 0.002  # seconds of work after which the intentions so far are written
+    YIELD_EVERY = 0.05  # seconds of work after which other tasks get the loop
+
     def __init__(self, engine: Engine, broker: BrokerSettings, stats_interval: float = 5.0, max_backoff: float = 1.0) -> None:
         if not stats_interval > 0:
             raise ParameterError(f"--stats-interval must be positive (got {stats_interval})")
@@ -163,7 +184,7 @@ class Service:
         backoff = 0.1
         while not stop.is_set():
             try:
-                client = make_client(self.broker, will=(self.health_topic, _dump({"state": "CONNECTIONBROKEN"})))
+                client = service_client(self.broker, will=(self.health_topic, _dump({"state": "CONNECTIONBROKEN"})))
                 async with client:
                     self.connections += 1
                     backoff = 0.1
@@ -206,27 +227,36 @@ class Service:
                 raise t.exception()  # type: ignore[misc]
 
     async def _consume(self, client) -> None:
+        """Every message received since the last turn, in arrival order, through the engine;
+        the intentions go out together (every ``FLUSH_EVERY`` seconds of work within a long
+        batch, so that the first of them do not wait for the last)."""
         eng = self.engine
         lat = eng.stats.latency
-        # aiomqtt's iterator costs a task per message; a burst already queued is taken
-        # straight from its queue (the same messages in the same order)
-        queue = getattr(client, "_queue", None)
-        async for first in client.messages:
-            message = first
-            while True:
-                t0 = time.perf_counter()
-                out = eng.handle(message.topic.value, bytes(message.payload) if message.payload is not None else b"")
+        handle, publish, clock = eng.handle, client.publish_nowait, time.perf_counter
+        while True:
+            batch = await client.next_batch()
+            flushed = start = clock()
+            for message in batch:
+                t0 = clock()
+                try:
+                    topic = message.topic
+                except UnicodeDecodeError:
+                    topic = ""  # counted as bad_topic
+                out = handle(topic, message.payload)
                 if out is not None:
-                    await client.publish(out.topic, _dump(out.payload), qos=out.qos, retain=out.retain)
-                    lat.append(time.perf_counter() - t0)
+                    publish(out.topic, _dump(out.payload), out.qos, out.retain)
+                    t1 = clock()
+                    lat.append(t1 - t0)
+                    if t1 - flushed > self.FLUSH_EVERY:
+                        client.flush()
+                        flushed = t1
                 if eng.goals_pending and (self._rebuild is None or self._rebuild.done()):
                     self._rebuild = asyncio.create_task(self._rebuild_goals())
-                if queue is None:
-                    break
-                try:
-                    message = queue.get_nowait()
-                except asyncio.QueueEmpty:
-                    break
+                if clock() - start > self.YIELD_EVERY:  # let the ticker (and a dashboard) run
+                    client.flush()
+                    await asyncio.sleep(0)
+                    flushed = start = clock()
+            client.flush()
 
     async def _rebuild_goals(self) -> None:
         """Build templates for the goal set asked for until it stops changing (a retained burst
