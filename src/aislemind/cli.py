@@ -478,10 +478,22 @@ def _click_class(name: str) -> type[Exception]:
     return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
 
 
+def _optional_values(argv: list[str], defaults: dict[str, str]) -> list[str]:
+    """Options whose value may be left out (``--foxglove`` alone): the default is put in
+    when the option is last or followed by another option."""
+    out = []
+    for i, a in enumerate(argv):
+        out.append(a)
+        if a in defaults and (i + 1 == len(argv) or argv[i + 1].startswith("-")):
+            out.append(defaults[a])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """The console script: click's own usage errors (an unknown option, a missing value)
     become one ``aislemind: error:`` line too, exit 2; no arguments print the help."""
     usage_error, click_exception = _click_class("UsageError"), _click_class("ClickException")
+    argv = _optional_values(list(sys.argv[1:] if argv is None else argv), {"--foxglove": "127.0.0.1:8765"})
     try:
         rc = app(args=argv, prog_name="aislemind", standalone_mode=False)
     except usage_error as exc:
@@ -615,6 +627,7 @@ def serve(
     record: Annotated[Path | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
     record_max_bytes: Annotated[int, typer.Option(help="Start the next recording file before one passes this size, bytes.")] = 256 * 1024 * 1024,
     record_keep: Annotated[int | None, typer.Option(help="Keep only the newest N recording files (default: all).")] = None,
+    foxglove: Annotated[str | None, typer.Option(help="Serve a live Foxglove WebSocket on HOST:PORT (alone: 127.0.0.1:8765): map, graph, robots, workers, intentions.")] = None,
 ) -> None:
     """Estimate every worker's intention live: VDA 5050 robots and worker poses in over MQTT, intentions out."""
     with _user_errors():
@@ -655,6 +668,12 @@ def serve(
 
                     rec = stack.enter_context(Recorder(record, engine, max_bytes=record_max_bytes, keep=record_keep))
                     err.print(f"aislemind: recording to {rec.files[0]} (next files every {record_max_bytes} bytes)", markup=False)
+                if foxglove is not None:
+                    from .service._foxglove import FoxgloveBridge, parse_host_port
+
+                    fx = stack.enter_context(FoxgloveBridge(engine, *parse_host_port(foxglove)))
+                    err.print(f"aislemind: Foxglove on {fx.url}" + ("" if fx.host in ("127.0.0.1", "localhost", "::1")
+                              else " (no authentication: anyone who reaches this address sees the floor)"), markup=False)
                 b = await _broker_or_embedded(stack, settings, client_id, keepalive)
                 svc = Service(engine, b, stats_interval=stats_interval)
                 err.print(
