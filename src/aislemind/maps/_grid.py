@@ -94,8 +94,9 @@ class OccupancyGrid:
         dx = p[..., 0] - ox
         dy = p[..., 1] - oy
         out = np.empty(p.shape[:-1] + (2,))
-        out[..., 1] = (self._cos * dx + self._sin * dy) / self.resolution
-        out[..., 0] = (-self._sin * dx + self._cos * dy) / self.resolution
+        with np.errstate(over="ignore", invalid="ignore"):  # points near 1e308: inf, far outside
+            out[..., 1] = (self._cos * dx + self._sin * dy) / self.resolution
+            out[..., 0] = (-self._sin * dx + self._cos * dy) / self.resolution
         return out
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
