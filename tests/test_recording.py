@@ -272,3 +272,24 @@ def test_recording_settings_and_max_bytes_checked(lab1, tmp_path):
     assert r.site == "s1" and r.config() == eng.config and r.params() == eng.params
     assert np.array_equal(r.grid().free, eng.grid.free) and r.grid().origin == eng.grid.origin
     assert [(g.id, g.x, g.y) for g in r.goals()] == [(g.id, g.x, g.y) for g in lab1.goals]
+
+
+def test_optional_packages_not_imported_and_missing_one_is_one_line(lab1, tmp_path, monkeypatch):
+    """``import aislemind`` (and its CLI and service modules) loads none of mcap, rosbags,
+    foxglove; without mcap, --record and replay are one line."""
+    code = ("import sys, aislemind, aislemind.cli, aislemind.service, aislemind.io, aislemind.service._record, "
+            "aislemind.service._replay, aislemind.service._foxglove, aislemind.io._bag; "
+            "print(sorted(m for m in ('mcap', 'rosbags', 'foxglove') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr
+    import importlib.util
+
+    from aislemind._errors import ParameterError
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mcap" else real(name, *a))
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    with pytest.raises(ParameterError, match=r"--record needs the Python package 'mcap': pip install 'aislemind\[ros\]'"):
+        Recorder(tmp_path / "x.mcap", eng)
+    with pytest.raises(ParameterError, match="replay needs"):
+        open_recording(tmp_path / "x.mcap")
