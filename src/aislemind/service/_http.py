@@ -667,8 +667,15 @@ class Dashboard:
 
     async def _broadcast(self) -> None:
         period = 1.0 / self.settings.fps
+        loop = asyncio.get_running_loop()
+        due = loop.time()
         while True:
-            await asyncio.sleep(period)
+            # on a fixed schedule (building a frame does not stretch the period); a late tick is skipped
+            due += period
+            now = loop.time()
+            if due < now:
+                due = now + period
+            await asyncio.sleep(due - now)
             if not self.clients:
                 continue
             frame = self._frame_text()

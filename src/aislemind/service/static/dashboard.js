@@ -4,6 +4,7 @@
 (function () {
   const $ = (id) => document.getElementById(id);
   const HISTORY_S = 60;
+  const LABELS_UP_TO = 60; // more workers than this: only the selected one is labelled on the map
   const params = new URLSearchParams(location.search);
   const hashParams = new URLSearchParams(location.hash.slice(1));
   let token = params.get("token") || hashParams.get("token") || sessionStorage.getItem("aislemind-token") || "";
@@ -218,7 +219,7 @@
       ctx.lineWidth = 1.5;
       ctx.strokeStyle = "#fff";
       ctx.stroke();
-      label(w.id, sx + 7, sy + 12, "#222");
+      if (f.workers.length <= LABELS_UP_TO || w.id === state.selected) label(w.id, sx + 7, sy + 12, "#222");
       state.drawn.workers++;
     }
     state.renderMs = performance.now() - t0;
