@@ -1,26 +1,39 @@
-"""The live service under load: N workers at 10 Hz plus 24 robots at 10 Hz on the large hall.
+"""The live service under load: N workers at 10 Hz plus 24 robots at 10 Hz on the 100 m x 60 m hall.
 
-``aislemind serve`` runs as its own process on a real broker (``AISLEMIND_TEST_MQTT`` or
-127.0.0.1:1883; skipped when none listens). A load generator publishes every worker's
-pose (the twin's large-24 worker walk, each worker offset in time) and the 24 robots'
-VDA 5050 ``visualization`` messages at 10 Hz and receives the intentions. Per N: p99 latency
-from pose publish to intention receipt, messages per second, lost poses (poses sent minus
-poses the service counted), the service's CPU per worker (CPU seconds per second / N) and
-memory per worker (RSS growth over the service with no worker / N), and the per-update engine
-time beside the offline estimator's on the same walk, in the same run.
+Four processes, so that nobody's CPU is counted as another's:
 
-    .venv/bin/python benchmarks/bench_service.py --workers 25 50 100 200 --seconds 8
+- Mosquitto of our own on a free port (``set_tcp_nodelay true``; 127.0.0.1:1883 or
+  ``AISLEMIND_TEST_MQTT`` when no mosquitto binary is installed);
+- ``aislemind serve`` on the hall (``_hall.write_files``: the layout and its five goals), its own
+  site and manufacturer, stats every second;
+- the load generator (this file, ``--role generator``): every worker's pose (random walks on the
+  aisle grid, 1.2 m/s, each worker at its own phase of the 100 ms period) and the 24 robots'
+  VDA 5050 ``visualization`` messages at 10 Hz; a pose's ``timestamp`` is the wall-clock time
+  it is published at;
+- the receiver (``--role receiver``): every intention; latency = receipt time minus the
+  intention's ``poseTimestamp`` (the same machine's clock).
+
+Per N: p50 / p99 latency (poses of the first second, when every worker's estimator is
+created, left out), lost messages (poses published minus poses the service counted, plus
+intentions the service sent minus intentions received), messages per second (poses + robot
+messages in, intentions out), the service's CPU per worker (CPU seconds per second / N) and
+per pose, memory per worker (RSS growth / N), the service's engine time per update (its stats'
+``engineMs`` p50) beside the offline ``Estimator.update`` on the same hall and walks, in this run.
+N steps up until p99 > 50 ms or a message is lost.
+
+    .venv/bin/python benchmarks/bench_service.py --workers 25 50 100 200 300 500 --seconds 8
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
-import socket
+import shutil
 import subprocess
 import sys
-import threading
+import tempfile
 import time
 import uuid
 from pathlib import Path
@@ -29,7 +42,11 @@ from urllib.parse import urlsplit
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 EXE = Path(sys.executable).with_name("aislemind")
+SECTION = "Live service (100 m x 60 m hall, 5 goals, 24 robots at 10 Hz, N workers at 10 Hz, Mosquitto)"
+WARMUP = 1.0  # seconds of poses at the start left out of the latency percentiles
+P99_LIMIT_MS = 50.0
 
 
 class _OwnMosquitto:
@@ -37,8 +54,6 @@ class _OwnMosquitto:
     should run it: without it Mosquitto holds small messages for the peer's delayed ACK)."""
 
     def __init__(self, tmp: Path) -> None:
-        import shutil
-
         from aislemind.service._broker import free_port, port_in_use
 
         exe = shutil.which("mosquitto") or "/usr/sbin/mosquitto"
@@ -57,219 +72,343 @@ class _OwnMosquitto:
         self.proc.wait(10)
 
 
-def _broker() -> tuple[str, int] | None:
+def _shared_broker() -> tuple[str, int] | None:
     from aislemind.service._broker import port_in_use
 
     url = os.environ.get("AISLEMIND_TEST_MQTT")
-    if url:
+    if url and url != "embedded":
         p = urlsplit(url)
         return p.hostname or "127.0.0.1", p.port or 1883
     return ("127.0.0.1", 1883) if port_in_use("127.0.0.1", 1883) else None
 
 
-def _walks():
-    from aislemind.twin import simulate
+# -- the load generator and the receiver (their own processes) ---------------------------------
+async def _generator(host: str, port: int, site: str, manufacturer: str, n: int, seconds: float, seed: int) -> dict:
+    import _hall
+    import orjson
 
-    r = simulate("large-24")
-    return r
+    from aislemind.service import format_timestamp
+    from aislemind.service._wire import WireClient
+
+    steps = int(seconds * _hall.RATE)
+    net = _hall.AisleNet()
+    walks = _hall.worker_walks(n, steps, seed=seed, net=net)
+    robots = _hall.robot_walks(steps, seed=seed, net=net)
+    sched = sorted([(j / _hall.N_ROBOTS, 0, j) for j in range(_hall.N_ROBOTS)] + [((w + 0.5) / n, 1, w) for w in range(n)])
+    pose_topics = [f"aislemind/v1/{site}/workers/w{w}/pose" for w in range(n)]
+    robot_topics = [f"uagv/v2/{manufacturer}/r{j}/visualization" for j in range(_hall.N_ROBOTS)]
+    c = WireClient(host, port, client_id=f"{site}-gen")
+    await c.connect()
+    n_pose = n_robot = 0
+    late = []
+    t0 = time.perf_counter() + 0.05
+    wall0 = time.time()
+    events = [(s, phase, kind, j) for s in range(steps) for phase, kind, j in sched]
+    i = 0
+    while i < len(events):
+        now = time.perf_counter()
+        due = t0 + (events[i][0] + events[i][1]) / _hall.RATE
+        if due > now:
+            c.flush()
+            await asyncio.sleep(due - now)
+            continue
+        late.append(now - due)
+        while i < len(events):  # everything due now
+            s, phase, kind, j = events[i]
+            if t0 + (s + phase) / _hall.RATE > now:
+                break
+            i += 1
+            if kind == 0:
+                x, y = robots[s, j]
+                c.publish_nowait(robot_topics[j], orjson.dumps({"agvPosition": {
+                    "x": float(x), "y": float(y), "theta": 0.0, "mapId": "hall", "positionInitialized": True}}))
+                n_robot += 1
+            else:
+                xy, th = walks[j]
+                c.publish_nowait(pose_topics[j], orjson.dumps({
+                    "timestamp": format_timestamp(time.time_ns() // 1000), "x": float(xy[s, 0]), "y": float(xy[s, 1]), "theta": float(th[s])}))
+                n_pose += 1
+        c.flush()
+    elapsed = time.perf_counter() - t0
+    await asyncio.sleep(0.2)
+    await c.disconnect()
+    lt = np.array(late) * 1e3
+    return {"poses": n_pose, "robots": n_robot, "elapsed": elapsed, "wall0": wall0,
+            "late_p99_ms": float(np.percentile(lt, 99)) if len(lt) else 0.0}
 
 
-def offline_update_ms(result) -> float:
-    """Median per-update time of the offline estimator on the walk (warm), milliseconds."""
-    from aislemind.estimation import Estimator
-    from aislemind.twin import estimator_graph
+async def _receiver(host: str, port: int, site: str, out: str) -> dict:
+    import orjson
 
-    est = Estimator(estimator_graph(result))
-    track, frame, times = result.robots, -2, []
-    for t, (x, y), th in zip(result.t, result.xy, result.theta):
-        k = track.frame_index(float(t))
-        rob = None
-        if k != frame:
-            frame, rob = k, track.at(float(t))
-        t0 = time.perf_counter()
-        est.update(float(t), float(x), float(y), float(th), rob)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times[10:]) * 1e3)
+    from aislemind.service import parse_timestamp
+    from aislemind.service._wire import WireClient
+
+    c = WireClient(host, port, client_id=f"{site}-recv")
+    await c.connect()
+    await c.subscribe([(f"aislemind/v1/{site}/workers/+/intention", 0), (f"aislemind/v1/{site}/service", 1),
+                       (f"aislemind/v1/{site}/service/stats", 0)])
+    loop = asyncio.get_running_loop()
+    commands: asyncio.Queue[str] = asyncio.Queue()
+    loop.add_reader(sys.stdin.fileno(), lambda: commands.put_nowait(sys.stdin.readline().strip()))
+    pose_us, lat_us = [], []
+    stats: dict = {}
+    online = False
+
+    async def consume():
+        nonlocal stats, online
+        while True:
+            batch = await c.next_batch()
+            now = time.time_ns() // 1000  # the batch's receipt: late by the batch's parsing at most
+            for m in batch:
+                t = m.topic
+                if t.endswith("/intention"):
+                    us = parse_timestamp(orjson.loads(m.payload)["poseTimestamp"])
+                    pose_us.append(us)
+                    lat_us.append(now - us)
+                elif t.endswith("/stats"):
+                    stats = orjson.loads(m.payload)
+                elif m.payload and not online and orjson.loads(m.payload).get("state") == "ONLINE":
+                    online = True
+                    print("online", flush=True)
+
+    task = asyncio.create_task(consume())
+    while True:
+        cmd = await commands.get()
+        if cmd.startswith("drain"):
+            # until the service has counted every pose and we have every intention it sent,
+            # in a stats message newer than that (or 10 s without progress: it fell behind)
+            want = int(cmd.split()[1])
+            seen, last_change = None, time.perf_counter()
+            while time.perf_counter() - last_change < 10.0:
+                await asyncio.sleep(0.2)
+                counted = stats.get("messagesIn", {}).get("pose", 0)
+                if counted >= want and len(lat_us) >= stats.get("intentionsOut", 0):
+                    break
+                if (counted, len(lat_us)) != seen:
+                    seen, last_change = (counted, len(lat_us)), time.perf_counter()
+            print("drained", flush=True)
+        elif cmd in ("stop", ""):
+            break
+    task.cancel()
+    await c.disconnect()
+    np.save(out, np.array([pose_us, lat_us], dtype=np.int64))
+    return {"intentions": len(lat_us), "stats": stats}
 
 
-def one_run(host: str, port: int, result, n_workers: int, seconds: float) -> dict:
-    import paho.mqtt.client as mqtt
+def _role(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--role", choices=["generator", "receiver"])
+    ap.add_argument("--host")
+    ap.add_argument("--port", type=int)
+    ap.add_argument("--site")
+    ap.add_argument("--manufacturer", default="bench")
+    ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--seconds", type=float, default=0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="")
+    a = ap.parse_args(argv)
+    if a.role == "generator":
+        res = asyncio.run(_generator(a.host, a.port, a.site, a.manufacturer, a.workers, a.seconds, a.seed))
+    else:
+        res = asyncio.run(_receiver(a.host, a.port, a.site, a.out))
+    print(json.dumps(res), flush=True)
+    return 0
+
+
+# -- the orchestrator --------------------------------------------------------------------------
+def offline_update_ms(files: tuple[Path, Path], n_walks: int = 3, steps: int = 600) -> dict:
+    """Median ``Estimator.update`` time (ms) on the hall: the benchmark's worker walks, its robots
+    moving at 10 Hz and applied to the distances before each update (as the service does), one
+    estimator per walk; and the robots' ``PathDistances.update`` per frame."""
+    import _hall
+
+    from aislemind.estimation import Estimator, Params
+    from aislemind.graph import build_graph, load_goals
+    from aislemind.maps import load_map
+
+    fp = load_map(files[0])
+    goals = load_goals(files[1], fp.layout)
+    params = Params()
+    graph = build_graph(fp.grid, goals, node_spacing=params.node_spacing)
+    template = Estimator(graph, params)
+    net = _hall.AisleNet()
+    walks = _hall.worker_walks(n_walks, steps, seed=99, net=net)
+    robots = _hall.robot_walks(steps, seed=99, net=net)
+    times, cut = [], []
+    for xy, th in walks:
+        est = template.spawn()
+        for s in range(steps):
+            t0 = time.perf_counter()
+            est._dist.update(robots[s])
+            est._robots = robots[s]
+            t1 = time.perf_counter()
+            est.update(36000.0 + s / _hall.RATE, float(xy[s, 0]), float(xy[s, 1]), float(th[s]))
+            t2 = time.perf_counter()
+            times.append(t2 - t1)
+            cut.append(t1 - t0)
+    a = np.array(times[10:]) * 1e3
+    return {"update_ms": float(np.median(a)), "update_p99_ms": float(np.percentile(a, 99)),
+            "robots_ms": float(np.median(cut[10:]) * 1e3), "updates": len(a)}
+
+
+def _python_role(role: str, **kw) -> subprocess.Popen:
+    args = [sys.executable, str(Path(__file__).resolve()), "--role", role]
+    for k, v in kw.items():
+        args += [f"--{k}", str(v)]
+    return subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+
+def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path) -> dict:
     import psutil
 
-    from aislemind.service._messages import format_timestamp
-
     site = f"bench{uuid.uuid4().hex[:8]}"
+    manufacturer = f"benchfleet{uuid.uuid4().hex[:6]}"
     serve = subprocess.Popen(
-        [str(EXE), "serve", "--map", "large", "--broker", f"mqtt://{host}:{port}", "--site", site,
-         "--stats-interval", "1", "--quiet", "--worker-timeout", "600"],
+        [str(EXE), "serve", "--map", str(files[0]), "--goals", str(files[1]), "--broker", f"mqtt://{host}:{port}",
+         "--site", site, "--manufacturer", manufacturer, "--stats-interval", "1", "--quiet", "--worker-timeout", "600"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
-    sent: dict[tuple[str, str], float] = {}
-    lat: list[float] = []
-    received = [0]
-    stats: list[dict] = []
-    online = threading.Event()
-
-    def on_message(c, u, m):
-        now = time.perf_counter()
-        if m.topic.endswith("/intention"):
-            d = json.loads(m.payload)
-            t0 = sent.get((d["workerId"], d["poseTimestamp"]))
-            if t0 is not None:
-                lat.append(now - t0)
-            received[0] += 1
-        elif m.topic.endswith("/service/stats"):
-            stats.append(json.loads(m.payload))
-        elif m.topic.endswith("/service") and m.payload and json.loads(m.payload)["state"] == "ONLINE":
-            online.set()
-
-    sub = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"{site}-sub")
-    sub.on_message = on_message
-    sub.connect(host, port)
-    sub.socket().setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    sub.loop_start()
-    sub.subscribe(f"aislemind/v1/{site}/#")
-    pub = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"{site}-pub")
-    pub.max_queued_messages_set(0)
-    pub.connect(host, port)
-    pub.socket().setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    pub.loop_start()
+    lat_file = tmp / f"{site}.npy"
+    recv = _python_role("receiver", host=host, port=port, site=site, out=lat_file)
     try:
-        if not online.wait(120):
-            raise RuntimeError("service did not come up")
+        line = recv.stdout.readline()  # "online": the service is up (its retained health message)
+        if line.strip() != "online":
+            raise RuntimeError(f"service did not come up ({line!r})")
         proc = psutil.Process(serve.pid)
         time.sleep(1.0)
         rss0 = proc.memory_info().rss
-        n = len(result.t)
-        offsets = np.random.default_rng(0).integers(0, n, n_workers)
-        track = result.robots
-        base_us = time.time_ns() // 1000 // 1_000_000 * 1_000_000
-        steps = int(seconds * 10)
-        cpu0, wall0 = proc.cpu_times(), time.perf_counter()
-        n_sent = n_robot = 0
-        # every sender at its own phase within the 100 ms period (headsets and robots are not
-        # synchronised): robot r at r/24 of the period, worker w at (w + 0.5)/N
-        for s in range(steps):
-            k = track.frame_index(float(result.t[s % n]))
-            robots = list(zip(track.ids[k], track.frames[k]))
-            sched = sorted([(j / max(1, len(robots)), 0, j) for j in range(len(robots))]
-                           + [((w + 0.5) / n_workers, 1, w) for w in range(n_workers)])
-            for phase, kind, j in sched:
-                delay = wall0 + (s + phase) * 0.1 - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-                if kind == 0:
-                    rid, (x, y) = robots[j]
-                    pub.publish(f"uagv/v2/bench/{rid}/visualization", json.dumps({
-                        "agvPosition": {"x": float(x), "y": float(y), "theta": 0.0, "mapId": "large", "positionInitialized": True}}))
-                    n_robot += 1
-                    continue
-                i = (offsets[j] + s) % n
-                wid = f"w{j}"
-                us = base_us + s * 100_000 + int(phase * 100_000)
-                ts = format_timestamp(us)
-                sent[(wid, ts)] = time.perf_counter()
-                pub.publish(f"aislemind/v1/{site}/workers/{wid}/pose", json.dumps(
-                    {"timestamp": ts, "x": float(result.xy[i, 0]), "y": float(result.xy[i, 1]), "theta": float(result.theta[i])}))
-                n_sent += 1
-        elapsed = time.perf_counter() - wall0
-        cpu1 = proc.cpu_times()
-        time.sleep(2.5)  # drain, and one more stats message
+        cpu0, w0 = proc.cpu_times(), time.perf_counter()
+        gen = _python_role("generator", host=host, port=port, site=site, manufacturer=manufacturer,
+                           workers=n_workers, seconds=seconds, seed=n_workers)
+        g = json.loads(gen.communicate(timeout=seconds + 120)[0].strip().splitlines()[-1])
+        recv.stdin.write(f"drain {g['poses']}\n")
+        recv.stdin.flush()
+        recv.stdout.readline()  # the service has caught up (or stopped making progress)
+        cpu1, w1 = proc.cpu_times(), time.perf_counter()
         rss1 = proc.memory_info().rss
-        last = stats[-1] if stats else {}
-        counted = last.get("messagesIn", {}).get("pose", 0)
-        a = np.array(lat) * 1e3 if lat else np.array([np.nan])
-        cpu = (cpu1.user + cpu1.system - cpu0.user - cpu0.system) / elapsed
-        return {
-            "workers": n_workers, "poses": n_sent, "robot_msgs": n_robot, "intentions": received[0],
-            "lost": n_sent - counted, "p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)),
-            "msgs_per_s": (n_sent + n_robot + received[0]) / elapsed,
-            "cpu_per_worker_ms_per_s": cpu / n_workers * 1e3, "cpu_total": cpu,
-            "mem_per_worker_kib": (rss1 - rss0) / n_workers / 1024,
-            "engine_p50_ms": (last.get("engineMs") or {}).get("p50"),
-        }
+        recv.stdin.write("stop\n")
+        recv.stdin.flush()
+        r = json.loads(recv.communicate(timeout=30)[0].strip().splitlines()[-1])
     finally:
         serve.terminate()
         try:
             serve.wait(20)
         except subprocess.TimeoutExpired:
             serve.kill()
-        for c in (pub, sub):
-            c.publish(f"aislemind/v1/{site}/service", b"", qos=1, retain=True) if c is pub else None
-            c.loop_stop()
-            c.disconnect()
+        if recv.poll() is None:
+            recv.kill()
+    st = r["stats"]
+    pose_us, lat_us = np.load(lat_file)
+    keep = pose_us >= (g["wall0"] + WARMUP) * 1e6
+    a = lat_us[keep] / 1e3 if keep.any() else np.array([np.nan])
+    counted = st.get("messagesIn", {}).get("pose", 0)
+    sent_out = st.get("intentionsOut", 0)
+    cpu = cpu1.user + cpu1.system - cpu0.user - cpu0.system
+    window = w1 - w0
+    return {
+        "workers": n_workers, "poses": g["poses"], "robot_msgs": g["robots"], "intentions": r["intentions"],
+        "lost_in": g["poses"] - counted, "lost_out": sent_out - r["intentions"],
+        "lost": (g["poses"] - counted) + (sent_out - r["intentions"]),
+        "robots_counted": st.get("messagesIn", {}).get("visualization", 0),
+        "p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "max_ms": float(np.max(a)),
+        "msgs_per_s": (g["poses"] + g["robots"] + r["intentions"]) / g["elapsed"],
+        "cpu_share": cpu / window, "cpu_per_worker_ms_per_s": cpu / window / n_workers * 1e3,
+        "cpu_us_per_pose": cpu / max(1, g["poses"]) * 1e6,
+        "mem_per_worker_kib": (rss1 - rss0) / n_workers / 1024,
+        "engine_p50_ms": (st.get("engineMs") or {}).get("p50"), "engine_p99_ms": (st.get("engineMs") or {}).get("p99"),
+        "gen_late_p99_ms": g["late_p99_ms"], "errors": st.get("errors"), "rejected": st.get("rejected"),
+    }
 
 
-def table(rows: list[dict], offline_ms: float) -> str:
-    head = "| N | poses | lost | p50 ms | p99 ms | msgs/s | CPU per worker (ms/s) | memory per worker (KiB) | engine ms/update | offline ms/update |"
-    out = [head, "|" + "---|" * 10]
-    for r in rows:
-        out.append(f"| {r['workers']} | {r['poses']} | {r['lost']} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | "
-                   f"{r['cpu_per_worker_ms_per_s']:.1f} | {r['mem_per_worker_kib']:.0f} | {r['engine_p50_ms'] or float('nan'):.3f} | {offline_ms:.3f} |")
-    return "\n".join(out)
+def ok(r: dict) -> bool:
+    return r["p99_ms"] <= P99_LIMIT_MS and r["lost"] == 0
 
 
-def sweep(workers: list[int], seconds: float) -> tuple[list[dict], float] | None:
-    import shutil
-    import tempfile
+def sweep(workers: list[int], seconds: float) -> dict | None:
+    import _hall
 
+    tmp = Path(tempfile.mkdtemp(prefix="aislemind-bench-"))
     own = None
-    if shutil.which("mosquitto") or Path("/usr/sbin/mosquitto").exists():
-        own = _OwnMosquitto(Path(tempfile.mkdtemp()))
-        b = ("127.0.0.1", own.port)
-    else:
-        b = _broker()
-    if b is None:
-        return None
     try:
-        return _sweep(b, workers, seconds)
+        if shutil.which("mosquitto") or Path("/usr/sbin/mosquitto").exists():
+            own = _OwnMosquitto(tmp)
+            b = ("127.0.0.1", own.port)
+        else:
+            b = _shared_broker()
+        if b is None:
+            return None
+        files = _hall.write_files(tmp)
+        load0 = os.getloadavg()
+        offline = offline_update_ms(files)
+        rows = []
+        for n in workers:
+            r = one_run(*b, files, n, seconds, tmp)
+            r["load"] = os.getloadavg()[0]
+            rows.append(r)
+            print(f"  N={n}: p99 {r['p99_ms']:.1f} ms, lost {r['lost']}, CPU {r['cpu_share']:.2f}, load {r['load']:.2f}", file=sys.stderr, flush=True)
+            if not ok(r):
+                break
+        return {"rows": rows, "offline": offline, "seconds": seconds, "load_start": load0, "load_end": os.getloadavg(),
+                "broker": "own mosquitto (set_tcp_nodelay true)" if own else f"{b[0]}:{b[1]}"}
     finally:
         if own is not None:
             own.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _sweep(b, workers: list[int], seconds: float) -> tuple[list[dict], float]:
-    result = _walks()
-    offline = offline_update_ms(result)
-    rows = []
-    for n in workers:
-        r = one_run(*b, result, n, seconds)
-        rows.append(r)
-        if r["p99_ms"] > 50 or r["lost"] > 0:
-            break
-    return rows, offline
+def table(res: dict) -> str:
+    rows, off = res["rows"], res["offline"]
+    good = [r["workers"] for r in rows if ok(r)]
+    head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | CPU per worker (ms/s) | "
+            "CPU per pose (µs) | memory per worker (KiB) | engine ms/update p50 | offline ms/update p50 | load avg |")
+    out = [head, "|" + "---|" * 13]
+    for r in rows:
+        eng = r["engine_p50_ms"]
+        out.append(
+            f"| {r['workers']} | {r['poses']} | {r['lost']} ({r['lost_in']} + {r['lost_out']}) | {r['p50_ms']:.2f} | "
+            f"{r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | {r['cpu_share']:.2f} | {r['cpu_per_worker_ms_per_s']:.2f} | "
+            f"{r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | {eng if eng is None else f'{eng:.3f}'} | "
+            f"{off['update_ms']:.3f} | {r['load']:.2f} |")
+    best = max(good) if good else None
+    notes = [
+        "",
+        f"- largest N with p99 <= {P99_LIMIT_MS:.0f} ms and nothing lost: **{best if best is not None else 'none'}** "
+        f"(the sweep stops at the first N that fails)",
+        f"- {res['seconds']:.0f} s of load per N, a fresh `aislemind serve` per N; latency leaves out the first {WARMUP:.0f} s "
+        "(every worker's estimator is created then); broker: " + res["broker"],
+        f"- offline `Estimator.update` on the same hall and walks (robots applied before, as the service does): "
+        f"p50 {off['update_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} updates; "
+        f"robots' `PathDistances.update` per 10 Hz frame {off['robots_ms']:.3f} ms (once per robot message in the service)",
+        f"- load average (1 min) {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end "
+        f"({os.cpu_count()} CPUs, shared with other work): the numbers move with it",
+    ]
+    return "\n".join(out + notes)
 
 
 def run() -> list[dict]:
-    """For benchmarks/run.py: a short sweep (N = 25, 50, 100), 5 s each."""
-    res = sweep([25, 50, 100], 5.0)
+    """For benchmarks/run.py: the sweep N = 25, 50, 100, 200, 300, 500, 8 s each (about 3 minutes)."""
+    res = sweep([25, 50, 100, 200, 300, 500, 700], 8.0)
     if res is None:
-        return [{"section": "service", "case": "skipped", "metric": "no MQTT broker", "median": None, "unit": "", "note": "set AISLEMIND_TEST_MQTT"}]
-    rows, offline = res
-    out = []
-    for r in rows:
-        case = f"N={r['workers']} workers at 10 Hz + 24 robots"
-        out += [
-            {"section": "service", "case": case, "metric": "latency pose->intention", "median": r["p50_ms"], "p99": r["p99_ms"], "unit": "ms", "note": f"lost {r['lost']}"},
-            {"section": "service", "case": case, "metric": "messages", "median": r["msgs_per_s"], "unit": "1/s"},
-            {"section": "service", "case": case, "metric": "CPU per worker", "median": r["cpu_per_worker_ms_per_s"], "unit": "ms/s"},
-            {"section": "service", "case": case, "metric": "memory per worker", "median": r["mem_per_worker_kib"], "unit": "KiB"},
-            {"section": "service", "case": case, "metric": "engine update", "median": r["engine_p50_ms"], "unit": "ms", "note": f"offline {offline:.3f} ms"},
-        ]
-    return out
+        return [{"section": SECTION, "case": "skipped", "metric": "no MQTT broker", "median": None, "unit": "", "note": "install mosquitto or set AISLEMIND_TEST_MQTT"}]
+    return [{"section": SECTION, "markdown": table(res)}]
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if "--role" in argv:
+        return _role(argv)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--workers", type=int, nargs="+", default=[25, 50, 100, 200, 400])
+    ap.add_argument("--workers", type=int, nargs="+", default=[25, 50, 100, 200, 300, 500, 700])
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--json", type=Path, help="also write the raw rows here")
     args = ap.parse_args(argv)
     res = sweep(args.workers, args.seconds)
     if res is None:
-        print("no MQTT broker (set AISLEMIND_TEST_MQTT or run Mosquitto on 127.0.0.1:1883)")
+        print("no MQTT broker (install mosquitto, or set AISLEMIND_TEST_MQTT / run one on 127.0.0.1:1883)")
         return 1
-    rows, offline = res
-    print(table(rows, offline))
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=1))
+    print(table(res))
     return 0
 
 
