@@ -577,6 +577,30 @@ def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click
                 page.wait_for_selector("#detail:not([hidden]) .bar", timeout=5_000)
                 time.sleep(1.5)  # some history
                 save_screenshot(page, tmp_path, "dashboard.png")
+                # move it by dragging, then remove it with its x
+                to = (11.0, 1.4)
+                assert bool(eng.grid.is_free(np.array(to)))
+                sx, sy = page.evaluate(f"window.dashboard.worldToScreen({goal['x']}, {goal['y']})")
+                tx, ty = page.evaluate(f"window.dashboard.worldToScreen({to[0]}, {to[1]})")
+                page.mouse.move(box["x"] + sx, box["y"] + sy)
+                page.mouse.down()
+                page.mouse.move(box["x"] + tx, box["y"] + ty, steps=5)
+                page.mouse.up()
+                end = time.monotonic() + 30
+                while True:
+                    with rec.lock:
+                        moved = rec.goals["clicked"]
+                    g = dt.call(lambda: eng.goals.get("clicked"))
+                    if moved and abs(json.loads(moved)["x"] - to[0]) < 0.1 and g is not None and abs(g.x - to[0]) < 0.1:
+                        break
+                    assert time.monotonic() < end, "the dragged goal never moved in the engine"
+                    time.sleep(0.1)
+                page.click('#goals li[data-id="clicked"] button')
+                end = time.monotonic() + 30
+                while rec.goals["clicked"] != b"" or "clicked" in dt.call(lambda: dict(eng.goals)):
+                    assert time.monotonic() < end, "the goal removed from the page stayed"
+                    time.sleep(0.1)
+                page.wait_for_function("!document.querySelector('#goals li[data-id=\"clicked\"]')", timeout=5_000)
                 assert errors == []
             finally:
                 browser.close()
