@@ -1,0 +1,514 @@
+"""Hostile and careless input (issue 11): every bad input gets one line (exit 2) or a
+counted skip (exit 0), never a traceback or a blown memory.
+
+Memory is capped with ``RLIMIT_AS`` in the subprocesses that meet a bomb (the test fails
+with a MemoryError traceback, not a machine brought down, if a limit is not honoured),
+and measured with ``tracemalloc`` for the streaming reader.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import resource
+import struct
+import subprocess
+import tracemalloc
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _cli import EXE, assert_one_line_error, run
+from aislemind import GoalError, InputError, MapError
+from aislemind.estimation import Estimator
+from aislemind.graph import Goal, build_graph, load_goals
+from aislemind.io import RobotStream, read_poses, read_robots
+from aislemind.maps import load_map
+
+MEM_CAP = 1_500_000_000  # bytes of address space for a CLI run that meets a bomb
+
+
+def run_capped(*args, cap: int = MEM_CAP, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
+    """``aislemind ARGS`` with its address space capped at ``cap`` bytes."""
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+
+    return subprocess.run(
+        [str(EXE), *map(str, args)], capture_output=True, text=True, timeout=timeout, preexec_fn=limit, env=env
+    )
+
+
+# -- small ROS maps ----------------------------------------------------------------------------
+def write_pgm(path: Path, pixels: np.ndarray) -> None:
+    rows, cols = pixels.shape
+    path.write_bytes(f"P5\n{cols} {rows}\n255\n".encode() + pixels.astype(np.uint8).tobytes())
+
+
+def ros_map(tmp_path: Path, yaml_text: str | None = None, pixels: np.ndarray | None = None, name: str = "map") -> Path:
+    """A 6 m x 4 m room at 0.1 m (walls round the edge) as ROS map YAML + PGM."""
+    if pixels is None:
+        pixels = np.full((40, 60), 254, np.uint8)
+        pixels[0, :] = pixels[-1, :] = pixels[:, 0] = pixels[:, -1] = 0
+    write_pgm(tmp_path / f"{name}.pgm", pixels)
+    if yaml_text is None:
+        yaml_text = "resolution: 0.1\norigin: [0.0, 0.0, 0.0]\n"
+    y = tmp_path / f"{name}.yaml"
+    y.write_text(f"image: {name}.pgm\n" + yaml_text)
+    return y
+
+
+def png_header_only(path: Path, width: int, height: int) -> None:
+    """A PNG that declares width x height pixels and holds no image data (a few bytes on disk)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+
+
+# == memory and size ===========================================================================
+class TestMapsTooBig:
+    def test_a_layout_at_a_tiny_resolution_is_refused_before_allocating(self, tmp_path):
+        r = run_capped("graph", "--map", "large", "-o", tmp_path / "g.json", "--resolution", "0.002")
+        assert_one_line_error(r, r"large: the map is 11302 x 18002 cells at 0.002 m.*the limit is 40000000 cells")
+        assert not (tmp_path / "g.json").exists()
+
+    def test_a_10000_squared_pgm_is_refused_from_its_header(self, tmp_path):
+        (tmp_path / "big.pgm").write_bytes(b"P5\n10000 10000\n255\n" + b"\xfe" * 1000)  # header says 10^8 pixels
+        (tmp_path / "big.yaml").write_text("image: big.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+        r = run_capped("graph", "--map", tmp_path / "big.yaml", "-o", tmp_path / "g.json")
+        assert_one_line_error(r, r"image big.pgm: the map is 10000 x 10000 cells .* the limit is 40000000 cells")
+
+    def test_a_20000_squared_png_decompression_bomb_is_one_line(self, tmp_path):
+        png_header_only(tmp_path / "huge.png", 20000, 20000)
+        (tmp_path / "huge.yaml").write_text("image: huge.png\nresolution: 0.05\norigin: [0, 0, 0]\n")
+        r = run_capped("graph", "--map", tmp_path / "huge.yaml", "-o", tmp_path / "g.json")
+        assert_one_line_error(r, r"huge.png: the map is 400000000 cells .* the limit is 40000000 cells")
+        assert "DecompressionBomb" not in r.stderr
+
+    def test_the_limit_is_configurable(self, tmp_path):
+        r = run("graph", "--map", "example", "-o", tmp_path / "g.json", "--max-cells", "1000")
+        assert_one_line_error(r, r"example: the map is 402 x 602 cells .* the limit is 1000 cells .*--max-cells")
+        with pytest.raises(MapError, match="limit is 1000 cells"):
+            load_map("example", max_cells=1000)
+        assert load_map("example", max_cells=402 * 602).grid.shape == (402, 602)
+
+    def test_the_environment_sets_the_default_limit(self, monkeypatch):
+        monkeypatch.setenv("AISLEMIND_MAX_CELLS", "5000")
+        with pytest.raises(MapError, match="limit is 5000 cells"):
+            load_map("example")
+        monkeypatch.setenv("AISLEMIND_MAX_CELLS", "lots")
+        with pytest.raises(InputError, match="AISLEMIND_MAX_CELLS"):
+            load_map("example")
+
+
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True)
+)  # *i expands to 9^9 = 387 million values
+
+
+class TestYamlBombs:
+    @pytest.mark.parametrize("kind", ["map", "goals", "params"])
+    def test_billion_laughs_is_refused_in_one_short_line(self, tmp_path, kind):
+        if kind == "map":
+            m = ros_map(tmp_path, BOMB + "resolution: 0.1\norigin: *i\n")
+            args = ["graph", "--map", m, "-o", tmp_path / "g.json"]
+        elif kind == "goals":
+            (tmp_path / "goals.yaml").write_text(BOMB + "goals: *i\n")
+            args = ["graph", "--map", "example", "--goals", tmp_path / "goals.yaml", "-o", tmp_path / "g.json"]
+        else:
+            (tmp_path / "p.yaml").write_text(BOMB + "sigma: *i\n")
+            (tmp_path / "poses.csv").write_text("t,x,y\n0,1.5,1.5\n")
+            args = ["estimate", "--map", "example", "--poses", tmp_path / "poses.csv", "--params", tmp_path / "p.yaml",
+                    "-o", tmp_path / "e.csv"]
+        r = run_capped(*args)
+        assert_one_line_error(r, r"expands to more than 1000000 values")
+        assert len(r.stderr) < 300
+
+    @pytest.mark.parametrize(
+        ("text", "message"),
+        [
+            ("a: &a [*a]\n", "recursive YAML alias"),
+            ("x: " + "[" * 100_000 + "\n", "nested too deeply"),
+            ("x:\n" + "- " * 300 + "1\n", "nested deeper than 200 levels"),
+        ],
+    )
+    def test_self_reference_and_deep_nesting(self, tmp_path, text, message):
+        (tmp_path / "goals.yaml").write_text(text)
+        with pytest.raises(GoalError, match=message):
+            load_goals(tmp_path / "goals.yaml")
+
+    def test_a_huge_bad_value_is_cut_in_the_message(self, tmp_path):
+        m = ros_map(tmp_path, "resolution: 0.1\nmode: " + "x" * 1_000_000 + "\n")
+        r = run("graph", "--map", m, "-o", tmp_path / "g.json")
+        assert_one_line_error(r, r"field 'mode' must be one of trinary, scale, raw \(got 'xxx+…\)")
+        assert len(r.stderr) < 300
+
+    def test_a_depth_5_bomb_in_a_valid_size_is_cut_too(self, tmp_path):
+        # 9^4 values: under the expansion limit, but its repr would be megabytes
+        small = "".join(BOMB.splitlines(keepends=True)[:5])  # anchors a to e only
+        m = ros_map(tmp_path, small + "resolution: 0.1\norigin: *e\n")
+        r = run_capped("graph", "--map", m, "-o", tmp_path / "g.json")
+        assert_one_line_error(r, r"field 'origin' must be \[x, y, yaw\]")
+        assert len(r.stderr) < 300
+
+
+class TestRobotsStreamed:
+    def _write(self, path: Path, lines: int) -> None:
+        with path.open("w") as fh:
+            for k in range(lines):
+                robots = ", ".join(f'{{"id": "r{i}", "x": {i + 0.01 * k:.3f}, "y": 2.0}}' for i in range(10))
+                fh.write(f'{{"t": {0.1 * k:.1f}, "robots": [{robots}]}}\n')
+
+    def _peak(self, path: Path) -> int:
+        tracemalloc.start()
+        try:
+            with RobotStream(path) as s:
+                for k in range(0, 100_000, 7):
+                    s.at(0.1 * k)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    def test_memory_does_not_grow_with_the_file(self, tmp_path):
+        short, long_ = tmp_path / "short.jsonl", tmp_path / "long.jsonl"
+        self._write(short, 2_000)
+        self._write(long_, 20_000)  # 10x the lines: read whole, 10x the memory
+        assert self._peak(long_) < 1.5 * self._peak(short) + 100_000
+        assert self._peak(long_) < 1_000_000
+
+    def test_the_stream_gives_the_frames_read_robots_gives(self, tmp_path):
+        path = tmp_path / "r.jsonl"
+        self._write(path, 300)
+        track, _ = read_robots(path)
+        with RobotStream(path) as s:
+            for t in np.arange(-0.5, 31.0, 0.037):
+                assert s.frame_index(t) == track.frame_index(t)
+                np.testing.assert_array_equal(s.at(t), track.at(t))
+
+    def test_a_10_mb_line_is_skipped_unread(self, tmp_path):
+        path = tmp_path / "r.jsonl"
+        robots = ", ".join('{"x": 1.0, "y": 2.0}' for _ in range(500_000))
+        path.write_text('{"t": 0, "robots": [' + robots + "]}\n" + '{"t": 1, "robots": []}\n')
+        assert path.stat().st_size > 10_000_000
+        tracemalloc.start()
+        try:
+            track, report = read_robots(path)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 8_000_000  # a piece of a line at a time, not 10 MB and its 500 000 objects
+        assert list(track.times) == [1.0]
+        assert report.counts == {"line longer than 1048576 bytes (not read)": 1}
+
+
+# == tracebacks that must become one line or a counted skip ======================================
+@pytest.fixture(scope="module")
+def example_graph():
+    fp = load_map("example")
+    return build_graph(fp.grid, [Goal("north", 15.0, 16.5), Goal("east", 28.0, 10.0)], node_spacing=1.0)
+
+
+class TestHugeCoordinates:
+    def test_poses_near_1e308_are_counted_outside_the_map(self, tmp_path):
+        rows = ["t,x,y"] + [f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}" for k in range(20)]
+        rows[5] = "0.4,1e308,3.5"
+        rows[6] = "0.5,1.5,-1.7e308"
+        (tmp_path / "p.csv").write_text("\n".join(rows) + "\n")
+        r = run("estimate", "--map", "example", "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv")
+        assert r.returncode == 0, r.stderr
+        assert "Traceback" not in r.stderr
+        assert "2 pose outside the map" in r.stderr
+
+    @pytest.mark.parametrize(("x", "y"), [(1e308, 3.5), (3.5, -1e308), (10**400, 3.5), (1.5, 1e300)])
+    def test_estimator_update_counts_them(self, example_graph, x, y):
+        est = Estimator(example_graph)
+        assert est.update(0.0, x, y) is None
+        assert est.report.total == 1
+
+    def test_cell_of_far_away_is_outside(self, example_graph):
+        grid = example_graph.grid
+        rows, cols = grid.shape
+        for p in [(1e308, 0.0), (-1e308, 1e308), (math.inf, 0.0), (math.nan, 1.0)]:
+            r, c = grid.cell_of(*p)
+            assert not (0 <= r < rows and 0 <= c < cols)
+        assert not grid.contains(np.array([[1e308, 1.0], [np.nan, 2.0]])).any()
+
+    @pytest.mark.parametrize(
+        ("yaml_text", "message"),
+        [
+            ("resolution: 0.1\norigin: [1e308, 0, 0]\n", r"origin \(1e\+308, 0\) and size put the map beyond 1e\+09 m"),
+            ("resolution: 0.1\norigin: [1.0e+308, 0.0, 0.0]\n", r"beyond 1e\+09 m"),
+            ("resolution: 1e300\norigin: [0, 0, 0]\n", r"resolution must be between 0 and 1000 m"),
+            ("resolution: 1.0e+400\n", r"field 'resolution' must be finite"),
+        ],
+    )
+    def test_origin_and_resolution_far_out_are_refused(self, tmp_path, yaml_text, message):
+        r = run("graph", "--map", ros_map(tmp_path, yaml_text), "-o", tmp_path / "g.json")
+        assert_one_line_error(r, message)
+
+
+class TestRobotsLines:
+    def test_huge_integers_and_deep_nesting_are_counted(self, tmp_path):
+        path = tmp_path / "r.jsonl"
+        path.write_text(
+            '{"t": 0, "robots": []}\n'
+            '{"t": 1, "robots": [{"x": ' + "9" * 5000 + ', "y": 1}]}\n'
+            + "[" * 100_000 + "\n"
+            + '{"t": ' + "1" * 400 + ', "robots": []}\n'
+            '{"t": 2, "robots": []}\n'
+        )
+        track, report = read_robots(path)
+        assert list(track.times) == [0.0, 2.0]
+        assert report.counts == {
+            "line with a number too long or nesting too deep for JSON": 2,
+            "line with a non-numeric or non-finite 't'": 1,
+        }
+
+    def test_the_cli_counts_them_and_goes_on(self, tmp_path):
+        (tmp_path / "r.jsonl").write_text("[" * 100_000 + '\n{"t": 0, "robots": [{"x": 1e999, "y": 1}]}\n')
+        r = run("graph", "--map", "example", "--robots", tmp_path / "r.jsonl", "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        assert "Traceback" not in r.stderr
+        assert "nesting too deep" in r.stderr and "bad x/y" in r.stderr
+
+
+class TestOutputsAndSpecialFiles:
+    @pytest.fixture()
+    def poses(self, tmp_path):
+        p = tmp_path / "poses.csv"
+        p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(20)))
+        return p
+
+    @pytest.mark.parametrize("command", ["estimate", "graph"])
+    def test_bad_output_targets(self, tmp_path, poses, command):
+        (tmp_path / "afile").write_text("x")
+        cases = [
+            (tmp_path, "is a directory"),
+            (Path("/dev/full"), "cannot write the .* \\(No space left on device\\)"),
+            (tmp_path / "afile" / "out.csv", "cannot create the folder .*afile: a file of that name exists"),
+        ]
+        for target, message in cases:
+            if command == "estimate":
+                r = run("estimate", "--map", "example", "--poses", poses, "-o", target)
+            else:
+                r = run("graph", "--map", "example", "-o", target)
+            assert_one_line_error(r, message)
+
+    def test_output_equal_to_the_input_is_refused(self, tmp_path, poses):
+        before = poses.read_text()
+        r = run("estimate", "--map", "example", "--poses", poses, "-o", poses)
+        assert_one_line_error(r, "would overwrite the input")
+        assert poses.read_text() == before
+
+    def test_poses_from_proc_self_mem(self, tmp_path):
+        r = run("estimate", "--map", "example", "--poses", "/proc/self/mem", "-o", tmp_path / "e.csv")
+        assert_one_line_error(r, r"/proc/self/mem: cannot read poses file")
+
+    def test_robots_from_proc_self_mem(self, tmp_path):
+        with pytest.raises(InputError, match="cannot read robots file"):
+            read_robots("/proc/self/mem")
+
+
+class TestApiMisuse:
+    @pytest.mark.parametrize(
+        "robots",
+        ["abc", [[1, 2], [3]], [[1, 2, 3]], (p for p in [(1.0, 2.0)]), {"r1": (1.0, 2.0)}, np.zeros((2, 3)), [["a", "b"]],
+         [1, 2, 3, 4]],
+        ids=["str", "ragged", "three-columns", "generator", "dict", "zeros-2x3", "strings", "flat-4"],
+    )
+    def test_bad_robots_raise_input_error(self, example_graph, robots):
+        est = Estimator(example_graph)
+        with pytest.raises(InputError, match=r"robots must be a \(k, 2\) array"):
+            est.update(0.0, 1.5, 1.5, None, robots)
+
+    @pytest.mark.parametrize("robots", [[], np.zeros((0, 2)), [(5.0, 5.0)], (5.0, 5.0), np.array([[5.0, 5.0]])])
+    def test_good_robots_are_taken(self, example_graph, robots):
+        est = Estimator(example_graph)
+        est.update(0.0, 1.5, 1.5, None, robots)
+        assert not est.report
+
+    def test_nan_robots_are_dropped_and_counted(self, example_graph):
+        est = Estimator(example_graph)
+        est.update(0.0, 1.5, 1.5, None, [(5.0, 5.0), (np.nan, 1.0), (2.0, np.inf)])
+        assert est.report.counts == {"robot position with a NaN or infinite value (dropped)": 2}
+        assert est._robots.shape == (1, 2)
+
+    @pytest.mark.parametrize("goal", [None, 123, 1.5, ("g", 1.0, 2.0)])
+    def test_add_goal_needs_a_goal_or_an_id(self, example_graph, goal):
+        with pytest.raises(GoalError, match="add_goal needs a Goal or a goal id"):
+            Estimator(example_graph).add_goal(goal)
+
+    @pytest.mark.parametrize(
+        ("args", "message"),
+        [
+            ((7, 1.0, 2.0), "goal id must be a string"),
+            (("s", "24.0", "10.0"), "goal 's': x must be a number"),
+            (("s", 1.0, None), "y must be a number"),
+            (("s", True, 1.0), "x must be a number"),
+            (("s", math.nan, 1.0), "x must be finite"),
+            (("", 1.0, 2.0), "goal id must be 1 to 200 printable characters"),
+            (("unknown", 1.0, 2.0), "reserved"),
+            (("irrational", 1.0, 2.0), "reserved"),
+            (("s", 1.0, 2.0, 5.0, 3.0), "removed_at must come after added_at"),
+        ],
+    )
+    def test_goal_checks_its_fields(self, args, message):
+        with pytest.raises(GoalError, match=message):
+            Goal(*args)
+
+    def test_goal_takes_numpy_numbers_as_floats(self):
+        g = Goal("a", np.float32(1.5), np.int64(2))
+        assert (g.x, g.y) == (1.5, 2.0) and type(g.x) is float
+
+    @pytest.mark.parametrize(("graph", "params"), [(None, None), ("graph", None), ("G", "default")])
+    def test_estimator_needs_a_graph_and_params(self, example_graph, graph, params):
+        g = example_graph if graph == "G" else graph
+        with pytest.raises(InputError, match="Estimator"):
+            Estimator(g, params)
+
+
+# == wrong results that must not happen silently ====================================================
+def walk_rows(n: int = 60) -> list[tuple[float, float, float]]:
+    return [(round(0.1 * k, 1), 1.5, round(1.5 + 0.14 * k, 3)) for k in range(n)]
+
+
+class TestWrongResults:
+    def test_a_blank_theta_cell_is_the_direction_of_motion(self, tmp_path):
+        walk = walk_rows()
+        blank = tmp_path / "blank.csv"
+        blank.write_text("t,x,y,theta\n" + "".join(f"{t},{x},{y},\n" for t, x, y in walk))
+        none = tmp_path / "none.csv"
+        none.write_text("t,x,y\n" + "".join(f"{t},{x},{y}\n" for t, x, y in walk))
+        rb = run("estimate", "--map", "example", "--poses", blank, "-o", tmp_path / "b.csv")
+        rn = run("estimate", "--map", "example", "--poses", none, "-o", tmp_path / "n.csv")
+        assert rb.returncode == rn.returncode == 0, rb.stderr + rn.stderr
+        assert "NaN" not in rb.stderr
+        assert (tmp_path / "b.csv").read_text() == (tmp_path / "n.csv").read_text()
+        poses, _ = read_poses(blank)
+        assert all(th is None for *_, th in poses.rows())
+
+    def test_an_explicit_nan_theta_is_still_a_counted_skip(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y,theta\n0,1.5,1.5,1.57\n0.1,1.5,1.64,nan\n")
+        poses, _ = read_poses(p)
+        assert math.isnan(list(poses.rows())[1][3])
+
+    @pytest.mark.parametrize("gid", ["unknown", "irrational"])
+    def test_reserved_goal_ids_are_refused_from_yaml(self, tmp_path, gid):
+        (tmp_path / "g.yaml").write_text(f"goals:\n  - {{id: {gid}, x: 15.0, y: 16.5}}\n")
+        r = run("graph", "--map", "example", "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json")
+        assert_one_line_error(r, f"goal id '{gid}' is reserved")
+
+    def test_a_glitched_time_stamp_is_an_outlier_not_the_new_clock(self, tmp_path):
+        rows = walk_rows()
+        lines = [f"{t},{x},{y}" for t, x, y in rows]
+        lines[20] = f"1e9,{rows[20][1]},{rows[20][2]}"
+        lines[40] = f"1_000,{rows[40][1]},{rows[40][2]}"  # Python's float reads 1000
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n" + "\n".join(lines) + "\n")
+        poses, report = read_poses(p)
+        assert len(poses) == 58
+        assert report.counts == {
+            "row whose time is far ahead of the rows after it (an outlier)": 1,
+            "row with a non-numeric value (only plain decimal numbers are read)": 1,
+        }
+        assert report.examples["row whose time is far ahead of the rows after it (an outlier)"] == [22]
+        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+        assert r.returncode == 0
+        assert "time does not advance" not in r.stderr
+        n_rows = len((tmp_path / "e.csv").read_text().splitlines()) - 1
+        assert n_rows >= 50
+
+    def test_a_glitched_robots_time_does_not_freeze_the_fleet(self, tmp_path):
+        path = tmp_path / "r.jsonl"
+        lines = [f'{{"t": {0.1 * k:.1f}, "robots": [{{"x": {k}, "y": 1}}]}}' for k in range(160)]
+        lines[20] = '{"t": 1e9, "robots": []}'
+        path.write_text("\n".join(lines) + "\n")
+        track, report = read_robots(path)
+        assert len(track) == 159
+        assert report.counts == {"line whose time is far ahead of the lines after it (an outlier)": 1}
+
+    def test_small_steps_back_stay_the_time_does_not_advance_rule(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n0,1,1\n1.0,1,1\n0.5,1,1\n2.5,1,1\n")
+        poses, report = read_poses(p)
+        assert list(poses.t) == [0.0, 1.0, 0.5, 2.5] and not report
+
+    @pytest.mark.parametrize("value", ["1_000", "１２", "0x10", "1e", "--1", " 1 2"])
+    def test_only_plain_decimal_numbers(self, tmp_path, value):
+        p = tmp_path / "p.csv"
+        p.write_text(f"t,x,y\n0,1.5,1.5\n{value},1.5,1.6\n")
+        poses, report = read_poses(p)
+        assert len(poses) == 1 and report.total == 1
+
+    @pytest.mark.parametrize("value", ["12", "-0.5", "+3.", ".5", "1e3", "1E-3", "nan", "-inf", " 7 "])
+    def test_plain_decimal_numbers_are_read(self, tmp_path, value):
+        p = tmp_path / "p.csv"
+        p.write_text(f"t,x,y\n{value},1.5,1.5\n")
+        poses, report = read_poses(p)
+        assert len(poses) == 1 and not report
+
+    def test_resolution_true_is_refused(self, tmp_path):
+        r = run("graph", "--map", ros_map(tmp_path, "resolution: true\n"), "-o", tmp_path / "g.json")
+        assert_one_line_error(r, r"field 'resolution' must be a number \(got True\)")
+        (tmp_path / "l.yaml").write_text("resolution: true\noutline: [[0, 0], [5, 0], [5, 5], [0, 5]]\n")
+        with pytest.raises(MapError, match="resolution"):
+            load_map(tmp_path / "l.yaml")
+
+    def test_resolution_written_1e_minus_1_is_read(self, tmp_path):
+        # YAML 1.1 reads 1e-1 as a string; map_server takes it as a number
+        assert load_map(ros_map(tmp_path, "resolution: 1e-1\norigin: [0, 0, 0]\n")).grid.resolution == 0.1
+
+    @pytest.mark.parametrize(
+        ("option", "value", "message"),
+        [("--at", "nan", "--at must be finite"), ("--goal-tolerance", "nan", "--goal-tolerance must be finite"),
+         ("--goal-tolerance", "-1", "--goal-tolerance must be >= 0"), ("--robot-radius", "inf", "--robot-radius must be finite"),
+         ("--node-spacing", "0", "--node-spacing must be > 0"), ("--resolution", "nan", "--resolution must be finite")],
+    )
+    def test_graph_options_must_be_finite_and_in_range(self, tmp_path, option, value, message):
+        r = run("graph", "--map", "example", "-o", tmp_path / "g.json", option, value)
+        assert_one_line_error(r, message)
+
+    def test_a_csv_with_a_bom_is_read(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_bytes(b"\xef\xbb\xbft,x,y\n0,1.5,1.5\n0.1,1.5,1.64\n")
+        poses, report = read_poses(p)
+        assert len(poses) == 2 and not report
+        r = tmp_path / "r.jsonl"
+        r.write_bytes(b'\xef\xbb\xbf{"t": 0, "robots": []}\n')
+        track, report = read_robots(r)
+        assert len(track) == 1 and not report
+
+    def test_the_summary_accounts_for_every_pose(self, tmp_path):
+        rows = [f"{t},{x},{y}" for t, x, y in walk_rows()]
+        rows += ["6.0,nan,3", "6.1,1.5,9.9", "6.1,1.5,10.0", "6.2,1.5,10.0", "6.3,1.5,10.0"]
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n" + "\n".join(rows) + "\n")
+        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+        assert r.returncode == 0, r.stderr
+        m = re.search(r"estimate: (\d+) poses: (\d+) updates, (\d+) below the trigger .*, (\d+) skipped", r.stdout)
+        assert m, r.stdout
+        total, updates, quiet, skipped = map(int, m.groups())
+        assert total == 65 and updates + quiet + skipped == total
+        assert updates == len((tmp_path / "e.csv").read_text().splitlines()) - 1
+        assert quiet >= 2 and skipped >= 2
+
+
+class TestRealRosMaps:
+    def test_free_thresh_that_frees_grey_pixels_is_said_once(self, tmp_path):
+        px = np.full((40, 60), 254, np.uint8)
+        px[0, :] = px[-1, :] = px[:, 0] = px[:, -1] = 0
+        px[10:20, 10:30] = 205  # map_server's unknown grey
+        m = ros_map(tmp_path, "resolution: 0.1\nfree_thresh: 0.25\noccupied_thresh: 0.65\n", px)
+        r = run("graph", "--map", m, "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        warn = [ln for ln in r.stderr.splitlines() if "grey pixels free" in ln]
+        assert len(warn) == 1 and "200 grey pixels" in warn[0]
+        m2 = ros_map(tmp_path, "resolution: 0.1\n", px, name="default")
+        r2 = run("graph", "--map", m2, "-o", tmp_path / "g2.json")
+        assert r2.returncode == 0 and "grey" not in r2.stderr
