@@ -177,13 +177,25 @@ def goals_from_json(items: list[dict]) -> tuple[Goal, ...]:
 
 
 def _is_json(payload: bytes) -> bool:
+    """Whether ``payload`` is one strict JSON document (no NaN / Infinity) of at most
+    :data:`MAX_PAYLOAD` bytes: it goes on its topic's JSON channel, else on :data:`RAW`."""
     if not payload or len(payload) > MAX_PAYLOAD:
         return False
     try:
-        json.loads(payload, parse_constant=_refuse)
-    except (ValueError, UnicodeDecodeError, RecursionError):
+        _loads(payload)
+    except (ValueError, UnicodeDecodeError, RecursionError):  # orjson.JSONDecodeError is a ValueError
         return False
     return True
+
+
+def _strict_loads(payload: bytes) -> object:
+    return json.loads(payload, parse_constant=_refuse)
+
+
+try:  # orjson (if installed) is strict already and several times faster
+    from orjson import loads as _loads
+except ImportError:  # pragma: no cover - orjson is optional
+    _loads = _strict_loads
 
 
 def _refuse(name: str) -> float:
@@ -266,9 +278,8 @@ class Recorder:
         return self._last_ns
 
     def on_input(self, topic: str, payload: bytes) -> None:
-        kind = self.engine.classify(topic)
         if _is_json(payload):
-            self._write(topic, payload, self._schema_for(kind[0] if kind else None, topic))
+            self._write(topic, payload, self._schema_for)
         else:
             doc = {"topic": topic, "payloadBase64": base64.b64encode(payload[: MAX_PAYLOAD + 1]).decode()}
             self._write(RAW, json.dumps(doc).encode(), ("aislemind.recorder.raw", _RAW_SCHEMA))
@@ -286,9 +297,12 @@ class Recorder:
         self._write(EVENT_TICK, b"{}", ("aislemind.recorder.tick", _TICK_SCHEMA))
 
     # -- files -----------------------------------------------------------------------
-    def _schema_for(self, kind: str | None, topic: str) -> tuple[str, dict] | None:
+    def _schema_for(self, topic: str) -> tuple[str, dict] | None:
+        """The (name, JSON Schema) of an input topic's channel (None: schemaless)."""
         from ._schemas import load_schema, vda_schema
 
+        kind_id = self.engine.classify(topic)
+        kind = kind_id[0] if kind_id else None
         if kind in ("pose", "goal"):
             return f"aislemind.{kind}", load_schema(kind)
         if kind in ("state", "visualization", "connection"):
@@ -355,10 +369,14 @@ class Recorder:
                 old = self.files.pop(0)
                 old.unlink(missing_ok=True)
 
-    def _channel(self, topic: str, schema: tuple[str, dict] | None) -> int:
+    def _channel(self, topic: str, schema) -> int:
+        """The channel id of ``topic``; ``schema`` (name, doc), None, or a function of the topic
+        giving them, is used when the channel is new in this file."""
         cid = self._channels.get(topic)
         if cid is not None:
             return cid
+        if callable(schema):
+            schema = schema(topic)
         sid = 0
         if schema is not None:
             name, doc = schema
@@ -374,7 +392,7 @@ class Recorder:
         self._summary_reserve += 2 * len(topic) + 64
         return cid
 
-    def _write(self, topic: str, data: bytes, schema: tuple[str, dict] | None) -> None:
+    def _write(self, topic: str, data: bytes, schema) -> None:
         if self._writer is None or self.failed is not None:
             return
         try:
