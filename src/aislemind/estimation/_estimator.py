@@ -382,19 +382,27 @@ class Estimator:
         spread = float(np.max(np.hypot(*(positions - centre).T)))
         rc = grid.world_to_continuous(np.vstack([positions, centre[None, :]]))
         dist, idx = self._nearest(centre, p.max_candidates)
-        idx = idx[dist <= dist[0] + 2 * spread + 4.0 * p.sigma]
+        keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
+        idx, dist = idx[keep], dist[keep]
+        detour = self._detour(idx, cols)
+        if not detour.any():  # no way from any node near here is longer for the robots: nothing to add
+            return None
         visible = self._sight(rc, spread, idx)
         node_xy = self.graph.node_xy[idx]
         # a robot disc hides the nodes behind it: the worker cannot associate with (and walk
-        # to) the far side of the robot that blocks the way
+        # to) the far side of the robot that blocks the way. Only robots within reach of a
+        # sight line (position -> node) can.
         visible = np.ascontiguousarray(visible)
-        _jit.robots_hide(positions, node_xy, self._robots, p.robot_radius, visible)
+        robots = self._robots
+        near = np.hypot(*(robots - centre).T) <= dist[-1] + spread + p.robot_radius
+        if near.any():
+            _jit.robots_hide(positions, node_xy, np.ascontiguousarray(robots[near]), p.robot_radius, visible)
         if not visible.any():
             return None
         c, ok = _jit.association(positions, headings, node_xy, visible, p.sigma, p.use_heading)
         approach = np.zeros((len(positions), len(idx)))
         base = np.zeros((len(positions), len(cols)))
-        out = _jit.motion_distances(c, ok, self._detour(idx, cols), approach, False, base)
+        out = _jit.motion_distances(c, ok, detour, approach, False, base)
         out[~ok] = 0.0
         return out
 

@@ -48,6 +48,7 @@ class OccupancyGrid:
     source: str = "<grid>"
     _cos: float = field(init=False, repr=False)
     _sin: float = field(init=False, repr=False)
+    _origin_yx: NDArray[np.float64] = field(init=False, repr=False)  # (oy, ox), for the unrotated fast path
 
     def __post_init__(self) -> None:
         free = np.asarray(self.free, dtype=bool)
@@ -70,6 +71,9 @@ class OccupancyGrid:
         object.__setattr__(self, "origin", (ox, oy, yaw))
         object.__setattr__(self, "_cos", float(np.cos(yaw)))
         object.__setattr__(self, "_sin", float(np.sin(yaw)))
+        origin_yx = np.array([oy, ox])
+        origin_yx.setflags(write=False)
+        object.__setattr__(self, "_origin_yx", origin_yx)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -90,6 +94,8 @@ class OccupancyGrid:
         Cell ``(r, c)`` spans ``[r, r + 1) x [c, c + 1)``; its centre is at ``r + 0.5``.
         """
         p = np.asarray(xy, dtype=float)
+        if self.origin[2] == 0.0:  # the usual map (a hot path: a few calls per estimator update)
+            return (p[..., ::-1] - self._origin_yx) / self.resolution
         ox, oy, _ = self.origin
         dx = p[..., 0] - ox
         dy = p[..., 1] - oy
