@@ -293,3 +293,26 @@ def test_optional_packages_not_imported_and_missing_one_is_one_line(lab1, tmp_pa
         Recorder(tmp_path / "x.mcap", eng)
     with pytest.raises(ParameterError, match="replay needs"):
         open_recording(tmp_path / "x.mcap")
+
+
+def test_recording_refused_goal_set_replays(lab1, tmp_path):
+    """A goal set the graph refused (the service's rebuild failed: Engine.refuse_wanted) is in
+    the recording: the replay's engine ends with the same goals, pending set and counts."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    plan = plan_messages(lab1, start_us=DAY0)
+    with Recorder(tmp_path / "g.mcap", eng):
+        for i, (_, topic, payload) in enumerate(plan.messages[:900]):
+            eng.handle(topic, json.dumps(payload).encode())
+            if i == 300:
+                eng.handle("aislemind/v1/default/goals/R113", b'{"x": 18.5, "y": 6.0}')
+                assert eng.goals_pending
+                eng.refuse_wanted()  # as Service._rebuild_goals does when build_template raises
+                assert not eng.goals_pending
+            if i == 600:  # the same message again: asked for anew, and this time taken
+                eng.handle("aislemind/v1/default/goals/R113", b'{"x": 18.5, "y": 6.0}')
+                assert eng.rebuild_now()
+    res = replay(tmp_path / "g.mcap")
+    assert_same_intentions(res.intentions, res.recorded)
+    assert list(res.engine.goals) == list(eng.goals) == ["R117", "R17", "R108", "R113"]
+    assert res.engine.stats.rejected == eng.stats.rejected and eng.stats.rejected["goal_not_on_floor"] == 1
+    assert not res.engine.goals_pending

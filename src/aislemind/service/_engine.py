@@ -213,7 +213,8 @@ class Engine:
         self.started = clock()
         self.latest: dict[str, dict] = {}  # worker id: its last intention payload (for the dashboard)
         # observers (the recorder, the Foxglove bridge): on_input(topic, payload) before a message is
-        # handled, on_output(Outgoing) after, on_goals(goals) when a goal set is installed, on_tick()
+        # handled, on_output(Outgoing) after, on_goals(goals) when a goal set is installed,
+        # on_goals_refused() when one asked for is given up, on_tick()
         self.taps: list = []
 
     # -- goals -----------------------------------------------------------------------
@@ -270,6 +271,14 @@ class Engine:
         self.goals = {g.id: g for g in goals}
         for tap in self.taps:
             tap.on_goals(goals)
+
+    def refuse_wanted(self) -> None:
+        """Give up the goal set asked for (the graph could not take it): keep the one in use,
+        count it as ``goal_not_on_floor``; the taps' ``on_goals_refused`` hear of it."""
+        self.stats.rejected["goal_not_on_floor"] += 1
+        self.wanted = dict(self.goals)
+        for tap in self.taps:
+            tap.on_goals_refused()
 
     def rebuild_now(self) -> bool:
         """Apply the goal set asked for, in this thread; returns whether anything changed."""

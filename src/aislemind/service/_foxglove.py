@@ -161,6 +161,9 @@ class FoxgloveBridge:
         self._send_static()
         self._dirty = True
 
+    def on_goals_refused(self) -> None:
+        pass
+
     def on_tick(self) -> None:
         self._dirty = True
         self._maybe_publish(force=True)

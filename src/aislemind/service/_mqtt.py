@@ -269,8 +269,7 @@ class Service:
                 template = await asyncio.to_thread(eng.build_template, goals)
             except Exception as exc:  # noqa: BLE001 - a goal the graph cannot take: refuse the change
                 log.warning("goal set %s refused: %s", [g.id for g in goals], exc)
-                eng.stats.rejected["goal_not_on_floor"] += 1
-                eng.wanted = dict(eng.goals)
+                eng.refuse_wanted()
                 return
             eng.install(goals, template)
             log.info("goals now %s", list(eng.goals))

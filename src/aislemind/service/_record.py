@@ -15,6 +15,7 @@ channel                                  what
 ``aislemind/recorder/raw``               inputs whose payload is not JSON (an empty goal
                                          message removes a goal), base64
 ``aislemind/recorder/goals``             a goal set the engine installed
+``aislemind/recorder/goals-refused``     a goal set asked for was refused (the old one kept)
 ``aislemind/recorder/tick``              the engine's expiry check ran
 =======================================  ============================================
 
@@ -51,6 +52,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "EVENT_GOALS",
+    "EVENT_REFUSED",
     "EVENT_TICK",
     "FORMAT",
     "RAW",
@@ -70,6 +72,7 @@ MIN_MAX_BYTES = 64 * 1024
 RAW = "aislemind/recorder/raw"
 EVENT_GOALS = "aislemind/recorder/goals"
 EVENT_TICK = "aislemind/recorder/tick"
+EVENT_REFUSED = "aislemind/recorder/goals-refused"
 
 _RAW_SCHEMA = {
     "title": "aislemind.recorder.raw",
@@ -93,6 +96,11 @@ _GOALS_SCHEMA = {
             },
         }
     },
+}
+_REFUSED_SCHEMA = {
+    "title": "aislemind.recorder.goals-refused",
+    "description": "The graph could not take the goal set asked for; the one in use stays.",
+    "type": "object",
 }
 _TICK_SCHEMA = {
     "title": "aislemind.recorder.tick",
@@ -296,6 +304,9 @@ class Recorder:
     def on_tick(self) -> None:
         self._write(EVENT_TICK, b"{}", ("aislemind.recorder.tick", _TICK_SCHEMA))
 
+    def on_goals_refused(self) -> None:
+        self._write(EVENT_REFUSED, b"{}", ("aislemind.recorder.goals-refused", _REFUSED_SCHEMA))
+
     # -- files -----------------------------------------------------------------------
     def _schema_for(self, topic: str) -> tuple[str, dict] | None:
         """The (name, JSON Schema) of an input topic's channel (None: schemaless)."""
@@ -357,6 +368,7 @@ class Recorder:
         self._pending = 0
         self._size_seen = self._stream.tell()
         self._chunks = 0
+        self._file_messages = 0
         self._flushed_ns = self._last_ns
         self.files.append(path)
         if self._size_seen + self._summary_reserve + 4096 >= self.max_bytes:
@@ -398,11 +410,12 @@ class Recorder:
         try:
             t = self.now_ns()
             need = len(data) + len(topic) + 64
-            if self._estimate() + need > self.max_bytes and self._pending:
+            if self._estimate() + need > self.max_bytes and self._file_messages:
                 self._rotate()
             cid = self._channel(topic, schema)
             self._writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data, sequence=self.messages)
             self.messages += 1
+            self._file_messages += 1
             if t - self._flushed_ns >= self.flush_seconds * 1e9:  # a killed service loses at most this much
                 self._writer.flush()
                 self._flushed_ns = t

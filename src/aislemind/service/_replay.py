@@ -20,7 +20,17 @@ from typing import TYPE_CHECKING, Any
 
 from .._errors import InputError
 from .._warnings import AislemindWarning
-from ._record import EVENT_GOALS, EVENT_TICK, FORMAT, RAW, goals_from_json, grid_from_npz, require, segment_paths
+from ._record import (
+    EVENT_GOALS,
+    EVENT_REFUSED,
+    EVENT_TICK,
+    FORMAT,
+    RAW,
+    goals_from_json,
+    grid_from_npz,
+    require,
+    segment_paths,
+)
 
 if TYPE_CHECKING:
     from ..estimation import Params
@@ -178,6 +188,9 @@ def replay(path: str | Path, params: Params | None = None, progress=None) -> Rep
             continue
         elif topic == EVENT_TICK:
             engine.tick()
+            continue
+        elif topic == EVENT_REFUSED:
+            engine.refuse_wanted()
             continue
         elif topic.endswith("/intention") and engine.classify(topic) is None:
             result.recorded.append(json.loads(data))
