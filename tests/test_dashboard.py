@@ -311,6 +311,12 @@ def test_api_workers_robots_goals_metrics(broker, lab1):
             assert len(w["path"]) == len(it["predictedPath"])
             j = 40 * int(wid[1:]) + 9
             assert (w["x"], w["y"]) == (round(lab1.xy[j][0], 3), round(lab1.xy[j][1], 3))
+        # the live frame (workers serialised once per pose, cached) says what the API says
+        for _ in range(2):
+            frame = json.loads(dt.call(dt.dash._frame_text))
+            snap = dt.call(dt.dash.snapshot)
+            assert {w["id"]: w for w in frame["workers"]} == workers
+            assert {k: v for k, v in frame.items() if k != "t"} == {k: v for k, v in snap.items() if k != "t"}
         status, _, body = http("GET", base + "api/workers/w1")
         assert status == 200 and json.loads(body)["id"] == "w1"
         assert_one_line_error(*http("GET", base + "api/workers/nobody")[::2], 404, "no worker")

@@ -326,6 +326,7 @@ class Dashboard:
         self._server = None
         self._sock: socket.socket | None = None
         self._port: int | None = None
+        self._wcache: dict[str, tuple[tuple, str]] = {}  # worker id: ((last pose, headerId), its JSON)
         self.app = self._build_app()
 
     # -- state -----------------------------------------------------------------------
@@ -362,8 +363,35 @@ class Dashboard:
         }
 
     def _frame_text(self) -> str:
+        """:meth:`snapshot` as JSON text. Each worker's part is serialised once per pose (kept
+        until the worker's next pose or intention), so a frame costs little more than a join."""
         t0 = time.perf_counter()
-        text = json.dumps(self.snapshot(), separators=(",", ":"), allow_nan=False)
+        eng = self.engine
+        dump = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+        cache, parts = self._wcache, []
+        for wid, w in eng.workers.items():
+            it = eng.latest.get(wid)
+            key = (w.last_us, None if it is None else it["headerId"])
+            hit = cache.get(wid)
+            if hit is None or hit[0] != key:
+                hit = (key, dump(worker_view(eng, wid)))
+                cache[wid] = hit
+            parts.append(hit[1])
+        if len(cache) > len(eng.workers):
+            for wid in [k for k in cache if k not in eng.workers]:
+                del cache[wid]
+        blocked = getattr(eng.template._dist, "blocked", None)
+        rest = {
+            "type": "frame",
+            "t": time.time(),
+            "graphVersion": self.graph_version(),
+            "robots": robots_view(eng),
+            "goals": goals_view(eng),
+            "cut": [] if blocked is None else np.flatnonzero(blocked).tolist(),
+            "intentionsOut": eng.stats.intentions,
+            "fps": self.settings.fps,
+        }
+        text = dump(rest)[:-1] + ',"workers":[' + ",".join(parts) + "]}"
         self.frame_seconds += time.perf_counter() - t0
         self.frames_built += 1
         return text
