@@ -512,3 +512,22 @@ class TestRealRosMaps:
         m2 = ros_map(tmp_path, "resolution: 0.1\n", px, name="default")
         r2 = run("graph", "--map", m2, "-o", tmp_path / "g2.json")
         assert r2.returncode == 0 and "grey" not in r2.stderr
+
+
+class TestDegrees:
+    def test_theta_in_degrees_is_warned_once(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y,theta\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f},90\n" for k in range(20)))
+        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+        assert r.returncode == 0, r.stderr
+        warn = [ln for ln in r.stderr.splitlines() if "looks like degrees" in ln]
+        assert len(warn) == 1 and "theta goes up to 90 in 20 of 20 rows" in warn[0]
+
+    def test_radians_are_not_warned(self, tmp_path):
+        import warnings
+
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y,theta\n0,1,1,3.14159\n0.1,1,1,-3.1\n0.2,1,1,6.2\n")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            read_poses(p)

@@ -327,12 +327,15 @@ def check_map_size(where: str, rows: float, cols: float, resolution: float, limi
             dims = f"{rows:.0f} cells"
         else:
             dims = f"{rows:.0f} x {cols:.0f} cells"
-        gb = cells * BYTES_PER_CELL / 1e9
-        need = f", about {gb:.1f} GB to build the graph" if math.isfinite(gb) else ""
+        need = f", about {_bytes(cells * BYTES_PER_CELL)} to build the graph" if math.isfinite(cells) else ""
         raise MapError(
             f"{where}: the map is {dims} at {resolution:g} m{need}; the limit is {lim} cells "
-            f"(about {lim * BYTES_PER_CELL / 1e9:.1f} GB; raise it with --max-cells or AISLEMIND_MAX_CELLS)"
+            f"(about {_bytes(lim * BYTES_PER_CELL)}; raise it with --max-cells or AISLEMIND_MAX_CELLS)"
         )
+
+
+def _bytes(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.0f} MB" if n >= 1e6 else f"{n / 1e3:.0f} kB"
 
 
 def check_map_frame(where: str, resolution: float, origin: Sequence[float], rows: int, cols: int) -> None:

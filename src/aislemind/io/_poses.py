@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from numpy.typing import NDArray
 
 from .._errors import InputError
 from .._validation import cut, parse_decimal, skip_time_outliers
+from .._warnings import AislemindWarning
 from ._report import SkipReport
 
 if TYPE_CHECKING:
@@ -59,7 +61,9 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
     runs ahead of the rows after it (a glitched stamp such as t = 1e9) is skipped
     and counted, so that it does not become the clock that every later row is
     behind. NaN and infinite values are kept: the estimator skips and counts them,
-    as it does time going backwards and poses off the floor.
+    as it does time going backwards and poses off the floor. Headings that look
+    like degrees (beyond 2 pi in more than 5 % of the rows) raise an
+    :class:`AislemindWarning`.
 
     Raises
     ------
@@ -121,7 +125,21 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
         except OSError as exc:
             raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
     arr = [np.array(c, dtype=float) for c in cols]
+    if ith is not None:
+        _warn_if_degrees(path, arr[3])
     return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.array(blanks, dtype=bool)), report
+
+
+def _warn_if_degrees(path: Path, theta: NDArray[np.float64]) -> None:
+    """Say so when the headings look like degrees (aislemind reads radians)."""
+    th = np.abs(theta[np.isfinite(theta)])
+    if len(th) and np.count_nonzero(th > 2 * math.pi + 0.01) > 0.05 * len(th) and th.max() <= 720:
+        warnings.warn(
+            f"{path}: theta goes up to {th.max():.4g} in {np.count_nonzero(th > 2 * math.pi + 0.01)} of {len(th)} rows: "
+            "that looks like degrees, but theta is read in radians",
+            AislemindWarning,
+            stacklevel=3,
+        )
 
 
 def write_poses(path: str | Path, t: Sequence[float], x: Sequence[float], y: Sequence[float], theta: Sequence[float]) -> None:
