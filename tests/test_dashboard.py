@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import os
 import signal
 import socket
@@ -729,3 +730,23 @@ def test_live_demo_starts_the_dashboard_and_prints_its_url():
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+def test_check_goal_refuses_what_the_service_would_refuse(lab1):
+    from aislemind._errors import GoalError
+    from aislemind.graph import Goal
+    from aislemind.service._http import TooManyGoals
+    from aislemind.service._mqtt import BrokerSettings
+
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=unique("dash-test-")))
+    dash = Dashboard(eng, BrokerSettings(), HttpSettings(port=0))
+    assert dash.check_goal("dock", 13.8, 13.5) == (13.8, 13.5)
+    for gid, x, y, msg in [("unknown", 13.8, 13.5, "reserved"), ("a/b", 13.8, 13.5, "goal id"), ("", 13.8, 13.5, "goal id"),
+                           ("tab\there", 13.8, 13.5, "goal id"), ("dock", math.nan, 13.5, "finite"),
+                           ("dock", 8.0, 8.0, "off the map or inside an obstacle"), ("dock", -50.0, 1.0, "off the map")]:
+        with pytest.raises(GoalError, match=msg):
+            dash.check_goal(gid, x, y)
+    eng.wanted = {f"g{i}": Goal(f"g{i}", 13.8, 13.5) for i in range(eng.params.max_goals)}
+    with pytest.raises(TooManyGoals, match="at most"):
+        dash.check_goal("one-more", 13.8, 13.5)
+    assert dash.check_goal("g0", 14.0, 13.5) == (14.0, 13.5)  # moving one is fine

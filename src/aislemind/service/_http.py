@@ -549,7 +549,7 @@ class Dashboard:
             try:
                 x, y = self.check_goal(goal_id, body.x, body.y)
             except GoalError as exc:
-                raise ApiError(409 if "at most" in str(exc) else 422, str(exc)) from None
+                raise ApiError(409 if isinstance(exc, TooManyGoals) else 422, str(exc)) from None
             payload: dict[str, Any] = {"x": x, "y": y}
             if eng.config.map_id is not None:
                 payload["mapId"] = eng.config.map_id
@@ -596,7 +596,8 @@ class Dashboard:
 
     def check_goal(self, goal_id: str, x: float, y: float) -> tuple[float, float]:
         """A goal the service would take: a valid topic level, not reserved, finite, on the free
-        floor, within the model's goal count. Raises :class:`GoalError` otherwise."""
+        floor, within the model's goal count. Raises :class:`GoalError` otherwise
+        (:class:`TooManyGoals` for the count)."""
         if not goal_id or len(goal_id) > MAX_GOAL_ID or any(ch in goal_id for ch in "/+#") or not goal_id.isprintable():
             raise GoalError(f"goal id must be 1-{MAX_GOAL_ID} printable characters without / + # (got {goal_id!r})")
         if goal_id in RESERVED_GOAL_IDS:
@@ -608,7 +609,7 @@ class Dashboard:
         if not (bool(eng.grid.contains(xy)) and bool(eng.grid.is_free(xy))):
             raise GoalError(f"goal {goal_id!r} at ({x:g}, {y:g}) is off the map or inside an obstacle")
         if goal_id not in eng.wanted and len(eng.wanted) >= eng.params.max_goals:
-            raise GoalError(f"{len(eng.wanted)} goals already; the model holds at most {eng.params.max_goals}")
+            raise TooManyGoals(f"{len(eng.wanted)} goals already; the model holds at most {eng.params.max_goals}")
         return float(x), float(y)
 
     async def publish_goal(self, goal_id: str, payload: bytes) -> None:
@@ -750,6 +751,10 @@ class Dashboard:
                 self._sock.close()
         if serving.done() and not serving.cancelled() and serving.exception() is not None:
             raise serving.exception()  # type: ignore[misc]
+
+
+class TooManyGoals(GoalError):
+    """A goal beyond the number the model holds (answered 409)."""
 
 
 class _Unavailable(Exception):
