@@ -531,3 +531,27 @@ class TestDegrees:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             read_poses(p)
+
+
+class TestUnknownSpace:
+    def _map(self, tmp_path):
+        px = np.full((40, 60), 254, np.uint8)
+        px[0, :] = px[-1, :] = px[:, 0] = px[:, -1] = 0
+        px[28:38, 40:58] = 205  # unmapped corner, top right: x 4.0..5.8, y 0.2..1.2 m from the top
+        px[5:15, 10:14] = 0  # a rack
+        return ros_map(tmp_path, "resolution: 0.1\norigin: [0, 0, 0]\n", px)
+
+    def test_a_goal_in_grey_space_says_unknown_space(self, tmp_path):
+        m = self._map(tmp_path)
+        (tmp_path / "g.yaml").write_text("goals:\n  - {id: a, x: 5.0, y: 0.5}\n")
+        r = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        assert "goal 'a' at (5.000, 0.500) lies in unknown space; moved 0.35 m" in r.stderr
+        r = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json", "--goal-tolerance", "0.1")
+        assert_one_line_error(r, r"goal 'a' at \(5.000, 0.500\) lies in unknown space \(nearest free cell 0.35 m away")
+
+    def test_a_goal_in_a_rack_says_obstacle(self, tmp_path):
+        m = self._map(tmp_path)
+        (tmp_path / "g.yaml").write_text("goals:\n  - {id: a, x: 1.2, y: 3.0}\n")
+        r = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json", "--goal-tolerance", "0.05")
+        assert_one_line_error(r, r"lies inside an obstacle")

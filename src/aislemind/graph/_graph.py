@@ -254,10 +254,10 @@ class _Builder:
             q, dist = grid.nearest_free(p)
             if dist > tolerance:
                 raise GoalError(
-                    f"{where} lies inside an obstacle (nearest free cell {float(dist):.2f} m away, tolerance {tolerance} m)"
+                    f"{where} lies {grid.blocked_by(p)} (nearest free cell {float(dist):.2f} m away, tolerance {tolerance} m)"
                 )
             warnings.warn(
-                f"{where} lies inside an obstacle; moved {float(dist):.2f} m to the nearest free cell "
+                f"{where} lies {grid.blocked_by(p)}; moved {float(dist):.2f} m to the nearest free cell "
                 f"({q[0]:.3f}, {q[1]:.3f})",
                 AislemindWarning,
                 stacklevel=4,

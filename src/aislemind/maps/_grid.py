@@ -154,6 +154,18 @@ class OccupancyGrid:
         out[inside] = self.free[rc[..., 0][inside], rc[..., 1][inside]]
         return out
 
+    def blocked_by(self, xy: ArrayLike) -> str:
+        """What keeps a world point (x, y) that is not free off the floor, for messages:
+        ``"in unknown space"`` (unmapped, grey in a ROS map), ``"outside the map"`` or
+        ``"inside an obstacle"``."""
+        r, c = self.cell_of(*(float(v) for v in np.asarray(xy, float).reshape(2)))
+        rows, cols = self.shape
+        if not (0 <= r < rows and 0 <= c < cols):
+            return "outside the map"
+        if self.unknown is not None and self.unknown[r, c]:
+            return "in unknown space"
+        return "inside an obstacle"
+
     # -- derived rasters (computed once, on first use) ------------------------
     @cached_property
     def clearance(self) -> NDArray[np.float64]:
