@@ -88,7 +88,7 @@ class FoxgloveBridge:
         When foxglove-sdk is missing or the server cannot bind.
     """
 
-    def __init__(self, engine: Engine, host: str = "127.0.0.1", port: int = DEFAULT_PORT, rate: float = 10.0) -> None:
+    def __init__(self, engine: Engine, host: str = "127.0.0.1", port: int = DEFAULT_PORT, rate: float = 5.0) -> None:
         from ._record import require
 
         require("foxglove", "--foxglove")
@@ -98,7 +98,7 @@ class FoxgloveBridge:
         from ._schemas import load_schema
 
         if not (math.isfinite(rate) and rate > 0):
-            raise ParameterError(f"--foxglove-rate must be positive (got {rate})")
+            raise ParameterError(f"Foxglove update rate must be positive (got {rate})")
         self.engine = engine
         self.period = 1.0 / rate
         self._last = -math.inf
