@@ -191,11 +191,81 @@ class PathMemo:
                 self.pos = k
                 cells = self.cells[k:]
         if cells is None:
-            cells = _chain_from(grid, field, start_xy, r, c)
+            rows, cols = field.shape
+            if not (0 <= r < rows and 0 <= c < cols) or not math.isfinite(float(field[r, c])):
+                cells = None
+            else:  # the descent read off the field's directions, computed once for all workers
+                cells = _follow(descent_directions(owner, col, field), r, c, rows * cols)
             self.owner, self.col, self.cells, self.pos = weakref.ref(owner), col, cells, 0
             if cells is None:
                 return []
         return _thin(grid, cells, start_xy, goal_xy, tolerance)
+
+
+@njit(cache=True, nogil=True)
+def _directions(field: NDArray[np.float32]) -> NDArray[np.int8]:  # pragma: no cover - jit
+    """For every cell, the neighbour :func:`_descend` steps to from it (0..7, row-major over
+    dr, dc in -1..1 without the centre) or -1 where it stops: the same rule, once for all cells."""
+    rows, cols = field.shape
+    out = np.full((rows, cols), -1, np.int8)
+    for r in range(rows):
+        for c in range(cols):
+            f = field[r, c]
+            best, k, bk = 0.0, -1, -1
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    if dr == 0 and dc == 0:
+                        continue
+                    k += 1
+                    rr, cc = r + dr, c + dc
+                    if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+                        continue
+                    v = field[rr, cc]
+                    if not (v < f):
+                        continue
+                    slope = (f - v) / (_SQRT2 if dr != 0 and dc != 0 else 1.0)
+                    if slope > best:
+                        best, bk = slope, k
+            out[r, c] = bk
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _follow(dirs: NDArray[np.int8], r: int, c: int, max_steps: int) -> NDArray[np.int64]:  # pragma: no cover - jit
+    """:func:`_descend`'s cells from (r, c), read off :func:`_directions`."""
+    dr_of = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
+    dc_of = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
+    n = 1
+    k = dirs[r, c]
+    rr, cc = r, c
+    while k >= 0 and n <= max_steps:  # count first: one allocation
+        rr, cc = rr + dr_of[k], cc + dc_of[k]
+        k = dirs[rr, cc]
+        n += 1
+    out = np.empty((n, 2), np.int64)
+    out[0, 0], out[0, 1] = r, c
+    for i in range(1, n):
+        k = dirs[r, c]
+        r, c = r + dr_of[k], c + dc_of[k]
+        out[i, 0], out[i, 1] = r, c
+    return out
+
+
+_DIRECTIONS: dict[tuple[int, int], tuple[weakref.ref, NDArray[np.int8]]] = {}
+
+
+def descent_directions(owner, col: int, field) -> NDArray[np.int8]:
+    """:func:`_directions` of ``field`` (row ``col`` of the array ``owner``), computed once per
+    field and kept while ``owner`` lives (1 byte a cell: 2.4 MB for the 100 m x 60 m hall at 5 cm)."""
+    key = (id(owner), col)
+    hit = _DIRECTIONS.get(key)
+    if hit is not None and hit[0]() is owner:
+        return hit[1]
+    for k in [k for k, (ref, _) in _DIRECTIONS.items() if ref() is None]:
+        del _DIRECTIONS[k]
+    d = _directions(field)
+    _DIRECTIONS[key] = (weakref.ref(owner), d)
+    return d
 
 
 @njit(cache=True, nogil=True)
