@@ -316,3 +316,18 @@ def test_recording_refused_goal_set_replays(lab1, tmp_path):
     assert list(res.engine.goals) == list(eng.goals) == ["R117", "R17", "R108", "R113"]
     assert res.engine.stats.rejected == eng.stats.rejected and eng.stats.rejected["goal_not_on_floor"] == 1
     assert not res.engine.goals_pending
+
+
+def test_recording_unwritable_paths_one_line(lab1, tmp_path):
+    from aislemind._errors import InputError
+
+    (tmp_path / "afile").write_text("x")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    with pytest.raises(InputError, match="cannot write the recording"):
+        Recorder(tmp_path / "afile" / "x.mcap", eng)
+    rec = _write_small_recording(lab1, tmp_path / "ok.mcap")
+    (tmp_path / "adir").mkdir()
+    for out, text in ((tmp_path / "adir", "is a directory"), (rec.files[0], "would overwrite the input")):
+        r = subprocess.run([str(EXE), "replay", str(rec.files[0]), "-o", str(out)], capture_output=True, text=True, timeout=60)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr

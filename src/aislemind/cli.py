@@ -838,19 +838,19 @@ def replay(
 ) -> None:
     """Re-estimate a recording offline: the same intentions the service published (or new ones with --params)."""
     with _user_errors():
+        from ._validation import prepare_output, write_text
         from .estimation import Params
         from .service._replay import compare_intentions, open_recording, recording_size
         from .service._replay import replay as run_replay
 
         rec = open_recording(recording)
+        if output is not None:
+            prepare_output(output, *rec.paths, what="intentions")
         prm = Params.from_yaml(params, rec.params()) if params is not None else None
         total = recording_size(rec.paths)
         res = run_replay(recording, prm, progress=lambda it: _progress(it, total, "replaying"))
         if output is not None:
-            output.parent.mkdir(parents=True, exist_ok=True)
-            with output.open("w") as fh:
-                for payload in res.intentions:
-                    fh.write(json.dumps(payload, separators=(",", ":")) + "\n")
+            write_text(output, "".join(json.dumps(p, separators=(",", ":")) + "\n" for p in res.intentions), "intentions")
         diff = compare_intentions(res.intentions, res.recorded)
         same = "equal to the recorded ones" if diff <= 1e-9 else (
             f"largest probability difference {diff:.3g} from the recorded ones" if np.isfinite(diff) else "differing from the recorded ones")

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import InputError, ParameterError
 from ._messages import MAX_PAYLOAD, format_timestamp
 
 if TYPE_CHECKING:
@@ -350,8 +350,13 @@ class Recorder:
         self._index += 1
         index = self._index
         path = segment_path(self.path, index)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = path.open("wb")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = path.open("wb")
+        except OSError as exc:
+            if index == 1:  # at start: the command line's fault, one line
+                raise InputError(f"{path}: cannot write the recording ({exc.strerror or exc})") from None
+            raise
         self._chunk_size = max(4096, min(1024 * 1024, self.max_bytes // 16))
         self._writer = Writer(
             self._stream, chunk_size=self._chunk_size,
