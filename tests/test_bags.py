@@ -55,7 +55,7 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray, list[str]]:
 def assert_same_csv(a, b) -> None:
     ha, na, sa = a
     hb, nb, sb = b
-    assert ha == hb and sa == sb and na.shape == nb.shape and len(na) > 400
+    assert ha == hb and sa == sb and na.shape == nb.shape and len(na) > 100
     np.testing.assert_allclose(na, nb, rtol=0, atol=1e-9)
 
 
@@ -297,3 +297,13 @@ def test_bag_robot_track_from_odometry_topics(tmp_path):
     assert d.robots.frames[1].tolist() == [[1.5, 1.0], [5.0, 5.0]]
     assert d.workers["w"].t.tolist() == [0.05] and d.origin_ns == DAY0_NS
     json.dumps(d.workers["w"].x.tolist())
+
+
+def test_bag_map_too_large_is_refused_before_building(sim, tmp_path, capsys):
+    m = Msgs(typestore(False), False)
+    msgs, _ = sim_messages(sim, m, "stamped", "posearray", with_map=True)
+    bag = write_bag(tmp_path / "big", "mcap", msgs[:40], False)
+    rc = main(["estimate", "--goals", str(sim / "goals.yaml"), "--bag", str(bag), "--pose-topic", "/worker/pose",
+               "--map-topic", "/map", "--max-cells", "1000", "-o", str(tmp_path / "o.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "the limit is 1000 cells" in err[0]

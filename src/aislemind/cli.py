@@ -79,6 +79,23 @@ MaxCellsOpt = Annotated[
     int | None,
     typer.Option(help="Refuse maps of more cells, before allocating (default: $AISLEMIND_MAX_CELLS or 40000000, about 4 GB).", min=1),
 ]
+MinWidthOpt = Annotated[float, typer.Option(help="Drop free regions narrower than this everywhere, metres (0: keep all).")]
+MinAreaOpt = Annotated[float, typer.Option(help="Drop free regions smaller than this, square metres (0: keep all); a goal's region is kept.")]
+PruneOpt = Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")]
+GoalTolOpt = Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")]
+
+
+def _walkable(grid: Any, goal_list: Any, min_width: float, min_area: float) -> Any:
+    """The map's walkable floor (specks and slivers dropped), said on stdout when something was."""
+    from ._validation import check_number
+    from .maps import walkable_floor
+
+    check_number("--min-width", min_width, lo=0, error=ParameterError)
+    check_number("--min-area", min_area, lo=0, error=ParameterError)
+    floor_grid, floor = walkable_floor(grid, min_width=min_width, min_area=min_area, goals=goal_list)
+    if floor.dropped:
+        out.print(floor.summary(), markup=False)
+    return floor_grid
 
 
 @app.command()
@@ -91,11 +108,13 @@ def graph(
     png: Annotated[Path | None, typer.Option(help="Also write a picture of the graph.")] = None,
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
     node_spacing: Annotated[float | None, typer.Option(help="Insert a node at least every this many metres.")] = None,
-    prune: Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")] = "spurs",
+    prune: PruneOpt = "spurs",
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
     worker_width: Annotated[float, typer.Option(help="Robots cut only where they leave less free width beside them, metres.")] = 0.6,
-    goal_tolerance: Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")] = 0.5,
+    goal_tolerance: GoalTolOpt = 0.5,
     max_cells: MaxCellsOpt = None,
+    min_width: MinWidthOpt = 0.4,
+    min_area: MinAreaOpt = 1.0,
 ) -> None:
     """Build the Voronoi graph of a floorplan with path distances to the goals."""
     with _user_errors():
@@ -115,7 +134,8 @@ def graph(
         fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
-        g = build_graph(fp.grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
+        grid = _walkable(fp.grid, goal_list, min_width, min_area)
+        g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
         if robots is not None:
@@ -153,6 +173,10 @@ def estimate(
     robots_topic: Annotated[list[str] | None, typer.Option(help="Bag topic of robot positions (Odometry / PoseStamped per robot, or PoseArray); repeatable.")] = None,
     map_topic: Annotated[str | None, typer.Option(help="Bag topic of a nav_msgs/OccupancyGrid floorplan (when no --map).")] = None,
     max_cells: MaxCellsOpt = None,
+    prune: PruneOpt = "spurs",
+    goal_tolerance: GoalTolOpt = 0.5,
+    min_width: MinWidthOpt = 0.4,
+    min_area: MinAreaOpt = 1.0,
 ) -> None:
     """Estimate the worker's intention at every update of a pose file or a ROS bag."""
     with _user_errors():
@@ -167,7 +191,8 @@ def estimate(
         from ._validation import check_number, prepare_output
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
-        prepare_output(output, poses, robots, what="estimates")
+        check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
+        prepare_output(output, poses, robots, bag, what="estimates")
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
             from .io._bag import read_bag
@@ -176,7 +201,7 @@ def estimate(
                 raise ParameterError("--bag replaces --poses and --robots (use --pose-topic, --robots-topic)")
             if map is not None and map_topic is not None:
                 raise ParameterError("give --map or --map-topic, not both")
-            data = read_bag(bag, pose_topic or "", robots_topic or (), map_topic)
+            data = read_bag(bag, pose_topic or "", robots_topic or (), map_topic, max_cells=max_cells)
             sets, track, grid = data.workers, data.robots, data.grid
             reports.append(data.report)
         elif poses is None:
@@ -188,7 +213,8 @@ def estimate(
         if goals_path is None:
             raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
         goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
-        g = build_graph(fp.grid if fp is not None else grid, goal_list, node_spacing=prm.node_spacing)
+        floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
+        g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         if poses is not None:
             pose_data, pose_report = read_poses(poses)
             sets, reports = {poses.name: pose_data}, [pose_report]

@@ -118,34 +118,40 @@ def _float32_decimal(v: float) -> float:
     return float(np.format_float_positional(np.float32(v), unique=True, trim="-"))
 
 
-def occupancy_grid_from_msg(msg, source: str, free_thresh: float = 0.196, occupied_thresh: float = 0.65):
+def occupancy_grid_from_msg(msg, source: str, free_thresh: float = 0.196, occupied_thresh: float = 0.65,
+                            max_cells: int | None = None):
     """A ``nav_msgs/OccupancyGrid`` message as an :class:`~aislemind.maps.OccupancyGrid`.
 
     The rules of a ROS map file (map_server's trinary mode with the default thresholds):
     a cell is free when its occupancy probability (value / 100) is below ``free_thresh``,
     occupied above ``occupied_thresh``, unknown otherwise and at -1; only free cells are
     walkable. Row 0 of the message's data is the row at the origin, as in the grid. The
-    resolution, a float32 in the message, is read as the decimal it was written from.
+    resolution, a float32 in the message, is read as the decimal it was written from. A map
+    beyond ``max_cells`` (default: ``$AISLEMIND_MAX_CELLS`` or the project's limit) or beyond
+    float precision is refused with :class:`MapError`.
     """
+    from .._validation import check_map_frame, check_map_size
     from ..maps import OccupancyGrid
 
     info = msg.info
     w, h = int(info.width), int(info.height)
+    res = _float32_decimal(info.resolution)
+    if not (math.isfinite(res) and res > 0):
+        raise MapError(f"{source}: OccupancyGrid resolution must be positive (got {info.resolution})")
+    check_map_size(source, h, w, res, max_cells)
+    if w <= 0 or h <= 0 or len(msg.data) != w * h:
+        raise MapError(f"{source}: OccupancyGrid of {w} x {h} cells holds {len(msg.data)} values")
     data = np.asarray(msg.data, dtype=np.int16)
-    if w <= 0 or h <= 0 or data.size != w * h:
-        raise MapError(f"{source}: OccupancyGrid of {w} x {h} cells holds {data.size} values")
     v = data.reshape(h, w)
     occ = v / 100.0
     known = v >= 0
     free = known & (occ < free_thresh) & ~(occ > occupied_thresh)
     unknown = ~known | (~free & ~(occ > occupied_thresh))
     o = info.origin
-    res = _float32_decimal(info.resolution)
-    if not (math.isfinite(res) and res > 0):
-        raise MapError(f"{source}: OccupancyGrid resolution must be positive (got {info.resolution})")
     origin = (float(o.position.x), float(o.position.y), _yaw(o.orientation))
     if not all(math.isfinite(c) for c in origin):
         raise MapError(f"{source}: OccupancyGrid origin must be finite")
+    check_map_frame(source, res, origin, h, w)
     return OccupancyGrid(free=free, resolution=res, origin=origin, unknown=unknown, source=source)
 
 
@@ -192,6 +198,7 @@ def read_bag(
     pose_topic: str,
     robots_topics: Sequence[str] = (),
     map_topic: str | None = None,
+    max_cells: int | None = None,
 ) -> BagData:
     """Read worker poses, robots and the floorplan from a ROS 1 or ROS 2 bag.
 
@@ -205,6 +212,8 @@ def read_bag(
         Robot position topics.
     map_topic : str, optional
         A ``nav_msgs/OccupancyGrid`` topic.
+    max_cells : int, optional
+        Refuse a larger map (see :func:`occupancy_grid_from_msg`).
 
     Raises
     ------
@@ -230,7 +239,8 @@ def read_bag(
         grid = None
         if map_conns:
             for conn, _ts, raw in reader.messages(connections=map_conns):
-                grid = occupancy_grid_from_msg(_deserialize(reader, raw, conn, path), f"{path}:{map_topic}")
+                grid = occupancy_grid_from_msg(_deserialize(reader, raw, conn, path), f"{path}:{map_topic}",
+                                              max_cells=max_cells)
                 break
             if grid is None:
                 raise InputError(f"{path}: topic {map_topic!r} has no message")
