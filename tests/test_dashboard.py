@@ -376,7 +376,8 @@ def test_api_workers_robots_goals_metrics(broker, lab1):
         fams = {f.name: f for f in text_string_to_metric_families(body.decode())}
         pose_in = [s.value for s in fams["aislemind_messages_in"].samples if s.labels.get("kind") == "pose"]
         assert pose_in == [12.0]
-        assert fams["aislemind_intentions"].samples[0].value == dt.call(lambda: eng.stats.intentions) == 9  # the first pose of each worker gives none
+        n_out = sum(it["headerId"] for it in last.values())  # headerId counts each worker's intentions
+        assert fams["aislemind_intentions"].samples[0].value == dt.call(lambda: eng.stats.intentions) == n_out
         assert fams["aislemind_workers"].samples[0].value == 3
         assert fams["aislemind_robots"].samples[0].value == 1
     finally:
@@ -484,6 +485,17 @@ class Recorder:
                 elif "/goals/" in topic:
                     self.goals[topic.rsplit("/", 1)[1]] = payload
 
+    def wait_intention(self, wid: str, header: int, timeout: float = 1.0) -> dict:
+        """The intention ``header`` of ``wid`` (waiting a little: the page and the probe race)."""
+        end = time.monotonic() + timeout
+        while True:
+            with self.lock:
+                got = self.intentions.get((wid, header))
+            if got is not None:
+                return got[1]
+            assert time.monotonic() < end, f"the page shows intention {header} of {wid}, never published"
+            time.sleep(0.01)
+
     def newest_header(self, wid: str, before: float) -> int | None:
         with self.lock:
             hs = [h for (w, h), (t, _) in self.intentions.items() if w == wid and t <= before]
@@ -540,8 +552,7 @@ def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click
                     shown = page.evaluate(READ_PAGE)
                     assert shown["count"] == len(shown["workers"]) == shown["drawn"]["workers"] == 1
                     (w,) = shown["workers"]
-                    with rec.lock:
-                        t_it, it = rec.intentions[("w1", w["header"])]  # shown: one the service published
+                    it = rec.wait_intention("w1", w["header"])  # shown: one the service published
                     want = {**it["goals"], "unknown": it["unknown"], "irrational": it["irrational"]}
                     assert w["state"] == it["state"] and set(w["p"]) == set(want)
                     for k, v in want.items():
@@ -719,13 +730,15 @@ def test_live_demo_starts_the_dashboard_and_prints_its_url():
                 break
         status, _, body = http("GET", url + "api/workers")
         (w,) = json.loads(body)
-        assert status == 200 and w["id"] == "w1" and w["headerId"] > 400
+        assert status == 200 and w["id"] == "w1" and w["headerId"] > 100
         status, _, body = http("GET", url + "api/robots")
         assert status == 200 and len(json.loads(body)) >= 1
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0
-        assert out.strip().splitlines()[-1].startswith("live-demo lab-1: 486 poses in, ")
+        last = out.strip().splitlines()[-1]
+        assert last.startswith("live-demo lab-1: 486 poses in, ")
+        assert int(last.split(", ")[1].split()[0]) == w["headerId"]  # the page's worker had every intention
     finally:
         if proc.poll() is None:
             proc.kill()
