@@ -1,7 +1,8 @@
 """Run every benchmarks/bench_*.py and write one markdown table per section.
 
 Each module exposes ``run() -> list[dict]`` with keys section, case, metric, median,
-p99 (optional), unit, ratio (optional), note.
+p99 (optional), unit, ratio (optional), note; or section and markdown (a table of its own,
+written as it is under the section's heading: bench_service's sweep).
 """
 
 from __future__ import annotations
@@ -52,14 +53,46 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         sections.setdefault(r["section"], []).append(r)
     cols = ["case", "metric", "median", "p99", "unit", "ratio", "note"]
+    body: dict[str, list[str]] = {}
     for name, rs in sections.items():
-        lines += [f"## {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-        lines += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rs]
-        lines.append("")
+        out = [r["markdown"] + "\n" for r in rs if "markdown" in r]
+        rs = [r for r in rs if "markdown" not in r]
+        if rs:
+            out += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+            out += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rs]
+            out.append("")
+        body[name] = out
+    if args.only and args.output.exists():
+        # one benchmark re-run: its sections replace theirs in the file, the others stay
+        prev = args.output.read_text()
+        old = _sections(prev)
+        head = prev.split("\n## ", 1)[0].rstrip("\n").splitlines()
+        lines = [*head, ""] if head else lines
+        for name, out in body.items():
+            old[name] = [f"- re-run alone: `{shlex.join([Path(sys.executable).name, *sys.argv])}`", "", *out]
+        body = old
+    for name, out in body.items():
+        lines += [f"## {name}", "", *out]
     text = "\n".join(lines)
     args.output.write_text(text)
     print(text)
     return 0
+
+
+def _sections(text: str) -> dict[str, list[str]]:
+    """The '## ' sections of a results file: heading -> its lines (the blank line after the
+    heading left out)."""
+    out: dict[str, list[str]] = {}
+    cur: list[str] | None = None
+    for line in text.splitlines():
+        if line.startswith("## "):
+            cur = out.setdefault(line[3:].strip(), [])
+            continue
+        if cur is not None:
+            if not cur and not line.strip():
+                continue
+            cur.append(line)
+    return out
 
 
 if __name__ == "__main__":
