@@ -283,7 +283,8 @@ class Estimator:
             return None
         t_ref, l_prev, th_prev, cell_prev = self._ref
         due = p.max_interval is not None and t - t_ref >= p.max_interval
-        if cell == cell_prev and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn and not due:
+        stepped = cell != cell_prev if p.min_step is None else math.hypot(xy[0] - l_prev[0], xy[1] - l_prev[1]) >= p.min_step
+        if not stepped and not due and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn:
             return None
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")

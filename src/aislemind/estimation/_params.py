@@ -94,6 +94,12 @@ class Params:
         Waypoint spacing used when aislemind builds the graph for this estimator, metres.
     robot_radius : float
         Robot disc radius, metres.
+    min_step : float or None
+        Update when the worker has moved at least this far since the last update, metres
+        (or turned, see ``trigger_turn``, or ``max_interval`` passed). A step shorter than
+        a tracker's noise carries no direction, and the rational emission weighs evidence
+        by metres walked, so fewer, longer steps say the same. None: the paper's trigger,
+        update whenever the worker's grid cell changed.
     trigger_turn : float
         Update when the heading turned more than this since the last update, radians
         (or when the worker's grid cell changed).
@@ -160,6 +166,7 @@ class Params:
     use_heading: bool = True
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
+    min_step: float | None = 0.2
     trigger_turn: float = math.pi / 8
     max_interval: float | None = 0.5
     n_positions: int = 16
@@ -205,6 +212,7 @@ class Params:
         need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
+        need(self.min_step is None or self.min_step > 0, f"'min_step' must be positive metres or null (got {self.min_step})")
         need(0 <= self.trigger_turn <= math.pi, f"'trigger_turn' must be in [0, pi] radians (got {self.trigger_turn})")
         need(self.n_positions >= 2, f"'n_positions' must be at least 2 (got {self.n_positions})")
         need(self.n_headings >= 1, f"'n_headings' must be at least 1 (got {self.n_headings})")
@@ -335,6 +343,7 @@ PRESETS: dict[str, Params] = {
         emission="paper",
         worker_width=None,
         max_interval=None,
+        min_step=None,
         node_spacing=None,
         rates="update",
         alpha=0.5,
@@ -350,6 +359,6 @@ PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-e
 # The default of aislemind 0.1 (Voronoi walking distances, the paper's emission, robots
 # cutting every edge they touch), kept so that its figures can be reproduced.
 PRESETS["geodesic"] = Params(
-    name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None,
+    name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None, min_step=None,
     alpha=1.6, beta=0.2, gamma=0.3, delta=1.05,
 )
