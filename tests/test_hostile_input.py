@@ -555,3 +555,66 @@ class TestUnknownSpace:
         (tmp_path / "g.yaml").write_text("goals:\n  - {id: a, x: 1.2, y: 3.0}\n")
         r = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json", "--goal-tolerance", "0.05")
         assert_one_line_error(r, r"lies inside an obstacle")
+
+
+def speckled_map(tmp_path: Path) -> Path:
+    """A 10 m x 6 m hall at 0.05 m with a 2 m x 2 m rack block holding free specks (0.15 m
+    squares) and a 0.2 m wide sliver, as SLAM maps have inside racks."""
+    px = np.full((120, 200), 254, np.uint8)
+    px[0, :] = px[-1, :] = px[:, 0] = px[:, -1] = 0
+    px[40:80, 80:120] = 0  # the rack block: image rows 40..80 = y 2..4 m, x 4..6 m
+    for r, c in [(45, 85), (45, 100), (60, 90), (70, 110), (50, 112)]:
+        px[r : r + 3, c : c + 3] = 254
+    px[74:78, 82:98] = 254  # 0.2 m x 0.8 m sliver
+    return ros_map(tmp_path, "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\n", px, name="speckled")
+
+
+class TestWalkableFloor:
+    def test_specks_and_slivers_are_dropped_and_reported(self, tmp_path):
+        m = speckled_map(tmp_path)
+        fp = load_map(m)
+        from aislemind.maps import walkable_floor
+
+        grid, rep = walkable_floor(fp.grid)
+        assert (rep.regions, rep.kept) == (7, 1)
+        assert rep.dropped_area == pytest.approx(5 * 9 * 0.05**2 + 4 * 16 * 0.05**2)
+        assert grid.free.sum() == fp.grid.free.sum() - 5 * 9 - 4 * 16
+        r = run("graph", "--map", m, "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        assert "floor: kept 1 of 7 free regions (6 narrower than 0.4 m or under 1 m² dropped, 0.27 m²)" in r.stdout
+        nodes = int(re.search(r"graph: (\d+) nodes", r.stdout).group(1))
+        r0 = run("graph", "--map", m, "-o", tmp_path / "g0.json", "--min-width", "0", "--min-area", "0")
+        assert "floor:" not in r0.stdout
+        assert int(re.search(r"graph: (\d+) nodes", r0.stdout).group(1)) > nodes
+
+    def test_a_clean_map_is_returned_unchanged(self):
+        from aislemind.maps import walkable_floor
+
+        fp = load_map("example")
+        grid, rep = walkable_floor(fp.grid)
+        assert grid is fp.grid and rep.dropped == 0
+
+    def test_a_goal_keeps_its_region_and_goals_apart_are_warned(self, tmp_path):
+        from aislemind.maps import walkable_floor
+
+        m = speckled_map(tmp_path)
+        fp = load_map(m)
+        goals = [Goal("hall", 2.0, 1.0), Goal("pocket", 4.5, 2.2)]  # the sliver: image rows 74..78 = y 2.1..2.3 m
+        with pytest.warns(UserWarning, match="the goals lie on 2 floor regions not connected to each other"):
+            grid, rep = walkable_floor(fp.grid, goals=goals)
+        assert rep.kept == 2 and set(map(frozenset, rep.goal_regions)) == {frozenset({"hall"}), frozenset({"pocket"})}
+
+    def test_estimate_takes_the_graph_options_of_graph(self, tmp_path):
+        grid = load_map("example").grid
+        dist = grid.nearest_free(grid.cell_to_world(np.argwhere(~grid.free)))[1]
+        x, y = grid.cell_to_world(np.argwhere(~grid.free)[np.argmin(np.abs(dist - 0.8))])  # 0.8 m into an obstacle
+        (tmp_path / "g.yaml").write_text(f"goals:\n  - {{id: a, x: 15.0, y: 16.5}}\n  - {{id: deep, x: {x}, y: {y}}}\n")
+        (tmp_path / "p.csv").write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(20)))
+        args = ["--map", "example", "--goals", tmp_path / "g.yaml"]
+        g = run("graph", *args, "-o", tmp_path / "g.json", "--goal-tolerance", "1.0", "--prune", "none")
+        assert g.returncode == 0 and "lies inside an obstacle; moved 0.8" in g.stderr, g.stderr
+        e = run("estimate", *args, "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv", "--goal-tolerance", "1.0", "--prune", "none")
+        assert e.returncode == 0 and "lies inside an obstacle; moved 0.8" in e.stderr, e.stderr
+        assert_one_line_error(run("estimate", *args, "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv"), "tolerance 0.5 m")
+        r = run("estimate", *args, "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv", "--goal-tolerance", "nan")
+        assert_one_line_error(r, "--goal-tolerance must be finite")

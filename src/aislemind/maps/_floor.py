@@ -1,0 +1,138 @@
+"""The walkable floor of a real map: free specks and slivers that no person can use dropped."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage as ndi
+
+from .._validation import check_number
+from .._warnings import AislemindWarning
+from ._grid import OccupancyGrid
+
+__all__ = ["FloorReport", "walkable_floor"]
+
+MIN_WIDTH = 0.4
+"""Metres: a free region narrower than this everywhere holds no person (shoulder width)."""
+MIN_AREA = 1.0
+"""Square metres: a free region smaller than this is a speck of a map, not floor to walk to."""
+
+
+@dataclass(frozen=True)
+class FloorReport:
+    """What :func:`walkable_floor` dropped.
+
+    Attributes
+    ----------
+    regions : int
+        Free regions (8-connected) of the map as loaded.
+    kept : int
+        Regions kept (large and wide enough, or holding a goal).
+    dropped_area : float
+        Square metres of free floor dropped.
+    min_width, min_area : float
+        The thresholds used, metres and square metres.
+    goal_regions : tuple of tuple of str
+        The goals grouped by the region they lie in, when they lie in more than one
+        (then some goal cannot be walked to from another); empty otherwise.
+    """
+
+    regions: int
+    kept: int
+    dropped_area: float
+    min_width: float
+    min_area: float
+    goal_regions: tuple[tuple[str, ...], ...] = ()
+
+    @property
+    def dropped(self) -> int:
+        return self.regions - self.kept
+
+    def summary(self) -> str:
+        """One line for the command line's output."""
+        return (
+            f"floor: kept {self.kept} of {self.regions} free regions ({self.dropped} narrower than "
+            f"{self.min_width:g} m or under {self.min_area:g} m² dropped, {self.dropped_area:.2f} m²)"
+        )
+
+
+def walkable_floor(
+    grid: OccupancyGrid,
+    *,
+    min_width: float = MIN_WIDTH,
+    min_area: float = MIN_AREA,
+    goals: Sequence[object] = (),
+) -> tuple[OccupancyGrid, FloorReport]:
+    """Drop the free regions of a map that no person can walk in.
+
+    Real maps (a SLAM scan, a hand-cleaned PGM) hold free specks and slivers inside
+    racks and walls; each would become an isolated bit of Voronoi graph. A connected
+    free region is dropped when it is smaller than ``min_area`` square metres or
+    narrower than ``min_width`` metres everywhere (no cell with ``min_width / 2`` of
+    clearance), unless a goal lies in it. The regions kept are left exactly as they
+    are (no smoothing of walls or corners), so a clean map is returned unchanged (the
+    same object). At least the largest region is always kept.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    min_width, min_area : float
+        Metres and square metres; 0 keeps every region on that count.
+    goals : sequence of Goal
+        Objects with ``id``, ``x``, ``y`` (metres): the regions they lie in are kept,
+        and :attr:`FloorReport.goal_regions` says when they lie in different ones (with
+        an :class:`AislemindWarning`: no walk leads from one group to the other).
+
+    Returns
+    -------
+    (OccupancyGrid, FloorReport)
+    """
+    min_width = float(check_number("min_width", min_width, lo=0))  # type: ignore[arg-type]
+    min_area = float(check_number("min_area", min_area, lo=0))  # type: ignore[arg-type]
+    labels, n = ndi.label(grid.free, structure=np.ones((3, 3), bool))
+    rows, cols = grid.shape
+    goal_label: dict[str, int] = {}
+    for g in goals:
+        xy = (float(g.x), float(g.y))  # type: ignore[attr-defined]
+        r, c = grid.cell_of(*xy)
+        if not (0 <= r < rows and 0 <= c < cols):
+            continue
+        if labels[r, c] == 0:  # a goal just inside a wall: the region it will be moved to
+            q, _ = grid.nearest_free(np.array(xy))
+            r, c = grid.cell_of(float(q[0]), float(q[1]))
+        if labels[r, c] > 0:
+            goal_label[str(g.id)] = int(labels[r, c])  # type: ignore[attr-defined]
+    by_region: dict[int, list[str]] = {}
+    for gid, lab in goal_label.items():
+        by_region.setdefault(lab, []).append(gid)
+    split = tuple(tuple(v) for v in by_region.values()) if len(by_region) > 1 else ()
+    if split:
+        groups = "; ".join(", ".join(repr(g) for g in grp[:5]) + (", ..." if len(grp) > 5 else "") for grp in split[:4])
+        warnings.warn(
+            f"{grid.source}: the goals lie on {len(split)} floor regions not connected to each other ({groups}): "
+            "no walk leads from one group to another",
+            AislemindWarning,
+            stacklevel=2,
+        )
+    if n <= 1 or (min_width == 0 and min_area == 0):
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
+    index = np.arange(1, n + 1)
+    cell_area = grid.resolution**2
+    area = np.bincount(labels.ravel(), minlength=n + 1)[1:] * cell_area
+    widest = np.asarray(ndi.maximum(grid.clearance, labels, index), float)  # metres of clearance, per region
+    # clearance runs centre to centre: a region w metres wide has up to about w / 2 at its middle cell
+    keep = (area >= min_area) & (widest >= min_width / 2)
+    for lab in goal_label.values():
+        keep[lab - 1] = True
+    if not keep.any():
+        keep[int(np.argmax(area))] = True
+    if keep.all():
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
+    lut = np.concatenate([[False], keep])
+    free = lut[labels]
+    dropped_area = float(area[~keep].sum())
+    out = OccupancyGrid(free=free, resolution=grid.resolution, origin=grid.origin, unknown=grid.unknown, source=grid.source)
+    return out, FloorReport(n, int(keep.sum()), dropped_area, min_width, min_area, split)
