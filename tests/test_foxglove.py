@@ -187,3 +187,58 @@ def test_foxglove_cli_serve(lab1, tmp_path):
         clear_retained(info.host, info.port, [f"aislemind/v1/{site}/service", f"aislemind/v1/{site}b/service"])
         if emb is not None:
             emb.stop()
+
+
+def test_foxglove_replay_paced(lab1, tmp_path):
+    """``aislemind replay REC --foxglove HOST:PORT --speed 2``: a recording shown live again; a
+    Foxglove client receives the replayed intentions (those ``replay -o`` writes)."""
+    from aislemind.service._record import Recorder
+
+    class Clock:  # the twin run's own time as the engine's clock: log times 10 s apart, not 0.1 s
+        t = 0.0
+
+        def __call__(self):
+            return self.t
+
+    clock = Clock()
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, clock=clock)
+    plan = plan_messages(lab1, start_us=DAY0)
+    with Recorder(tmp_path / "r.mcap", eng, max_bytes=10_000_000):
+        for t, topic, payload in plan.messages:
+            if t > 6.0:
+                break
+            clock.t = 1000.0 + t
+            eng.handle(topic, json.dumps(payload).encode())
+    port = free_port()
+    out = tmp_path / "i.jsonl"
+    proc = subprocess.Popen([str(EXE), "replay", str(tmp_path / "r-0001.mcap"), "--foxglove", f"127.0.0.1:{port}",
+                             "--speed", "1", "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        async def main():
+            ws, chans = await advertised(f"ws://127.0.0.1:{port}", timeout=60)
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 1, "channelId": chans["/aislemind/intention"]["id"]},
+                {"id": 2, "channelId": chans["/aislemind/workers"]["id"]}]}))
+            got: dict[int, list[bytes]] = {}
+            try:
+                while True:
+                    m = await asyncio.wait_for(ws.recv(), 20)
+                    if isinstance(m, bytes) and m[0] == 1:
+                        (sid,) = struct.unpack_from("<I", m, 1)
+                        got.setdefault(sid, []).append(m[13:])
+            except (websockets.ConnectionClosed, TimeoutError):
+                pass
+            return got
+
+        got = asyncio.run(main())
+        assert proc.wait(60) == 0, proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    replayed = [json.loads(line) for line in out.read_text().splitlines()]
+    seen = [json.loads(b) for b in got[1]]
+    assert len(seen) >= 10 and len(replayed) >= len(seen)
+    # the client joined during the replay: what it saw is the tail of the replay, message for message
+    assert [(a["poseTimestamp"], a["goals"]) for a in seen] == [(a["poseTimestamp"], a["goals"]) for a in replayed[-len(seen):]]
+    assert json.loads(got[2][-1])["workers"][0]["state"] == replayed[-1]["state"]

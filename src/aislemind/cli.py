@@ -40,9 +40,16 @@ def _user_errors() -> Iterator[None]:
             yield
         except AislemindError as exc:
             _flush(caught)
-            err.print(f"aislemind: error: {exc}", markup=False)
+            err.print(f"aislemind: error: {_line(exc)}", markup=False)
             raise typer.Exit(2) from None
         _flush(caught)
+
+
+def _line(message: object) -> str:
+    """A message as one line of at most 1000 characters (a bad value can be huge)."""
+    from ._validation import one_line
+
+    return one_line(str(message), 1000)
 
 
 def _flush(caught: list[warnings.WarningMessage]) -> None:
@@ -50,9 +57,9 @@ def _flush(caught: list[warnings.WarningMessage]) -> None:
 
     for w in caught:
         if issubclass(w.category, AislemindWarning):
-            err.print(f"aislemind: warning: {w.message}", markup=False)
+            err.print(f"aislemind: warning: {_line(w.message)}", markup=False)
         elif not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning)):
-            err.print(f"aislemind: warning: {w.category.__name__}: {w.message}", markup=False)
+            err.print(f"aislemind: warning: {w.category.__name__}: {_line(w.message)}", markup=False)
     caught.clear()
 
 
@@ -861,6 +868,8 @@ def replay(
     recording: Annotated[Path, typer.Argument(help="Recording of 'serve --record': FILE.mcap (its FILE-0001.mcap, ... in order) or one file.")],
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Intentions to write, JSON Lines.")] = None,
     params: Annotated[Path | None, typer.Option(help="Parameters YAML (preset: NAME, and overrides) instead of the recorded ones.")] = None,
+    foxglove: Annotated[str | None, typer.Option(help="Show the replay live in Foxglove on HOST:PORT (alone: 127.0.0.1:8765), paced by --speed.")] = None,
+    speed: Annotated[float, typer.Option(help="With --foxglove: times the recorded rate (0: as fast as possible).")] = 1.0,
 ) -> None:
     """Re-estimate a recording offline: the same intentions the service published (or new ones with --params)."""
     with _user_errors():
@@ -874,7 +883,29 @@ def replay(
             prepare_output(output, *rec.paths, what="intentions")
         prm = Params.from_yaml(params, rec.params()) if params is not None else None
         total = recording_size(rec.paths)
-        res = run_replay(recording, prm, progress=lambda it: _progress(it, total, "replaying"))
+        bridges = []
+        if foxglove is not None:
+            from ._errors import ParameterError
+            from .service._foxglove import FoxgloveBridge, parse_host_port
+
+            if not (np.isfinite(speed) and speed >= 0):
+                raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
+            fx_host, fx_port = parse_host_port(foxglove)
+
+            def on_engine(engine) -> None:
+                bridges.append(FoxgloveBridge(engine, fx_host, fx_port).attach())
+                err.print(f"aislemind: Foxglove on {bridges[0].url}, replaying at {speed:g} x", markup=False)
+        try:
+            res = run_replay(recording, prm, progress=lambda it: _progress(it, total, "replaying"),
+                             on_engine=on_engine if foxglove is not None else None,
+                             speed=speed if foxglove is not None else None)
+        finally:
+            for b in bridges:
+                b.publish_now()
+                import time
+
+                time.sleep(0.3)  # let the last messages leave before the server stops
+                b.close()
         if output is not None:
             write_text(output, "".join(json.dumps(p, separators=(",", ":")) + "\n" for p in res.intentions), "intentions")
         diff = compare_intentions(res.intentions, res.recorded)

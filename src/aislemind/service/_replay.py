@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import base64
 import json
+import time
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
@@ -142,7 +143,8 @@ def open_recording(path: str | Path) -> Recording:
     return Recording(paths, meta, floor)
 
 
-def replay(path: str | Path, params: Params | None = None, progress=None) -> ReplayResult:
+def replay(path: str | Path, params: Params | None = None, progress=None, on_engine=None,
+           speed: float | None = None) -> ReplayResult:
     """Re-estimate a recording.
 
     Parameters
@@ -153,6 +155,11 @@ def replay(path: str | Path, params: Params | None = None, progress=None) -> Rep
         Parameters to estimate with (default: the recorded ones).
     progress : callable, optional
         ``progress(iterator) -> iterator`` wrapped round the message stream (a progress bar).
+    on_engine : callable, optional
+        Called with the replay's engine before the first message (to add taps, e.g. a
+        :class:`~aislemind.service._foxglove.FoxgloveBridge`).
+    speed : float, optional
+        Pace the messages at this many times their recorded rate (None or 0: as fast as possible).
 
     Returns
     -------
@@ -175,8 +182,17 @@ def replay(path: str | Path, params: Params | None = None, progress=None) -> Rep
     stream = _messages(rec.paths)
     if progress is not None:
         stream = progress(stream)
+    if on_engine is not None:
+        on_engine(engine)
+    start: tuple[float, int] | None = None
     for topic, log_time, data in stream:
         now[0] = log_time / 1e9
+        if speed:
+            if start is None:
+                start = (time.monotonic(), log_time)
+            ahead = start[0] + (log_time - start[1]) / 1e9 / speed - time.monotonic()
+            if ahead > 0:
+                time.sleep(ahead)
         if topic == RAW:
             doc = json.loads(data)
             topic, data = doc["topic"], base64.b64decode(doc["payloadBase64"])
