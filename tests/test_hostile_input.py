@@ -618,3 +618,13 @@ class TestWalkableFloor:
         assert_one_line_error(run("estimate", *args, "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv"), "tolerance 0.5 m")
         r = run("estimate", *args, "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv", "--goal-tolerance", "nan")
         assert_one_line_error(r, "--goal-tolerance must be finite")
+
+
+def test_no_message_prints_a_whole_bad_value(tmp_path):
+    # whatever layer words the message (here the parameters' own check), the line is cut
+    (tmp_path / "p.yaml").write_text("distance: " + "x" * 200_000 + "\n")
+    (tmp_path / "poses.csv").write_text("t,x,y\n0,1.5,1.5\n")
+    r = run("estimate", "--map", "example", "--poses", tmp_path / "poses.csv", "--params", tmp_path / "p.yaml",
+            "-o", tmp_path / "e.csv")
+    assert_one_line_error(r, r"'distance' must be one of .*…$")
+    assert len(r.stderr) <= 1030

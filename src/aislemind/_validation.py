@@ -36,6 +36,7 @@ __all__ = [
     "check_number",
     "cut",
     "max_cells",
+    "one_line",
     "parse_decimal",
     "prepare_output",
     "read_yaml",
@@ -95,9 +96,15 @@ def _short_repr(value: object, limit: int, depth: int = 0) -> str:
         return f"<{type(value).__name__}>"
 
 
-def _one_line(text: str, limit: int = 300) -> str:
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` on one line (runs of white space, newlines too, become one blank), cut to ``limit``."""
+    if len(text) > 4 * limit:
+        text = text[: 4 * limit]
     text = " ".join(text.split())
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+_one_line = one_line
 
 
 # -- YAML ---------------------------------------------------------------------------------
