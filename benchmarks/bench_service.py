@@ -300,6 +300,7 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
     st = r["stats"]
     pose_us, lat_us = np.load(lat_file)
     keep = pose_us >= (g["wall0"] + WARMUP) * 1e6
+    sec = ((pose_us - g["wall0"] * 1e6) // 1e6).astype(int)
     a = lat_us[keep] / 1e3 if keep.any() else np.array([np.nan])
     counted = st.get("messagesIn", {}).get("pose", 0)
     sent_out = st.get("intentionsOut", 0)
@@ -317,6 +318,8 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         "mem_per_worker_kib": (rss1 - rss0) / n_workers / 1024,
         "engine_p50_ms": (st.get("engineMs") or {}).get("p50"), "engine_p99_ms": (st.get("engineMs") or {}).get("p99"),
         "gen_late_p99_ms": g["late_p99_ms"], "errors": st.get("errors"), "rejected": st.get("rejected"),
+        "max_ms_by_second": [float(lat_us[sec == k].max() / 1e3) if (sec == k).any() else None
+                             for k in range(int(seconds) + 1)] if len(lat_us) else [],
     }
 
 

@@ -35,6 +35,7 @@ from ._messages import (
     parse_robot_position,
 )
 from ._path import PathMemo, goal_field
+from ._path import warm as path_warm
 
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
@@ -203,6 +204,7 @@ class Engine:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.template: Estimator = Estimator(self._graph(tuple(self.goals.values())), self.params)
+        path_warm(self.template)  # predicted paths' step directions and compiled code, not in the first intention
         self.workers: dict[str, _Worker] = {}
         self.robots: dict[str, _Robot] = {}
         self._robots_arr = np.zeros((0, 2))
@@ -241,6 +243,7 @@ class Engine:
             warnings.simplefilter("ignore")
             # the same GVD with the goals relinked, as Estimator.add_goal does
             new._set_graph(self.template.graph.with_goals(goals))
+        path_warm(new)
         return new
 
     def install(self, goals: tuple[Goal, ...], template: Estimator) -> None:

@@ -261,8 +261,8 @@ def descent_directions(owner, col: int, field) -> NDArray[np.int8]:
     hit = _DIRECTIONS.get(key)
     if hit is not None and hit[0]() is owner:
         return hit[1]
-    for k in [k for k, (ref, _) in _DIRECTIONS.items() if ref() is None]:
-        del _DIRECTIONS[k]
+    for k in [k for k, (ref, _) in list(_DIRECTIONS.items()) if ref() is None]:
+        _DIRECTIONS.pop(k, None)  # (a template built in a worker thread may be here too)
     d = _directions(field)
     _DIRECTIONS[key] = (weakref.ref(owner), d)
     return d
@@ -275,3 +275,20 @@ def _find(cells: NDArray[np.int64], start: int, r: int, c: int, lookahead: int) 
         if cells[i, 0] == r and cells[i, 1] == c:
             return i
     return -1
+
+
+def warm(estimator) -> None:
+    """Make the first predicted paths as cheap as the next ones: the step directions of every
+    goal field of ``estimator`` computed, the compiled functions loaded (a service calls this
+    when it builds a template, not in the first intention)."""
+    fields = getattr(estimator, "_fields", None)
+    if fields is None or not len(fields):
+        return
+    grid = estimator.graph.grid
+    for col in estimator._goal_col.values():
+        if col >= len(fields):
+            continue
+        field = fields[col]
+        descent_directions(fields, col, field)
+        g = estimator.graph.goals[col]
+        PathMemo().path(grid, field, (g.x, g.y), (g.x, g.y), fields, col)
