@@ -64,7 +64,7 @@ def test_service_engine_equals_offline_on_lab1(lab1):
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
     got = feed(eng, plan)
     ref = reference(lab1)
-    assert len(ref) > 400
+    assert len(ref) > 150  # lab-1 gives ~220 estimates since the default updates every 0.2 m walked (min_step)
     assert_same(got, ref)
     assert eng.stats.rejected == {} and eng.stats.errors == 0
     assert eng.stats.messages_in["pose"] == len(lab1)
