@@ -363,7 +363,7 @@ def softmax(log_p):
 
 @njit(cache=True, nogil=True)
 def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
-    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (GUIDE step 12).
+    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (the transitions α, β, γ, δ of :func:`aislemind.estimation._kernels.transition_matrix`).
 
     ``viterbi``: max-product on the log message (returns the back-pointers psi);
     otherwise sum-product on its probabilities (psi the identity). Returns

@@ -14,9 +14,9 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _jit
 from .._buckets import bucket_points
 from .._errors import GoalError, InputError
+from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
-from .._validation import as_goal_arg, as_robots, check_estimator_args
 from ..graph._field import walking_distance_field
 from ..io._report import SkipReport
 from ._estimate import Estimate
@@ -59,7 +59,8 @@ def _warn_if_many(n_goals: int) -> None:
 
 
 class Estimator:
-    """Online estimate of where a worker is heading (GUIDE steps 6–14).
+    """Online estimate of where a worker is heading: the paper's method (association with
+    Voronoi nodes, alternative moves, motion validation, the goal / unknown / irrational HMM).
 
     Parameters
     ----------
@@ -182,7 +183,7 @@ class Estimator:
         return tuple(self._hmm.goal_ids) if self._hmm else ()
 
     def add_goal(self, goal: Goal | str) -> None:
-        """Make a goal active now (GUIDE step 14). A new :class:`Goal` is linked into the graph."""
+        """Make a goal active now (it enters the HMM at max(min_i P(G_i), 0.1)). A new :class:`Goal` is linked into the graph."""
         goal = as_goal_arg(goal)  # GoalError for anything but a Goal or an id
         gid = goal if isinstance(goal, str) else goal.id
         if gid not in self._goal_col:
@@ -195,7 +196,7 @@ class Estimator:
         _warn_if_many(len(hmm.goal_ids))
 
     def remove_goal(self, goal_id: str) -> None:
-        """Drop an active goal; its probability moves to unknown (GUIDE step 14)."""
+        """Drop an active goal; its probability moves to unknown (goal management, as in the paper)."""
         hmm = self._ensure_hmm(None)
         hmm.remove_goal(goal_id)
         self._vf.pop(goal_id, None)
@@ -298,7 +299,7 @@ class Estimator:
         self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
         return self._observe(t, t - t_ref, v, defined, float(np.hypot(*(xy - l_prev))))
 
-    # -- motion validation (steps 7-10) -------------------------------------------------
+    # -- motion validation: association, distances, alternatives, v ------------------------
     def _alternatives(self, l_prev: NDArray[np.float64], r: float) -> NDArray[np.float64]:
         pts = l_prev + r * self._circle
         grid = self.graph.grid
@@ -494,7 +495,7 @@ class Estimator:
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
         return loglik, arriving, r / p.evidence_length
 
-    # -- HMM (steps 10-13) ---------------------------------------------------------------
+    # -- HMM: emission and the goal / unknown / irrational step ----------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
         p = self.params
         hmm = self._ensure_hmm(None)

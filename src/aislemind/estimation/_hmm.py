@@ -106,7 +106,7 @@ class IntentionHMM:
         self._history.append(self._labels, np.arange(len(self._labels)), True)
 
     def add_goal(self, goal_id: str, max_goals: int) -> None:
-        """GUIDE step 14: the new goal starts at max(min_i P(G_i), 0.1), then renormalise."""
+        """A goal added live (the paper's goal management): it starts at max(min_i P(G_i), 0.1), then the belief is renormalised."""
         if goal_id in self.goal_ids:
             raise GoalError(f"goal {goal_id!r} is already active")
         if len(self.goal_ids) + 1 > max_goals:
@@ -127,7 +127,7 @@ class IntentionHMM:
         self._history.append(self._labels, psi, False)
 
     def remove_goal(self, goal_id: str) -> None:
-        """GUIDE step 14: the removed goal's probability moves to unknown."""
+        """A goal removed live (the paper's goal management): its probability moves to unknown."""
         if goal_id not in self.goal_ids:
             raise GoalError(f"goal {goal_id!r} is not active")
         k = self.goal_ids.index(goal_id)

@@ -41,7 +41,7 @@ def association(
     *,
     use_heading: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Association ``c`` of poses with nodes (GUIDE step 7), normalised, in log space.
+    """Association ``c`` of poses with nodes (the paper's Gaussian on distance times the triangular heading weight Φ), normalised, in log space.
 
     ``c_i ∝ G(d_i; σ) Φ(θ_i)`` with ``Φ(θ) = (π − |θ|)/π²`` over the visible nodes;
     computed as log-weights and normalised with log-sum-exp, so nodes many σ away
@@ -101,7 +101,7 @@ def modulated_distance(
     node_goal: NDArray[np.float64],
     approach: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Association-weighted path distance to each goal (GUIDE step 8).
+    """Association-weighted path distance to each goal (the paper's modulated distance).
 
     ``d_j = Σ_i c_i (a_i + F_ij)`` with ``a_i`` the straight distance from the pose to
     node i (``approach``; the paper's ``d = c F I`` when None). Nodes from which goal j
@@ -134,7 +134,8 @@ def modulated_distance(
 def validation(
     d: NDArray[np.float64], alternatives: NDArray[np.float64], *, tie: float = 1e-9
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Motion validation ``v_j = (max_i D_ij − d_j) / (max_i D_ij − min_i D_ij)`` (step 10).
+    """The paper's motion validation over the alternatives,
+    ``v_j = (max_i D_ij − d_j) / (max_i D_ij − min_i D_ij)``.
 
     Infinite alternatives stay out of the max and min; a goal the worker itself is
     cut off from gets 0. Where the alternatives tie (spread below ``tie`` metres, or
@@ -167,7 +168,7 @@ def validation(
 
 
 def emission(v: NDArray[np.float64], phi: float, threshold: float = 0.5) -> NDArray[np.float64]:
-    """Emission row B' over [goals..., unknown, irrational] (GUIDE step 11), normalised.
+    """Emission row B' over [goals..., unknown, irrational] (the paper's [tanh(v), tanh(1 − Δ), 0], or the irrational row), normalised.
 
     If ``phi > threshold``: ``∝ [tanh(v), tanh(1 − Δ), 0]`` with Δ the largest minus
     the second largest v (v itself with one goal); else ``∝ [0, tanh(0.1), tanh(1 − φ)]``.
@@ -190,7 +191,7 @@ def emission(v: NDArray[np.float64], phi: float, threshold: float = 0.5) -> NDAr
 
 
 def transition_matrix(g: int, alpha: float, beta: float, gamma: float, delta: float) -> NDArray[np.float64]:
-    """The paper's (g + 2) x (g + 2) transition matrix T (GUIDE step 12).
+    """The paper's (g + 2) x (g + 2) transition matrix T (the paper's goal / unknown / irrational transitions α, β, γ, δ).
 
     States are ordered goals 0..g-1, unknown (g), irrational (g+1). Rows sum to 1.
     Raises ValueError when ``1 − gβ − γ < 0`` (more than ``⌊(1 − γ)/β⌋`` goals).

@@ -333,7 +333,8 @@ def _float_fields() -> dict[str, bool]:
 PRESETS: dict[str, Params] = {
     # Our default: see README "Choosing the default" for the measurements behind each value.
     "default": Params(),
-    # The paper's model exactly as GUIDE steps 6-14 state it, plus numerical safety only.
+    # The paper's model as written (association, path distance, motion validation, tanh
+    # emission, its transition matrix and online Viterbi), plus numerical safety only.
     # The low-pass coefficient and the window are not given numerically in the paper:
     # 0.5 per update and 1 s are our reading.
     "paper": Params(

@@ -288,12 +288,6 @@ class EvaluationTable:
         return sum(r.alarms for r in self.legs) / hours if hours > 0 else float("nan")
 
     @property
-    def median_delay(self) -> float:
-        """Median detection delay over all truth changes (NaN: none detected or none at all)."""
-        d = [x for r in self.legs for x in r.delays if np.isfinite(x)]
-        return float(np.median(d)) if d else float("nan")
-
-    @property
     def failed(self) -> int:
         """Legs cut short by an error in the recogniser (``on_error='record'``)."""
         return sum(r.error is not None for r in self.legs)

@@ -131,11 +131,6 @@ class PlannedPath:
         y = np.interp(tt, self.times, self.xy[:, 1])
         return np.stack([x, y], axis=-1)
 
-    @property
-    def end_time(self) -> float:
-        """Time of the last waypoint, seconds."""
-        return float(self.times[-1])
-
 
 def planned_paths_from_data(data: object, where: str, layout: Layout | None = None) -> tuple[PlannedPath, ...]:
     """Validate planned-path data (see the module docstring) and resolve node ids.
