@@ -138,7 +138,15 @@ def test_recording_service_on_broker_with_live_goals(broker, lab1):
                 probe.publish(f"{goal_topic}/R113", {"x": 18.5, "y": 6.0}, qos=1)
             if i == 2 * len(msgs) // 3:
                 probe.publish(f"{goal_topic}/R17", b"", qos=1)
+        # wherever the rebuilds landed among the poses: once both are in, two poses more
         end = time.monotonic() + 90
+        while svc.call(lambda: list(eng.goals)) != ["R117", "R108", "R113"]:
+            assert time.monotonic() < end, "the goal changes were not installed"
+            time.sleep(0.1)
+        pose_topic = f"aislemind/v1/{site}/workers/w1/pose"
+        for ts, x in (("2026-12-15T00:01:00Z", 1.5), ("2026-12-15T00:01:00.600Z", 1.6)):
+            probe.publish(pose_topic, {"timestamp": ts, "x": x, "y": 1.4, "theta": 0.0})
+        n_poses += 2
         while svc.call(lambda: eng.stats.messages_in.get("pose", 0)) < n_poses:
             assert time.monotonic() < end, "the service did not take every pose"
             time.sleep(0.1)
@@ -167,7 +175,7 @@ def test_recording_cli_serve_publish_replay(broker, lab1, tmp_path):
     record = tmp_path / "shift.mcap"
     serve = subprocess.Popen(
         [str(EXE), "serve", "--map", "lab", "--goals", str(goals), "--broker", url, "--site", site, "--quiet",
-         "--manufacturer", site, "--record", str(record), "--record-max-bytes", "200000"],
+         "--manufacturer", site, "--record", str(record), "--record-max-bytes", "70000"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -195,7 +203,7 @@ def test_recording_cli_serve_publish_replay(broker, lab1, tmp_path):
         clear_retained(broker.host, broker.port, [f"aislemind/v1/{site}/service"]
                        + [f"uagv/v2/{site}/{r}/connection" for r in ("parked", "mobile")])
     files = segment_paths(record)
-    assert len(files) >= 2 and all(f.stat().st_size <= 200_000 for f in files)
+    assert len(files) >= 2 and all(f.stat().st_size <= 70_000 for f in files)
     out = tmp_path / "replayed.jsonl"
     r = subprocess.run([str(EXE), "replay", str(record), "-o", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
