@@ -394,7 +394,7 @@ def test_slow_websocket_client_gets_dropped_frames_not_a_queue(broker, lab1):
     from websockets.sync.client import connect
 
     site = unique("dash-test-")
-    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site))
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
     dt = DashThread(eng, broker.host, broker.port, fps=20.0)
     probe = Probe(broker.host, broker.port)
     ws_url = dt.url.replace("http://", "ws://") + "ws"
@@ -642,7 +642,7 @@ def test_page_with_200_workers(broker, lab1, tmp_path):
     from playwright.sync_api import sync_playwright
 
     site = unique("dash-test-")
-    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site))
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
     dt = DashThread(eng, broker.host, broker.port, fps=5.0)
     probe = Probe(broker.host, broker.port)
     crowd = Crowd(probe, site, lab1, 200, hz=2.0)
@@ -671,7 +671,9 @@ def test_page_with_200_workers(broker, lab1, tmp_path):
                 a = page.evaluate(READ_PAGE)
                 t0 = time.monotonic()
                 time.sleep(4.0)
+                before = dt.call(lambda: {w: d["headerId"] for w, d in eng.latest.items()})
                 b = page.evaluate(READ_PAGE)
+                after = dt.call(lambda: {w: d["headerId"] for w, d in eng.latest.items()})
                 rate = (b["frames"] - a["frames"]) / (time.monotonic() - t0)
                 assert b["count"] == len(b["workers"]) == b["drawn"]["workers"] == 200
                 assert sum(1 for w in b["workers"] if w["header"] is not None) == 200
@@ -681,11 +683,10 @@ def test_page_with_200_workers(broker, lab1, tmp_path):
                       f"update latency p50 {1e3 * np.percentile(lat, 50):.1f} ms p99 {1e3 * np.percentile(lat, 99):.1f} ms")
                 assert rate >= 3.0, rate  # of 5 frames/s (the 2 cores are shared with the feeder and the browser)
                 assert b["renderMs"] < 100
-                # the page agrees with the service: each shown worker's state is the engine's last intention
-                # or a newer one (the page is a frame behind at most)
-                latest = dt.call(lambda: {w: (d["headerId"], d["state"]) for w, d in eng.latest.items()})
+                # each worker shown is at most a second (2 poses at 2 Hz) behind the service
                 shown = {w["id"]: w["header"] for w in b["workers"]}
-                assert all(latest[w][0] - 2 <= h <= latest[w][0] for w, h in shown.items())
+                behind = {w: (before[w], h, after[w]) for w, h in shown.items() if not before[w] - 2 <= h <= after[w]}
+                assert not behind, behind
                 assert b["drawn"]["robots"] == 2 and {r["id"] for r in b["robots"]} == {f"{site}/r1", f"{site}/r2"}
                 page.click('.worker[data-id="c007"]')
                 page.wait_for_selector("#detail:not([hidden]) .bar", timeout=5_000)
