@@ -421,8 +421,11 @@ class TestWrongResults:
         r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
         assert r.returncode == 0
         assert "time does not advance" not in r.stderr
-        n_rows = len((tmp_path / "e.csv").read_text().splitlines()) - 1
-        assert n_rows >= 50
+        clean = tmp_path / "clean.csv"
+        clean.write_text("t,x,y\n" + "".join(f"{t},{x},{y}\n" for t, x, y in rows))
+        assert run("estimate", "--map", "example", "--poses", clean, "-o", tmp_path / "c.csv").returncode == 0
+        n_rows = len((tmp_path / "e.csv").read_text().splitlines())
+        assert n_rows >= len((tmp_path / "c.csv").read_text().splitlines()) - 2  # two poses fewer, the run goes on
 
     def test_a_glitched_robots_time_does_not_freeze_the_fleet(self, tmp_path):
         path = tmp_path / "r.jsonl"
