@@ -59,7 +59,7 @@ _STAGES = (
     ("sight lines to candidate nodes", "est", ("_sight",)),
     ("alternatives on the circle", "est", ("_alternatives",)),
     ("candidate nodes", "jit", ("nearest_nodes",)),
-    ("walking distances from the fields (compiled)", "jit", ("field_sample",)),
+    ("walking distances from the fields (compiled)", "estmod", ("field_sample",)),
     ("robots' detours: association and graph detour, discs (compiled)", "jit",
      ("association", "motion_distances", "round_discs")),
     ("validation and evidence (compiled)", "jit", ("motion_validation", "rational_loglik")),
@@ -70,10 +70,12 @@ _STAGES = (
 def _profile(g, params, poses, frames) -> list[dict]:
     """Share of the update time spent in each stage, by wall-clock timers around them
     (a profiler's per-call overhead would distort these microsecond calls)."""
-    from aislemind import _jit
+    from aislemind.estimation import _jit
 
     est = Estimator(g, params)
-    owners = {"est": est, "dist": est._dist, "jit": _jit}
+    from aislemind.estimation import _estimator as estmod
+
+    owners = {"est": est, "dist": est._dist, "jit": _jit, "estmod": estmod}
     spent = {label: 0.0 for label, _, _ in _STAGES}
     saved = []
 

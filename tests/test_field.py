@@ -122,7 +122,7 @@ def test_a_goal_beside_a_wall_does_not_leak_through_it():
 
 
 def test_the_way_round_a_robot_disc_equals_the_walk_round_it_on_the_grid():
-    from aislemind._jit import round_discs
+    from aislemind.estimation._jit import round_discs
 
     # a 1 m disc as an obstacle on open floor: the field's walk round it is the reference
     grid0 = _grid(12.0, 8.0, [])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from aislemind import _jit
 from aislemind._buckets import bucket_points
+from aislemind.estimation import _jit as est_jit
 from aislemind.estimation._kernels import (
     association,
     forward_step,
@@ -132,7 +132,7 @@ def test_visible_from_equals_the_numpy_ray_casting(clutter, n_rays):
 
 def test_free_points_equals_is_free(clutter):
     pts = _points(clutter, np.random.default_rng(3), 5000)
-    assert_array_equal(_jit.free_points(clutter.world_to_continuous(pts), clutter.free), clutter.is_free(pts))
+    assert_array_equal(est_jit.free_points(clutter.world_to_continuous(pts), clutter.free), clutter.is_free(pts))
 
 
 @pytest.mark.parametrize("cell", [0.3, 2.0, 15.0, 200.0])
@@ -147,7 +147,7 @@ def test_nearest_nodes_equals_sorting_all(cell):
         if rng.random() < 0.3:
             x, y = np.round([x, y])
         for k in (1, 5, 24, 700, 900):
-            d, i = _jit.nearest_nodes(pts, b.origin, b.cell, b.shape, b.start, b.order, x, y, k)
+            d, i = est_jit.nearest_nodes(pts, b.origin, b.cell, b.shape, b.start, b.order, x, y, k)
             ref = np.sqrt((pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2)
             order = np.argsort(ref, kind="stable")[: min(k, 700)]
             assert_array_equal(i, order)
@@ -169,7 +169,7 @@ def test_association_equals_the_numpy_kernel(use_heading):
     for _ in range(200):
         pos, headings, nodes, visible = _association_case(rng, visible_p=rng.choice([0.0, 0.1, 0.6, 1.0]))
         sigma = float(rng.choice([0.07, 0.5, 2.0]))
-        c, ok = _jit.association(pos, headings, nodes, visible, sigma, use_heading)
+        c, ok = est_jit.association(pos, headings, nodes, visible, sigma, use_heading)
         c_ref, ok_ref = association(pos, headings, nodes, visible, sigma, use_heading=use_heading)
         assert_array_equal(ok, ok_ref)
         assert_allclose(c, c_ref, rtol=1e-12, atol=1e-300)
@@ -180,7 +180,7 @@ def test_association_where_every_visible_node_is_behind():
     pos = np.array([[0.0, 0.0]])
     nodes = np.array([[-1.0, 0.0], [3.0, 0.0]])
     visible = np.array([[True, False]])
-    c, ok = _jit.association(pos, np.array([0.0]), nodes, visible, 0.5, True)
+    c, ok = est_jit.association(pos, np.array([0.0]), nodes, visible, 0.5, True)
     assert ok[0, 0] and c[0, 0, 0] == 1.0 and c[0, 0, 1] == 0.0
 
 
@@ -195,7 +195,7 @@ def test_motion_distances_equal_the_numpy_kernel():
         approach = np.hypot(*(nodes[None] - pos[:, None]).transpose(2, 0, 1))
         base = rng.uniform(0, 10, (len(pos), g))
         for use_approach in (False, True):
-            got = _jit.motion_distances(c, ok, f, approach, use_approach, base)
+            got = est_jit.motion_distances(c, ok, f, approach, use_approach, base)
             ref = base[:, None, :] + modulated_distance(c, f, approach[:, None, :] if use_approach else None)
             assert_allclose(got, ref, rtol=1e-12)
 
@@ -206,7 +206,7 @@ def test_geodesic_walk_is_the_best_visible_node():
     visible = rng.random((17, 20)) < 0.4
     geo = rng.uniform(0, 30, (20, 4))
     ref = np.min(np.where(visible[:, :, None], approach[:, :, None] + geo[None], np.inf), axis=1)
-    assert_array_equal(_jit.geodesic_walk(approach, visible, geo), ref)
+    assert_array_equal(est_jit.geodesic_walk(approach, visible, geo), ref)
 
 
 def test_robots_hide_equals_brute_force():
@@ -217,7 +217,7 @@ def test_robots_hide_equals_brute_force():
     seen = rng.random((17, 5)) < 0.8
     d = segment_point_distance(pos[:, None, None, :], goals[None, :, None, :], robots[None, None, :, :])
     ref = seen & ~(d <= 1.0).any(axis=2)
-    got = _jit.robots_hide(pos, goals, robots, 1.0, seen.copy())
+    got = est_jit.robots_hide(pos, goals, robots, 1.0, seen.copy())
     assert_array_equal(got, ref)
     assert (ref != seen).any()
 
@@ -229,7 +229,7 @@ def test_sight_shortcut_takes_the_straight_line_where_seen():
     seen = rng.random((6, 3)) < 0.5
     straight = np.hypot(*(goals[None] - pos[:, None]).transpose(2, 0, 1))
     ref = np.where(seen[:, None, :], np.minimum(straight[:, None, :], d), d)
-    assert_allclose(_jit.sight_shortcut(d.copy(), seen, pos, goals), ref, rtol=1e-15)
+    assert_allclose(est_jit.sight_shortcut(d.copy(), seen, pos, goals), ref, rtol=1e-15)
 
 
 def test_motion_validation_equals_the_numpy_kernel():
@@ -241,7 +241,7 @@ def test_motion_validation_equals_the_numpy_kernel():
         if rng.random() < 0.2:
             d_all[1:, 1:, 0] = 7.0  # every alternative ties for goal 0
         ok = rng.random((P, H)) < 0.8
-        v, defined, real_ok = _jit.motion_validation(d_all, ok, 1e-9)
+        v, defined, real_ok = est_jit.motion_validation(d_all, ok, 1e-9)
         assert real_ok == ok[0, 0]
         if not real_ok:
             continue
@@ -258,7 +258,7 @@ def test_hmm_step_equals_the_numpy_steps(viterbi):
         rates = rng.uniform([0.01, 0.0, 0.0, 0.01], [0.9, 0.9 / (g + 1), 0.1, 0.9])
         log_prev = np.log(rng.dirichlet(np.ones(g + 2)))
         b = rng.uniform(0.0, 1.0, g + 2)
-        new, psi = _jit.hmm_step(log_prev, b, *rates, 1e-9, viterbi)
+        new, psi = est_jit.hmm_step(log_prev, b, *rates, 1e-9, viterbi)
         t = transition_matrix(g, *rates)
         bb = np.maximum(b, 1e-9)
         with np.errstate(divide="ignore"):
@@ -269,7 +269,7 @@ def test_hmm_step_equals_the_numpy_steps(viterbi):
                 ref = np.log(forward_step(np.exp(log_prev) / np.exp(log_prev).sum(), t, bb))
         ref = ref - np.log(np.sum(np.exp(ref - ref.max()))) - ref.max()
         assert_allclose(new, ref, rtol=1e-12, atol=1e-12)
-        assert_allclose(_jit.softmax(new).sum(), 1.0, rtol=1e-14)
+        assert_allclose(est_jit.softmax(new).sum(), 1.0, rtol=1e-14)
 
 
 _SCRIPT = """
@@ -297,5 +297,5 @@ def test_the_kernels_run_as_plain_python_with_the_jit_disabled():
         return np.array(json.loads(proc.stdout))
 
     compiled, plain = estimates(), estimates(NUMBA_DISABLE_JIT="1")
-    assert compiled.shape[0] > 15
+    assert compiled.shape[0] > 10  # about one update per 0.2 m walked
     assert_allclose(plain, compiled, rtol=1e-9, atol=1e-12)

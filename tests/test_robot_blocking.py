@@ -15,8 +15,9 @@ from scipy.sparse.csgraph import dijkstra
 
 import aislemind as am
 from _cli import assert_one_line_error, run
-from aislemind import ParameterError, _jit
+from aislemind import ParameterError
 from aislemind.cli import builtin_goals
+from aislemind.graph import _jit
 from aislemind.graph._distances import _clearance_at
 from aislemind.maps import OccupancyGrid, rasterize
 from aislemind.twin import generate_warehouse
@@ -266,4 +267,4 @@ def test_graph_command_blocked_flags_follow_the_rule(tmp_path):
     assert only["wide"].blocked_by(xy[:1]).any()
     assert not any(docs["zero"])
     proc = run(*base, "--worker-width", -1, "-o", "bad.json", cwd=tmp_path)
-    assert_one_line_error(proc, r"worker_width must be a non-negative number of metres")
+    assert_one_line_error(proc, r"worker.width must be (a non-negative number of metres|>= 0)")

@@ -11,14 +11,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _jit
 from .._buckets import bucket_points
 from .._errors import GoalError, InputError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
 from ..graph._field import walking_distance_field
+from ..graph._jit import field_sample
 from ..io._report import SkipReport
+from . import _jit
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
 from ._kernels import emission, wrap_angle
@@ -361,7 +362,7 @@ class Estimator:
         grid = self.graph.grid
         P, H = len(positions), len(headings)
         rc = grid.world_to_continuous(positions)
-        walk = _jit.field_sample(self._fields, cols, rc)  # (P, g)
+        walk = field_sample(self._fields, cols, rc)  # (P, g)
         ok = np.ones((P, H), bool)
         if not len(self._robots) or not len(cols):
             return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
@@ -481,7 +482,7 @@ class Estimator:
             # the bare walking distance at both ends of the move (robots' detours left out:
             # a worker standing at a goal beside a robot is still standing at it)
             grid = self.graph.grid
-            ends = _jit.field_sample(self._fields, cols, grid.world_to_continuous(np.vstack([xy, l_prev])))
+            ends = field_sample(self._fields, cols, grid.world_to_continuous(np.vstack([xy, l_prev])))
             here, before = ends[0], ends[1]
         else:
             # the alternatives lie on a circle round l': their mean distance stands for D(l')

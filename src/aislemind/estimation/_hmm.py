@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _jit
 from .._errors import GoalError
+from . import _jit
 from ._estimate import IRRATIONAL, UNKNOWN
 
 __all__ = ["IntentionHMM"]

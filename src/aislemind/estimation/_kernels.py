@@ -1,7 +1,7 @@
 """Pure numeric kernels of one estimator update: arrays in, arrays out, no state.
 
 Written as the method states them (numpy, one array expression per step). The
-estimator runs compiled equivalents (:mod:`aislemind._jit`) of the association, the
+estimator runs compiled equivalents (:mod:`aislemind.estimation._jit`) of the association, the
 modulated distance, the validation and the HMM step, which at the sizes of one update
 are several times faster; these stay as the readable references that the tests check
 the compiled kernels against. ``emission`` and ``wrap_angle`` are used directly.

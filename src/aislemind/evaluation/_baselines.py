@@ -227,7 +227,7 @@ class CostDifference:
         graph_cost = self._graph_cost(p, idx, self._dist.matrix, self._dist.blocked)
         if self._fields is None:
             return graph_cost
-        from .._jit import field_sample
+        from ..graph._jit import field_sample
 
         walk = field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
         if not self._dist.blocked.any():
@@ -331,7 +331,7 @@ class ProgressRule:
         self.skipped = 0
 
     def _walking(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        from .._jit import field_sample
+        from ..graph._jit import field_sample
 
         return field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
 

@@ -143,7 +143,7 @@ class PathDistances:
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
         """(n_edges,) which edges discs at these robot positions ((k, 2), metres) would cut."""
-        from .. import _jit
+        from . import _jit
 
         pts = robot_points(robots)
         if pts.size == 0 or len(self._a) == 0:
@@ -284,7 +284,7 @@ class PathDistances:
 
     def _solve(self, blocked: NDArray[np.bool_], goals: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
         """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns) redone."""
-        from .. import _jit
+        from . import _jit
 
         g = self.graph
         if goals is None:

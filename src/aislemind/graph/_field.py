@@ -91,7 +91,7 @@ def sample_field(field: NDArray[np.float32], grid: OccupancyGrid, points: ArrayL
     next to a wall reads the floor beside it, not the wall. ``inf`` where the point's
     four neighbouring cell centres are all unreachable or off the map.
     """
-    from .._jit import field_sample
+    from ._jit import field_sample
 
     pts = np.asarray(points, dtype=float)
     rc = grid.world_to_continuous(pts.reshape(-1, 2))

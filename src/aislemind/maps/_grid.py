@@ -205,7 +205,7 @@ class OccupancyGrid:
         bracket its bearing (conservative at obstacle corners). Returns a
         (rows, cols) bool array.
         """
-        from .._jit import visible_from  # numba: imported on first use, not with the package
+        from ._sight_jit import visible_from  # numba: imported on first use, not with the package
 
         o = self.world_to_continuous(np.asarray(xy, float))
         return visible_from(float(o[0]), float(o[1]), self.free, int(n_rays))
@@ -224,7 +224,7 @@ class OccupancyGrid:
         follows the number of obstacles passed closely, not the segment's length in
         cells, so fine maps cost little more than coarse ones.
         """
-        from .._jit import march_segments  # numba: imported on first use, not with the package
+        from ._sight_jit import march_segments  # numba: imported on first use, not with the package
 
         a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
         shape = a.shape[:-1]

@@ -1,8 +1,8 @@
-"""Compiled (numba) kernels of the per-update hot path.
+"""Compiled (numba) kernels of the estimator's per-update hot path and of its HMM.
 
 Each kernel is a plain loop over small arrays that computes what a numpy
-reference computes (``aislemind.estimation._kernels`` and the tests hold the
-references; the tests compare them, and brute force). At the sizes of one update
+reference computes (the plain references are in :mod:`aislemind.estimation._kernels`
+and in the tests, which compare them, and brute force). At the sizes of one update
 (17 positions, 9 headings, a few dozen nodes, up to 5 goals) numpy spends most of
 its time dispatching calls; these loops do not. They are compiled on first use and
 cached on disk (``cache=True``), so only the first run on a machine pays the
@@ -16,80 +16,13 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = [
-    "association",
-    "backtrack",
-    "discs_cut",
-    "fill_chains",
-    "free_points",
-    "geodesic_walk",
-    "hmm_step",
-    "march_segments",
-    "motion_distances",
-    "motion_validation",
-    "nearest_nodes",
-    "robots_hide",
-    "sight_shortcut",
-    "softmax",
-    "visibility",
-    "visible_from",
-]
+from ..graph._jit import _segment_point
+from ..maps._sight_jit import _march
+from ._kernels import _TWO_LOG_PI
 
-_TWO_LOG_PI = 2.0 * math.log(math.pi)
+__all__ = ["visibility", "association", "motion_distances", "geodesic_walk", "robots_hide", "motion_validation", "sight_shortcut", "nearest_nodes", "free_points", "rational_loglik", "round_discs", "softmax", "hmm_step", "backtrack"]
+
 _TWO_PI = 2.0 * math.pi
-
-
-# -- sight lines ---------------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def _free_at(pr, pc, free, clear, guard):
-    r = math.floor(pr)
-    c = math.floor(pc)
-    rows, cols = free.shape
-    if r < 0 or r >= rows or c < 0 or c >= cols:
-        return False, 0, 0
-    ri, ci = int(r), int(c)
-    ok = free[ri, ci]
-    if ok and guard > 0.0:
-        ok = clear[ri, ci] >= guard
-    return ok, ri, ci
-
-
-@njit(cache=True, nogil=True)
-def _march(a0, a1, b0, b1, free, clear, keep_out, min_step):
-    guard = keep_out + 1.5 if keep_out > 0.0 else 0.0
-    ok, _, _ = _free_at(b0, b1, free, clear, guard)
-    if not ok:
-        return False
-    d0 = b0 - a0
-    d1 = b1 - a1
-    length = math.hypot(d0, d1)
-    scale = length if length > 0.0 else 1.0
-    u0 = d0 / scale
-    u1 = d1 / scale
-    s = 0.0
-    while True:
-        ok, r, c = _free_at(a0 + u0 * s, a1 + u1 * s, free, clear, guard)
-        if not ok:
-            return False
-        s += max(clear[r, c] - 1.5 - keep_out, min_step)
-        if not s < length:
-            return True
-
-
-@njit(cache=True, nogil=True)
-def march_segments(ca, cb, free, clear, keep_out, min_step):
-    """Whether each segment ca[i] -> cb[i] ((n, 2) continuous (row, col) cells) crosses
-    only free cells keeping ``keep_out`` cells of clearance.
-
-    Sphere tracing on the clearance map ``clear`` (cells): from a point whose cell has
-    clearance c, no non-free cell lies within ``c - 1.5`` cells, so the march jumps
-    that far (at least ``min_step``), testing every cell it lands in, both ends included.
-    """
-    n = ca.shape[0]
-    out = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
-        out[i] = _march(ca[i, 0], ca[i, 1], cb[i, 0], cb[i, 1], free, clear, keep_out, min_step)
-    return out
 
 
 @njit(cache=True, nogil=True)
@@ -111,7 +44,6 @@ def visibility(pos_rc, node_rc, centre_rc, spread_cells, free, clear, min_step):
     return out
 
 
-# -- association and distances ---------------------------------------------------------
 @njit(cache=True, nogil=True)
 def association(positions, headings, node_xy, visible, sigma, use_heading):
     """Compiled :func:`aislemind.estimation._kernels.association`: ``(c, ok)``, c (P, H, K)."""
@@ -207,15 +139,6 @@ def geodesic_walk(approach, visible, geodesic):
 
 
 @njit(cache=True, nogil=True)
-def _segment_point(ax, ay, bx, by, px, py):
-    abx, aby = bx - ax, by - ay
-    denom = abx * abx + aby * aby
-    t = ((px - ax) * abx + (py - ay) * aby) / denom if denom > 0 else 0.0
-    t = min(max(t, 0.0), 1.0)
-    return math.hypot(px - (ax + abx * t), py - (ay + aby * t))
-
-
-@njit(cache=True, nogil=True)
 def robots_hide(positions, goals, robots, radius, seen):
     """Clear ``seen[p, j]`` (in place) where a robot disc meets the segment position p -> goal j."""
     for p in range(positions.shape[0]):
@@ -272,7 +195,6 @@ def sight_shortcut(d, seen, positions, goals):
     return d
 
 
-# -- small queries -----------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def _offer(best_d, best_i, d, i):
     """Insert (d, i) into the sorted k-best lists if it beats the last (ties: lower index first)."""
@@ -337,269 +259,6 @@ def free_points(rc, free):
         c = math.floor(rc[i, 1])
         if 0 <= r < rows and 0 <= c < cols:
             out[i] = free[int(r), int(c)]
-    return out
-
-
-# -- the HMM -----------------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def _logsumexp(a):
-    m = -np.inf
-    for x in a:
-        m = max(m, x)
-    if not abs(m) < np.inf:
-        return m
-    s = 0.0
-    for x in a:
-        s += math.exp(x - m)
-    return m + math.log(s)
-
-
-@njit(cache=True, nogil=True)
-def softmax(log_p):
-    """Normalised probabilities from unnormalised log-probabilities."""
-    p = np.exp(log_p - _logsumexp(log_p))
-    return p / p.sum()
-
-
-@njit(cache=True, nogil=True)
-def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
-    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (the transitions α, β, γ, δ of :func:`aislemind.estimation._kernels.transition_matrix`).
-
-    ``viterbi``: max-product on the log message (returns the back-pointers psi);
-    otherwise sum-product on its probabilities (psi the identity). Returns
-    ``(log_new - logsumexp(log_new), psi)``; ``log_new`` is all ``-inf`` if the belief
-    underflowed (the caller raises). Needs ``1 - g beta - gamma >= 0`` (checked by the caller).
-    """
-    n = log_prev.shape[0]
-    g = n - 2
-    t = np.zeros((n, n))
-    for i in range(g):
-        t[i, i] = 1.0 - alpha
-        t[i, g] = alpha
-        t[g, i] = beta
-    t[g, g] = max(1.0 - g * beta - gamma, 0.0)
-    t[g, g + 1] = gamma
-    t[g + 1, g] = delta
-    t[g + 1, g + 1] = 1.0 - delta
-    new = np.empty(n)
-    psi = np.arange(n)
-    if viterbi:
-        for j in range(n):
-            best = -np.inf
-            arg = 0
-            for i in range(n):
-                lt = math.log(t[i, j]) if t[i, j] > 0.0 else -np.inf
-                score = log_prev[i] + lt
-                if score > best:
-                    best = score
-                    arg = i
-            psi[j] = arg
-            new[j] = best + math.log(max(b[j], floor))
-    else:
-        p = softmax(log_prev)
-        for j in range(n):
-            q = 0.0
-            for i in range(n):
-                q += p[i] * t[i, j]
-            q *= max(b[j], floor)
-            new[j] = math.log(q) if q > 0.0 else -np.inf
-    top = _logsumexp(new)
-    if abs(top) < np.inf:
-        new -= top
-    else:
-        new[:] = -np.inf
-    return new, psi
-
-
-# -- robots on the graph -------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def _narrowest_gap(ax, ay, bx, by, ca, cb, px, py, radius):
-    """Smallest ``c(x) + |x - p| - radius`` over the points x of segment a -> b within
-    ``radius`` of p, metres (``inf`` if none is).
-
-    ``c`` (the clearance, metres) runs linearly from ``ca`` at a to ``cb`` at b. Along
-    the segment (arc length s) the quantity is ``ca + k s + hypot(s - s0, h)`` with
-    ``k = (cb - ca) / L``, s0 the foot of p and h its distance from the line: convex
-    in s, least at ``s0 - k h / sqrt(1 - k^2)`` when ``|k| < 1`` (else at the end it
-    falls towards), clipped to the part inside the disc.
-    """
-    dx, dy = bx - ax, by - ay
-    length = math.hypot(dx, dy)
-    if length <= 0.0:
-        d = math.hypot(px - ax, py - ay)
-        return min(ca, cb) + d - radius if d <= radius else np.inf
-    ux, uy = dx / length, dy / length
-    s0 = (px - ax) * ux + (py - ay) * uy
-    h = abs((px - ax) * uy - (py - ay) * ux)
-    if h > radius:
-        return np.inf
-    half = math.sqrt(max(radius * radius - h * h, 0.0))
-    lo = max(s0 - half, 0.0)
-    hi = min(s0 + half, length)
-    if lo > hi:  # only rounding separates the disc from the segment: its nearest point
-        lo = hi = min(max(s0, 0.0), length)
-    k = (cb - ca) / length
-    if k <= -1.0:
-        s = hi
-    elif k >= 1.0:
-        s = lo
-    else:
-        s = min(max(s0 - k * h / math.sqrt(1.0 - k * k), lo), hi)
-    return ca + k * s + math.hypot(s - s0, h) - radius
-
-
-@njit(cache=True, nogil=True)
-def discs_cut(a, b, clear_a, clear_b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shape, reach, robots, radius, width):
-    """(n_edges,) which edges robots cut: those with a segment a[s] -> b[s] (owned by
-    edge ``owner[s]``) that comes within ``radius`` of a robot where the free width
-    beside the disc is less than ``width`` (metres; ``inf``: wherever the disc meets it).
-
-    The free width beside the disc at a point x of the segment inside the disc is
-    estimated as ``c(x) + |x - p| - radius`` (see :func:`_narrowest_gap`), with the
-    clearance c interpolated linearly between ``clear_a[s]`` and ``clear_b[s]``.
-    Segments are bucketed by midpoint in square cells of ``cell`` metres from
-    ``origin`` (``shape`` = (ny, nx) cells; bucket i holds
-    ``bucket_seg[bucket_start[i]:bucket_start[i + 1]]``); ``reach`` = radius + half the
-    longest segment bounds how far a cut segment's midpoint can be from the robot.
-    """
-    out = np.zeros(n_edges, dtype=np.bool_)
-    ny, nx = shape
-    every = not width < np.inf
-    for r in range(robots.shape[0]):
-        px, py = robots[r, 0], robots[r, 1]
-        x0 = max(int(math.floor((px - reach - origin[0]) / cell)), 0)
-        x1 = min(int(math.floor((px + reach - origin[0]) / cell)), nx - 1)
-        y0 = max(int(math.floor((py - reach - origin[1]) / cell)), 0)
-        y1 = min(int(math.floor((py + reach - origin[1]) / cell)), ny - 1)
-        for cy in range(y0, y1 + 1):
-            for cx in range(x0, x1 + 1):
-                i = cy * nx + cx
-                for q in range(bucket_start[i], bucket_start[i + 1]):
-                    s = bucket_seg[q]
-                    e = owner[s]
-                    if out[e] or _segment_point(a[s, 0], a[s, 1], b[s, 0], b[s, 1], px, py) > radius:
-                        continue
-                    if every or _narrowest_gap(
-                        a[s, 0], a[s, 1], b[s, 0], b[s, 1], clear_a[s], clear_b[s], px, py, radius
-                    ) < width:
-                        out[e] = True
-    return out
-
-
-@njit(cache=True, nogil=True)
-def fill_chains(m, cols, d_core, inner_node, inner_chain, inner_pos, inner_s, chain_a, chain_b, chain_len, first_cut, last_cut):
-    """In place: each chain node's distance to goal columns ``cols`` from its chain's two
-    ends, ``min(d_a + s, d_b + L - s)``, using only the side no cut edge separates it from."""
-    for i in range(inner_node.shape[0]):
-        c = inner_chain[i]
-        s = inner_s[i]
-        from_a = inner_pos[i] <= first_cut[c]
-        from_b = inner_pos[i] > last_cut[c]
-        rest = chain_len[c] - s
-        for j in range(cols.shape[0]):
-            best = np.inf
-            if from_a:
-                best = d_core[chain_a[c], j] + s
-            if from_b:
-                best = min(best, d_core[chain_b[c], j] + rest)
-            m[inner_node[i], cols[j]] = best
-    return m
-
-
-@njit(cache=True, nogil=True)
-def backtrack(psi, n, state):
-    """States of steps 0..n-1 on the Viterbi path ending in ``state`` after step n-1,
-    following the back-pointers ``psi[i, s]`` (the predecessor of state s at step i)."""
-    out = np.empty(n, dtype=np.intp)
-    for i in range(n - 1, -1, -1):
-        out[i] = state
-        state = psi[i, state]
-    return out
-
-
-# -- visibility rasters --------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def visible_from(o0, o1, free, n_rays):
-    """Raster of the free cells in straight sight of the continuous (row, col) point (o0, o1).
-
-    ``n_rays`` rays are marched every half cell to the first cell that is not free (or
-    off the grid); a free cell is visible when it is no farther than the shorter of
-    the two rays that bracket its bearing, plus half a cell.
-    """
-    rows, cols = free.shape
-    n_steps = int(math.ceil((math.hypot(rows, cols) + 1.0) / 0.5))
-    last = (n_steps - 1) * 0.5
-    reach = np.full(n_rays, last)
-    for k in range(n_rays):
-        ang = 2.0 * math.pi * k / n_rays
-        dr, dc = math.sin(ang), math.cos(ang)
-        for i in range(n_steps):
-            s = i * 0.5
-            r = math.floor(o0 + dr * s)
-            c = math.floor(o1 + dc * s)
-            if r < 0 or r >= rows or c < 0 or c >= cols or not free[int(r), int(c)]:
-                reach[k] = max(s - 0.5, 0.0)
-                break
-    mask = np.zeros((rows, cols), dtype=np.bool_)
-    per_ray = 2.0 * math.pi / n_rays
-    for r in range(rows):
-        for c in range(cols):
-            if not free[r, c]:
-                continue
-            dr = r + 0.5 - o0
-            dc = c + 0.5 - o1
-            pos = (math.atan2(dr, dc) % (2.0 * math.pi)) / per_ray
-            lo = int(math.floor(pos)) % n_rays
-            limit = min(reach[lo], reach[(lo + 1) % n_rays])
-            mask[r, c] = math.hypot(dr, dc) <= limit + 0.5
-    return mask
-
-
-# -- walking distance fields and the rational walker's evidence -------------------------
-@njit(cache=True, nogil=True)
-def field_sample(fields, cols, rc):
-    """(P, g) bilinear samples of the fields ``fields[cols]`` ((n, rows, cols) with ``cols``
-    (g,) indices) at continuous (row, col) points.
-
-    The four cell centres round each point take part where finite (free and reached),
-    their weights renormalised; ``inf`` where none is.
-    """
-    n_goals = cols.shape[0]
-    rows, n_cols = fields.shape[1], fields.shape[2]
-    n = rc.shape[0]
-    out = np.full((n, n_goals), np.inf)
-    for i in range(n):
-        y = rc[i, 0] - 0.5
-        x = rc[i, 1] - 0.5
-        r0 = math.floor(y)
-        c0 = math.floor(x)
-        fy = y - r0
-        fx = x - c0
-        for j in range(n_goals):
-            total = 0.0
-            mass = 0.0
-            plain = 0.0
-            count = 0
-            for dr in range(2):
-                r = int(r0) + dr
-                if r < 0 or r >= rows:
-                    continue
-                wy = fy if dr else 1.0 - fy
-                for dc in range(2):
-                    c = int(c0) + dc
-                    if c < 0 or c >= n_cols:
-                        continue
-                    v = fields[cols[j], r, c]
-                    if v < np.inf:
-                        w = wy * (fx if dc else 1.0 - fx)
-                        total += w * v
-                        mass += w
-                        plain += v
-                        count += 1
-            if mass > 1e-9:
-                out[i, j] = total / mass
-            elif count:  # the point sits on the centre of an unreached cell: its finite neighbours
-                out[i, j] = plain / count
     return out
 
 
@@ -692,3 +351,84 @@ def round_discs(d, positions, goals, robots, radius, walk):
             if extra > 0.0:
                 for h in range(n_head):
                     d[p, h, j] += extra
+
+
+@njit(cache=True, nogil=True)
+def _logsumexp(a):
+    m = -np.inf
+    for x in a:
+        m = max(m, x)
+    if not abs(m) < np.inf:
+        return m
+    s = 0.0
+    for x in a:
+        s += math.exp(x - m)
+    return m + math.log(s)
+
+
+@njit(cache=True, nogil=True)
+def softmax(log_p):
+    """Normalised probabilities from unnormalised log-probabilities."""
+    p = np.exp(log_p - _logsumexp(log_p))
+    return p / p.sum()
+
+
+@njit(cache=True, nogil=True)
+def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
+    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (the transitions α, β, γ, δ of :func:`aislemind.estimation._kernels.transition_matrix`).
+
+    ``viterbi``: max-product on the log message (returns the back-pointers psi);
+    otherwise sum-product on its probabilities (psi the identity). Returns
+    ``(log_new - logsumexp(log_new), psi)``; ``log_new`` is all ``-inf`` if the belief
+    underflowed (the caller raises). Needs ``1 - g beta - gamma >= 0`` (checked by the caller).
+    """
+    n = log_prev.shape[0]
+    g = n - 2
+    t = np.zeros((n, n))
+    for i in range(g):
+        t[i, i] = 1.0 - alpha
+        t[i, g] = alpha
+        t[g, i] = beta
+    t[g, g] = max(1.0 - g * beta - gamma, 0.0)
+    t[g, g + 1] = gamma
+    t[g + 1, g] = delta
+    t[g + 1, g + 1] = 1.0 - delta
+    new = np.empty(n)
+    psi = np.arange(n)
+    if viterbi:
+        for j in range(n):
+            best = -np.inf
+            arg = 0
+            for i in range(n):
+                lt = math.log(t[i, j]) if t[i, j] > 0.0 else -np.inf
+                score = log_prev[i] + lt
+                if score > best:
+                    best = score
+                    arg = i
+            psi[j] = arg
+            new[j] = best + math.log(max(b[j], floor))
+    else:
+        p = softmax(log_prev)
+        for j in range(n):
+            q = 0.0
+            for i in range(n):
+                q += p[i] * t[i, j]
+            q *= max(b[j], floor)
+            new[j] = math.log(q) if q > 0.0 else -np.inf
+    top = _logsumexp(new)
+    if abs(top) < np.inf:
+        new -= top
+    else:
+        new[:] = -np.inf
+    return new, psi
+
+
+@njit(cache=True, nogil=True)
+def backtrack(psi, n, state):
+    """States of steps 0..n-1 on the Viterbi path ending in ``state`` after step n-1,
+    following the back-pointers ``psi[i, s]`` (the predecessor of state s at step i)."""
+    out = np.empty(n, dtype=np.intp)
+    for i in range(n - 1, -1, -1):
+        out[i] = state
+        state = psi[i, state]
+    return out

@@ -1,0 +1,166 @@
+"""Compiled (numba) kernels of the graph: where robot discs cut its edges, the path-distance
+chains round cut edges, and bilinear reads of the walking distance fields.
+
+Plain loops, compiled on first use and cached on disk (``cache=True``);
+``NUMBA_DISABLE_JIT=1`` runs them as plain Python. References: ``tests/test_jit.py``,
+``tests/test_robot_blocking.py``, ``tests/test_field.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["discs_cut", "fill_chains", "field_sample"]
+
+
+@njit(cache=True, nogil=True)
+def _segment_point(ax, ay, bx, by, px, py):
+    abx, aby = bx - ax, by - ay
+    denom = abx * abx + aby * aby
+    t = ((px - ax) * abx + (py - ay) * aby) / denom if denom > 0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(px - (ax + abx * t), py - (ay + aby * t))
+
+
+@njit(cache=True, nogil=True)
+def _narrowest_gap(ax, ay, bx, by, ca, cb, px, py, radius):
+    """Smallest ``c(x) + |x - p| - radius`` over the points x of segment a -> b within
+    ``radius`` of p, metres (``inf`` if none is).
+
+    ``c`` (the clearance, metres) runs linearly from ``ca`` at a to ``cb`` at b. Along
+    the segment (arc length s) the quantity is ``ca + k s + hypot(s - s0, h)`` with
+    ``k = (cb - ca) / L``, s0 the foot of p and h its distance from the line: convex
+    in s, least at ``s0 - k h / sqrt(1 - k^2)`` when ``|k| < 1`` (else at the end it
+    falls towards), clipped to the part inside the disc.
+    """
+    dx, dy = bx - ax, by - ay
+    length = math.hypot(dx, dy)
+    if length <= 0.0:
+        d = math.hypot(px - ax, py - ay)
+        return min(ca, cb) + d - radius if d <= radius else np.inf
+    ux, uy = dx / length, dy / length
+    s0 = (px - ax) * ux + (py - ay) * uy
+    h = abs((px - ax) * uy - (py - ay) * ux)
+    if h > radius:
+        return np.inf
+    half = math.sqrt(max(radius * radius - h * h, 0.0))
+    lo = max(s0 - half, 0.0)
+    hi = min(s0 + half, length)
+    if lo > hi:  # only rounding separates the disc from the segment: its nearest point
+        lo = hi = min(max(s0, 0.0), length)
+    k = (cb - ca) / length
+    if k <= -1.0:
+        s = hi
+    elif k >= 1.0:
+        s = lo
+    else:
+        s = min(max(s0 - k * h / math.sqrt(1.0 - k * k), lo), hi)
+    return ca + k * s + math.hypot(s - s0, h) - radius
+
+
+@njit(cache=True, nogil=True)
+def discs_cut(a, b, clear_a, clear_b, owner, n_edges, bucket_start, bucket_seg, origin, cell, shape, reach, robots, radius, width):
+    """(n_edges,) which edges robots cut: those with a segment a[s] -> b[s] (owned by
+    edge ``owner[s]``) that comes within ``radius`` of a robot where the free width
+    beside the disc is less than ``width`` (metres; ``inf``: wherever the disc meets it).
+
+    The free width beside the disc at a point x of the segment inside the disc is
+    estimated as ``c(x) + |x - p| - radius`` (see :func:`_narrowest_gap`), with the
+    clearance c interpolated linearly between ``clear_a[s]`` and ``clear_b[s]``.
+    Segments are bucketed by midpoint in square cells of ``cell`` metres from
+    ``origin`` (``shape`` = (ny, nx) cells; bucket i holds
+    ``bucket_seg[bucket_start[i]:bucket_start[i + 1]]``); ``reach`` = radius + half the
+    longest segment bounds how far a cut segment's midpoint can be from the robot.
+    """
+    out = np.zeros(n_edges, dtype=np.bool_)
+    ny, nx = shape
+    every = not width < np.inf
+    for r in range(robots.shape[0]):
+        px, py = robots[r, 0], robots[r, 1]
+        x0 = max(int(math.floor((px - reach - origin[0]) / cell)), 0)
+        x1 = min(int(math.floor((px + reach - origin[0]) / cell)), nx - 1)
+        y0 = max(int(math.floor((py - reach - origin[1]) / cell)), 0)
+        y1 = min(int(math.floor((py + reach - origin[1]) / cell)), ny - 1)
+        for cy in range(y0, y1 + 1):
+            for cx in range(x0, x1 + 1):
+                i = cy * nx + cx
+                for q in range(bucket_start[i], bucket_start[i + 1]):
+                    s = bucket_seg[q]
+                    e = owner[s]
+                    if out[e] or _segment_point(a[s, 0], a[s, 1], b[s, 0], b[s, 1], px, py) > radius:
+                        continue
+                    if every or _narrowest_gap(
+                        a[s, 0], a[s, 1], b[s, 0], b[s, 1], clear_a[s], clear_b[s], px, py, radius
+                    ) < width:
+                        out[e] = True
+    return out
+
+
+@njit(cache=True, nogil=True)
+def fill_chains(m, cols, d_core, inner_node, inner_chain, inner_pos, inner_s, chain_a, chain_b, chain_len, first_cut, last_cut):
+    """In place: each chain node's distance to goal columns ``cols`` from its chain's two
+    ends, ``min(d_a + s, d_b + L - s)``, using only the side no cut edge separates it from."""
+    for i in range(inner_node.shape[0]):
+        c = inner_chain[i]
+        s = inner_s[i]
+        from_a = inner_pos[i] <= first_cut[c]
+        from_b = inner_pos[i] > last_cut[c]
+        rest = chain_len[c] - s
+        for j in range(cols.shape[0]):
+            best = np.inf
+            if from_a:
+                best = d_core[chain_a[c], j] + s
+            if from_b:
+                best = min(best, d_core[chain_b[c], j] + rest)
+            m[inner_node[i], cols[j]] = best
+    return m
+
+
+@njit(cache=True, nogil=True)
+def field_sample(fields, cols, rc):
+    """(P, g) bilinear samples of the fields ``fields[cols]`` ((n, rows, cols) with ``cols``
+    (g,) indices) at continuous (row, col) points.
+
+    The four cell centres round each point take part where finite (free and reached),
+    their weights renormalised; ``inf`` where none is.
+    """
+    n_goals = cols.shape[0]
+    rows, n_cols = fields.shape[1], fields.shape[2]
+    n = rc.shape[0]
+    out = np.full((n, n_goals), np.inf)
+    for i in range(n):
+        y = rc[i, 0] - 0.5
+        x = rc[i, 1] - 0.5
+        r0 = math.floor(y)
+        c0 = math.floor(x)
+        fy = y - r0
+        fx = x - c0
+        for j in range(n_goals):
+            total = 0.0
+            mass = 0.0
+            plain = 0.0
+            count = 0
+            for dr in range(2):
+                r = int(r0) + dr
+                if r < 0 or r >= rows:
+                    continue
+                wy = fy if dr else 1.0 - fy
+                for dc in range(2):
+                    c = int(c0) + dc
+                    if c < 0 or c >= n_cols:
+                        continue
+                    v = fields[cols[j], r, c]
+                    if v < np.inf:
+                        w = wy * (fx if dc else 1.0 - fx)
+                        total += w * v
+                        mass += w
+                        plain += v
+                        count += 1
+            if mass > 1e-9:
+                out[i, j] = total / mass
+            elif count:  # the point sits on the centre of an unreached cell: its finite neighbours
+                out[i, j] = plain / count
+    return out
