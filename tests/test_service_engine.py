@@ -388,3 +388,12 @@ def test_service_path_memo_equals_predicted_path(lab1):
             hits += before is not None and memo.cells is before[0]
             assert got == predicted_path(grid, f, start, (g.x, g.y))
     assert hits > 0
+
+
+def test_service_warm_up_leaves_the_shared_distances_as_built(lab1):
+    """The engine's scratch worker (compiled code loaded at start) cuts the shared distances for
+    robots and puts them back: no robots, the distances of a fresh estimator."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    fresh = Estimator(eng.template.graph, eng.params)
+    assert len(eng.template._robots) == 0 and not eng.template._dist.blocked.any()
+    np.testing.assert_array_equal(eng.template._dist.matrix, fresh._dist.matrix)

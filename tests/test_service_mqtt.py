@@ -395,7 +395,7 @@ def test_service_live_demo_runs_on_the_embedded_broker():
     assert "embedded MQTT broker" in proc.stderr
     last = proc.stdout.strip().splitlines()[-1]
     assert last.startswith("live-demo lab-1: 486 poses in, ")
-    assert int(last.split(", ")[1].split()[0]) > 400  # intentions out
+    assert int(last.split(", ")[1].split()[0]) > 150  # intentions out (~220 on lab-1 since min_step)
 
 
 def test_service_cli_errors():

@@ -205,6 +205,7 @@ class Engine:
             warnings.simplefilter("ignore")
             self.template: Estimator = Estimator(self._graph(tuple(self.goals.values())), self.params)
         path_warm(self.template)  # predicted paths' step directions and compiled code, not in the first intention
+        self._warm_estimator()
         self.workers: dict[str, _Worker] = {}
         self.robots: dict[str, _Robot] = {}
         self._robots_arr = np.zeros((0, 2))
@@ -218,6 +219,39 @@ class Engine:
         # handled, on_output(Outgoing) after, on_goals(goals) when a goal set is installed,
         # on_goals_refused() when one asked for is given up, on_tick()
         self.taps: list = []
+
+    def _warm_estimator(self) -> None:
+        """A scratch worker walks a few metres of the graph past a robot, so that the estimator's
+        compiled functions are loaded now, not in the first workers' updates (10-50 ms each the
+        first time); the shared distances are then cut for no robots again, as they were."""
+        g = self.template.graph
+        if not self.goals or g.n_nodes < 3:
+            return
+        from scipy.sparse.csgraph import breadth_first_order
+
+        none = np.zeros((0, 2))
+        try:
+            centre = int(np.argmin(np.hypot(*(g.node_xy - g.node_xy.mean(axis=0)).T)))  # inside the racks: narrow aisles
+            order, pred = breadth_first_order(g.adjacency(), centre, directed=False, return_predecessors=True)
+            chain = [int(order[min(len(order) - 1, 150)])]
+            while pred[chain[-1]] >= 0:
+                chain.append(int(pred[chain[-1]]))
+            nodes = g.node_xy[chain]
+            walk = [a + (b - a) * s for a, b in zip(nodes[:-1], nodes[1:])
+                    for s in np.arange(0.0, 1.0, 0.12 / max(1e-9, float(np.hypot(*(b - a)))))]
+            scratch = self.template.spawn()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                # robots on every node round the middle of the walk: ways cut, detours, association
+                mid = nodes[len(nodes) // 2]
+                scratch.update_robots(g.node_xy[np.hypot(*(g.node_xy - mid).T) < 4.0])
+                for k, (x, y) in enumerate(walk[:200]):
+                    scratch.update(0.1 * (k + 1), float(x), float(y))
+        except Exception:  # noqa: BLE001 - only a warm-up: the first updates are then slower
+            pass
+        finally:
+            self.template._dist.update(none)
+            self.template._robots = none
 
     # -- goals -----------------------------------------------------------------------
     @staticmethod
