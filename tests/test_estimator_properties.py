@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+from _reference import association, modulated_distance, validation, wrap_angle
 from _worlds import FORK_GOALS, fork_layout, graph_for
 from aislemind.estimation import Estimator, Params
-from aislemind.estimation._kernels import association, modulated_distance, validation, wrap_angle
 
 GRAPHS = {name: graph_for(fork_layout(), FORK_GOALS, Params.preset(name)) for name in ("default", "paper")}
 
@@ -167,7 +167,7 @@ def test_goal_limits_at_the_estimator():
 @pytest.mark.parametrize("dt", [0.01, 0.1, 0.85, 3.0, 60.0])
 @pytest.mark.parametrize("g", [0, 1, 5, 9])
 def test_per_second_rates_give_a_valid_transition_matrix_for_any_gap(dt, g):
-    from aislemind.estimation._kernels import transition_matrix
+    from _reference import transition_matrix
 
     p = Params()
     a, b, c, d = p.per_update(dt, g)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from _reference import emission, forward_step, transition_matrix, viterbi_step
 from aislemind import GoalError
 from aislemind.estimation import IntentionHMM, Params
-from aislemind.estimation._kernels import emission, forward_step, transition_matrix, viterbi_step
 
 
 def test_transition_matrix_is_the_papers():

@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from aislemind._buckets import bucket_points
-from aislemind.estimation import _jit as est_jit
-from aislemind.estimation._kernels import (
+from _reference import (
     association,
     forward_step,
     modulated_distance,
@@ -16,6 +14,8 @@ from aislemind.estimation._kernels import (
     validation,
     viterbi_step,
 )
+from aislemind._buckets import bucket_points
+from aislemind.estimation import _jit as est_jit
 from aislemind.graph import segment_point_distance
 from aislemind.maps import OccupancyGrid
 
@@ -270,6 +270,15 @@ def test_hmm_step_equals_the_numpy_steps(viterbi):
         ref = ref - np.log(np.sum(np.exp(ref - ref.max()))) - ref.max()
         assert_allclose(new, ref, rtol=1e-12, atol=1e-12)
         assert_allclose(est_jit.softmax(new).sum(), 1.0, rtol=1e-14)
+
+
+def test_transition_matrix_equals_the_reference():
+    rng = np.random.default_rng(3)
+    for g in range(6):
+        rates = rng.uniform([0.01, 0.0, 0.0, 0.01], [0.9, 0.9 / (g + 1), 0.1, 0.9])
+        t = est_jit.transition_matrix(g, *rates)
+        assert_allclose(t, transition_matrix(g, *rates), rtol=0, atol=0)
+        assert_allclose(t.sum(axis=1), 1.0, rtol=1e-15)
 
 
 _SCRIPT = """

@@ -1,8 +1,8 @@
 """Compiled (numba) kernels of the estimator's per-update hot path and of its HMM.
 
 Each kernel is a plain loop over small arrays that computes what a numpy
-reference computes (the plain references are in :mod:`aislemind.estimation._kernels`
-and in the tests, which compare them, and brute force). At the sizes of one update
+reference computes (the plain references are in ``tests/_reference.py``; the tests
+compare them, and brute force). At the sizes of one update
 (17 positions, 9 headings, a few dozen nodes, up to 5 goals) numpy spends most of
 its time dispatching calls; these loops do not. They are compiled on first use and
 cached on disk (``cache=True``), so only the first run on a machine pays the
@@ -20,7 +20,23 @@ from ..graph._jit import _segment_point
 from ..maps._sight_jit import _march
 from ._kernels import _TWO_LOG_PI
 
-__all__ = ["visibility", "association", "motion_distances", "geodesic_walk", "robots_hide", "motion_validation", "sight_shortcut", "nearest_nodes", "free_points", "rational_loglik", "round_discs", "softmax", "hmm_step", "backtrack"]
+__all__ = [
+    "association",
+    "backtrack",
+    "free_points",
+    "geodesic_walk",
+    "hmm_step",
+    "motion_distances",
+    "motion_validation",
+    "nearest_nodes",
+    "rational_loglik",
+    "robots_hide",
+    "round_discs",
+    "sight_shortcut",
+    "softmax",
+    "transition_matrix",
+    "visibility",
+]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -46,7 +62,7 @@ def visibility(pos_rc, node_rc, centre_rc, spread_cells, free, clear, min_step):
 
 @njit(cache=True, nogil=True)
 def association(positions, headings, node_xy, visible, sigma, use_heading):
-    """Compiled :func:`aislemind.estimation._kernels.association`: ``(c, ok)``, c (P, H, K)."""
+    """Compiled the reference ``association`` (``tests/_reference.py``): ``(c, ok)``, c (P, H, K)."""
     n_pos, n_head, n_nodes = positions.shape[0], headings.shape[0], node_xy.shape[0]
     c = np.zeros((n_pos, n_head, n_nodes))
     ok = np.zeros((n_pos, n_head), dtype=np.bool_)
@@ -156,7 +172,7 @@ def robots_hide(positions, goals, robots, radius, seen):
 def motion_validation(d_all, ok, tie):
     """Compiled step 10 on the (P, H, g) distances: row (0, 0) is the real pose, rows
     (1:, 1:) the alternatives. Returns ``(v, defined, real_ok)`` as
-    :func:`aislemind.estimation._kernels.validation` on the defined alternatives."""
+    the reference ``validation`` on the defined alternatives."""
     n_pos, n_head, n_goals = d_all.shape
     v = np.zeros(n_goals)
     defined = np.zeros(n_goals, dtype=np.bool_)
@@ -374,16 +390,11 @@ def softmax(log_p):
 
 
 @njit(cache=True, nogil=True)
-def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
-    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (the transitions α, β, γ, δ of :func:`aislemind.estimation._kernels.transition_matrix`).
-
-    ``viterbi``: max-product on the log message (returns the back-pointers psi);
-    otherwise sum-product on its probabilities (psi the identity). Returns
-    ``(log_new - logsumexp(log_new), psi)``; ``log_new`` is all ``-inf`` if the belief
-    underflowed (the caller raises). Needs ``1 - g beta - gamma >= 0`` (checked by the caller).
-    """
-    n = log_prev.shape[0]
-    g = n - 2
+def transition_matrix(g, alpha, beta, gamma, delta):
+    """The paper's (g + 2) x (g + 2) transition matrix over ``[goals..., unknown, irrational]``:
+    goal -> unknown α, unknown -> each goal β, unknown -> irrational γ, irrational ->
+    unknown δ, the rest of each row stays. Needs ``1 - g β - γ >= 0`` (the caller checks)."""
+    n = g + 2
     t = np.zeros((n, n))
     for i in range(g):
         t[i, i] = 1.0 - alpha
@@ -393,6 +404,20 @@ def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
     t[g, g + 1] = gamma
     t[g + 1, g] = delta
     t[g + 1, g + 1] = 1.0 - delta
+    return t
+
+
+@njit(cache=True, nogil=True)
+def hmm_step(log_prev, b, alpha, beta, gamma, delta, floor, viterbi):
+    """One HMM step on ``[goals..., unknown, irrational]`` with the paper's T (:func:`transition_matrix`).
+
+    ``viterbi``: max-product on the log message (returns the back-pointers psi);
+    otherwise sum-product on its probabilities (psi the identity). Returns
+    ``(log_new - logsumexp(log_new), psi)``; ``log_new`` is all ``-inf`` if the belief
+    underflowed (the caller raises). Needs ``1 - g beta - gamma >= 0`` (checked by the caller).
+    """
+    n = log_prev.shape[0]
+    t = transition_matrix(n - 2, alpha, beta, gamma, delta)
     new = np.empty(n)
     psi = np.arange(n)
     if viterbi:

@@ -13,7 +13,11 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["discs_cut", "fill_chains", "field_sample"]
+__all__ = [
+    "discs_cut",
+    "field_sample",
+    "fill_chains",
+]
 
 
 @njit(cache=True, nogil=True)

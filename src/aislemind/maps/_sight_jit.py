@@ -12,7 +12,10 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["march_segments", "visible_from"]
+__all__ = [
+    "march_segments",
+    "visible_from",
+]
 
 
 @njit(cache=True, nogil=True)
