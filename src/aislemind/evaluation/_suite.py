@@ -869,7 +869,7 @@ def evaluate_methods(
 def thor_setup(
     directory: Any, *, radius: float = 1.5, cell: float = 0.05
 ) -> tuple[list[Leg], Callable[[float | None], VoronoiGraph], list[str], int]:
-    """THÖR legs and a graph builder for them, as in ``benchmarks/eval_thor.py``.
+    """THÖR legs and a graph builder for them (the THÖR section of ``aislemind evaluate``).
 
     Returns
     -------
