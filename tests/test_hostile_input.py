@@ -631,3 +631,25 @@ def test_no_message_prints_a_whole_bad_value(tmp_path):
             "-o", tmp_path / "e.csv")
     assert_one_line_error(r, r"'distance' must be one of .*…$")
     assert len(r.stderr) <= 1030
+
+
+class TestEndlessInputs:
+    def test_a_device_is_refused_not_read_for_ever(self, tmp_path):
+        r = run_capped("estimate", "--map", "example", "--poses", "/dev/zero", "-o", tmp_path / "e.csv", timeout=60)
+        assert_one_line_error(r, r"/dev/zero: cannot read poses file \(a device, not a file\)")
+        r = run_capped("graph", "--map", "example", "--robots", "/dev/urandom", "-o", tmp_path / "g.json", timeout=60)
+        assert_one_line_error(r, r"/dev/urandom: cannot read robots file \(a device, not a file\)")
+
+    def test_a_poses_line_without_end_is_one_line(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_bytes(b"t,x,y\n" + b"1" * 3_000_000)
+        r = run_capped("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+        assert_one_line_error(r, r"line 2 is longer than 1048576 bytes")
+
+    def test_a_pipe_is_read(self, tmp_path):
+        r = subprocess.run(
+            f"{EXE} estimate --map example --poses <(printf 't,x,y\\n0,1.5,1.5\\n0.5,1.5,2.5\\n') -o {tmp_path / 'e.csv'}",
+            shell=True, executable="/bin/bash", capture_output=True, text=True, timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+        assert "2 poses" in r.stdout

@@ -475,3 +475,44 @@ def as_goal_arg(goal: object) -> Any:
     if isinstance(goal, (Goal, str)):
         return goal
     raise GoalError(f"add_goal needs a Goal or a goal id (str), not {type(goal).__name__} {cut(goal)}")
+
+
+# -- input files -------------------------------------------------------------------------------
+MAX_TEXT_LINE = 1 << 20
+"""Longest line of a text input (poses CSV) read, bytes; a longer one is an error, not a blown memory."""
+
+
+def open_input(path: str | Path, what: str) -> Any:
+    """Open an input file for binary reading, or :class:`InputError` in one line: missing,
+    unreadable, a directory, or a device (``/dev/zero`` never ends). Pipes are fine."""
+    path = Path(path)
+    try:
+        fh = path.open("rb")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    mode = os.fstat(fh.fileno()).st_mode
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        fh.close()
+        raise InputError(f"{path}: cannot read {what} (a device, not a file)")
+    return fh
+
+
+def text_lines(fh: Any, path: str | Path, what: str, limit: int = MAX_TEXT_LINE) -> Iterator[str]:
+    """The lines of a binary file as UTF-8 text (a byte order mark first is dropped), each
+    read in at most ``limit`` bytes; a longer line, bytes that are not UTF-8 or a read
+    error is :class:`InputError`."""
+    lineno = 0
+    while True:
+        try:
+            raw = fh.readline(limit + 1)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+        if not raw:
+            return
+        lineno += 1
+        if len(raw) > limit and not raw.endswith(b"\n"):
+            raise InputError(f"{path}: {what}: line {lineno} is longer than {limit} bytes")
+        try:
+            yield raw.decode("utf-8-sig" if lineno == 1 else "utf-8")
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: {what}: line {lineno} is not UTF-8 text (byte {exc.start})") from None

@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import warnings
+from array import array
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import InputError
-from .._validation import cut, parse_decimal, skip_time_outliers
+from .._validation import cut, open_input, parse_decimal, skip_time_outliers, text_lines
 from .._warnings import AislemindWarning
 from ._report import SkipReport
 
@@ -72,12 +73,8 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
     """
     path = Path(path)
     report = SkipReport(path.name)
-    try:
-        fh = path.open(newline="", encoding="utf-8-sig")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
-    with fh:
-        reader = csv.reader(fh)
+    with open_input(path, "poses file") as fh:
+        reader = csv.reader(text_lines(fh, path, "poses file"))
         try:
             header = next(reader)
         except StopIteration:
@@ -111,8 +108,8 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
                     continue
                 yield vals[0], (lineno, vals[1], vals[2], th, blank)
 
-        cols: list[list[float]] = [[], [], [], []]
-        blanks: list[bool] = []
+        cols = [array("d") for _ in range(4)]  # 8 bytes a value, not a list of float objects
+        blanks = array("b")
         try:
             for t, (_, x, y, th, blank) in skip_time_outliers(
                 parsed(), report, "row whose time is far ahead of the rows after it (an outlier)"
@@ -124,10 +121,10 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
             raise InputError(f"{path}: unreadable CSV ({cut(str(exc), 120)})") from None
         except OSError as exc:
             raise InputError(f"{path}: cannot read poses file ({exc.strerror or exc})") from None
-    arr = [np.array(c, dtype=float) for c in cols]
+    arr = [np.frombuffer(c, dtype=float).copy() for c in cols]
     if ith is not None:
         _warn_if_degrees(path, arr[3])
-    return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.array(blanks, dtype=bool)), report
+    return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.frombuffer(blanks, dtype=np.int8).astype(bool)), report
 
 
 def _warn_if_degrees(path: Path, theta: NDArray[np.float64]) -> None:

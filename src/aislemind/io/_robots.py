@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import InputError
-from .._validation import skip_time_outliers
+from .._validation import open_input, skip_time_outliers
 from ._report import SkipReport
 
 __all__ = ["MAX_LINE", "RobotStream", "RobotTrack", "read_robots", "write_robots"]
@@ -131,11 +131,7 @@ class RobotStream:
 def _lines(path: Path) -> Iterator[tuple[int, str | None]]:
     """(line number, text) of each line, read in pieces of at most :data:`MAX_LINE` bytes;
     the text is the marker ``_TOO_LONG`` or ``_NOT_UTF8`` for a line that cannot be read."""
-    try:
-        fh = path.open("rb")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read robots file ({exc.strerror or exc})") from None
-    with fh:
+    with open_input(path, "robots file") as fh:
         lineno = 0
         try:
             while True:
