@@ -9,6 +9,7 @@ template estimator in a worker thread while poses keep flowing.
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import logging
 import os
@@ -180,6 +181,11 @@ class Service:
         """Serve until ``stop`` is set (then publish OFFLINE and disconnect cleanly)."""
         import aiomqtt
 
+        # what exists now (floorplan, graph, fields, compiled code: hundreds of thousands of
+        # objects) stays for the whole shift: out of the collector's sight, a full collection
+        # costs microseconds instead of 100-250 ms, which every intention then waited for
+        gc.collect()
+        gc.freeze()
         stop = stop or asyncio.Event()
         backoff = 0.1
         while not stop.is_set():
