@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import os
 import shutil
@@ -99,6 +100,8 @@ async def _generator(host: str, port: int, site: str, manufacturer: str, n: int,
     robot_topics = [f"uagv/v2/{manufacturer}/r{j}/visualization" for j in range(_hall.N_ROBOTS)]
     c = WireClient(host, port, client_id=f"{site}-gen")
     await c.connect()
+    gc.collect()
+    gc.freeze()  # no full collection pausing the load (as in the service)
     n_pose = n_robot = 0
     late = []
     t0 = time.perf_counter() + 0.05
@@ -147,6 +150,8 @@ async def _receiver(host: str, port: int, site: str, out: str) -> dict:
     await c.connect()
     await c.subscribe([(f"aislemind/v1/{site}/workers/+/intention", 0), (f"aislemind/v1/{site}/service", 1),
                        (f"aislemind/v1/{site}/service/stats", 0)])
+    gc.collect()
+    gc.freeze()  # no full collection delaying receipts
     loop = asyncio.get_running_loop()
     commands: asyncio.Queue[str] = asyncio.Queue()
     loop.add_reader(sys.stdin.fileno(), lambda: commands.put_nowait(sys.stdin.readline().strip()))
