@@ -44,8 +44,6 @@ from .._errors import ParameterError
 from ..graph import Goal, PathDistances, VoronoiGraph, build_graph, load_goals
 from ..maps import Floorplan, OccupancyGrid, load_map, rasterize
 from ..twin import (
-    STANDING,
-    WANDERING,
     GoStep,
     PoseNoise,
     WaitStep,
@@ -55,6 +53,7 @@ from ..twin import (
     generate_warehouse,
     random_walk,
     simulate_worker,
+    truth_changes,
 )
 from ..twin._fleet import corridor_groups
 from ._run import EvaluationTable, Factory, LegResult, evaluate_legs
@@ -193,15 +192,6 @@ def _rng(world: str, behaviour: str, seed: int) -> np.random.Generator:
 
 
 # -- one leg -------------------------------------------------------------------------------
-def _timeline(t: NDArray[np.float64], truth: Sequence[str]) -> tuple[tuple[float, str], ...]:
-    out: list[tuple[float, str]] = []
-    for ti, lab in zip(t, truth, strict=True):
-        state = "unknown" if lab == STANDING else "irrational" if lab == WANDERING else lab
-        if not out or out[-1][1] != state:
-            out.append((float(ti), state))
-    return tuple(out)
-
-
 def _pick_start(
     rng: np.random.Generator, graph: VoronoiGraph, dist: NDArray[np.float64], goal: int, lo: float, hi: float
 ) -> tuple[NDArray[np.float64], str | None] | None:
@@ -348,7 +338,7 @@ def make_leg(world: str, behaviour: str, seed: int, *, resolution: float = 0.05)
             poses=np.column_stack([t, xy, theta]),
             start=start_goal,
             label=label,
-            truth=_timeline(t, traj.truth[:end]),
+            truth=tuple(truth_changes(t, traj.truth[:end], w.goals)),
             robots=robots,
             source=f"{world}/{behaviour}/{seed}",
             meta=meta,

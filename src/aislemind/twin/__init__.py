@@ -25,7 +25,7 @@ from ._fleet import (
     random_walk,
 )
 from ._generate import generate_warehouse
-from ._replay import estimator_graph, replay_estimator, truth_timeline
+from ._replay import estimator_graph, replay_estimator, truth_changes, truth_timeline
 from ._scenario import Scenario, SimulationResult, builtin_scenarios, load_scenario, simulate, write_simulation
 from ._worker import (
     STANDING,
@@ -70,6 +70,7 @@ __all__ = [
     "replay_estimator",
     "simulate",
     "simulate_worker",
+    "truth_changes",
     "truth_timeline",
     "write_simulation",
 ]

@@ -13,10 +13,10 @@ from ._worker import STANDING, WANDERING
 
 if TYPE_CHECKING:
     from ..estimation import Estimate, Params
-    from ..graph import VoronoiGraph
+    from ..graph import Goal, VoronoiGraph
     from ._scenario import SimulationResult
 
-__all__ = ["estimator_graph", "replay_estimator", "truth_timeline"]
+__all__ = ["estimator_graph", "replay_estimator", "truth_changes", "truth_timeline"]
 
 
 def estimator_graph(result: SimulationResult, params: Params | None = None) -> VoronoiGraph:
@@ -57,20 +57,28 @@ def replay_estimator(
     return est.run(rows, frames)
 
 
-def truth_timeline(result: SimulationResult) -> list[tuple[float, str]]:
-    """The truth as ``(t_from, state)`` changes in the estimator's states (see
-    :mod:`aislemind.evaluation`): a goal id while the worker walks to a goal
-    that is active then; ``'irrational'`` while it wanders or heads for a place
-    that is no active goal; ``'unknown'`` while it stands."""
-    active = {g.id: g for g in result.goals}
+def truth_changes(
+    t: Iterable[float], labels: Iterable[str], goals: Iterable[Goal]
+) -> list[tuple[float, str]]:
+    """A worker's per-sample truth labels as ``(t_from, state)`` changes in the estimator's
+    states: a goal id while the worker walks to that goal and it is active then;
+    ``'irrational'`` while it wanders or heads for a place that is no active goal;
+    ``'unknown'`` while it stands."""
+    active = {g.id: g for g in goals}
     out: list[tuple[float, str]] = []
-    for t, lab in zip(result.t, result.truth, strict=True):
+    for ti, lab in zip(t, labels, strict=True):
         if lab == STANDING:
             state = "unknown"
-        elif lab == WANDERING or lab not in active or not active[lab].active(float(t)):
+        elif lab == WANDERING or lab not in active or not active[lab].active(float(ti)):
             state = "irrational"
         else:
             state = lab
         if not out or out[-1][1] != state:
-            out.append((float(t), state))
+            out.append((float(ti), state))
     return out
+
+
+def truth_timeline(result: SimulationResult) -> list[tuple[float, str]]:
+    """A run's truth as ``(t_from, state)`` changes in the estimator's states (see
+    :func:`truth_changes`)."""
+    return truth_changes(result.t, result.truth, result.goals)
