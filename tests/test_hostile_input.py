@@ -653,3 +653,29 @@ class TestEndlessInputs:
         )
         assert r.returncode == 0, r.stderr
         assert "2 poses" in r.stdout
+
+
+class TestParamsCommand:
+    def test_every_key_is_documented(self):
+        import dataclasses
+
+        from aislemind.estimation import Params
+
+        r = run("params")
+        assert r.returncode == 0, r.stderr
+        assert "(undocumented)" not in r.stdout
+        for f in dataclasses.fields(Params):
+            if f.name != "name":
+                assert f"\n{f.name} (default " in r.stdout
+
+    @pytest.mark.parametrize("preset", ["default", "paper", "geodesic"])
+    def test_show_prints_a_preset_that_reads_back(self, tmp_path, preset):
+        from aislemind.estimation import Params
+
+        r = run("params", "--show", preset)
+        assert r.returncode == 0, r.stderr
+        (tmp_path / "p.yaml").write_text(r.stdout)
+        assert Params.from_yaml(tmp_path / "p.yaml") == Params.preset(preset)
+
+    def test_show_an_unknown_preset_is_one_line(self):
+        assert_one_line_error(run("params", "--show", "nope"), "unknown preset 'nope'")

@@ -6,6 +6,7 @@ warnings print ``aislemind: warning: ...`` and the command goes on.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import warnings
@@ -504,6 +505,70 @@ def maps() -> None:
     for name, path in builtin_maps().items():
         has_goals = " (with goals)" if builtin_goals(name) else ""
         out.print(f"{name}{has_goals}  {path}", markup=False)
+
+
+@app.command()
+def params(
+    show: Annotated[str | None, typer.Option(help="Print this preset (default, paper, ...) as a --params YAML file to start from.")] = None,
+) -> None:
+    """List every key of --params with its default and meaning (units included), or print a preset as YAML."""
+    with _user_errors():
+        from .estimation import Params
+        from .estimation._params import PRESETS
+
+        docs = _parameter_docs(Params.__doc__ or "")
+        if show is not None:
+            prm = Params.preset(show)
+            out.print(f"# aislemind parameters: preset {show!r}; edit, then pass --params FILE", markup=False)
+            out.print(f"preset: {show}", markup=False)
+            for f in dataclasses.fields(Params):
+                if f.name == "name":
+                    continue
+                first = docs.get(f.name, "").split(". ")[0].rstrip(".")
+                out.print(f"{f.name}: {_yaml_value(getattr(prm, f.name))}  # {first}", markup=False)
+            return
+        out.print(f"Keys of a --params YAML file (presets: {', '.join(PRESETS)}; 'preset: NAME' picks the base):", markup=False)
+        default = Params.preset("default")
+        for f in dataclasses.fields(Params):
+            if f.name == "name":
+                continue
+            out.print(f"\n{f.name} (default {_yaml_value(getattr(default, f.name))})", markup=False)
+            out.print(f"    {docs.get(f.name, '(undocumented)')}", markup=False)
+
+
+def _parameter_docs(doc: str) -> dict[str, str]:
+    """Each entry of a numpydoc 'Parameters' section: name -> its text on one line."""
+    import inspect
+    import re
+
+    lines = inspect.cleandoc(doc).splitlines()
+    out: dict[str, str] = {}
+    name = None
+    inside = False
+    for i, line in enumerate(lines):
+        if line.strip() == "Parameters" and i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"}:
+            inside = True
+            continue
+        if not inside or set(line.strip()) == {"-"}:
+            continue
+        if line and not line.startswith(" "):
+            if i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"}:
+                break  # the next section
+            m = re.match(r"([A-Za-z_][A-Za-z0-9_]*(?:, *[A-Za-z_][A-Za-z0-9_]*)*) *:", line)
+            name = m.group(1) if m else None
+            if name:
+                for n in name.split(","):
+                    out[n.strip()] = ""
+        elif name and line.strip():
+            for n in name.split(","):
+                out[n.strip()] = (out[n.strip()] + " " + line.strip()).strip()
+    return out
+
+
+def _yaml_value(v: object) -> str:
+    import yaml
+
+    return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
 
 
 def _click_class(name: str) -> type[Exception]:
