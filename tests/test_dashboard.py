@@ -535,7 +535,7 @@ def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click
                                              f"aislemind/v1/{site}/goals/+"])
     rec = Recorder(probe)
     pub = subprocess.Popen([str(EXE), "publish", "lab-1", "--broker", broker.url, "--site", site, "--manufacturer", site,
-                            "--worker-id", "w1", "--speed", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            "--worker-id", "w1", "--speed", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         with sync_playwright() as p:
             browser = launch(p)
