@@ -13,6 +13,7 @@ import re
 import resource
 import struct
 import subprocess
+import sys
 import tracemalloc
 import zlib
 from pathlib import Path
@@ -679,3 +680,49 @@ class TestParamsCommand:
 
     def test_show_an_unknown_preset_is_one_line(self):
         assert_one_line_error(run("params", "--show", "nope"), "unknown preset 'nope'")
+
+
+def _write_shift(tmp_path: Path, minutes: int, n_robots: int = 3) -> tuple[Path, Path]:
+    """A worker pacing the example's west aisle at 10 Hz, ``n_robots`` robots reporting at 10 Hz."""
+    import json
+
+    poses, robots = tmp_path / f"p{minutes}.csv", tmp_path / f"r{minutes}.jsonl"
+    with poses.open("w") as f, robots.open("w") as g:
+        f.write("t,x,y\n")
+        for k in range(minutes * 600):
+            s = (0.14 * k) % 26.0
+            f.write(f"{0.1 * k:.1f},1.5,{1.5 + (s if s < 13 else 26 - s):.3f}\n")
+            frame = [{"id": f"r{i}", "x": 10 + 0.1 * i + 0.001 * (k % 100), "y": 5.0} for i in range(n_robots)]
+            g.write(json.dumps({"t": round(0.1 * k, 1), "robots": frame}) + "\n")
+    return poses, robots
+
+
+def _max_rss_kb(*args) -> int:
+    """Peak resident memory of ``aislemind ARGS`` alone, kB (measured from a fresh parent)."""
+    code = (
+        "import resource, subprocess, sys; r = subprocess.run(sys.argv[1:], capture_output=True); "
+        "print(r.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(EXE), *map(str, args)], capture_output=True, text=True, timeout=600)
+    rc, rss = out.stdout.split()
+    assert rc == "0", out.stderr
+    return int(rss)
+
+
+def test_a_longer_shift_costs_no_more_memory(tmp_path):
+    rss = {}
+    for minutes in (4, 16):
+        poses, robots = _write_shift(tmp_path, minutes)
+        rss[minutes] = _max_rss_kb("estimate", "--map", "example", "--poses", poses, "--robots", robots, "-o", tmp_path / "e.csv")
+    # 4x the shift (9600 poses and robot frames more): the robots are streamed, the poses held
+    # at 8 bytes a value; a few MB of slack for the allocator
+    assert rss[16] - rss[4] < 15_000, rss
+
+
+def test_reading_robots_to_the_end_costs_no_more_memory(tmp_path):
+    # 30 robots a frame: held whole, 9600 frames more would cost over 20 MB
+    rss = {}
+    for minutes in (4, 16):
+        _, robots = _write_shift(tmp_path, minutes, n_robots=30)
+        rss[minutes] = _max_rss_kb("graph", "--map", "example", "--robots", robots, "--at", "1e6", "-o", tmp_path / "g.json")
+    assert rss[16] - rss[4] < 8_000, rss
