@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from aislemind.evaluation import GridValueIteration, suite_graph, suite_world
+from aislemind.evaluation import GridValueIteration
+from aislemind.evaluation._suite import suite_graph, suite_world
 from aislemind.graph import PathDistances
 from aislemind.twin import random_walk
 

@@ -14,7 +14,8 @@ from numpy.testing import assert_allclose
 
 import aislemind as am
 from aislemind.estimation import UNKNOWN
-from aislemind.evaluation import CostDifference, GridValueIteration, ProgressRule, coarse_free, value_iteration
+from aislemind.evaluation import CostDifference, GridValueIteration, ProgressRule
+from aislemind.evaluation._baselines import coarse_free, value_iteration
 from aislemind.twin import generate_warehouse
 
 

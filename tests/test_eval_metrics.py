@@ -9,18 +9,21 @@ import pytest
 from numpy.testing import assert_allclose
 
 from aislemind.estimation import IRRATIONAL, UNKNOWN, Estimate
-from aislemind.evaluation import (
-    FRACTIONS,
+from aislemind.evaluation import FRACTIONS
+from aislemind.evaluation._metrics import (
+    Commitment,
     accuracy_at_fractions,
+    accuracy_now_at_fractions,
     answer_at,
+    commitment_shares,
     convergence_fraction,
     detection_delays,
     false_alarms_per_hour,
     state_share,
+    time_to_commit,
     top1_credit,
     truth_at,
 )
-from aislemind.evaluation._metrics import Commitment, accuracy_now_at_fractions, commitment_shares, time_to_commit
 
 IDS = ("A", "B", "C")
 

@@ -7,12 +7,15 @@ import csv
 import numpy as np
 import pytest
 
-from aislemind.evaluation import EvaluationTable, Leg, LegResult, save_accuracy_plot, summary_markdown, summary_row
+from aislemind.evaluation import EvaluationTable, Leg, LegResult
 from aislemind.evaluation._metrics import Commitment
 from aislemind.evaluation._suite import (
     commitment_markdown,
     comparison_markdown,
     comparison_rows,
+    save_accuracy_plot,
+    summary_markdown,
+    summary_row,
     write_evaluation_report,
 )
 

@@ -10,17 +10,9 @@ from numpy.testing import assert_allclose
 
 import aislemind as am
 from aislemind.estimation import IRRATIONAL, UNKNOWN, Estimate
-from aislemind.evaluation import (
-    FRACTIONS,
-    CostDifference,
-    EvaluationTable,
-    Leg,
-    LegResult,
-    evaluate_legs,
-    markdown_table,
-    replay_leg,
-)
+from aislemind.evaluation import FRACTIONS, CostDifference, EvaluationTable, Leg, LegResult, evaluate_legs, replay_leg
 from aislemind.evaluation._metrics import Commitment
+from aislemind.evaluation._run import markdown_table
 from aislemind.twin import generate_warehouse
 
 

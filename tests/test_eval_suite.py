@@ -9,17 +9,16 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from aislemind import ParameterError
-from aislemind.evaluation import (
-    BEHAVIOURS,
+from aislemind.evaluation import BEHAVIOURS, evaluate_suite, make_leg, suite_legs
+from aislemind.evaluation._suite import (
+    MAX_DURATION,
+    MIN_DURATION,
+    RATE,
     change_kinds,
-    evaluate_suite,
-    make_leg,
     suite_graph,
-    suite_legs,
     suite_seeds,
     suite_world,
 )
-from aislemind.evaluation._suite import MAX_DURATION, MIN_DURATION, RATE
 
 RES = 0.1  # coarse maps keep the tests fast
 WORLDS = ("lab", "gen-4x5")

@@ -12,7 +12,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from aislemind import InputError
-from aislemind.evaluation import Leg, headings, join_tracklets, load_thor, thor_legs
+from aislemind.evaluation import Leg, load_thor, thor_legs
+from aislemind.evaluation._thor import headings, join_tracklets
 
 THOR = Path(os.environ.get("AISLEMIND_THOR", Path(__file__).resolve().parents[2] / "shared" / "data" / "thor"))
 needs_thor = pytest.mark.skipif(

@@ -406,15 +406,8 @@ def evaluate(
         import os
 
         from ._errors import InputError, ParameterError
-        from .evaluation import (
-            evaluate_methods,
-            standard_methods,
-            suite_legs,
-            suite_world,
-            summary_markdown,
-            thor_setup,
-            write_evaluation_report,
-        )
+        from .evaluation import evaluate_methods, standard_methods, suite_legs, thor_setup, write_evaluation_report
+        from .evaluation._suite import suite_world, summary_markdown
 
         if split not in ("train", "test", "all"):
             raise ParameterError(f"--split must be train, test or all (got {split!r})")

@@ -1,106 +1,69 @@
-"""Evaluation: baselines, real walking data (THÖR), a simulated suite, metrics and a runner.
+"""Evaluation: baselines, real walking data (THÖR), simulated suites, metrics and a runner.
 
 Baselines share the estimator's online interface (``update(t, x, y, theta, robots)``);
-:func:`evaluate_legs` replays :class:`Leg` s through any of them and aggregates the
-scores of :mod:`aislemind.evaluation._metrics`.
+:func:`evaluate_legs` replays :class:`Leg` s through any of them and scores them
+(:class:`EvaluationTable`, one :class:`LegResult` per leg). ``aislemind evaluate`` runs
+:func:`standard_methods` on every data set and writes the report
+(:func:`write_evaluation_report`); :func:`paired_bootstrap` and :func:`verdict` compare
+two methods on the same legs.
+
+Data sets: :func:`suite_legs` (the training worlds), :func:`heldout_legs` (worlds no
+selection step sees), :func:`jupedsim_legs` (walkers of an independent pedestrian
+simulator, optional extra ``jps``), :func:`load_thor` / :func:`thor_legs` /
+:func:`thor_setup` (real walks). Metric definitions and report formatting live in the
+private modules ``_metrics``, ``_run`` and ``_suite``.
 """
 
-from ._baselines import CostDifference, GridValueIteration, ProgressRule, coarse_free, coarse_grid, value_iteration
+from ._baselines import CostDifference, GridValueIteration, ProgressRule
 from ._jps import jupedsim_legs
-from ._metrics import (
-    FRACTIONS,
-    accuracy_at_fractions,
-    answer_at,
-    convergence_fraction,
-    detection_delays,
-    false_alarms_per_hour,
-    state_share,
-    top1_credit,
-    top_goals,
-    truth_at,
-)
-from ._run import EvaluationTable, LegResult, evaluate_legs, markdown_table, replay_leg
+from ._leg import Leg
+from ._metrics import FRACTIONS
+from ._run import EvaluationTable, LegResult, evaluate_legs, replay_leg
 from ._stats import paired_bootstrap, verdict
 from ._suite import (
     BEHAVIOURS,
     SUITE_WORLDS,
     Method,
-    SuiteWorld,
-    breakdown_markdown,
-    change_kinds,
-    delays_by_kind,
     evaluate_methods,
     evaluate_suite,
-    leg_rows,
     make_leg,
-    save_accuracy_plot,
     standard_methods,
-    suite_graph,
     suite_legs,
-    suite_seeds,
-    suite_world,
-    summary_markdown,
-    summary_row,
     thor_setup,
     write_evaluation_report,
 )
-from ._thor import THOR_BEYOND, THOR_GOAL_RADIUS, Leg, ThorData, headings, join_tracklets, load_thor, thor_legs
+from ._thor import ThorData, load_thor, thor_legs
 from ._worlds import HELDOUT_WORLDS, heldout_legs
 
 __all__ = [
-    "HELDOUT_WORLDS",
-    "heldout_legs",
-    "jupedsim_legs",
-    "paired_bootstrap",
-    "verdict",
+    # data
+    "Leg",
+    "ThorData",
+    "load_thor",
+    "thor_legs",
+    "thor_setup",
     "BEHAVIOURS",
     "SUITE_WORLDS",
+    "HELDOUT_WORLDS",
+    "make_leg",
+    "suite_legs",
+    "heldout_legs",
+    "jupedsim_legs",
+    # recognisers
+    "CostDifference",
+    "GridValueIteration",
+    "ProgressRule",
+    # running and scoring
+    "FRACTIONS",
+    "EvaluationTable",
+    "LegResult",
     "Method",
-    "SuiteWorld",
-    "breakdown_markdown",
-    "change_kinds",
-    "delays_by_kind",
+    "evaluate_legs",
     "evaluate_methods",
     "evaluate_suite",
-    "leg_rows",
-    "make_leg",
-    "save_accuracy_plot",
-    "standard_methods",
-    "summary_markdown",
-    "summary_row",
-    "thor_setup",
-    "write_evaluation_report",
-    "suite_graph",
-    "suite_legs",
-    "suite_seeds",
-    "suite_world",
-    "FRACTIONS",
-    "THOR_BEYOND",
-    "THOR_GOAL_RADIUS",
-    "CostDifference",
-    "ProgressRule",
-    "EvaluationTable",
-    "GridValueIteration",
-    "Leg",
-    "LegResult",
-    "ThorData",
-    "accuracy_at_fractions",
-    "answer_at",
-    "coarse_free",
-    "coarse_grid",
-    "convergence_fraction",
-    "detection_delays",
-    "evaluate_legs",
-    "false_alarms_per_hour",
-    "headings",
-    "join_tracklets",
-    "load_thor",
-    "markdown_table",
     "replay_leg",
-    "state_share",
-    "thor_legs",
-    "top1_credit",
-    "top_goals",
-    "truth_at",
-    "value_iteration",
+    "standard_methods",
+    "paired_bootstrap",
+    "verdict",
+    "write_evaluation_report",
 ]

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from .._errors import InputError, MapError, ParameterError
 from ..twin import add_pose_noise
-from ._thor import Leg
+from ._leg import Leg
 
 if TYPE_CHECKING:
     from ..maps import OccupancyGrid
@@ -225,7 +225,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
     Parameters
     ----------
     world : str
-        A suite or held-out world (:func:`~aislemind.evaluation.suite_world`).
+        A suite or held-out world (:func:`~aislemind.evaluation._suite.suite_world`).
     behaviour : {'plain', 'change-of-mind', 'detour'}
     seed : int
     rate : float

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
 from ..graph import VoronoiGraph
+from ._leg import Leg
 from ._metrics import (
     FRACTIONS,
     Commitment,
@@ -33,7 +34,6 @@ from ._metrics import (
     state_share,
     time_to_commit,
 )
-from ._thor import Leg
 
 __all__ = ["EvaluationTable", "LegResult", "evaluate_legs", "has_irrational_state", "markdown_table", "replay_leg"]
 

@@ -18,7 +18,8 @@ same generator, so a leg depends on (world, behaviour, seed) only. Seeds split
 deterministically: seed % 3 == 2 is held out (``split='test'``), the rest is
 ``'train'``. Usage::
 
-    from aislemind.evaluation import suite_legs, suite_graph
+    from aislemind.evaluation import suite_legs
+    from aislemind.evaluation._suite import suite_graph
     legs = suite_legs(split="train")                     # list[Leg]
     g = suite_graph(legs[0].meta["world"], node_spacing=1.0)
 
@@ -56,8 +57,8 @@ from ..twin import (
     truth_changes,
 )
 from ..twin._fleet import corridor_groups
+from ._leg import Leg
 from ._run import EvaluationTable, Factory, LegResult, evaluate_legs
-from ._thor import Leg
 from ._worlds import HELDOUT_WORLDS, heldout_parts
 
 __all__ = [

@@ -14,8 +14,8 @@ patterns and goal placements than the training worlds (:data:`SUITE_WORLDS`):
   (23 m x 12.8 m), HoloLens noise, 6 goals: two in line 2.6 m apart in one aisle, an
   aisle middle, an aisle end and both border lanes.
 
-They are ordinary suite worlds: :func:`~aislemind.evaluation.suite_world`,
-:func:`~aislemind.evaluation.suite_graph` and :func:`~aislemind.evaluation.make_leg`
+They are ordinary suite worlds: :func:`~aislemind.evaluation._suite.suite_world`,
+:func:`~aislemind.evaluation._suite.suite_graph` and :func:`~aislemind.evaluation.make_leg`
 take their names, and :func:`heldout_legs` simulates all of them. Held-out names never
 appear in :data:`SUITE_WORLDS`, so nothing that iterates over the training worlds
 (tuning, ablations, the default suite) touches them.
@@ -33,7 +33,7 @@ from ..maps import Floorplan, rasterize
 from ..twin import PoseNoise, generate_warehouse
 
 if TYPE_CHECKING:
-    from ._thor import Leg
+    from ._leg import Leg
 
 __all__ = ["HELDOUT_SEEDS", "HELDOUT_WORLDS", "heldout_legs", "heldout_parts"]
 
