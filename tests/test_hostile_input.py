@@ -726,3 +726,19 @@ def test_reading_robots_to_the_end_costs_no_more_memory(tmp_path):
         _, robots = _write_shift(tmp_path, minutes, n_robots=30)
         rss[minutes] = _max_rss_kb("graph", "--map", "example", "--robots", robots, "--at", "1e6", "-o", tmp_path / "g.json")
     assert rss[16] - rss[4] < 8_000, rss
+
+
+def test_plot_reads_jsonl_estimates_as_it_reads_csv(tmp_path):
+    from aislemind.viz import read_estimates_csv
+
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(40)))
+    for out in ("e.csv", "e.jsonl"):
+        assert run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / out).returncode == 0
+    a, b = read_estimates_csv(tmp_path / "e.csv"), read_estimates_csv(tmp_path / "e.jsonl")
+    assert a.goal_ids == b.goal_ids and a.state == b.state
+    np.testing.assert_allclose(a.p_goals, b.p_goals, atol=1e-5)
+    np.testing.assert_allclose(a.p_unknown, b.p_unknown, atol=1e-5)
+    r = run("plot", tmp_path / "e.jsonl", "-o", tmp_path / "plot.png")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "plot.png").stat().st_size > 1000

@@ -90,8 +90,10 @@ def series_from_estimates(estimates: Sequence[Estimate], goal_ids: Sequence[str]
 
 
 def read_estimates_csv(path: str | Path) -> EstimateSeries:
-    """Read an estimates CSV (``t,state,p_<goal>...,p_unknown,p_irrational``, as written by
-    ``aislemind estimate``); an empty cell is a goal not active at that time.
+    """Read an estimates file as written by ``aislemind estimate``: CSV
+    (``t,state,p_<goal>...,p_unknown,p_irrational``; an empty cell is a goal not active at
+    that time) or, for a ``.jsonl`` / ``.json`` / ``.ndjson`` file, JSON Lines (a goal
+    missing from a record's ``p`` is not active then).
 
     Raises
     ------
@@ -99,6 +101,8 @@ def read_estimates_csv(path: str | Path) -> EstimateSeries:
         Unreadable file, missing columns, or a bad number (naming the line).
     """
     path = Path(path)
+    if path.suffix.lower() in (".jsonl", ".json", ".ndjson"):
+        return _read_estimates_jsonl(path)
     try:
         rows = list(csv.reader(path.read_text().splitlines()))
     except OSError as exc:
@@ -140,6 +144,45 @@ def read_estimates_csv(path: str | Path) -> EstimateSeries:
         p_goals=np.array(pg, float).reshape(len(t), len(goal_ids)),
         p_unknown=np.array(pu, float),
         p_irrational=np.array(pi, float),
+    )
+
+
+def _read_estimates_jsonl(path: Path) -> EstimateSeries:
+    import json
+
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read estimates file ({getattr(exc, 'strerror', None) or exc})") from None
+    recs = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except (ValueError, RecursionError):
+            raise InputError(f"{path}: line {lineno}: not JSON") from None
+        p = rec.get("p") if isinstance(rec, dict) else None
+        if not isinstance(p, dict) or not all(k in rec for k in ("t", "state")):
+            raise InputError(f"{path}: line {lineno}: a record needs 't', 'state' and 'p'")
+        try:
+            probs = {str(k): float(v) for k, v in p.items()}
+            t = float(rec["t"])
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"{path}: line {lineno}: a value is not a number") from None
+        if "unknown" not in probs or "irrational" not in probs:
+            raise InputError(f"{path}: line {lineno}: 'p' lacks 'unknown' or 'irrational'")
+        recs.append((t, str(rec["state"]), probs))
+    if not recs:
+        raise InputError(f"{path}: the estimates file is empty")
+    goal_ids = tuple(dict.fromkeys(g for _, _, pr in recs for g in pr if g not in ("unknown", "irrational")))
+    return EstimateSeries(
+        t=np.array([r[0] for r in recs], float),
+        state=tuple(r[1] for r in recs),
+        goal_ids=goal_ids,
+        p_goals=np.array([[pr.get(g, math.nan) for g in goal_ids] for _, _, pr in recs], float).reshape(len(recs), len(goal_ids)),
+        p_unknown=np.array([r[2]["unknown"] for r in recs], float),
+        p_irrational=np.array([r[2]["irrational"] for r in recs], float),
     )
 
 
