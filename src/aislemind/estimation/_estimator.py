@@ -15,10 +15,9 @@ from .._buckets import bucket_points
 from .._errors import GoalError, InputError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
-from ..graph import Goal, PathDistances, VoronoiGraph
-from ..graph._field import walking_distance_field
+from ..graph import Goal, PathDistances, VoronoiGraph, walking_distance_field
 from ..graph._jit import field_sample
-from ..io._report import SkipReport
+from ..io import SkipReport
 from . import _jit
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
@@ -431,7 +430,7 @@ class Estimator:
         keeps ``spread`` metres of clearance is seen from every position (each position's
         sight line lies in that tube); only the others are traced one by one."""
         grid = self.graph.grid
-        return _jit.visibility(rc[:-1], self._node_rc[idx], rc[-1], spread / grid.resolution, grid.free, grid._clearance_cells, 0.5)
+        return _jit.visibility(rc[:-1], self._node_rc[idx], rc[-1], spread / grid.resolution, grid.free, grid.clearance_cells, 0.5)
 
     def _validate(
         self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64]

@@ -27,9 +27,9 @@ from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
 from .._errors import ParameterError
-from ..estimation._estimate import UNKNOWN, Estimate
+from .._validation import as_robots
+from ..estimation import UNKNOWN, Estimate
 from ..graph import PathDistances, VoronoiGraph
-from ..graph._distances import robot_points
 from ..maps import OccupancyGrid
 
 __all__ = ["CostDifference", "GridValueIteration", "ProgressRule", "coarse_free", "coarse_grid", "value_iteration"]
@@ -193,7 +193,7 @@ class CostDifference:
         self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
         self._fields = None
         if distance == "field":
-            from ..graph._field import walking_distance_field
+            from ..graph import walking_distance_field
 
             fields = [walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals]
             self._fields = np.stack(fields) if fields else np.zeros((0, *graph.grid.shape), np.float32)
@@ -268,7 +268,7 @@ class CostDifference:
             self.skipped += 1
             return None
         if self._dist is not None:
-            self._dist.update(robot_points(robots))
+            self._dist.update(as_robots(robots))
         if self._start is None:
             self._start = p
             self._start_idx = None if self._dist is None else self._attach(p)
@@ -317,7 +317,7 @@ class ProgressRule:
     def __init__(self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5) -> None:
         if rule not in ("recent", "covered"):
             raise ParameterError(f"rule must be 'recent' or 'covered' (got {rule!r})")
-        from ..graph._field import walking_distance_field
+        from ..graph import walking_distance_field
 
         self.graph = graph
         self.rule = rule
@@ -617,7 +617,7 @@ class GridValueIteration:
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
         """(R, C) coarse cells that robot discs ((k, 2) metres) touch."""
-        pts = robot_points(robots)
+        pts = as_robots(robots)
         out = np.zeros_like(self.static_free)
         if len(pts) == 0:
             return out

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
+from ..estimation import IRRATIONAL, UNKNOWN, Estimate
 
 __all__ = [
     "FRACTIONS",

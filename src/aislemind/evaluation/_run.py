@@ -19,7 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..estimation._estimate import IRRATIONAL, UNKNOWN, Estimate
+from ..estimation import IRRATIONAL, UNKNOWN, Estimate
 from ..graph import VoronoiGraph
 from ._leg import Leg
 from ._metrics import (

@@ -53,7 +53,7 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
     res = grid.resolution
     # the seed disc must not reach past a wall: keep it inside the goal's clearance
-    clear = float(grid._clearance_cells[cell[0], cell[1]])
+    clear = float(grid.clearance_cells[cell[0], cell[1]])
     r0 = float(np.clip(clear - 1.0, 0.75, _SEED_CELLS))
     # the straight distance is needed only in a window round the seed disc: fast marching
     # reads the level set's values next to its zero contour, and only the sign elsewhere

@@ -87,6 +87,27 @@ class OccupancyGrid:
         ox, oy, _ = self.origin
         return (ox, ox + cols * self.resolution, oy, oy + rows * self.resolution)
 
+    def view_extent(self, margin: float = 0.5) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) in world metres of the *mapped* area (free or obstacle,
+        not unknown), with ``margin`` metres round it (within the map), for pictures: a small arena in a
+        large canvas of unknown space is shown at the arena's size. Any yaw is taken into
+        account (the box holds the rotated map's mapped cells)."""
+        known = ~self.unknown if self.unknown is not None else np.ones(self.shape, bool)
+        rows_any, cols_any = known.any(axis=1), known.any(axis=0)
+        if not rows_any.any():
+            r0, r1, c0, c1 = 0, self.shape[0], 0, self.shape[1]
+        else:
+            r0, r1 = int(np.argmax(rows_any)), len(rows_any) - int(np.argmax(rows_any[::-1]))
+            c0, c1 = int(np.argmax(cols_any)), len(cols_any) - int(np.argmax(cols_any[::-1]))
+        def box(r0: float, r1: float, c0: float, c1: float) -> tuple[np.ndarray, np.ndarray]:
+            corners = self.cell_to_world(np.array([[r0, c0], [r0, c1], [r1, c0], [r1, c1]], float))
+            return corners.min(axis=0), corners.max(axis=0)
+
+        lo, hi = box(r0, r1, c0, c1)
+        full_lo, full_hi = box(0, self.shape[0], 0, self.shape[1])  # no margin beyond the map itself
+        lo, hi = np.maximum(lo - margin, full_lo), np.minimum(hi + margin, full_hi)
+        return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+
     # -- conversions ---------------------------------------------------------
     def world_to_continuous(self, xy: ArrayLike) -> NDArray[np.float64]:
         """World points (..., 2) in metres to continuous (row, col) cell coordinates.
@@ -230,9 +251,10 @@ class OccupancyGrid:
         shape = a.shape[:-1]
         ca = np.ascontiguousarray(self.world_to_continuous(a).reshape(-1, 2))
         cb = np.ascontiguousarray(self.world_to_continuous(b).reshape(-1, 2))
-        visible = march_segments(ca, cb, self.free, self._clearance_cells, float(margin) / self.resolution, float(step))
+        visible = march_segments(ca, cb, self.free, self.clearance_cells, float(margin) / self.resolution, float(step))
         return visible.reshape(shape)
 
     @cached_property
-    def _clearance_cells(self) -> NDArray[np.float64]:
+    def clearance_cells(self) -> NDArray[np.float64]:
+        """:attr:`clearance` in cells (what the compiled sight-line kernels read)."""
         return self.clearance / self.resolution
