@@ -742,3 +742,43 @@ def test_plot_reads_jsonl_estimates_as_it_reads_csv(tmp_path):
     r = run("plot", tmp_path / "e.jsonl", "-o", tmp_path / "plot.png")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "plot.png").stat().st_size > 1000
+
+
+class TestPictures:
+    def _arena(self, tmp_path: Path, yaw: float) -> Path:
+        px = np.full((190, 190), 205, np.uint8)  # a 5 m arena in a 19 m canvas of unknown space
+        px[70:120, 70:120] = 254
+        px[70, 70:120] = px[119, 70:120] = px[70:120, 70] = px[70:120, 119] = 0
+        px[85:105, 90:95] = 0
+        return ros_map(tmp_path, f"resolution: 0.1\norigin: [-9.5, -9.5, {yaw}]\n", px, name=f"arena{yaw}")
+
+    def test_pictures_are_cropped_to_the_mapped_area(self, tmp_path):
+        grid = load_map(self._arena(tmp_path, 0.0)).grid
+        xmin, xmax, ymin, ymax = grid.view_extent()
+        # the arena: columns 70..120, image rows 70..120 = grid rows 70..120, cells from -9.5 m
+        assert (xmin, xmax, ymin, ymax) == pytest.approx((-3.0, 3.0, -3.0, 3.0))
+        r = run("graph", "--map", grid.source, "-o", tmp_path / "g.json", "--png", tmp_path / "g.png")
+        assert r.returncode == 0, r.stderr
+
+    def test_a_rotated_map_is_drawn_in_the_graphs_frame(self, tmp_path):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from aislemind.viz import draw_map
+
+        grid = load_map(self._arena(tmp_path, 0.5)).grid
+        g = build_graph(grid, ())
+        xmin, xmax, ymin, ymax = grid.view_extent()
+        assert np.all((g.node_xy[:, 0] > xmin) & (g.node_xy[:, 0] < xmax) & (g.node_xy[:, 1] > ymin) & (g.node_xy[:, 1] < ymax))
+        fig, ax = plt.subplots()
+        draw_map(ax, grid)
+        fig.canvas.draw()
+        # each graph node falls on a white (free) pixel of the drawn map
+        img = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        h = img.shape[0]
+        for x, y in g.node_xy:
+            px, py = ax.transData.transform((x, y))
+            assert (img[int(round(h - py)), int(round(px))] > 240).all()
+        plt.close(fig)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .._errors import InputError
 from ._graph_plot import draw_map, goal_color
 from ._timeline import IRRATIONAL_COLOR, UNKNOWN_COLOR, EstimateSeries
 
@@ -79,13 +80,13 @@ def save_animation(
     t = np.asarray(t, float)
     xy = np.asarray(xy, float).reshape(-1, 2)
     if len(t) == 0:
-        raise ValueError("nothing to animate: no poses")
+        raise InputError("nothing to animate: no poses")
     step = speedup / fps
     frame_times = np.arange(t[0], t[-1] + 1e-9, step)
     goal_ids = list(graph.goal_ids)
     colors = {g: goal_color(i) for i, g in enumerate(goal_ids)}
 
-    xmin, xmax, ymin, ymax = graph.grid.extent
+    xmin, xmax, ymin, ymax = graph.grid.view_extent()  # the mapped area, not a canvas of unknown space
     aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
     map_w = 7.5
     fig = plt.figure(figsize=(map_w + 4.2, max(4.0, map_w * aspect + 1.2)), dpi=dpi)

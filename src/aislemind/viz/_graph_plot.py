@@ -24,13 +24,24 @@ def goal_color(i: int) -> str:
 
 
 def draw_map(ax: Axes, grid: Any) -> None:
-    """Obstacles dark grey, unknown light grey, floor white; axes in metres."""
+    """Obstacles dark grey, unknown light grey, floor white; axes in metres (the world
+    frame: a map whose origin has a yaw is drawn rotated, under the graph's world
+    coordinates). The axes are limited to the mapped area (:meth:`OccupancyGrid.view_extent`)."""
+    from matplotlib.transforms import Affine2D
+
     img = np.ones(grid.shape + (3,))
     img[~grid.free] = (0.25, 0.25, 0.27)
     if grid.unknown is not None:
         img[grid.unknown] = (0.75, 0.75, 0.75)
-    xmin, xmax, ymin, ymax = grid.extent
-    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest", zorder=0)
+    ox, oy, yaw = grid.origin
+    rows, cols = grid.shape
+    im = ax.imshow(img, origin="lower", extent=(ox, ox + cols * grid.resolution, oy, oy + rows * grid.resolution),
+                   interpolation="nearest", zorder=0)
+    if yaw:
+        im.set_transform(Affine2D().rotate_around(ox, oy, yaw) + ax.transData)
+    xmin, xmax, ymin, ymax = grid.view_extent()
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
@@ -101,7 +112,7 @@ def save_graph_png(graph: VoronoiGraph, path: str | Path, *, title: str | None =
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    xmin, xmax, ymin, ymax = graph.grid.extent
+    xmin, xmax, ymin, ymax = graph.grid.view_extent()  # the mapped area, not a canvas of unknown space
     aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
     width = 11.0
     fig, ax = plt.subplots(figsize=(width, max(3.5, min(12.0, width * 0.78 * aspect + 0.8))), dpi=110)
