@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+import aislemind as am
 from aislemind.estimation import IRRATIONAL, UNKNOWN, Estimate
 from aislemind.evaluation import FRACTIONS
 from aislemind.evaluation._metrics import (
@@ -75,7 +76,7 @@ def test_convergence_on_state_counts_unknown_as_wrong() -> None:
     seq = [est(0.0, A), est(5.0, A, state=UNKNOWN), est(6.0, A)]
     assert convergence_fraction(seq, "A", 0.0, 10.0, use="best") == 0.0
     assert convergence_fraction(seq, "A", 0.0, 10.0, use="state") == pytest.approx(0.6, rel=1e-12)
-    with pytest.raises(ValueError, match="use must be"):
+    with pytest.raises(am.ParameterError, match="use must be"):
         convergence_fraction(seq, "A", 0.0, 10.0, use="nope")
 
 
@@ -136,7 +137,7 @@ def test_share_of_time_in_unknown_weights_each_estimate_by_how_long_it_holds() -
 
 
 def test_estimates_out_of_order_are_rejected() -> None:
-    with pytest.raises(ValueError, match="time order"):
+    with pytest.raises(am.InputError, match="time order"):
         accuracy_at_fractions([est(2.0, A), est(1.0, A)], "A", 0.0, 2.0)
 
 

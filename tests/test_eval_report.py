@@ -7,6 +7,7 @@ import csv
 import numpy as np
 import pytest
 
+import aislemind as am
 from aislemind.evaluation import EvaluationTable, Leg, LegResult
 from aislemind.evaluation._metrics import Commitment
 from aislemind.evaluation._suite import (
@@ -84,7 +85,7 @@ def test_comparison_of_the_first_method_against_the_others() -> None:
 def test_comparison_refuses_tables_of_different_legs() -> None:
     ref = _table("ours", [[1, 1, 1, 1]] * 3)
     other = EvaluationTable("other", FR, tuple(reversed(_table("x", [[1, 1, 1, 1]] * 3).legs)))
-    with pytest.raises(ValueError, match="same legs"):
+    with pytest.raises(am.InputError, match="same legs"):
         comparison_rows("sim", [ref, other])
 
 

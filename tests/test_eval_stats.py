@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+import aislemind as am
 from aislemind.evaluation._stats import bootstrap_band, paired_bootstrap, verdict
 
 
@@ -88,11 +89,11 @@ def test_the_result_depends_only_on_inputs_and_seed() -> None:
 
 
 def test_bad_arguments_are_refused() -> None:
-    with pytest.raises(ValueError, match="one score per leg"):
+    with pytest.raises(am.InputError, match="one score per leg"):
         paired_bootstrap([1.0, 2.0], [1.0])
-    with pytest.raises(ValueError, match="ci must be"):
+    with pytest.raises(am.ParameterError, match="ci must be"):
         paired_bootstrap([1.0], [1.0], ci=95)
-    with pytest.raises(ValueError, match="n must be"):
+    with pytest.raises(am.ParameterError, match="n must be"):
         bootstrap_band([[1.0]], n=0)
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+import aislemind as am
 from _reference import emission, forward_step, transition_matrix, viterbi_step
 from aislemind import GoalError
 from aislemind.estimation import IntentionHMM, Params
@@ -31,6 +32,9 @@ def test_g_max_bound():
     transition_matrix(9, 0.5, 0.1, 0.05, 0.1)
     with pytest.raises(ValueError, match="10 goals"):
         transition_matrix(10, 0.5, 0.1, 0.05, 0.1)
+    hmm = IntentionHMM([f"G{i}" for i in range(10)])
+    with pytest.raises(am.ParameterError, match="10 goals"):
+        hmm.step(np.full(12, 1 / 12), 0.5, 0.1, 0.05, 0.1)
 
 
 def _random_problem(rng, g, steps):
@@ -189,3 +193,18 @@ def test_path_runs_through_goals_added_and_removed():
     # one label per observation step; the newcomer 'b' comes from unknown (GUIDE step 14), so
     # a path in 'b' after the addition was in unknown before it, not in 'a'
     assert hmm.path() == ["unknown", "unknown", "b", "b", "b"]
+
+
+@pytest.mark.parametrize("mode", ["viterbi", "forward"])
+def test_an_emission_of_zeros_without_a_floor_is_a_numerical_error(mode):
+    hmm = IntentionHMM(["A", "B"], mode, floor=0.0)
+    with pytest.raises(am.NumericalError, match="underflowed"):
+        hmm.step(np.zeros(4), 0.1, 0.1, 0.05, 0.1)
+    assert issubclass(am.NumericalError, FloatingPointError)  # callers catching the built-in still do
+
+
+def test_mode_errors_are_parameter_errors():
+    with pytest.raises(am.ParameterError, match="mode must be"):
+        IntentionHMM(["A"], "beam")
+    with pytest.raises(am.ParameterError, match="needs inference='viterbi'"):
+        IntentionHMM(["A"], "forward").path()

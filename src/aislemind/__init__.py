@@ -5,7 +5,7 @@ Online estimation of a walking worker's goal among known goals, or *unknown*, or
 motion validation and a hidden Markov model (Petković et al.).
 """
 
-from ._errors import AislemindError, GoalError, InputError, MapError, ParameterError
+from ._errors import AislemindError, GoalError, InputError, MapError, NumericalError, ParameterError
 from ._warnings import AislemindWarning
 from .graph import Goal, PathDistances, VoronoiGraph, build_graph, load_goals
 from .maps import Floorplan, Layout, OccupancyGrid, builtin_maps, load_layout, load_map, load_ros_map, rasterize
@@ -22,6 +22,7 @@ __all__ = [
     "Layout",
     "MapError",
     "OccupancyGrid",
+    "NumericalError",
     "ParameterError",
     "PathDistances",
     "VoronoiGraph",

@@ -15,12 +15,14 @@ exception              raised when
 ``InputError``         a pose, robot, parameter or scenario file is unreadable or
                        lacks a required field
 ``ParameterError``     a model parameter is outside its valid range
+``NumericalError``     a computation cannot give a trustworthy number (a belief
+                       that underflowed, an iteration that did not converge)
 =====================  ==========================================================
 """
 
 from __future__ import annotations
 
-__all__ = ["AislemindError", "GoalError", "InputError", "MapError", "ParameterError"]
+__all__ = ["AislemindError", "GoalError", "InputError", "MapError", "NumericalError", "ParameterError"]
 
 
 class AislemindError(Exception):
@@ -41,3 +43,8 @@ class InputError(AislemindError, ValueError):
 
 class ParameterError(AislemindError, ValueError):
     """A model parameter is outside its valid range."""
+
+
+class NumericalError(AislemindError, FloatingPointError):
+    """A computation cannot give a trustworthy number: a belief that underflowed to zero,
+    an iteration that did not converge. Usually a parameter far out of its range."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import GoalError
+from .._errors import GoalError, NumericalError, ParameterError
 from . import _jit
 from ._estimate import IRRATIONAL, UNKNOWN
 
@@ -58,7 +58,7 @@ class IntentionHMM:
 
     def __init__(self, goal_ids: tuple[str, ...] | list[str] = (), mode: str = "viterbi", *, floor: float = 1e-9) -> None:
         if mode not in ("viterbi", "forward"):
-            raise ValueError(f"mode must be 'viterbi' or 'forward' (got {mode!r})")
+            raise ParameterError(f"mode must be 'viterbi' or 'forward' (got {mode!r})")
         self.mode = mode
         self.floor = floor
         self.goal_ids: list[str] = list(goal_ids)
@@ -85,7 +85,7 @@ class IntentionHMM:
     def path(self) -> list[str]:
         """The most likely state sequence, one label per observation step (Viterbi mode)."""
         if self.mode != "viterbi":
-            raise ValueError("the most likely state sequence needs inference='viterbi'")
+            raise ParameterError("the most likely state sequence needs inference='viterbi'")
         return self._history.backtrack(int(np.argmax(self._log)))
 
     # -- updating ------------------------------------------------------------------
@@ -93,11 +93,11 @@ class IntentionHMM:
         """Advance one observation with emission row B' and per-update transition probabilities."""
         g = len(self.goal_ids)
         if 1.0 - g * beta - gamma < -1e-12:  # T would not be stochastic (transition_matrix raises the same)
-            raise ValueError(f"{g} goals need 1 - g*beta - gamma >= 0 (got {1.0 - g * beta - gamma:.3g})")
+            raise ParameterError(f"{g} goals need 1 - g*beta - gamma >= 0 (got {1.0 - g * beta - gamma:.3g})")
         b = np.asarray(emission, dtype=float)
         new, psi = _jit.hmm_step(self._log, b, alpha, beta, gamma, delta, self.floor, self.mode == "viterbi")
         if not np.isfinite(new).any():
-            raise FloatingPointError("the HMM belief underflowed to zero; raise emission_floor")
+            raise NumericalError("the HMM belief underflowed to zero; raise emission_floor")
         self._log = new
         self._history.append(self._labels, psi, True)
 

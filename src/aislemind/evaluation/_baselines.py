@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
-from .._errors import ParameterError
+from .._errors import NumericalError, ParameterError
 from .._validation import as_robots
 from ..estimation import UNKNOWN, Estimate
 from ..graph import PathDistances, VoronoiGraph
@@ -482,7 +482,7 @@ def value_iteration(
         V = new
         if not changed:
             return V, it
-    raise RuntimeError(f"value iteration did not converge in {limit} iterations (tolerance {tol})")
+    raise NumericalError(f"value iteration did not converge in {limit} iterations (tolerance {tol})")
 
 
 def boltzmann_log_policy(

@@ -378,7 +378,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
             source=f"jupedsim/{world}/{behaviour}/{seed}",
             meta=meta,
         )
-    raise RuntimeError(f"no JuPedSim {behaviour} leg in {world} for seed {seed} arrived after {_ATTEMPTS} draws")
+    raise InputError(f"no JuPedSim {behaviour} leg in {world} for seed {seed} arrived after {_ATTEMPTS} draws")
 
 
 def _noise_name(noise: Any) -> str:

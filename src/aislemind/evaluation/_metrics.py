@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._errors import InputError, ParameterError
 from ..estimation import IRRATIONAL, UNKNOWN, Estimate
 
 __all__ = [
@@ -43,7 +44,7 @@ Timeline = Sequence[tuple[float, str]]
 def _times(estimates: Sequence[Estimate]) -> NDArray[np.float64]:
     t = np.array([e.t for e in estimates], dtype=float)
     if np.any(np.diff(t) < 0):
-        raise ValueError("estimates must be in time order")
+        raise InputError("estimates must be in time order")
     return t
 
 
@@ -131,7 +132,7 @@ def convergence_fraction(
     NaN when the last estimate is wrong or there is none. A zero-length walk gives 0 or NaN.
     """
     if use not in ("best", "state"):
-        raise ValueError(f"use must be 'best' or 'state' (got {use!r})")
+        raise ParameterError(f"use must be 'best' or 'state' (got {use!r})")
     if not estimates:
         return float("nan")
     right = np.array([(top_goals(e) == (label,)) if use == "best" else e.state == label for e in estimates])

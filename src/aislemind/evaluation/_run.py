@@ -19,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .._errors import ParameterError
 from ..estimation import IRRATIONAL, UNKNOWN, Estimate
 from ..graph import VoronoiGraph
 from ._leg import Leg
@@ -127,7 +128,7 @@ def replay_leg(
     The first update of the leg is not timed (``LegResult.seconds_per_update`` is warm).
     """
     if on_error not in ("raise", "record"):
-        raise ValueError(f"on_error must be 'raise' or 'record' (got {on_error!r})")
+        raise ParameterError(f"on_error must be 'raise' or 'record' (got {on_error!r})")
     rec = factory(graph)
     estimates: list[Estimate] = []
     spent = 0.0

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._errors import InputError, ParameterError
+
 __all__ = ["AHEAD", "BEHIND", "NOT_DISTINGUISHABLE", "bootstrap_band", "paired_bootstrap", "verdict"]
 
 AHEAD = "ahead"
@@ -21,9 +23,9 @@ _CHUNK = 2_000_000  # resampled values drawn at once (bounds the memory: 16 MB o
 
 def _check(n: int, ci: float) -> None:
     if int(n) < 1:
-        raise ValueError(f"n must be at least 1 (got {n})")
+        raise ParameterError(f"n must be at least 1 (got {n})")
     if not 0 < ci < 1:
-        raise ValueError(f"ci must be in (0, 1) (got {ci})")
+        raise ParameterError(f"ci must be in (0, 1) (got {ci})")
 
 
 def _resampled_means(x: NDArray[np.float64], n: int, rng: np.random.Generator) -> NDArray[np.float64]:
@@ -72,7 +74,7 @@ def paired_bootstrap(
     a = np.asarray(a, float).ravel()
     b = np.asarray(b, float).ravel()
     if a.shape != b.shape:
-        raise ValueError(f"a and b need one score per leg each (got {a.size} and {b.size})")
+        raise InputError(f"a and b need one score per leg each (got {a.size} and {b.size})")
     d = (a - b)[np.isfinite(a) & np.isfinite(b)]
     if d.size == 0:
         return float("nan"), float("nan"), float("nan")
@@ -123,7 +125,7 @@ def bootstrap_band(
     if x.ndim == 1:
         x = x[:, None]
     if x.ndim != 2:
-        raise ValueError(f"scores must be (legs, points) (got shape {x.shape})")
+        raise InputError(f"scores must be (legs, points) (got shape {x.shape})")
     k = x.shape[1]
     if x.shape[0] == 0:
         nan = np.full(k, np.nan)

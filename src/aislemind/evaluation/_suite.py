@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import ParameterError
+from .._errors import InputError, ParameterError
 from ..graph import Goal, PathDistances, VoronoiGraph, build_graph, load_goals
 from ..maps import Floorplan, OccupancyGrid, load_map, rasterize
 from ..twin import (
@@ -344,7 +344,7 @@ def make_leg(world: str, behaviour: str, seed: int, *, resolution: float = 0.05)
             source=f"{world}/{behaviour}/{seed}",
             meta=meta,
         )
-    raise RuntimeError(f"no valid {behaviour} leg in {world} for seed {seed} after {_ATTEMPTS} draws")
+    raise InputError(f"no valid {behaviour} leg in {world} for seed {seed} after {_ATTEMPTS} draws")
 
 
 def _make_leg_args(args: tuple[str, str, int, float]) -> Leg:
@@ -674,7 +674,7 @@ def comparison_rows(
     rows = []
     for tab in tables[1:]:
         if [r.source for r in tab.legs] != [r.source for r in ref.legs]:
-            raise ValueError(f"{tab.name!r} and {ref.name!r} were not run on the same legs; they cannot be paired")
+            raise InputError(f"{tab.name!r} and {ref.name!r} were not run on the same legs; they cannot be paired")
         for f in fractions:
             i, j = _fraction_index(ref.fractions, f), _fraction_index(tab.fractions, f)
             if i is None or j is None:

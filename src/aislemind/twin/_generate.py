@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 
+from .._errors import ParameterError
 from ..maps import Layout, LayoutNode, Rack
 from ..maps._layout import Network
 
@@ -40,7 +41,7 @@ def generate_warehouse(
     (ids ``P0``, ``P1``, ...). Both default to nothing (the plain grid of blocks).
     """
     if rows < 1 or cols < 1:
-        raise ValueError(f"rows and cols must be at least 1 (got {rows}, {cols})")
+        raise ParameterError(f"rows and cols must be at least 1 (got {rows}, {cols})")
     width = 2 * border + cols * block_width + (cols - 1) * cross_aisle
     height = 2 * border + rows * block_depth + (rows - 1) * aisle
     omitted = {(int(a), int(b)) for a, b in omit}
