@@ -1,15 +1,17 @@
 """The service's own MQTT connection: paho-mqtt 2.x driven by the asyncio loop, in batches.
 
 aiomqtt (also over paho) hands messages over one by one through an asyncio queue, wakes the
-loop once per packet (paho's ``loop_read`` reads one QoS 0 packet a call) and sends every
-published packet with its own ``send``: ~130 µs of CPU per message in and reply out at 5000
-messages/s (``benchmarks/mqtt_clients.py``). Here paho keeps the protocol (CONNECT, will,
-keepalive, QoS 1 flows, TLS, username) and this module only moves bytes:
+loop once per packet (paho's ``loop_read`` reads one QoS 0 packet a call, in three ``recv``
+calls) and sends every published packet with its own ``send``: 115-300 µs of CPU per message in
+and reply out at 5000 messages/s (``benchmarks/mqtt_clients.py``). Here paho keeps the protocol
+(CONNECT, will, keepalive, subscriptions, QoS 1 and 2 flows, TLS, username), and this module:
 
-- reading: the socket is read in 64 KiB chunks and paho parses every packet in the chunk in
-  one loop callback; the messages wait in a list that :meth:`WireClient.next_batch` takes whole;
-- writing: the packets paho sends are gathered and written with one ``send`` on the loop's next
-  turn (or at :meth:`WireClient.flush`), the rest when the socket is writable again.
+- reads the socket in 64 KiB chunks and cuts them into packets; a QoS 0 PUBLISH (a pose, a
+  robot message: nearly everything) becomes a :class:`Message` at once, any other packet is
+  handed to paho, in stream order; :meth:`WireClient.next_batch` takes every message so far;
+- builds QoS 0 PUBLISH packets itself and writes everything queued (paho's packets too) with
+  one ``send`` on the loop's next turn (or at :meth:`WireClient.flush`), the rest when the socket
+  is writable again.
 
 The connection's failures raise :class:`BrokerError` (an ``aiomqtt.MqttError``, so callers that
 catch aiomqtt's errors catch these too).
@@ -22,30 +24,45 @@ import contextlib
 import socket
 import ssl
 import uuid
+from typing import NamedTuple
 
 import aiomqtt
 import paho.mqtt.client as mqtt
 
-__all__ = ["BrokerError", "WireClient"]
+__all__ = ["BrokerError", "Message", "WireClient"]
 
 
 class BrokerError(aiomqtt.MqttError):
     """The broker refused us, went away, or did not answer in time."""
 
 
+class Message(NamedTuple):
+    """A message received: topic, payload, whether the broker sent it as retained."""
+
+    topic: str
+    payload: bytes
+    retain: bool
+
+
 class _Wire:
-    """What paho sees as its socket: reads served from 64 KiB chunks, writes gathered."""
+    """What paho sees as its socket. Reading: the socket's bytes are cut into packets here; a QoS 0
+    PUBLISH (nearly every message) becomes a :class:`Message` at once, any other packet is
+    handed to paho to read, in stream order. Writing: packets are gathered and written together."""
 
     CHUNK = 65536
+    MAX_CHUNKS = 16  # per readable event (1 MiB), then the loop's other callbacks get a turn
 
-    def __init__(self, sock, loop: asyncio.AbstractEventLoop, on_error) -> None:
+    def __init__(self, sock, loop: asyncio.AbstractEventLoop, on_error, deliver) -> None:
         self._sock = sock
         self._fd = sock.fileno()
         self._ssl = isinstance(sock, ssl.SSLSocket)
         self._loop = loop
         self._on_error = on_error
-        self._rbuf = b""
-        self._rpos = 0
+        self._deliver = deliver  # (topic, payload, retain) of a QoS 0 PUBLISH
+        self._raw = bytearray()  # bytes read, not yet a whole packet
+        self._pbuf = bytearray()  # whole packets for paho
+        self._ppos = 0
+        self.eof = False
         self._wbuf: list[bytes] = []
         self._flush_soon = False
         self._writer = False
@@ -53,15 +70,95 @@ class _Wire:
 
     # -- paho's side ---------------------------------------------------------------------
     def recv(self, n: int) -> bytes:
-        buf, pos = self._rbuf, self._rpos
-        if pos >= len(buf):
-            buf = self._sock.recv(self.CHUNK)  # BlockingIOError / SSLWantReadError: paho's to handle
-            if not buf:
+        avail = len(self._pbuf) - self._ppos
+        if avail <= 0:
+            if self.eof:
                 return b""
-            pos = 0
-        end = pos + n
-        self._rbuf, self._rpos = buf, min(end, len(buf))
-        return buf if pos == 0 and end >= len(buf) else buf[pos:end]
+            raise BlockingIOError
+        out = bytes(self._pbuf[self._ppos:self._ppos + n])
+        self._ppos += len(out)
+        if self._ppos >= len(self._pbuf):
+            self._pbuf.clear()
+            self._ppos = 0
+        return out
+
+    def paho_pending(self) -> bool:
+        return self._ppos < len(self._pbuf)
+
+    # -- reading -----------------------------------------------------------------------------
+    def pump(self, paho_read) -> None:
+        """Read what the socket has and dispatch its packets: ``deliver`` for QoS 0 PUBLISH,
+        ``paho_read()`` right after each other packet is queued for paho (so messages keep
+        their order whichever way they go)."""
+        sock = self._sock
+        for _ in range(self.MAX_CHUNKS):
+            try:
+                data = sock.recv(self.CHUNK)
+            except (BlockingIOError, InterruptedError, ssl.SSLWantReadError, ssl.SSLWantWriteError):
+                break
+            if not data:
+                self.eof = True
+                break
+            self._raw += data
+            if len(data) < self.CHUNK and not (self._ssl and sock.pending() > 0):
+                break  # the socket is very likely empty: spare the recv that would say so
+        self._parse(paho_read)
+        if self.eof:
+            paho_read()
+
+    def _parse(self, paho_read) -> None:
+        raw, deliver = self._raw, self._deliver
+        n, i = len(raw), 0
+        while n - i >= 2:
+            b0 = raw[i]
+            rem, mult, j = 0, 1, i + 1
+            while j < n and j - i <= 4:
+                b = raw[j]
+                rem += (b & 127) * mult
+                mult *= 128
+                j += 1
+                if not b & 128:
+                    break
+            else:
+                if j - i > 4:  # a length of more than 4 bytes: paho's to refuse
+                    self._pbuf += raw[i:]
+                    i = n
+                    paho_read()
+                break
+            end = j + rem
+            if end > n:
+                break
+            if b0 & 0xF6 == 0x30 and rem >= 2 and 2 + ((raw[j] << 8) | raw[j + 1]) <= rem:  # PUBLISH, QoS 0
+                t_end = j + 2 + ((raw[j] << 8) | raw[j + 1])
+                try:
+                    topic = raw[j + 2:t_end].decode("utf-8")
+                except UnicodeDecodeError:
+                    topic = ""  # not a topic of ours: the engine counts it (bad_topic)
+                deliver(topic, bytes(raw[t_end:end]), bool(b0 & 1))
+            else:
+                self._pbuf += raw[i:end]
+                paho_read()
+            i = end
+        if i:
+            del raw[:i]
+
+    # -- writing -----------------------------------------------------------------------------
+    def send_publish(self, topic: bytes, payload: bytes, retain: bool) -> None:
+        """A QoS 0 PUBLISH packet, queued with the others (paho's own packets go through send)."""
+        rem = 2 + len(topic) + len(payload)
+        head = bytearray((0x31 if retain else 0x30,))
+        while True:
+            b, rem = rem % 128, rem // 128
+            head.append(b | 128 if rem else b)
+            if not rem:
+                break
+        head += len(topic).to_bytes(2, "big")
+        head += topic
+        self._wbuf.append(bytes(head))
+        self._wbuf.append(payload)
+        if not self._flush_soon:
+            self._flush_soon = True
+            self._loop.call_soon(self.flush)
 
     def send(self, data) -> int:
         if self.closed:
@@ -87,10 +184,6 @@ class _Wire:
         return getattr(self._sock, name)
 
     # -- ours ------------------------------------------------------------------------------
-    def buffered(self) -> bool:
-        """Whether bytes already read wait for paho (then its next packet may be complete)."""
-        return self._rpos < len(self._rbuf) or (self._ssl and self._sock.pending() > 0)
-
     def flush(self) -> None:
         """Write what paho sent since the last flush; the rest when the socket is writable."""
         self._flush_soon = False
@@ -161,7 +254,7 @@ class WireClient:
         c.on_socket_close = self._on_socket_close
         self._client = c
         self._wire: _Wire | None = None
-        self._inbox: list[mqtt.MQTTMessage] = []
+        self._inbox: list[Message] = []
         self._ready: asyncio.Event | None = None
         self._failure: BaseException | None = None
         self._connack: asyncio.Future | None = None
@@ -193,7 +286,7 @@ class WireClient:
         with contextlib.suppress(OSError):
             # small messages go out at once (Nagle and the peer's delayed ACK hold them ~40 ms)
             raw.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._wire = _Wire(raw, loop, self._fail)
+        self._wire = _Wire(raw, loop, self._fail, self._deliver)
         c._sock = self._wire  # paho reads and writes through the wire from now on
         loop.add_reader(raw.fileno(), self._on_readable)
         self._misc = loop.create_task(self._misc_loop())
@@ -220,7 +313,7 @@ class WireClient:
             self._client._sock_close()
 
     # -- messages in -----------------------------------------------------------------------
-    async def next_batch(self) -> list[mqtt.MQTTMessage]:
+    async def next_batch(self) -> list[Message]:
         """Every message received since the last call (at least one), in arrival order; raises
         :class:`BrokerError` once the connection is lost and nothing is left to take."""
         while not self._inbox:
@@ -232,25 +325,36 @@ class WireClient:
         return batch
 
     def _on_readable(self) -> None:
-        c, w = self._client, self._wire
         try:
-            while True:
-                rc = c.loop_read()
-                if rc != mqtt.MQTT_ERR_SUCCESS:
-                    self._fail(BrokerError(f"connection lost ({mqtt.error_string(rc)})"))
-                    break
-                if w.closed or not w.buffered():
-                    break
-        except Exception as exc:  # noqa: BLE001 - paho raising in a read: the connection is unusable
+            self._wire.pump(self._paho_read)
+        except Exception as exc:  # noqa: BLE001 - a read failing: the connection is unusable
             self._fail(exc)
         if self._inbox:
             self._ready.set()
 
+    def _paho_read(self) -> None:
+        """Let paho read the packets queued for it (CONNACK, SUBACK, PUBACK, QoS 1 messages, the end)."""
+        c, w = self._client, self._wire
+        while w.paho_pending() or (w.eof and not w.closed):
+            rc = c.loop_read()
+            if rc != mqtt.MQTT_ERR_SUCCESS or (w.eof and not w.paho_pending()):
+                self._fail(BrokerError(f"connection lost ({mqtt.error_string(rc)})"))
+                return
+
+    def _deliver(self, topic: str, payload: bytes, retain: bool) -> None:
+        self._inbox.append(Message(topic, payload, retain))
+
     # -- messages out ----------------------------------------------------------------------
     def publish_nowait(self, topic: str, payload: bytes, qos: int = 0, retain: bool = False) -> None:
-        """Queue a message; it goes out with the others on the loop's next turn (or :meth:`flush`)."""
+        """Queue a message; it goes out with the others on the loop's next turn (or :meth:`flush`).
+        QoS 0 packets are built here (paho builds the rest: ids, acknowledgements)."""
         if self._failure is not None:
             raise self._failure
+        if qos == 0 and self._wire is not None and not self._wire.closed and isinstance(payload, bytes):
+            t = topic.encode("utf-8")
+            if t and len(t) <= 65535 and b"+" not in t and b"#" not in t and b"\0" not in t:
+                self._wire.send_publish(t, payload, retain)
+                return
         info = self._client.publish(topic, payload, qos, retain)
         if info.rc != mqtt.MQTT_ERR_SUCCESS:
             raise BrokerError(f"publish failed ({mqtt.error_string(info.rc)})")
@@ -335,8 +439,12 @@ class WireClient:
         if not self._leaving:
             self._fail(BrokerError(f"disconnected: {reason_code}"))
 
-    def _on_message(self, client, userdata, message) -> None:
-        self._inbox.append(message)
+    def _on_message(self, client, userdata, message) -> None:  # QoS 1 and 2 (paho acknowledges them)
+        try:
+            topic = message.topic
+        except UnicodeDecodeError:
+            topic = ""
+        self._inbox.append(Message(topic, message.payload, bool(message.retain)))
 
     def _on_subscribe(self, client, userdata, mid, reason_codes, properties) -> None:
         fut = self._pending.get(mid)
