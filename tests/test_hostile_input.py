@@ -782,3 +782,17 @@ class TestPictures:
             px, py = ax.transData.transform((x, y))
             assert (img[int(round(h - py)), int(round(px))] > 240).all()
         plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ("racks: [{x: .nan, y: 1, width: 1, depth: 1}]", "racks.0.x': Value error, must be a finite number"),
+        ("walls: [{points: [[1, 1], [1.0e+308, 2]]}]", "walls.0.points.1.0': Value error, must be within 1e\\+09 m"),
+        ("racks: [{x: 1, y: 1, width: .inf, depth: 1}]", "racks.0.width'"),
+        ("racks: [{x: true, y: 1, width: 1, depth: 1}]", "racks.0.x'"),
+    ],
+)
+def test_layout_coordinates_are_finite_real_numbers(tmp_path, extra, field):
+    (tmp_path / "lay.yaml").write_text(f"outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\n{extra}\n")
+    assert_one_line_error(run("graph", "--map", tmp_path / "lay.yaml", "-o", tmp_path / "g.json"), field)

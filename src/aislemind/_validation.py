@@ -19,7 +19,7 @@ from typing import Annotated, Any, TypeVar
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from pydantic import BaseModel, BeforeValidator, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ValidationError
 
 from ._errors import AislemindError, InputError, MapError
 
@@ -30,6 +30,7 @@ __all__ = [
     "DEFAULT_MAX_CELLS",
     "MAX_YAML_BYTES",
     "MAX_YAML_NODES",
+    "Coordinate",
     "Real",
     "as_robots",
     "check_map_size",
@@ -220,6 +221,18 @@ def _no_bool(v: object) -> object:
 
 Real = Annotated[float, BeforeValidator(_no_bool)]
 """A pydantic float that refuses ``true`` / ``false`` (pydantic reads them as 1.0 / 0.0)."""
+
+
+def _coordinate(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be a finite number")
+    if abs(v) > _MAX_EXTENT:
+        raise ValueError(f"must be within {_MAX_EXTENT:g} m of the origin")
+    return v
+
+
+Coordinate = Annotated[float, BeforeValidator(_no_bool), AfterValidator(_coordinate)]
+"""A pydantic float for metres in a floorplan: finite, within 1e9 m, not true / false."""
 
 
 # -- numbers ------------------------------------------------------------------------------

@@ -10,12 +10,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from skimage.draw import polygon as draw_polygon
 
 from .._errors import MapError
-from .._validation import Real, check_map_size, read_yaml, validate
+from .._validation import Coordinate, check_map_size, read_yaml, validate
 from ._grid import OccupancyGrid
 
 __all__ = ["Layout", "LayoutNode", "Rack", "Wall", "load_layout", "rasterize"]
 
-Point = tuple[Real, Real]
+Point = tuple[Coordinate, Coordinate]
 
 
 class _Model(BaseModel):
@@ -25,11 +25,11 @@ class _Model(BaseModel):
 class Rack(_Model):
     """A rack: a rectangle centred on (x, y), ``width`` along x and ``depth`` along y before ``yaw``."""
 
-    x: Real
-    y: Real
-    width: Real = Field(gt=0)
-    depth: Real = Field(gt=0)
-    yaw: Real = 0.0
+    x: Coordinate
+    y: Coordinate
+    width: Coordinate = Field(gt=0)
+    depth: Coordinate = Field(gt=0)
+    yaw: Coordinate = 0.0
     id: str | None = None
 
     def corners(self) -> np.ndarray:
@@ -44,15 +44,15 @@ class Wall(_Model):
     """A wall: a polyline of ``points`` drawn ``thickness`` metres thick."""
 
     points: list[Point] = Field(min_length=2)
-    thickness: Real = Field(default=0.2, gt=0)
+    thickness: Coordinate = Field(default=0.2, gt=0)
 
 
 class LayoutNode(_Model):
     """A node of the robot network. Kinds: R walkable, S under a rack, P picking station."""
 
     id: str
-    x: Real
-    y: Real
+    x: Coordinate
+    y: Coordinate
     kind: Literal["R", "S", "P"] = "R"
 
     @field_validator("id", mode="before")
@@ -95,7 +95,7 @@ class Layout(_Model):
     """
 
     name: str = "layout"
-    resolution: Real = Field(default=0.05, gt=0)
+    resolution: Coordinate = Field(default=0.05, gt=0)
     outline: list[Point] = Field(min_length=3)
     racks: list[Rack] = Field(default_factory=list)
     walls: list[Wall] = Field(default_factory=list)
