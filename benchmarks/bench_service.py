@@ -252,7 +252,7 @@ def offline_update_ms(files: tuple[Path, Path], n_walks: int = 3, steps: int = 6
             times.append(t2 - t1)
             cut.append(t1 - t0)
     a = np.array(times[10:]) * 1e3
-    return {"update_ms": float(np.median(a)), "update_p99_ms": float(np.percentile(a, 99)),
+    return {"update_ms": float(np.median(a)), "update_mean_ms": float(np.mean(a)), "update_p99_ms": float(np.percentile(a, 99)),
             "robots_ms": float(np.median(cut[10:]) * 1e3), "updates": len(a)}
 
 
@@ -368,15 +368,18 @@ def table(res: dict) -> str:
     rows, off = res["rows"], res["offline"]
     good = [r["workers"] for r in rows if ok(r)]
     head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | CPU per worker (ms/s) | "
-            "CPU per pose (µs) | memory per worker (KiB) | engine ms/update p50 | offline ms/update p50 | load avg |")
+            "CPU per pose (µs) | memory per worker (KiB) | engine ms/update p50 / p99 | offline ms/update p50 / p99 | load avg |")
     out = [head, "|" + "---|" * 13]
+
+    def ms(v):
+        return "n/a" if v is None else f"{v:.3f}"
+
     for r in rows:
-        eng = r["engine_p50_ms"]
         out.append(
             f"| {r['workers']} | {r['poses']} | {r['lost']} ({r['lost_in']} + {r['lost_out']}) | {r['p50_ms']:.2f} | "
             f"{r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | {r['cpu_share']:.2f} | {r['cpu_per_worker_ms_per_s']:.2f} | "
-            f"{r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | {eng if eng is None else f'{eng:.3f}'} | "
-            f"{off['update_ms']:.3f} | {r['load']:.2f} |")
+            f"{r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | {ms(r['engine_p50_ms'])} / {ms(r['engine_p99_ms'])} | "
+            f"{off['update_ms']:.3f} / {off['update_p99_ms']:.3f} | {r['load']:.2f} |")
     best = max(good) if good else None
     notes = [
         "",
@@ -384,8 +387,11 @@ def table(res: dict) -> str:
         f"(the sweep stops at the first N that fails)",
         f"- {res['seconds']:.0f} s of load per N, a fresh `aislemind serve` per N; latency leaves out the first {WARMUP:.0f} s "
         "(every worker's estimator is created then); broker: " + res["broker"],
+        "- engine ms/update: the service's own timer round each pose (estimator, predicted path, intention payload; "
+        "robots applied before it, MQTT and JSON parsing outside it); CPU per pose is everything the service process spent "
+        "(MQTT in and out, robots, stats) over the poses",
         f"- offline `Estimator.update` on the same hall and walks (robots applied before, as the service does): "
-        f"p50 {off['update_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} updates; "
+        f"p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} updates; "
         f"robots' `PathDistances.update` per 10 Hz frame {off['robots_ms']:.3f} ms (once per robot message in the service)",
         f"- load average (1 min) {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end "
         f"({os.cpu_count()} CPUs, shared with other work): the numbers move with it",
