@@ -603,7 +603,7 @@ class Estimator:
             if len(frames) != len(rows):
                 raise InputError(f"{len(frames)} robot frames for {len(rows)} poses: give one per pose, or one for all")
         elif robots is not None:
-            self.update_robots(robots)
+            self.update_robots(robots)  # type: ignore[arg-type]  # one frame: _is_points said so
         out = []
         for k, row in enumerate(rows):
             theta = None if len(row) == 3 or math.isnan(row[3]) else float(row[3])

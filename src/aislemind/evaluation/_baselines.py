@@ -384,7 +384,7 @@ def coarse_free(grid: OccupancyGrid, cell: float) -> tuple[NDArray[np.bool_], in
     padded = np.zeros((r, c), dtype=bool)
     padded[:rows, :cols] = grid.free
     blocks = padded.reshape(r // k, k, c // k, k)
-    return blocks.all(axis=(1, 3)), k
+    return np.asarray(blocks.all(axis=(1, 3)), dtype=bool), k
 
 
 def coarse_grid(grid: OccupancyGrid, cell: float) -> OccupancyGrid:

@@ -89,7 +89,7 @@ def accuracy_at_fractions(
     t0: float,
     t1: float,
     fractions: Sequence[float] = FRACTIONS,
-) -> NDArray[np.bool_]:
+) -> NDArray[np.float64]:
     """Top-1 credit of one walk at each fraction of it observed.
 
     At fraction f the answer is the last estimate with ``t <= t0 + f (t1 - t0)``; it
@@ -162,7 +162,7 @@ def detection_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: f
             continue
         stop = truth[k + 1][0] if k + 1 < len(truth) else (np.inf if t_end is None else t_end)
         delay = float("nan")
-        for i in np.flatnonzero((times >= t_change) & (times < stop)):
+        for i in np.flatnonzero((times >= t_change) & (times < stop)).tolist():
             if estimates[i].state == new:
                 delay = float(times[i] - t_change)
                 break

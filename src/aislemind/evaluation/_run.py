@@ -396,7 +396,7 @@ def _progress(enabled: bool | None, total: int, name: str) -> Any:
             task = self.p.add_task(name, total=total)
             return lambda: self.p.advance(task)
 
-        def __exit__(self, *exc: object) -> None:
+        def __exit__(self, *exc: Any) -> None:
             self.p.__exit__(*exc)
 
     return _Bar()

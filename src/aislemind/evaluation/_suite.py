@@ -142,7 +142,7 @@ def suite_world(name: str, resolution: float = 0.05) -> SuiteWorld:
         # 6 m x 2.4 m blocks: a 52 m x 24.6 m hall; picking places mid-aisle and on the border lanes
         layout = generate_warehouse(4, 5, block_width=6.0, resolution=resolution, name="gen-4x5")
         fp = Floorplan(rasterize(layout, resolution), layout)
-        goals = (
+        goals: tuple[Goal, ...] = (
             Goal("pick-a", 6.0, 6.9),
             Goal("pick-b", 36.0, 17.7),
             Goal("pick-c", 46.0, 1.5),

@@ -205,7 +205,9 @@ class PathDistances:
         chains: list[tuple[int, int, list[int], list[int]]] = []  # (a, b, edges, interior nodes)
 
         def walk(start: int, e: int) -> None:
-            edges, nodes, cur = [], [], start
+            edges: list[int] = []
+            nodes: list[int] = []
+            cur = start
             while True:
                 seen[e] = True
                 edges.append(e)

@@ -191,8 +191,8 @@ def build_graph(
     b = _Builder(grid)
     for px, kind in zip(pg.node_pixel, pg.node_kind):
         b.add_node(grid.cell_to_world(pg.rc[px]), kind)
-    for u, v, px in pg.edges:
-        b.edges.append((u, v, grid.cell_to_world(pg.rc[px])))
+    for u, v, chain in pg.edges:
+        b.edges.append((u, v, grid.cell_to_world(pg.rc[chain])))
     return b.finish(goals, tolerance=goal_tolerance, spacing=node_spacing)
 
 

@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -102,11 +102,14 @@ class _ParkedIn(_Model):
     _ids = field_validator("id", "node", mode="before")(_str_id)
 
 
+_ALL_KINDS: tuple[Literal["R", "S", "P"], ...] = ("R", "S", "P")
+
+
 class _RandomWalkIn(_Model):
     count: int = Field(ge=0)
     speed: float = Field(default=1.0, gt=0, allow_inf_nan=False)
     groups: list[list[str]] | None = None
-    kinds: list[Literal["R", "S", "P"]] = Field(default_factory=lambda: ["R", "S", "P"], min_length=1)
+    kinds: list[Literal["R", "S", "P"]] = Field(default_factory=lambda: list(_ALL_KINDS), min_length=1)
 
 
 class _RobotsIn(_Model):
@@ -374,7 +377,7 @@ def load_scenario(source: str | Path) -> Scenario:
         planned = load_planned_paths(ppath, layout)
     elif r.planned is not None:
         planned = planned_paths_from_data(r.planned, f"{where}: field 'robots.planned'", layout)
-    rw = None
+    rw: dict[str, Any] | None = None
     if r.random_walk is not None:
         if layout is None or not layout.network.nodes:
             raise fail("robots.random_walk", "the warehouse has no robot network")

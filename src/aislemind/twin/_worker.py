@@ -573,8 +573,8 @@ class _Walker:
         if len(pts) == 0 or not math.isfinite(self.P.notice):
             return pts
         seen = self.visible(pts)
-        for i in np.flatnonzero(seen):
-            self.memory[int(i)] = (pts[i].copy(), t)
+        for k in np.flatnonzero(seen):
+            self.memory[int(k)] = (pts[k].copy(), t)
         for i in [i for i in self.memory if i >= len(pts) or not seen[i]]:
             where, when = self.memory[i]
             # forget a robot when it has moved out of a spot the worker can see, or long ago
@@ -610,11 +610,11 @@ class _Walker:
             fade = min(1.0, (route.length - s_c) / 1.5)
             carrot = carrot + normal * float(np.clip(lateral, -room, room)) * fade
             d = carrot - self.p
-            dist_end = math.hypot(*(route.poly[-1] - self.p))
+            dist_end = float(math.hypot(*(route.poly[-1] - self.p)))
             if math.hypot(*d) > 1e-6:
                 err = _wrap(math.atan2(d[1], d[0]) - self.phi)
-                self.phi = _wrap(self.phi + float(np.clip(5.0 * err * dt, -3.0 * dt, 3.0 * dt)))
-                turn = math.cos(err) if abs(err) < math.pi / 2 else 0.0
+                self.phi = float(_wrap(self.phi + float(np.clip(5.0 * err * dt, -3.0 * dt, 3.0 * dt))))
+                turn = math.cos(float(err)) if abs(float(err)) < math.pi / 2 else 0.0
                 v_want = v_want * factor * max(0.15, turn)
                 v_want = min(v_want, math.sqrt(2 * 0.8 * max(dist_end - 0.02, 0.0)))
             else:
@@ -667,7 +667,7 @@ class _Walker:
                 started = True
                 step_start = t
                 label_step = i_step
-                cur = self.steps[i_step]
+                cur: GoStep | WaitStep | WanderStep | None = self.steps[i_step]
                 route, pending, next_junction = None, None, 0
                 hesitated: set[str] = set()
                 if isinstance(cur, GoStep):
@@ -681,6 +681,7 @@ class _Walker:
                     label = WANDERING
                     wander_ref = self.nav.distance_from(self.p, self.avoid_cols)
                     route = self.wander_route(None)
+                    assert isinstance(cur, WanderStep)  # invariant: the only step kind left
                     self.event(t, f"step {i_step}: wander {cur.wander:g} s")
             cur = self.steps[i_step] if i_step < len(self.steps) else None
             done = False
@@ -890,7 +891,7 @@ def add_pose_noise(
     """Noisy copies of (n, 2) positions (metres) and (n,) headings (radians) at times t (s)."""
     n = len(t)
     out_xy = np.array(xy, float, copy=True)
-    out_th = np.array(theta, float, copy=True)
+    out_th: NDArray[np.float64] = np.array(theta, float, copy=True)
     if noise.drift > 0 and n:
         dts = np.diff(np.asarray(t, float), prepend=t[0])
         a = np.exp(-dts / noise.drift_tau)
@@ -903,7 +904,7 @@ def add_pose_noise(
     if noise.position > 0:
         out_xy += rng.normal(0.0, noise.position, (n, 2))
     if noise.heading > 0:
-        out_th = _wrap(out_th + rng.normal(0.0, noise.heading, n))
+        out_th = np.asarray(_wrap(out_th + rng.normal(0.0, noise.heading, n)), float)
     return out_xy, np.asarray(out_th, float)
 
 
@@ -939,7 +940,10 @@ def read_trajectory_csv(path: str | Path) -> WorkerTrajectory:
     it, ix, iy = head.index("t"), head.index("x"), head.index("y")
     ith = head.index("theta") if "theta" in head else None
     itr = head.index("truth") if "truth" in head else None
-    t, xy, th, tr = [], [], [], []
+    t: list[float] = []
+    xy: list[tuple[float, float]] = []
+    th: list[float] = []
+    tr: list[str] = []
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
@@ -954,7 +958,7 @@ def read_trajectory_csv(path: str | Path) -> WorkerTrajectory:
         if t and vals[0] <= t[-1]:
             raise InputError(f"{path}: line {lineno}: time {vals[0]:g} s does not come after {t[-1]:g} s")
         t.append(vals[0])
-        xy.append(vals[1:3])
+        xy.append((vals[1], vals[2]))
         th.append(vals[3] if ith is not None else math.nan)
         tr.append(row[itr].strip() if itr is not None and itr < len(row) else "unlabelled")
     if not t:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -227,7 +227,7 @@ def save_animation(
         status.set_text("\n".join(text))
 
     path = Path(path)
-    writer = PillowWriter(fps=fps)
+    writer = PillowWriter(fps=fps)  # type: ignore[arg-type]  # matplotlib takes any positive number
     with writer.saving(fig, str(path), dpi):
         for tf in frame_times:
             draw(float(tf))
@@ -261,7 +261,7 @@ def load_simulation_dir(directory: str | Path, *, map_source: str | Path | None 
     for name in ("poses.csv", "goals.yaml"):
         if not (d / name).is_file():
             raise InputError(f"{d}: no {name} here (expected the output of 'aislemind simulate')")
-    meta = {}
+    meta: dict[str, Any] = {}
     if (d / "meta.yaml").is_file():
         meta = read_yaml(d / "meta.yaml", InputError) or {}
         if not isinstance(meta, dict):

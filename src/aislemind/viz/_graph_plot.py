@@ -83,7 +83,7 @@ def draw_graph(
         ):
             sel = kinds == kind
             if sel.any():
-                ax.scatter(*graph.node_xy[sel].T, s=size, marker=marker, color=color, zorder=4, label=None)
+                ax.scatter(graph.node_xy[sel, 0], graph.node_xy[sel, 1], s=size, marker=marker, color=color, zorder=4, label=None)
                 if label:
                     handles.append(Line2D([], [], ls="", marker=marker, color=color, label=label))
     for i, (goal, node) in enumerate(zip(graph.goals, graph.goal_nodes)):
@@ -96,7 +96,7 @@ def draw_graph(
         handles.append(Line2D([], [], ls="", marker="*", markersize=11, color="#8e44ad", markeredgecolor="black", label="goal"))
     pts = np.zeros((0, 2)) if robots is None else np.asarray(robots, float).reshape(-1, 2)
     for p in pts:
-        ax.add_patch(Circle(p, robot_radius, facecolor="#ff7f0e", alpha=0.35, edgecolor="#c05000", zorder=5))
+        ax.add_patch(Circle((float(p[0]), float(p[1])), robot_radius, facecolor="#ff7f0e", alpha=0.35, edgecolor="#c05000", zorder=5))
         ax.scatter([p[0]], [p[1]], s=12, color="#c05000", zorder=5)
     if len(pts):
         handles.append(Line2D([], [], ls="", marker="o", markersize=9, color="#ff7f0e", alpha=0.6, label=f"robot ({robot_radius:g} m)"))

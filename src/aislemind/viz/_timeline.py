@@ -231,11 +231,12 @@ def draw_timeline(
     ``colors`` maps goal ids to colours (default: the map's goal colours, in the
     order of ``series.goal_ids``).
     """
+    from matplotlib.artist import Artist
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     colors = colors or {g: goal_color(i) for i, g in enumerate(series.goal_ids)}
-    handles = []
+    handles: list[Artist] = []
     if truth is not None and len(truth[0]):
         shown: set[str] = set()
         for a, b, lab in _truth_spans(np.asarray(truth[0], float), truth[1]):
