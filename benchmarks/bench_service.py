@@ -140,7 +140,7 @@ async def _generator(host: str, port: int, site: str, manufacturer: str, n: int,
             "late_p99_ms": float(np.percentile(lt, 99)) if len(lt) else 0.0}
 
 
-async def _receiver(host: str, port: int, site: str, out: str) -> dict:
+async def _receiver(host: str, port: int, site: str, out: str, shards: int = 1) -> dict:
     import orjson
 
     from aislemind.service import parse_timestamp
@@ -156,11 +156,10 @@ async def _receiver(host: str, port: int, site: str, out: str) -> dict:
     commands: asyncio.Queue[str] = asyncio.Queue()
     loop.add_reader(sys.stdin.fileno(), lambda: commands.put_nowait(sys.stdin.readline().strip()))
     pose_us, lat_us = [], []
-    stats: dict = {}
-    online = False
+    by_shard: dict[str, dict] = {}  # the latest stats of each shard
+    up: set[str] = set()
 
     async def consume():
-        nonlocal stats, online
         while True:
             batch = await c.next_batch()
             now = time.time_ns() // 1000  # the batch's receipt: late by the batch's parsing at most
@@ -171,10 +170,14 @@ async def _receiver(host: str, port: int, site: str, out: str) -> dict:
                     pose_us.append(us)
                     lat_us.append(now - us)
                 elif t.endswith("/stats"):
-                    stats = orjson.loads(m.payload)
-                elif m.payload and not online and orjson.loads(m.payload).get("state") == "ONLINE":
-                    online = True
-                    print("online", flush=True)
+                    st = orjson.loads(m.payload)
+                    by_shard[st.get("shard", "1/1")] = st
+                elif m.payload and len(up) < shards:
+                    h = orjson.loads(m.payload)
+                    if h.get("state") == "ONLINE":
+                        up.add(h.get("shard", "1/1"))
+                        if len(up) == shards:
+                            print("online", flush=True)
 
     task = asyncio.create_task(consume())
     while True:
@@ -186,8 +189,9 @@ async def _receiver(host: str, port: int, site: str, out: str) -> dict:
             seen, last_change = None, time.perf_counter()
             while time.perf_counter() - last_change < 10.0:
                 await asyncio.sleep(0.2)
+                stats = _merge(by_shard)
                 counted = stats.get("messagesIn", {}).get("pose", 0)
-                if counted >= want and len(lat_us) >= stats.get("intentionsOut", 0):
+                if len(by_shard) == shards and counted >= want and len(lat_us) >= stats.get("intentionsOut", 0):
                     break
                 if (counted, len(lat_us)) != seen:
                     seen, last_change = (counted, len(lat_us)), time.perf_counter()
@@ -197,7 +201,27 @@ async def _receiver(host: str, port: int, site: str, out: str) -> dict:
     task.cancel()
     await c.disconnect()
     np.save(out, np.array([pose_us, lat_us], dtype=np.int64))
-    return {"intentions": len(lat_us), "stats": stats}
+    return {"intentions": len(lat_us), "stats": _merge(by_shard), "shards": by_shard}
+
+
+def _merge(by_shard: dict[str, dict]) -> dict:
+    """The shards' stats as one service's: every shard reads every pose (the fewest counted is
+    what reached all), intentions and errors add up, the engine times' medians averaged."""
+    if not by_shard:
+        return {}
+    sts = list(by_shard.values())
+    pose = min(st.get("messagesIn", {}).get("pose", 0) for st in sts)
+    vis = min(st.get("messagesIn", {}).get("visualization", 0) for st in sts)
+    rejected: dict = {}
+    for st in sts:
+        for k, v in (st.get("rejected") or {}).items():
+            rejected[k] = rejected.get(k, 0) + v
+    eng = [st.get("engineMs") or {} for st in sts]
+    p50 = [e["p50"] for e in eng if e.get("p50") is not None]
+    p99 = [e["p99"] for e in eng if e.get("p99") is not None]
+    return {"messagesIn": {"pose": pose, "visualization": vis}, "intentionsOut": sum(st.get("intentionsOut", 0) for st in sts),
+            "errors": sum(st.get("errors", 0) for st in sts), "rejected": rejected,
+            "engineMs": {"p50": float(np.mean(p50)) if p50 else None, "p99": max(p99) if p99 else None}}
 
 
 def _role(argv: list[str]) -> int:
@@ -211,11 +235,12 @@ def _role(argv: list[str]) -> int:
     ap.add_argument("--seconds", type=float, default=0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="")
+    ap.add_argument("--shards", type=int, default=1)
     a = ap.parse_args(argv)
     if a.role == "generator":
         res = asyncio.run(_generator(a.host, a.port, a.site, a.manufacturer, a.workers, a.seconds, a.seed))
     else:
-        res = asyncio.run(_receiver(a.host, a.port, a.site, a.out))
+        res = asyncio.run(_receiver(a.host, a.port, a.site, a.out, a.shards))
     print(json.dumps(res), flush=True)
     return 0
 
@@ -263,43 +288,50 @@ def _python_role(role: str, **kw) -> subprocess.Popen:
     return subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
 
-def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path) -> dict:
+def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path, shards: int = 1) -> dict:
     import psutil
 
     site = f"bench{uuid.uuid4().hex[:8]}"
     manufacturer = f"benchfleet{uuid.uuid4().hex[:6]}"
-    serve = subprocess.Popen(
+    serves = [subprocess.Popen(
         [str(EXE), "serve", "--map", str(files[0]), "--goals", str(files[1]), "--broker", f"mqtt://{host}:{port}",
-         "--site", site, "--manufacturer", manufacturer, "--stats-interval", "1", "--quiet", "--worker-timeout", "600"],
+         "--site", site, "--manufacturer", manufacturer, "--stats-interval", "1", "--quiet", "--worker-timeout", "600",
+         "--shard", f"{i}/{shards}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
+    ) for i in range(1, shards + 1)]
     lat_file = tmp / f"{site}.npy"
-    recv = _python_role("receiver", host=host, port=port, site=site, out=lat_file)
+    recv = _python_role("receiver", host=host, port=port, site=site, out=lat_file, shards=shards)
     try:
         line = recv.stdout.readline()  # "online": the service is up (its retained health message)
         if line.strip() != "online":
             raise RuntimeError(f"service did not come up ({line!r})")
-        proc = psutil.Process(serve.pid)
+        procs = [psutil.Process(p.pid) for p in serves]
         time.sleep(1.0)
-        rss0 = proc.memory_info().rss
-        cpu0, w0 = proc.cpu_times(), time.perf_counter()
+
+        def cpu_now() -> float:
+            return sum(c.user + c.system for c in (p.cpu_times() for p in procs))
+
+        rss0 = sum(p.memory_info().rss for p in procs)
+        cpu0, w0 = cpu_now(), time.perf_counter()
         gen = _python_role("generator", host=host, port=port, site=site, manufacturer=manufacturer,
                            workers=n_workers, seconds=seconds, seed=n_workers)
         g = json.loads(gen.communicate(timeout=seconds + 120)[0].strip().splitlines()[-1])
         recv.stdin.write(f"drain {g['poses']}\n")
         recv.stdin.flush()
         recv.stdout.readline()  # the service has caught up (or stopped making progress)
-        cpu1, w1 = proc.cpu_times(), time.perf_counter()
-        rss1 = proc.memory_info().rss
+        cpu1, w1 = cpu_now(), time.perf_counter()
+        rss1 = sum(p.memory_info().rss for p in procs)
         recv.stdin.write("stop\n")
         recv.stdin.flush()
         r = json.loads(recv.communicate(timeout=30)[0].strip().splitlines()[-1])
     finally:
-        serve.terminate()
-        try:
-            serve.wait(20)
-        except subprocess.TimeoutExpired:
-            serve.kill()
+        for serve in serves:
+            serve.terminate()
+        for serve in serves:
+            try:
+                serve.wait(20)
+            except subprocess.TimeoutExpired:
+                serve.kill()
         if recv.poll() is None:
             recv.kill()
     st = r["stats"]
@@ -309,10 +341,10 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
     a = lat_us[keep] / 1e3 if keep.any() else np.array([np.nan])
     counted = st.get("messagesIn", {}).get("pose", 0)
     sent_out = st.get("intentionsOut", 0)
-    cpu = cpu1.user + cpu1.system - cpu0.user - cpu0.system
+    cpu = cpu1 - cpu0
     window = w1 - w0
     return {
-        "workers": n_workers, "poses": g["poses"], "robot_msgs": g["robots"], "intentions": r["intentions"],
+        "workers": n_workers, "shards": shards, "poses": g["poses"], "robot_msgs": g["robots"], "intentions": r["intentions"],
         "lost_in": g["poses"] - counted, "lost_out": sent_out - r["intentions"],
         "lost": (g["poses"] - counted) + (sent_out - r["intentions"]),
         "robots_counted": st.get("messagesIn", {}).get("visualization", 0),
@@ -332,7 +364,7 @@ def ok(r: dict) -> bool:
     return r["p99_ms"] <= P99_LIMIT_MS and r["lost"] == 0
 
 
-def sweep(workers: list[int], seconds: float) -> dict | None:
+def sweep(workers: list[int], seconds: float, shards: int = 1) -> dict | None:
     import _hall
 
     tmp = Path(tempfile.mkdtemp(prefix="aislemind-bench-"))
@@ -350,13 +382,13 @@ def sweep(workers: list[int], seconds: float) -> dict | None:
         offline = offline_update_ms(files)
         rows = []
         for n in workers:
-            r = one_run(*b, files, n, seconds, tmp)
+            r = one_run(*b, files, n, seconds, tmp, shards)
             r["load"] = os.getloadavg()[0]
             rows.append(r)
             print(f"  N={n}: p99 {r['p99_ms']:.1f} ms, lost {r['lost']}, CPU {r['cpu_share']:.2f}, load {r['load']:.2f}", file=sys.stderr, flush=True)
             if not ok(r):
                 break
-        return {"rows": rows, "offline": offline, "seconds": seconds, "load_start": load0, "load_end": os.getloadavg(),
+        return {"rows": rows, "offline": offline, "seconds": seconds, "shards": shards, "load_start": load0, "load_end": os.getloadavg(),
                 "broker": "own mosquitto (set_tcp_nodelay true)" if own else f"{b[0]}:{b[1]}"}
     finally:
         if own is not None:
@@ -385,7 +417,7 @@ def table(res: dict) -> str:
         "",
         f"- largest N with p99 <= {P99_LIMIT_MS:.0f} ms and nothing lost: **{best if best is not None else 'none'}** "
         f"(the sweep stops at the first N that fails)",
-        f"- {res['seconds']:.0f} s of load per N, a fresh `aislemind serve` per N; latency leaves out the first {WARMUP:.0f} s "
+        f"- {res['seconds']:.0f} s of load per N, {'a fresh `aislemind serve`' if res.get('shards', 1) == 1 else str(res['shards']) + ' fresh `aislemind serve --shard I/' + str(res['shards']) + '` processes (CPU and memory: their sums)'} per N; latency leaves out the first {WARMUP:.0f} s "
         "(every worker's estimator is created then); broker: " + res["broker"],
         "- engine ms/update: the service's own timer round each pose (estimator, predicted path, intention payload; "
         "robots applied before it, MQTT and JSON parsing outside it); CPU per pose is everything the service process spent "
@@ -415,8 +447,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, nargs="+", default=[25, 50, 100, 200, 300, 500, 700])
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--json", type=Path, help="also write the raw rows here")
+    ap.add_argument("--shards", type=int, default=1, help="serve processes (--shard I/K each); CPU and memory are their sums")
     args = ap.parse_args(argv)
-    res = sweep(args.workers, args.seconds)
+    res = sweep(args.workers, args.seconds, args.shards)
     if res is None:
         print("no MQTT broker (install mosquitto, or set AISLEMIND_TEST_MQTT / run one on 127.0.0.1:1883)")
         return 1
