@@ -61,7 +61,8 @@ def test_happy_path(tmp_path):
     proc = run("graph", "--map", "example", "--resolution", 0.1, "-o", "g.json", "--png", "g.png", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "g.json").read_text())
-    assert set(doc) == {"nodes", "edges", "goal_distances"}
+    # format, map, goals and exact: what estimate --graph needs to rebuild the very graph
+    assert set(doc) == {"format", "map", "nodes", "edges", "goals", "exact", "goal_distances"}
     ids = [n["id"] for n in doc["nodes"]]
     assert all(set(n) == {"id", "x", "y", "kind"} for n in doc["nodes"])
     assert all(set(e) >= {"u", "v", "length", "blocked"} for e in doc["edges"])

@@ -796,3 +796,53 @@ class TestPictures:
 def test_layout_coordinates_are_finite_real_numbers(tmp_path, extra, field):
     (tmp_path / "lay.yaml").write_text(f"outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\n{extra}\n")
     assert_one_line_error(run("graph", "--map", tmp_path / "lay.yaml", "-o", tmp_path / "g.json"), field)
+
+
+class TestGraphReuse:
+    def test_estimate_with_a_graph_file_equals_estimate_from_the_map(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(60)))
+        # estimate's own graph: node spacing 1 m (the default parameters'), spurs pruned
+        assert run("graph", "--map", "example", "-o", tmp_path / "g.json", "--node-spacing", "1.0").returncode == 0
+        a = run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", p, "-o", tmp_path / "a.csv")
+        b = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "b.csv")
+        assert a.returncode == b.returncode == 0, a.stderr + b.stderr
+        assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+
+    def test_the_graph_round_trips_exactly(self):
+        import json
+
+        from aislemind.graph import PathDistances
+        from aislemind.io import graph_from_json, graph_to_json
+
+        grid = load_map("example").grid
+        g = build_graph(grid, [Goal("a", 15.0, 16.5), Goal("b", 28.0, 10.0, 3.0, 9.0)], node_spacing=1.0)
+        h = graph_from_json(json.loads(json.dumps(graph_to_json(g, PathDistances(g)))), grid)
+        assert (g.node_ids, g.node_kind, g.goals) == (h.node_ids, h.node_kind, h.goals)
+        for name in ("node_xy", "edge_nodes", "edge_length", "edge_clearance", "goal_nodes", "gvd"):
+            np.testing.assert_array_equal(getattr(g, name), getattr(h, name))
+
+    @pytest.mark.parametrize(
+        ("setup", "message"),
+        [
+            ("other-map", "the graph was built on another floor than lab"),
+            ("not-json", "not a graph JSON file"),
+            ("old-format", "not a graph written by 'aislemind graph -o'"),
+            ("with-goals", "give --goals or --graph, not both"),
+        ],
+    )
+    def test_a_wrong_graph_file_is_one_line(self, tmp_path, setup, message):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n0,1.5,1.5\n")
+        g = tmp_path / "g.json"
+        assert run("graph", "--map", "example", "-o", g).returncode == 0
+        args = ["estimate", "--map", "example", "--graph", g, "--poses", p, "-o", tmp_path / "e.csv"]
+        if setup == "other-map":
+            args[2] = "lab"
+        elif setup == "not-json":
+            g.write_text("{nope")
+        elif setup == "old-format":
+            g.write_text('{"nodes": [], "edges": []}')
+        else:
+            args += ["--goals", "example"]
+        assert_one_line_error(run(*args), message)

@@ -180,6 +180,7 @@ def estimate(
     pose_topic: Annotated[str | None, typer.Option(help="Bag topic of the worker poses (PoseStamped, PoseWithCovarianceStamped, Odometry or people_msgs/People).")] = None,
     robots_topic: Annotated[list[str] | None, typer.Option(help="Bag topic of robot positions (Odometry / PoseStamped per robot, or PoseArray); repeatable.")] = None,
     map_topic: Annotated[str | None, typer.Option(help="Bag topic of a nav_msgs/OccupancyGrid floorplan (when no --map).")] = None,
+    graph_file: Annotated[Path | None, typer.Option("--graph", help="Graph JSON from 'aislemind graph -o' on the same map: built once, reused (its goals too).")] = None,
     max_cells: MaxCellsOpt = None,
     prune: PruneOpt = "spurs",
     goal_tolerance: GoalTolOpt = 0.5,
@@ -200,7 +201,7 @@ def estimate(
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
-        prepare_output(output, poses, robots, bag, what="estimates")
+        prepare_output(output, poses, robots, bag, graph_file, what="estimates")
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
             from .io._bag import read_bag
@@ -217,12 +218,22 @@ def estimate(
         if map is None and grid is None:
             raise MapError("no floorplan: give --map (or --map-topic with --bag)")
         fp = load_map(map, resolution=resolution, max_cells=max_cells) if map is not None else None
-        goals_path = resolve_goals(goals, map if map is not None else "")
-        if goals_path is None:
-            raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
-        goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
-        floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
-        g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
+        if graph_file is not None:
+            from .io._graph_json import graph_from_json, graph_goals, read_graph_doc
+
+            if goals is not None:
+                raise ParameterError("--graph holds its goals: give --goals or --graph, not both")
+            graph_doc = read_graph_doc(graph_file)
+            goal_list = graph_goals(graph_doc, str(graph_file))
+            floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph built it
+            g = graph_from_json(graph_doc, floor, str(graph_file))
+        else:
+            goals_path = resolve_goals(goals, map if map is not None else "")
+            if goals_path is None:
+                raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
+            goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
+            floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
+            g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         if poses is not None:
             pose_data, pose_report = read_poses(poses)
             sets, reports = {poses.name: pose_data}, [pose_report]
