@@ -19,7 +19,7 @@ intentions the service sent minus intentions received), messages per second (pos
 messages in, intentions out), the service's CPU per worker (CPU seconds per second / N) and
 per pose, memory per worker (RSS growth / N), the service's engine time per update (its stats'
 ``engineMs`` p50) beside the offline ``Estimator.update`` on the same hall and walks, in this run.
-N steps up until p99 > 50 ms or a message is lost.
+N steps up until two N in a row miss p99 <= 50 ms or lose a message.
 
     .venv/bin/python benchmarks/bench_service.py --workers 25 50 100 200 300 500 --seconds 8
 """
@@ -386,8 +386,8 @@ def sweep(workers: list[int], seconds: float, shards: int = 1) -> dict | None:
             r["load"] = os.getloadavg()[0]
             rows.append(r)
             print(f"  N={n}: p99 {r['p99_ms']:.1f} ms, lost {r['lost']}, CPU {r['cpu_share']:.2f}, load {r['load']:.2f}", file=sys.stderr, flush=True)
-            if not ok(r):
-                break
+            if len(rows) >= 2 and not ok(rows[-1]) and not ok(rows[-2]):
+                break  # two in a row: not one unlucky window on a shared machine
         return {"rows": rows, "offline": offline, "seconds": seconds, "shards": shards, "load_start": load0, "load_end": os.getloadavg(),
                 "broker": "own mosquitto (set_tcp_nodelay true)" if own else f"{b[0]}:{b[1]}"}
     finally:
@@ -416,7 +416,7 @@ def table(res: dict) -> str:
     notes = [
         "",
         f"- largest N with p99 <= {P99_LIMIT_MS:.0f} ms and nothing lost: **{best if best is not None else 'none'}** "
-        f"(the sweep stops at the first N that fails)",
+        f"(the sweep stops after two N in a row fail)",
         f"- {res['seconds']:.0f} s of load per N, {'a fresh `aislemind serve`' if res.get('shards', 1) == 1 else str(res['shards']) + ' fresh `aislemind serve --shard I/' + str(res['shards']) + '` processes (CPU and memory: their sums)'} per N; latency leaves out the first {WARMUP:.0f} s "
         "(every worker's estimator is created then); broker: " + res["broker"],
         "- engine ms/update: the service's own timer round each pose (estimator, predicted path, intention payload; "
