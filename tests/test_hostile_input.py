@@ -352,6 +352,7 @@ class TestApiMisuse:
             (("s", 1.0, None), "y must be a number"),
             (("s", True, 1.0), "x must be a number"),
             (("s", math.nan, 1.0), "x must be finite"),
+            (("s", 1.0, 1e300), "y must be within 1e\\+09 m of the origin"),
             (("", 1.0, 2.0), "goal id must be 1 to 200 printable characters"),
             (("unknown", 1.0, 2.0), "reserved"),
             (("irrational", 1.0, 2.0), "reserved"),

@@ -20,6 +20,7 @@ __all__ = ["Goal", "RESERVED_IDS", "load_goals", "goals_from_data"]
 RESERVED_IDS = frozenset({"unknown", "irrational"})
 """Names of the estimator's own states: a goal of that name would clash in every output."""
 _MAX_ID = 200
+_MAX_COORD = 1e9  # metres, as for maps: beyond, float64 metres lose a map's resolution
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,10 @@ class Goal:
             v = getattr(self, name)
             if v is None and name in ("added_at", "removed_at"):
                 continue
-            object.__setattr__(self, name, real_number(v, f"goal {cut(gid)}: {name}", GoalError))
+            f = real_number(v, f"goal {cut(gid)}: {name}", GoalError)
+            if name in ("x", "y") and abs(f) > _MAX_COORD:
+                raise GoalError(f"goal {cut(gid)}: {name} must be within {_MAX_COORD:g} m of the origin (got {f:g})")
+            object.__setattr__(self, name, f)
         if self.added_at is not None and self.removed_at is not None and self.removed_at <= self.added_at:
             raise GoalError(f"goal {cut(gid)}: removed_at must come after added_at")
 
