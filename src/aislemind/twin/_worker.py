@@ -512,6 +512,51 @@ def simulate_worker(
     return sim.run(duration)
 
 
+@dataclass
+class _ScriptState:
+    """Where a walker is in its script: the current step and what it is doing in it."""
+
+    i_step: int = 0
+    started: bool = False
+    step_start: float = 0.0
+    label: str = STANDING
+    label_step: int = -1
+    route: _Route | None = None
+    pending: float | None = None  # replan at this time (after the reaction time)
+    hes_until: float = -1.0
+    next_junction: int = 0
+    wander_ref: NDArray[np.float64] | None = None
+    hesitated: set[str] = field(default_factory=set)
+    finished_at: float | None = None
+
+
+@dataclass
+class _Recording:
+    """The samples taken so far (time, position, heading, truth label, script step)."""
+
+    t: list[float] = field(default_factory=list)
+    xy: list[NDArray[np.float64]] = field(default_factory=list)
+    theta: list[float] = field(default_factory=list)
+    truth: list[str] = field(default_factory=list)
+    step: list[int] = field(default_factory=list)
+
+    def add(self, t: float, xy: NDArray[np.float64], theta: float, label: str, step: int) -> None:
+        self.t.append(t)
+        self.xy.append(xy.copy())
+        self.theta.append(theta)
+        self.truth.append(label)
+        self.step.append(step)
+
+    def trajectory(self, events: tuple[tuple[float, str], ...]) -> WorkerTrajectory:
+        t_arr = np.array(self.t, float)
+        xy = np.array(self.xy, float).reshape(-1, 2)
+        th = np.array(self.theta, float)
+        st = np.array(self.step, dtype=np.intp)
+        for a in (t_arr, xy, th, st):
+            a.setflags(write=False)
+        return WorkerTrajectory(t_arr, xy, th, tuple(self.truth), st, events)
+
+
 class _Walker:
     def __init__(
         self,
@@ -641,151 +686,154 @@ class _Walker:
 
     # -- the run ---------------------------------------------------------------
     def run(self, duration: float | None) -> WorkerTrajectory:
-        P = self.P
+        """Walk the script: every 0.05 s (at most) start or finish steps, record a sample at
+        the sampling rate, replan round robots, and move."""
         sub = max(1, math.ceil((1.0 / self.rate) / 0.05))
         dt = 1.0 / self.rate / sub
         cap = duration if duration is not None else 1800.0
         n_max = int(math.floor(cap * self.rate + 1e-9)) + 1
-        ts, xs, ths, truth, stepi = [], [], [], [], []
+        rec = _Recording()
+        s = _ScriptState()
         self.theta = 0.0
         k = 0  # integration step counter
-        i_step = 0
-        step_start = 0.0
-        route: _Route | None = None
-        pending: float | None = None
-        hes_until = -1.0
-        next_junction = 0
-        wander_ref: NDArray[np.float64] | None = None
-        label, label_step = STANDING, -1
-        finished_at: float | None = None
         self.nav.set_robots(self.robots_at(0.0))
-        started = False
         while True:
             t = k * dt
-            # -- step logic: start/finish steps --------------------------------------
-            while i_step < len(self.steps) and not started:
-                started = True
-                step_start = t
-                label_step = i_step
-                cur: GoStep | WaitStep | WanderStep | None = self.steps[i_step]
-                route, pending, next_junction = None, None, 0
-                hesitated: set[str] = set()
-                if isinstance(cur, GoStep):
-                    label = cur.go
-                    route = self.new_route(self.nav.plan(self.p, cur.go))
-                    self.event(t, f"step {i_step}: go {cur.go}" + ("" if route else " (no way: standing)"))
-                elif isinstance(cur, WaitStep):
-                    label = STANDING
-                    self.event(t, f"step {i_step}: wait {cur.wait:g} s")
-                else:
-                    label = WANDERING
-                    wander_ref = self.nav.distance_from(self.p, self.avoid_cols)
-                    route = self.wander_route(None)
-                    assert isinstance(cur, WanderStep)  # invariant: the only step kind left
-                    self.event(t, f"step {i_step}: wander {cur.wander:g} s")
-            cur = self.steps[i_step] if i_step < len(self.steps) else None
-            done = False
-            if cur is None:
-                # after the script the worker stands (the sample at the last step's end keeps its label)
-                if finished_at is not None and t > finished_at + 1.0 / self.rate - 1e-9:
-                    label, label_step = STANDING, -1
-            elif isinstance(cur, GoStep):
-                if route is not None and route.length - route.s < 0.25 and math.hypot(*(route.poly[-1] - self.p)) < 0.3:
-                    done = True
-                    self.event(t, f"arrived at {cur.go}")
-                if cur.until_node is not None and math.dist(self.p, self.places[cur.until_node]) <= P.reach:
-                    done = True
-                    self.event(t, f"reached {cur.until_node}")
-                if cur.until_time is not None and t >= cur.until_time:
-                    done = True
-                if cur.for_ is not None and t - step_start >= cur.for_:
-                    done = True
-            elif isinstance(cur, WaitStep):
-                done = t - step_start >= cur.wait
-            else:
-                done = t - step_start >= cur.wander
-            if done:
-                i_step += 1
-                started = False
-                if i_step >= len(self.steps):
-                    if finished_at is None:
-                        finished_at = t
-                    route = None
-                else:
-                    continue  # start the next step at the same instant
-            # -- record --------------------------------------------------------------
+            self._begin_step(s, t)
+            cur = self._current(s)  # the step this instant belongs to, even if it ends now
+            if self._finish_step(s, t, cur):
+                continue  # start the next step at the same instant
             if k % sub == 0:
-                ts.append(t)
-                xs.append(self.p.copy())
-                ths.append(self.theta if k else (self.phi if not math.isnan(self.phi) else 0.0))
-                truth.append(label)
-                stepi.append(label_step)
-                if len(ts) >= n_max or (duration is None and finished_at is not None):
+                rec.add(t, self.p, self.theta if k else (self.phi if not math.isnan(self.phi) else 0.0), s.label, s.label_step)
+                if len(rec.t) >= n_max or (duration is None and s.finished_at is not None):
                     break
-            # -- robots: replan when cut ------------------------------------------------
-            if k % sub == 0:
-                changed = self.nav.set_robots(self.robots_at(t))
-                if isinstance(cur, GoStep):
-                    if route is None:
-                        route = self.new_route(self.nav.plan(self.p, cur.go))
-                        if route is not None:
-                            self.event(t, f"way to {cur.go} open again")
-                    elif self.nav.cut(route.remaining()):
-                        if pending is None:
-                            pending = t + P.reaction
-                    elif changed:
-                        alt = self.nav.plan(self.p, cur.go)
-                        if alt is not None and _length(alt) < route.length - route.s - 2.0:
-                            pending = t + P.reaction if pending is None else pending
-                    if pending is not None and t >= pending:
-                        pending = None
-                        route = self.new_route(self.nav.plan(self.p, cur.go))
-                        next_junction = 0
-                        self.event(t, f"replanned to {cur.go}" + ("" if route else ": no way, standing"))
-                elif isinstance(cur, WanderStep) and route is not None and self.nav.cut(route.remaining(4.0)):
-                    route = self.wander_route(wander_ref, turn_back=True)
-            # -- motion -----------------------------------------------------------------
-            looking = False
-            if isinstance(cur, GoStep) and route is not None:
-                v_want = cur.speed or P.speed
-                while next_junction < len(route.junctions) and route.s > route.junctions[next_junction] - 0.8:
-                    next_junction += 1
-                    if self.rng.random() < P.hesitation:
-                        hes_until = t + self.rng.uniform(*P.hesitation_time)
-                        self.event(t, "hesitates at a crossing")
-                for name in cur.hesitate_at:
-                    if name not in hesitated and math.dist(self.p, self.places[name]) <= P.reach:
-                        hesitated.add(name)
-                        hes_until = t + self.rng.uniform(*P.hesitation_time)
-                        self.event(t, f"hesitates at {name}")
-                if t < hes_until:
-                    v_want *= 0.15
-                    looking = True
-            elif isinstance(cur, WanderStep):
-                v_want = cur.speed or 0.75 * P.speed
-                if route is not None and route.length - route.s < 1.2:
-                    route = self.wander_route(wander_ref, extend=route)
-                if t < hes_until:
-                    v_want *= 0.1
-                    looking = True
-                elif self.rng.random() < 0.08 * dt:
-                    hes_until = t + self.rng.uniform(0.5, 2.0)
-            else:
-                v_want = 0.0
-                looking = True
-            self.move(t, dt, route, v_want, looking)
+                self._replan(s, t, cur)
+            v_want, looking = self._desired_speed(s, t, dt, cur)
+            self.move(t, dt, s.route, v_want, looking)
             k += 1
-        if finished_at is None and duration is None:
+        if s.finished_at is None and duration is None:
             warnings.warn(
                 f"the worker's script did not finish within {cap:g} s; stopped there", AislemindWarning, stacklevel=3
             )
-        t_arr = np.array(ts, float)
-        xy = np.array(xs, float).reshape(-1, 2)
-        th = np.array(ths, float)
-        st = np.array(stepi, dtype=np.intp)
-        for a in (t_arr, xy, th, st):
-            a.setflags(write=False)
-        return WorkerTrajectory(t_arr, xy, th, tuple(truth), st, tuple(self.events))
+        return rec.trajectory(tuple(self.events))
+
+    def _current(self, s: _ScriptState) -> GoStep | WaitStep | WanderStep | None:
+        return self.steps[s.i_step] if s.i_step < len(self.steps) else None
+
+    def _begin_step(self, s: _ScriptState, t: float) -> None:
+        """Start the current step if it has not started: its label, route and events."""
+        if s.i_step >= len(self.steps) or s.started:
+            return
+        s.started = True
+        s.step_start = t
+        s.label_step = s.i_step
+        cur = self.steps[s.i_step]
+        s.route, s.pending, s.next_junction = None, None, 0
+        s.hesitated = set()
+        if isinstance(cur, GoStep):
+            s.label = cur.go
+            s.route = self.new_route(self.nav.plan(self.p, cur.go))
+            self.event(t, f"step {s.i_step}: go {cur.go}" + ("" if s.route else " (no way: standing)"))
+        elif isinstance(cur, WaitStep):
+            s.label = STANDING
+            self.event(t, f"step {s.i_step}: wait {cur.wait:g} s")
+        else:
+            s.label = WANDERING
+            s.wander_ref = self.nav.distance_from(self.p, self.avoid_cols)
+            s.route = self.wander_route(None)
+            self.event(t, f"step {s.i_step}: wander {cur.wander:g} s")
+
+    def _finish_step(self, s: _ScriptState, t: float, cur: GoStep | WaitStep | WanderStep | None) -> bool:
+        """End the current step when it is done; True when the next one starts at once."""
+        done = False
+        if cur is None:
+            # after the script the worker stands (the sample at the last step's end keeps its label)
+            if s.finished_at is not None and t > s.finished_at + 1.0 / self.rate - 1e-9:
+                s.label, s.label_step = STANDING, -1
+        elif isinstance(cur, GoStep):
+            route = s.route
+            if route is not None and route.length - route.s < 0.25 and math.hypot(*(route.poly[-1] - self.p)) < 0.3:
+                done = True
+                self.event(t, f"arrived at {cur.go}")
+            if cur.until_node is not None and math.dist(self.p, self.places[cur.until_node]) <= self.P.reach:
+                done = True
+                self.event(t, f"reached {cur.until_node}")
+            if cur.until_time is not None and t >= cur.until_time:
+                done = True
+            if cur.for_ is not None and t - s.step_start >= cur.for_:
+                done = True
+        elif isinstance(cur, WaitStep):
+            done = t - s.step_start >= cur.wait
+        else:
+            done = t - s.step_start >= cur.wander
+        if not done:
+            return False
+        s.i_step += 1
+        s.started = False
+        if s.i_step < len(self.steps):
+            return True
+        if s.finished_at is None:
+            s.finished_at = t
+        s.route = None
+        return False
+
+    def _replan(self, s: _ScriptState, t: float, cur: GoStep | WaitStep | WanderStep | None) -> None:
+        """Take the robots' new positions; replan (after the reaction time) when they cut the
+        route or open a much shorter way."""
+        P = self.P
+        changed = self.nav.set_robots(self.robots_at(t))
+        if isinstance(cur, GoStep):
+            if s.route is None:
+                s.route = self.new_route(self.nav.plan(self.p, cur.go))
+                if s.route is not None:
+                    self.event(t, f"way to {cur.go} open again")
+            elif self.nav.cut(s.route.remaining()):
+                if s.pending is None:
+                    s.pending = t + P.reaction
+            elif changed:
+                alt = self.nav.plan(self.p, cur.go)
+                if alt is not None and _length(alt) < s.route.length - s.route.s - 2.0:
+                    s.pending = t + P.reaction if s.pending is None else s.pending
+            if s.pending is not None and t >= s.pending:
+                s.pending = None
+                s.route = self.new_route(self.nav.plan(self.p, cur.go))
+                s.next_junction = 0
+                self.event(t, f"replanned to {cur.go}" + ("" if s.route else ": no way, standing"))
+        elif isinstance(cur, WanderStep) and s.route is not None and self.nav.cut(s.route.remaining(4.0)):
+            s.route = self.wander_route(s.wander_ref, turn_back=True)
+
+    def _desired_speed(
+        self, s: _ScriptState, t: float, dt: float, cur: GoStep | WaitStep | WanderStep | None
+    ) -> tuple[float, bool]:
+        """The speed the worker wants now (m/s) and whether it is looking around (hesitating
+        at a crossing or a named place, pausing while wandering, standing)."""
+        P = self.P
+        route = s.route
+        if isinstance(cur, GoStep) and route is not None:
+            v_want = cur.speed or P.speed
+            while s.next_junction < len(route.junctions) and route.s > route.junctions[s.next_junction] - 0.8:
+                s.next_junction += 1
+                if self.rng.random() < P.hesitation:
+                    s.hes_until = t + self.rng.uniform(*P.hesitation_time)
+                    self.event(t, "hesitates at a crossing")
+            for name in cur.hesitate_at:
+                if name not in s.hesitated and math.dist(self.p, self.places[name]) <= P.reach:
+                    s.hesitated.add(name)
+                    s.hes_until = t + self.rng.uniform(*P.hesitation_time)
+                    self.event(t, f"hesitates at {name}")
+            if t < s.hes_until:
+                return v_want * 0.15, True
+            return v_want, False
+        if isinstance(cur, WanderStep):
+            v_want = cur.speed or 0.75 * P.speed
+            if route is not None and route.length - route.s < 1.2:
+                s.route = self.wander_route(s.wander_ref, extend=route)
+            if t < s.hes_until:
+                return v_want * 0.1, True
+            if self.rng.random() < 0.08 * dt:
+                s.hes_until = t + self.rng.uniform(0.5, 2.0)
+            return v_want, False
+        return 0.0, True
 
     # -- wandering ------------------------------------------------------------------
     def wander_route(
