@@ -33,7 +33,7 @@ import math
 import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -233,6 +233,115 @@ def _parked_on_way(
     return None
 
 
+@dataclass
+class _Plan:
+    """What a worker of one behaviour is told to do, and the robots it meets."""
+
+    script: list[GoStep | WaitStep | WanderStep]
+    params: WorkerParams
+    robots_fn: Callable[[float], NDArray[np.float64]] | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def _plain(ctx: _LegContext) -> _Plan | None:
+    return _Plan([GoStep(go=ctx.gids[ctx.first])], ctx.params)
+
+
+def _change_of_mind(ctx: _LegContext) -> _Plan | None:
+    other = [g for g in range(len(ctx.gids)) if g != ctx.first]
+    final = int(ctx.rng.choice(other))
+    switch = round(float(ctx.rng.uniform(0.3, 0.6)) * ctx.way, 1)
+    script: list[GoStep | WaitStep | WanderStep] = [GoStep(go=ctx.gids[ctx.first], until_time=switch), GoStep(go=ctx.gids[final])]
+    return _Plan(script, ctx.params, meta={"switch_at": switch})
+
+
+def _hesitation(ctx: _LegContext) -> _Plan | None:
+    params = WorkerParams(speed=ctx.speed, hesitation=0.8, hesitation_time=(1.0, 2.5))
+    t_wait = round(float(ctx.rng.uniform(0.3, 0.6)) * ctx.way, 1)
+    stand = round(float(ctx.rng.uniform(1.5, 3.0)), 1)
+    goal = ctx.gids[ctx.first]
+    script: list[GoStep | WaitStep | WanderStep] = [GoStep(go=goal, until_time=t_wait), WaitStep(wait=stand), GoStep(go=goal)]
+    return _Plan(script, params, meta={"wait": (t_wait, round(t_wait + stand, 1))})
+
+
+def _detour(ctx: _LegContext) -> _Plan | None:
+    """A robot parked on the way (even seeds) or the world's fleet on a random walk (odd)."""
+    script: list[GoStep | WaitStep | WanderStep] = [GoStep(go=ctx.gids[ctx.first])]
+    w = ctx.world
+    if ctx.seed % 2 == 0:
+        spot = _parked_on_way(w, ctx.graph, ctx.start, ctx.gids[ctx.first], ctx.rng)
+        if spot is None:
+            return None
+        fixed = np.asarray(spot, float).reshape(1, 2)
+        fixed.setflags(write=False)
+        return _Plan(script, ctx.params, lambda t, fixed=fixed: fixed, {"robots": "parked"})
+    layout = w.floorplan.layout
+    assert layout is not None  # invariant: suite worlds are vector layouts
+    groups = corridor_groups(layout, kinds=["R", "P"])
+    walk = random_walk(layout, w.fleet, duration=MAX_DURATION * 2, groups=groups, kinds=("R", "P"), rng=ctx.rng)
+    period = 1.0 / RATE
+
+    def robots_fn(t: float, walk: Any = walk, period: float = period) -> NDArray[np.float64]:
+        tt = math.floor(t / period + 1e-9) * period
+        return np.asarray(walk.positions(tt), float).reshape(-1, 2)
+
+    return _Plan(script, ctx.params, robots_fn, {"robots": "random walk"})
+
+
+def _wandering(ctx: _LegContext) -> _Plan | None:
+    t_go = round(float(ctx.rng.uniform(0.25, 0.45)) * ctx.way, 1)
+    span = round(float(ctx.rng.uniform(5.0, 9.0)), 1)
+    final = int(ctx.rng.integers(len(ctx.gids)))
+    script: list[GoStep | WaitStep | WanderStep] = [
+        GoStep(go=ctx.gids[ctx.first], until_time=t_go),
+        WanderStep(wander=span),
+        GoStep(go=ctx.gids[final]),
+    ]
+    return _Plan(script, ctx.params, meta={"wander": (t_go, round(t_go + span, 1))})
+
+
+@dataclass
+class _LegContext:
+    """One draw of a leg: the world, the worker's first goal, start and speed."""
+
+    world: SuiteWorld
+    graph: VoronoiGraph
+    gids: list[str]
+    first: int
+    start: NDArray[np.float64]
+    way: float  # seconds to the first goal, roughly
+    speed: float
+    params: WorkerParams
+    seed: int
+    rng: np.random.Generator
+
+
+_PLANS: dict[str, Callable[[_LegContext], _Plan | None]] = {
+    "plain": _plain,
+    "change-of-mind": _change_of_mind,
+    "hesitation": _hesitation,
+    "detour": _detour,
+    "wandering": _wandering,
+}
+
+
+def _leg_end(traj: Any, plan: _Plan, behaviour: str, first_goal: str) -> int | None:
+    """Samples to keep (up to the end of the script), or None when the draw is no valid leg:
+    the worker never arrived, the leg is too short or too long, or it changed its mind
+    before heading for the first goal at all."""
+    label = plan.script[-1].go  # type: ignore[union-attr]
+    arrived = [t for t, what in traj.events if what == f"arrived at {label}"]
+    if not arrived or np.flatnonzero(traj.step >= 0).size == 0:
+        return None
+    end = int(np.flatnonzero(traj.step >= 0)[-1]) + 1
+    t = traj.t[:end]
+    if not (MIN_DURATION <= t[-1] - t[0] <= MAX_DURATION):
+        return None
+    if behaviour == "change-of-mind" and not np.any(np.asarray(traj.truth[:end]) == first_goal):
+        return None
+    return end
+
+
 def make_leg(world: str, behaviour: str, seed: int, *, resolution: float = 0.05) -> Leg:
     """Simulate one suite leg (deterministic in world, behaviour, seed and resolution).
 
@@ -253,10 +362,7 @@ def make_leg(world: str, behaviour: str, seed: int, *, resolution: float = 0.05)
     gids = list(graph.goal_ids)
     for _attempt in range(_ATTEMPTS):
         speed = float(rng.uniform(1.0, 1.4))
-        params = WorkerParams(speed=speed)
         lo, hi = MIN_DURATION * speed * 1.1, MAX_DURATION * speed * 0.8
-        meta: dict[str, Any] = {}
-        robots_fn: Callable[[float], NDArray[np.float64]] | None = None
         first = int(rng.integers(len(gids)))
         if behaviour in ("change-of-mind", "wandering"):
             picked = _pick_start(rng, graph, dist, first, 0.5 * lo, 0.6 * hi)
@@ -265,80 +371,29 @@ def make_leg(world: str, behaviour: str, seed: int, *, resolution: float = 0.05)
         if picked is None:
             continue
         start, start_goal = picked
-        way = float(dist[np.argmin(np.hypot(*(graph.node_xy - start).T)), first]) / speed  # seconds, roughly
-        script: list[GoStep | WaitStep | WanderStep]
-        if behaviour == "plain":
-            script = [GoStep(go=gids[first])]
-        elif behaviour == "change-of-mind":
-            other = [g for g in range(len(gids)) if g != first]
-            final = int(rng.choice(other))
-            switch = round(float(rng.uniform(0.3, 0.6)) * way, 1)
-            script = [GoStep(go=gids[first], until_time=switch), GoStep(go=gids[final])]
-            meta["switch_at"] = switch
-        elif behaviour == "hesitation":
-            params = WorkerParams(speed=speed, hesitation=0.8, hesitation_time=(1.0, 2.5))
-            t_wait = round(float(rng.uniform(0.3, 0.6)) * way, 1)
-            stand = round(float(rng.uniform(1.5, 3.0)), 1)
-            script = [GoStep(go=gids[first], until_time=t_wait), WaitStep(wait=stand), GoStep(go=gids[first])]
-            meta["wait"] = (t_wait, round(t_wait + stand, 1))
-        elif behaviour == "detour":
-            script = [GoStep(go=gids[first])]
-            if seed % 2 == 0:
-                spot = _parked_on_way(w, graph, start, gids[first], rng)
-                if spot is None:
-                    continue
-                fixed = np.asarray(spot, float).reshape(1, 2)
-                fixed.setflags(write=False)
-                robots_fn = lambda t, fixed=fixed: fixed  # noqa: E731
-                meta["robots"] = "parked"
-            else:
-                layout = w.floorplan.layout
-                assert layout is not None
-                groups = corridor_groups(layout, kinds=["R", "P"])
-                walk = random_walk(layout, w.fleet, duration=MAX_DURATION * 2, groups=groups, kinds=("R", "P"), rng=rng)
-                period = 1.0 / RATE
-
-                def robots_fn(t: float, walk: Any = walk, period: float = period) -> NDArray[np.float64]:
-                    tt = math.floor(t / period + 1e-9) * period
-                    return np.asarray(walk.positions(tt), float).reshape(-1, 2)
-
-                meta["robots"] = "random walk"
-        else:  # wandering
-            t_go = round(float(rng.uniform(0.25, 0.45)) * way, 1)
-            span = round(float(rng.uniform(5.0, 9.0)), 1)
-            final = int(rng.integers(len(gids)))
-            script = [GoStep(go=gids[first], until_time=t_go), WanderStep(wander=span), GoStep(go=gids[final])]
-            meta["wander"] = (t_go, round(t_go + span, 1))
+        way = float(dist[np.argmin(np.hypot(*(graph.node_xy - start).T)), first]) / speed
+        ctx = _LegContext(w, graph, gids, first, start, way, speed, WorkerParams(speed=speed), seed, rng)
+        plan = _PLANS[behaviour](ctx)
+        if plan is None:
+            continue
         traj = simulate_worker(
-            graph,
-            script,
-            start=start,
-            robots=robots_fn,
-            params=params,
-            rate=RATE,
-            duration=MAX_DURATION + 5.0,
-            rng=rng,
+            graph, plan.script, start=start, robots=plan.robots_fn, params=plan.params,
+            rate=RATE, duration=MAX_DURATION + 5.0, rng=rng,
         )
-        label = script[-1].go  # type: ignore[union-attr]
-        arrived = [t for t, what in traj.events if what == f"arrived at {label}"]
-        if not arrived or np.flatnonzero(traj.step >= 0).size == 0:
+        end = _leg_end(traj, plan, behaviour, gids[first])
+        if end is None:
             continue
-        end = int(np.flatnonzero(traj.step >= 0)[-1]) + 1
         t = traj.t[:end]
-        if not (MIN_DURATION <= t[-1] - t[0] <= MAX_DURATION):
-            continue
-        if behaviour == "change-of-mind" and not np.any(np.asarray(traj.truth[:end]) == gids[first]):
-            continue
         xy, theta = add_pose_noise(t, traj.xy[:end], traj.theta[:end], w.noise, rng)
         robots = None
-        if robots_fn is not None:
-            robots = tuple(np.asarray(robots_fn(float(ti)), float).reshape(-1, 2) for ti in t)
-        split = "test" if seed % 3 == 2 else "train"
-        meta.update(world=world, behaviour=behaviour, seed=int(seed), split=split, resolution=resolution)
+        if plan.robots_fn is not None:
+            robots = tuple(np.asarray(plan.robots_fn(float(ti)), float).reshape(-1, 2) for ti in t)
+        meta = dict(plan.meta)
+        meta.update(world=world, behaviour=behaviour, seed=int(seed), split="test" if seed % 3 == 2 else "train", resolution=resolution)
         return Leg(
             poses=np.column_stack([t, xy, theta]),
             start=start_goal,
-            label=label,
+            label=plan.script[-1].go,  # type: ignore[union-attr]
             truth=tuple(truth_changes(t, traj.truth[:end], w.goals)),
             robots=robots,
             source=f"{world}/{behaviour}/{seed}",
