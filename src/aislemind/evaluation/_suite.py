@@ -274,7 +274,11 @@ def _detour(ctx: _LegContext) -> _Plan | None:
             return None
         fixed = np.asarray(spot, float).reshape(1, 2)
         fixed.setflags(write=False)
-        return _Plan(script, ctx.params, lambda t, fixed=fixed: fixed, {"robots": "parked"})
+
+        def parked(t: float, fixed: NDArray[np.float64] = fixed) -> NDArray[np.float64]:
+            return fixed
+
+        return _Plan(script, ctx.params, parked, {"robots": "parked"})
     layout = w.floorplan.layout
     assert layout is not None  # invariant: suite worlds are vector layouts
     groups = corridor_groups(layout, kinds=["R", "P"])
