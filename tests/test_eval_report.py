@@ -10,15 +10,15 @@ import pytest
 import aislemind as am
 from aislemind.evaluation import EvaluationTable, Leg, LegResult
 from aislemind.evaluation._metrics import Commitment
-from aislemind.evaluation._suite import (
+from aislemind.evaluation._report import (
     commitment_markdown,
     comparison_markdown,
     comparison_rows,
-    save_accuracy_plot,
     summary_markdown,
     summary_row,
     write_evaluation_report,
 )
+from aislemind.viz._accuracy import save_accuracy_plot
 
 FR = (0.25, 0.5, 0.75, 0.9)
 

@@ -10,11 +10,11 @@ from numpy.testing import assert_array_equal
 
 from aislemind import ParameterError
 from aislemind.evaluation import BEHAVIOURS, evaluate_suite, make_leg, suite_legs
+from aislemind.evaluation._report import change_kinds
 from aislemind.evaluation._suite import (
     MAX_DURATION,
     MIN_DURATION,
     RATE,
-    change_kinds,
     suite_graph,
     suite_seeds,
     suite_world,

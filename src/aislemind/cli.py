@@ -418,7 +418,8 @@ def evaluate(
 
         from ._errors import InputError, ParameterError
         from .evaluation import evaluate_methods, standard_methods, suite_legs, thor_setup, write_evaluation_report
-        from .evaluation._suite import suite_world, summary_markdown
+        from .evaluation._report import summary_markdown
+        from .evaluation._suite import suite_world
 
         if split not in ("train", "test", "all"):
             raise ParameterError(f"--split must be train, test or all (got {split!r})")

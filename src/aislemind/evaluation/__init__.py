@@ -18,6 +18,7 @@ from ._baselines import CostDifference, GridValueIteration, ProgressRule
 from ._jps import jupedsim_legs
 from ._leg import Leg
 from ._metrics import FRACTIONS
+from ._report import write_evaluation_report
 from ._run import EvaluationTable, LegResult, evaluate_legs, replay_leg
 from ._stats import paired_bootstrap, verdict
 from ._suite import (
@@ -30,7 +31,6 @@ from ._suite import (
     standard_methods,
     suite_legs,
     thor_setup,
-    write_evaluation_report,
 )
 from ._thor import ThorData, load_thor, thor_legs
 from ._worlds import HELDOUT_WORLDS, heldout_legs
