@@ -97,14 +97,14 @@ def stage_times(eng, msgs, warm: int) -> dict[str, float]:
     wrap(_engine, "format_timestamp", "intention payload: timestamps")
     dump = _dump_fn()
     handle = getattr(eng, "handle_batch", None)
-    n_pose = 0
+    n_pose = n_out = 0
     total = 0.0
     t_dump = 0.0
     try:
         for i, (topic, payload) in enumerate(msgs):
             if i == warm:
                 spent.clear()
-                n_pose, total, t_dump = 0, 0.0, 0.0
+                n_pose, n_out, total, t_dump = 0, 0, 0.0, 0.0
             s = time.perf_counter()
             if handle is not None:
                 outs = handle([(topic, payload)])
@@ -118,6 +118,7 @@ def stage_times(eng, msgs, warm: int) -> dict[str, float]:
             total += e - s
             t_dump += e - m
             n_pose += topic.endswith("/pose")
+            n_out += len(outs)
     finally:
         for owner, name, f in patches:
             setattr(owner, name, f)
@@ -125,6 +126,7 @@ def stage_times(eng, msgs, warm: int) -> dict[str, float]:
     spent["routing, intention dict, the rest"] = total - sum(spent.values())
     res = {k: v / n_pose * 1e6 for k, v in spent.items()}
     res["total per pose"] = total / n_pose * 1e6
+    res["_intentions per pose"] = n_out / n_pose
     res["_engine_p50_us"] = float(np.median(eng.stats.engine_time)) * 1e6 if eng.stats.engine_time else float("nan")
     del service
     return res
