@@ -191,3 +191,26 @@ def test_an_all_nan_column_of_the_goal_of_the_moment_is_nan_without_warnings() -
         assert_allclose(tab.accuracy_now, [np.nan, 1.0], rtol=0, atol=0)
     assert np.isnan(tab.ms_per_update)  # nothing timed
     assert np.isnan(tab.commitment.irrational) and tab.commitment.true_goal == 1.0
+
+
+def test_an_update_that_compiles_a_kernel_is_not_timed(monkeypatch) -> None:
+    # the kernel count grows during the 4th update (as when numba compiles on first use)
+    from aislemind.evaluation import _run
+
+    calls = iter(range(100))
+    monkeypatch.setattr(_run, "_compiled_kernels", lambda: 7 if next(calls) < 4 else 8)
+    r = replay_leg(functools.partial(CostDifference, distance="euclidean"), _hall(), _legs()[0])
+    assert r.n_timed == 9  # 11 poses: the first is never timed, the compiling one neither
+    assert np.isfinite(r.seconds_per_update)
+
+
+def test_the_kernel_count_grows_when_a_kernel_is_compiled() -> None:
+    from aislemind.estimation import _jit
+    from aislemind.evaluation._run import _compiled_kernels
+
+    before = _compiled_kernels()
+    _jit.softmax(np.zeros(3, dtype=np.float32))  # a float32 specialisation nothing else uses
+    after = _compiled_kernels()
+    _jit.softmax(np.zeros(3, dtype=np.float32))
+    # compiled (with its helper, the first time on a machine) or loaded from numba's cache
+    assert after > before and _compiled_kernels() == after

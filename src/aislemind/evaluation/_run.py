@@ -117,6 +117,21 @@ class LegResult:
     n_timed: int = 0
 
 
+def _compiled_kernels() -> int:
+    """How many compiled specialisations the package's numba kernels hold (it grows when
+    a kernel is compiled, or loaded from the disk cache, on first use)."""
+    from ..estimation import _jit as est_jit
+    from ..graph import _jit as graph_jit
+    from ..maps import _sight_jit
+
+    return sum(
+        len(getattr(f, "signatures", ()))
+        for m in (est_jit, graph_jit, _sight_jit)
+        for f in vars(m).values()
+        if hasattr(f, "py_func")
+    )
+
+
 def replay_leg(
     factory: Factory, graph: VoronoiGraph, leg: Leg, fractions: Sequence[float] = FRACTIONS, *, on_error: str = "raise"
 ) -> LegResult:
@@ -125,7 +140,8 @@ def replay_leg(
     With ``on_error='record'`` an exception in ``update`` ends the leg there: the error
     is kept in ``LegResult.error`` and the leg is scored on the estimates made before it
     (the last one holds to the end). The default re-raises: a failing update is a bug.
-    The first update of the leg is not timed (``LegResult.seconds_per_update`` is warm).
+    The first update of the leg is not timed, nor any update that compiled one of the
+    numba kernels (``LegResult.seconds_per_update`` is warm).
     """
     if on_error not in ("raise", "record"):
         raise ParameterError(f"on_error must be 'raise' or 'record' (got {on_error!r})")
@@ -134,6 +150,7 @@ def replay_leg(
     spent = 0.0
     n_timed = 0
     error = None
+    compiled = _compiled_kernels()
     for k, (t, x, y, theta) in enumerate(leg.poses):
         robots = None if leg.robots is None else leg.robots[k]
         t_start = time.perf_counter()
@@ -145,9 +162,14 @@ def replay_leg(
             error = f"pose {k} (t={t:.2f} s): {type(exc).__name__}: {exc}"
             break
         finally:
-            if k > 0:  # the first call of a leg does one-off work (compilation, caches)
-                spent += time.perf_counter() - t_start
+            took = time.perf_counter() - t_start
+            now = _compiled_kernels()
+            # the first call of a leg does one-off work (caches), and a call that compiled
+            # a kernel (or loaded it from numba's disk cache) is not an update's cost
+            if k > 0 and now == compiled:
+                spent += took
                 n_timed += 1
+            compiled = now
         if e is not None:
             estimates.append(e)
     t0, t1 = leg.t0, leg.t1
