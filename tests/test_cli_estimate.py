@@ -25,7 +25,9 @@ def test_estimate_writes_one_row_per_update_and_reports_bad_rows(tmp_path, poses
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
     assert list(rows[0]) == ["t", "state", "p_north", "p_east", "p_south", "p_station", "p_unknown", "p_irrational"]
-    assert 50 <= len(rows) <= 61
+    # 60 good poses 0.14 m apart: an update every 0.2 m walked (min_step), i.e. every second pose
+    assert 27 <= len(rows) <= 31
+    assert f"{len(rows)} updates" in r.stdout and "moved under 0.2 m, no turn" in r.stdout
     for row in rows:
         total = sum(float(row[k]) for k in row if k.startswith("p_"))
         assert total == pytest.approx(1.0, abs=1e-5)
@@ -88,5 +90,5 @@ def test_poses_without_theta_take_the_heading_from_motion(tmp_path):
         r = run("estimate", "--map", "example", "--poses", str(poses), "-o", str(out))
         assert r.returncode == 0, r.stderr
         outs.append(out.read_text().splitlines())
-    assert len(outs[0]) > 50
+    assert len(outs[0]) > 25  # a header and an update every 0.2 m walked
     assert outs[0] == outs[1]

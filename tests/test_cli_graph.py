@@ -111,7 +111,7 @@ def test_robots_cut_edges(tmp_path):
     ("args", "pattern"),
     [
         (["estimate", "--bogus"], r"No such option: --bogus .*see 'aislemind estimate --help'"),
-        (["estimate", "--map", "lab"], r"Missing option '--poses'"),
+        (["estimate", "--map", "lab", "-o", "e.csv"], r"give --poses POSES.csv or --bag BAG --pose-topic TOPIC"),
         (["graph", "--map", "lab", "-o"], r"Option '-o' requires an argument"),
         (["fly"], r"No such command 'fly'"),
         (["graph", "--map", "lab", "--node-spacing", "wide", "-o", "g.json"], r"Invalid value for '--node-spacing'"),

@@ -52,3 +52,16 @@ def test_min_step_must_be_positive_or_null(bad):
     with pytest.raises(ParameterError, match="min_step"):
         Params.preset("default").replace(min_step=bad)
     assert Params.preset("default").replace(min_step=None).min_step is None
+
+
+def test_the_first_heading_seen_in_motion_is_no_turn(graph):
+    # without theta the heading comes from motion: the first one seen must not count as a
+    # turn from the unknown heading of the first pose, so the walk with headings given and
+    # the walk without them update at the same poses
+    p = Params.preset("default").replace(max_interval=None)
+    walk = [(0.1 * k, 3.0 + 0.14 * k, 10.0) for k in range(30)]  # east along the corridor
+    est_bare, est_head = Estimator(graph, p), Estimator(graph, p)
+    bare = [k for k, (t, x, y) in enumerate(walk) if est_bare.update(t, x, y) is not None]
+    headed = [k for k, (t, x, y) in enumerate(walk) if est_head.update(t, x, y, 0.0) is not None]
+    assert bare == headed
+    assert bare[0] == 2  # 0.28 m after the first pose

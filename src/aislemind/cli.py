@@ -266,9 +266,11 @@ def estimate(
             reports = []
             who = f"{name}: " if per_person else ""
             skipped = len(pose_data) - writer.count - quiet
+            ms = est.params.min_step
+            trigger = "same cell, no turn" if ms is None else f"moved under {ms:g} m, no turn"
             out.print(
                 f"estimate: {who}{len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
-                f"(same cell, no turn), {skipped} skipped or re-referenced (see the warnings) -> {dest}",
+                f"({trigger}), {skipped} skipped or re-referenced (see the warnings) -> {dest}",
                 markup=False,
             )
 

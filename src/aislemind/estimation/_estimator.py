@@ -84,7 +84,7 @@ class Estimator:
     >>> fp = am.load_map("example")
     >>> graph = am.build_graph(fp.grid, [am.Goal("north", 15.0, 16.5)], node_spacing=1.0)
     >>> est = Estimator(graph)
-    >>> out = [est.update(0.1 * k, 1.5, 2.0 + 0.14 * k, 1.5708) for k in range(20)]
+    >>> out = est.run([(0.1 * k, 1.5, 2.0 + 0.14 * k, 1.5708) for k in range(20)])
     >>> round(sum(out[-1].probabilities.values()), 6)
     1.0
     """
@@ -129,6 +129,7 @@ class Estimator:
         self._last_xy: NDArray[np.float64] | None = None  # last accepted pose (for headings from motion)
         self._last_t: float | None = None
         self._heading = 0.0
+        self._heading_known = False  # whether _heading was given or seen in motion
         self._ref: tuple[float, NDArray[np.float64], float, tuple[int, int]] | None = None  # t, l', θ', cell at the last update
         self._vf: dict[str, float] = {}
         self._window: deque[tuple[float, dict[str, float]]] = deque()
@@ -269,34 +270,40 @@ class Estimator:
             self.report.add("pose inside an obstacle (moved to the nearest free cell)")
             xy = np.asarray(q, float)
             cell = grid.cell_of(float(xy[0]), float(xy[1]))
+        known = theta_f is not None
         if theta_f is None:
             if self._last_xy is not None and np.hypot(*(xy - self._last_xy)) > 1e-6:
                 theta_f = math.atan2(xy[1] - self._last_xy[1], xy[0] - self._last_xy[0])
+                known = True
             else:
-                theta_f = self._heading
+                theta_f, known = self._heading, self._heading_known
         theta_f = float(wrap_angle(theta_f))
         t_prev = self._last_t
-        self._last_t, self._last_xy, self._heading = t, xy, theta_f
+        self._last_t, self._last_xy, self._heading, self._heading_known = t, xy, theta_f, known
         self._apply_schedule(t_prev, t)
+        # the reference keeps NaN for a heading nobody gave and no motion showed yet: the
+        # first heading seen is then no turn
+        th_ref = theta_f if known else math.nan
 
         if self._ref is None:
-            self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+            self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
             return None
         t_ref, l_prev, th_prev, cell_prev = self._ref
         due = p.max_interval is not None and t - t_ref >= p.max_interval
         stepped = cell != cell_prev if p.min_step is None else math.hypot(xy[0] - l_prev[0], xy[1] - l_prev[1]) >= p.min_step
-        if not stepped and not due and abs(float(wrap_angle(theta_f - th_prev))) <= p.trigger_turn:
+        turned = not math.isnan(th_prev) and abs(float(wrap_angle(theta_f - th_prev))) > p.trigger_turn
+        if not stepped and not due and not turned:
             return None
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")
-            self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+            self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
             return None
         result = self._validate(xy, theta_f, l_prev)
         if result is None:
             self.report.add("pose with no Voronoi node in sight (skipped)")
             return None
         v, defined = result
-        self._ref = (t, xy, theta_f, cell)  # type: ignore[assignment]
+        self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
         return self._observe(t, t - t_ref, v, defined, float(np.hypot(*(xy - l_prev))))
 
     # -- motion validation: association, distances, alternatives, v ------------------------
