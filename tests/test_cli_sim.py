@@ -97,6 +97,31 @@ def test_plot_and_render_commands(tmp_path):
     proc = run("render", sim, "--estimates", est, "-o", tmp_path / "a.gif", "--speedup", "4", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "a.gif").stat().st_size > 10_000
+    assert "rendering" not in proc.stderr  # piped: no progress bar
+    # on a terminal the long run shows one (stderr on a pseudo-terminal)
+    import os
+    import pty
+    import subprocess
+
+    from _cli import EXE
+
+    leader, follower = pty.openpty()
+    cmd = [str(EXE), "render", str(sim), "-o", str(tmp_path / "b.gif"), "--speedup", "4"]
+    env = {**os.environ, "COLUMNS": "100", "TERM": "xterm"}
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=follower, cwd=tmp_path, env=env) as proc2:
+        os.close(follower)
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            seen += chunk
+        assert proc2.wait(timeout=300) == 0
+    os.close(leader)
+    assert b"rendering" in seen
 
 
 def test_plot_and_render_errors(tmp_path):

@@ -282,9 +282,10 @@ def _file_safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "person"
 
 
-def _progress(items, total: int, label: str):
-    """Iterate with a progress bar on a terminal (stderr), silently otherwise."""
-    if not err.is_terminal or total < 2000:
+def _progress(items, total: int, label: str, *, min_total: int = 2000, every: int = 200):
+    """Iterate with a progress bar on a terminal (stderr), silently otherwise (piped, or
+    fewer than ``min_total`` items); the bar moves every ``every`` items."""
+    if not err.is_terminal or total < min_total:
         yield from items
         return
     from rich.progress import Progress
@@ -293,7 +294,7 @@ def _progress(items, total: int, label: str):
         task = bar.add_task(label, total=total)
         for i, item in enumerate(items):
             yield item
-            if i % 200 == 0:
+            if i % every == 0:
                 bar.update(task, completed=i)
 
 
@@ -355,7 +356,10 @@ def render(
         output.parent.mkdir(parents=True, exist_ok=True)
         graph_ = run.pop("graph")
         title_ = run.pop("title")
-        save_animation(graph_, output, estimates=series, title=title_, fps=fps, speedup=speedup, **run)
+        save_animation(
+            graph_, output, estimates=series, title=title_, fps=fps, speedup=speedup,
+            progress=lambda frames: _progress(frames, len(frames), "rendering", min_total=1, every=1), **run,
+        )
         out.print(f"render: {len(run['t'])} poses -> {output}", markup=False)
 
 

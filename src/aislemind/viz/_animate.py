@@ -9,7 +9,7 @@ its trail. Right: the current probability of each goal, of *unknown* and of
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -43,6 +43,7 @@ def save_animation(
     trail: float = 15.0,
     title: str | None = None,
     dpi: int = 72,
+    progress: Callable[[Sequence[float]], Iterable[float]] | None = None,
 ) -> Path:
     """Write a GIF of a run.
 
@@ -228,8 +229,9 @@ def save_animation(
 
     path = Path(path)
     writer = PillowWriter(fps=fps)  # type: ignore[arg-type]  # matplotlib takes any positive number
+    frames = frame_times if progress is None else progress(frame_times)
     with writer.saving(fig, str(path), dpi):
-        for tf in frame_times:
+        for tf in frames:
             draw(float(tf))
             writer.grab_frame()
     plt.close(fig)
