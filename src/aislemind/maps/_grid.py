@@ -116,7 +116,8 @@ class OccupancyGrid:
         """
         p = np.asarray(xy, dtype=float)
         if self.origin[2] == 0.0:  # the usual map (a hot path: a few calls per estimator update)
-            return (p[..., ::-1] - self._origin_yx) / self.resolution
+            with np.errstate(over="ignore", invalid="ignore"):  # points near 1e308: inf, far outside
+                return (p[..., ::-1] - self._origin_yx) / self.resolution
         ox, oy, _ = self.origin
         dx = p[..., 0] - ox
         dy = p[..., 1] - oy
