@@ -9,7 +9,7 @@ import pytest
 
 from _cli import run as run_cli
 
-METHODS = 8
+METHODS = 10  # the estimator's four presets, four tuned baselines, two one-line rules
 
 
 def run(*args, cwd):
