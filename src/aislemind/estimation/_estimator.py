@@ -21,7 +21,7 @@ from ..io import SkipReport
 from . import _jit
 from ._estimate import Estimate
 from ._hmm import IntentionHMM
-from ._kernels import emission, wrap_angle
+from ._kernels import emission
 from ._params import Params
 
 __all__ = ["Estimator"]
@@ -32,8 +32,13 @@ _SWAY = 0.1  # metres: a move this much away from a goal still counts as standin
 # robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
     {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
-     "_node_buckets", "_fields", "_field_cache"}
+     "_node_buckets", "_fields", "_field_cache", "_scheduled"}
 )
+
+
+def _wrap(a: float) -> float:
+    """:func:`wrap_angle` of one float, without numpy (the same operations, the same result)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _is_points(robots: object) -> bool:
@@ -143,6 +148,8 @@ class Estimator:
         # distances are (a new graph, for a goal added live, takes the positions along)
         self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
+        # goals that join or leave at set times: checked on every pose only when there are any
+        self._scheduled = any(g.added_at is not None or g.removed_at is not None for g in graph.goals)
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
         self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
         self._node_buckets = bucket_points(graph.node_xy, 2.0 * max(self.params.node_spacing or 1.0, graph.grid.resolution))
@@ -272,15 +279,19 @@ class Estimator:
             cell = grid.cell_of(float(xy[0]), float(xy[1]))
         known = theta_f is not None
         if theta_f is None:
-            if self._last_xy is not None and np.hypot(*(xy - self._last_xy)) > 1e-6:
-                theta_f = math.atan2(xy[1] - self._last_xy[1], xy[0] - self._last_xy[0])
+            last = self._last_xy
+            if last is not None and math.hypot(xy[0] - last[0], xy[1] - last[1]) > 1e-6:
+                theta_f = math.atan2(xy[1] - last[1], xy[0] - last[0])
                 known = True
             else:
                 theta_f, known = self._heading, self._heading_known
-        theta_f = float(wrap_angle(theta_f))
+        theta_f = _wrap(theta_f)
         t_prev = self._last_t
         self._last_t, self._last_xy, self._heading, self._heading_known = t, xy, theta_f, known
-        self._apply_schedule(t_prev, t)
+        if self._scheduled:
+            self._apply_schedule(t_prev, t)
+        else:
+            self._ensure_hmm(t)
         # the reference keeps NaN for a heading nobody gave and no motion showed yet: the
         # first heading seen is then no turn
         th_ref = theta_f if known else math.nan
@@ -291,7 +302,7 @@ class Estimator:
         t_ref, l_prev, th_prev, cell_prev = self._ref
         due = p.max_interval is not None and t - t_ref >= p.max_interval
         stepped = cell != cell_prev if p.min_step is None else math.hypot(xy[0] - l_prev[0], xy[1] - l_prev[1]) >= p.min_step
-        turned = not math.isnan(th_prev) and abs(float(wrap_angle(theta_f - th_prev))) > p.trigger_turn
+        turned = not math.isnan(th_prev) and abs(_wrap(theta_f - th_prev)) > p.trigger_turn
         if not stepped and not due and not turned:
             return None
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:

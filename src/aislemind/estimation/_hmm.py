@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -96,7 +98,7 @@ class IntentionHMM:
             raise ParameterError(f"{g} goals need 1 - g*beta - gamma >= 0 (got {1.0 - g * beta - gamma:.3g})")
         b = np.asarray(emission, dtype=float)
         new, psi = _jit.hmm_step(self._log, b, alpha, beta, gamma, delta, self.floor, self.mode == "viterbi")
-        if not np.isfinite(new).any():
+        if not math.isfinite(new[0]) and not np.isfinite(new).any():  # underflow leaves every entry -inf
             raise NumericalError("the HMM belief underflowed to zero; raise emission_floor")
         self._log = new
         self._history.append(self._labels, psi, True)
