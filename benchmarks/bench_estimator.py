@@ -157,20 +157,24 @@ def run() -> list[dict]:
         Estimator(g, params)  # the one-off work per graph: visibility rasters, walking and path distances
         setup = time.perf_counter() - t0
         passes = []
+        full = []  # the calls that updated (returned an estimate)
         for _ in range(3):  # three walks, each with a fresh estimator: the spread shows the machine's noise
             est = Estimator(g, params)
             times = []
             for pose, robots in zip(poses, frames):
                 s = time.perf_counter()
-                est.update(*pose, robots)
+                e = est.update(*pose, robots)
                 times.append(time.perf_counter() - s)
+                if e is not None:
+                    full.append(times[-1])
             passes.append(np.array(times[1:]))
         times = np.concatenate(passes)
         walks = ", ".join(f"{np.median(t) * 1e3:.3g}" for t in passes)
         rows.append({"section": SECTION, "case": f"preset {preset} ({g.n_nodes} nodes)", "metric": "update time",
                      "median": float(np.median(times)) * 1e3, "p99": float(np.percentile(times, 99)) * 1e3, "unit": "ms",
                      "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est._dist.recomputations} distance "
-                             f"recomputations each); medians per walk {walks} ms; target <= 0.5 ms median (default)"})
+                             f"recomputations each); medians per walk {walks} ms; the calls that update: median "
+                             f"{np.median(full) * 1e3:.3g} ms, p99 {np.percentile(full, 99) * 1e3:.3g} ms; target <= 0.5 ms median (default)"})
         rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",
                      "median": setup, "unit": "s",
                      "note": "default: walking distance fields (5 goals, fast marching at 5 cm) and path distances; "
