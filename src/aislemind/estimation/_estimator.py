@@ -297,7 +297,7 @@ class Estimator:
         th_ref = theta_f if known else math.nan
 
         if self._ref is None:
-            self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
+            self._ref = (t, xy, th_ref, cell)
             return None
         t_ref, l_prev, th_prev, cell_prev = self._ref
         due = p.max_interval is not None and t - t_ref >= p.max_interval
@@ -307,14 +307,14 @@ class Estimator:
             return None
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")
-            self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
+            self._ref = (t, xy, th_ref, cell)
             return None
         result = self._validate(xy, theta_f, l_prev)
         if result is None:
             self.report.add("pose with no Voronoi node in sight (skipped)")
             return None
         v, defined = result
-        self._ref = (t, xy, th_ref, cell)  # type: ignore[assignment]
+        self._ref = (t, xy, th_ref, cell)
         return self._observe(t, t - t_ref, v, defined, float(np.hypot(*(xy - l_prev))))
 
     # -- motion validation: association, distances, alternatives, v ------------------------
@@ -438,9 +438,7 @@ class Estimator:
     def _detour(self, idx: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
         """(K, g) extra path length robots force from each node (``inf`` where they cut a goal off,
         and where a node never reached the goal)."""
-        with np.errstate(invalid="ignore"):
-            detour = self._dist.matrix[idx[:, None], cols] - self._dist.free_matrix[idx[:, None], cols]
-        return np.where(np.isnan(detour), np.inf, detour)
+        return self._dist.detour[idx[:, None], cols]
 
     def _sight(self, rc: NDArray[np.float64], spread: float, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
         """(P, K) which of the nodes ``idx`` each position sees, from the positions' continuous

@@ -129,12 +129,26 @@ class PathDistances:
         self._matrix = self._solve(self._blocked)
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         self.recomputations = 0
+        self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
 
     # -- queries ---------------------------------------------------------------
     @property
     def matrix(self) -> NDArray[np.float64]:
         """(n_nodes, n_goals) path distances, metres; ``inf`` where a goal is cut off."""
         return self._matrix
+
+    @property
+    def detour(self) -> NDArray[np.float64]:
+        """(n_nodes, n_goals) extra path length robots force, ``matrix - free_matrix``, metres;
+        ``inf`` where they cut a goal off (and where a node never reached it). Computed once
+        per change of the distances, for every estimator that shares them."""
+        if self._detour is None or self._detour[0] is not self._matrix:
+            with np.errstate(invalid="ignore"):
+                d = self._matrix - self.free_matrix
+            d = np.where(np.isnan(d), np.inf, d)
+            d.setflags(write=False)
+            self._detour = (self._matrix, d)
+        return self._detour[1]
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
