@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
+import aislemind as am
 from _worlds import FORK_GOALS, fork_layout, graph_for, walk
 from aislemind import InputError
 from aislemind.estimation import Estimator, Params
@@ -73,3 +74,25 @@ def test_run_refuses_a_frame_count_that_does_not_match(graph):
     rows = np.array(walk([(3, 10), (11, 10)]))
     with pytest.raises(InputError, match="robot frames for"):
         Estimator(graph, PARAMS).run(rows, [None, np.zeros((1, 2))])
+
+
+def test_position_heading_distances_and_walking_distance(graph):
+    est = Estimator(graph, PARAMS)
+    assert est.position is None and est.heading is None
+    est.update(0.0, 3.0, 10.0)  # no theta, no motion yet: the heading is unknown
+    assert est.heading is None
+    est.update(0.1, 3.2, 10.0)
+    assert est.position == pytest.approx([3.2, 10.0]) and est.heading == pytest.approx(0.0)
+    est.position[0] = 99.0  # a copy: the estimator's own pose stays
+    assert est.position[0] == pytest.approx(3.2)
+    assert est.distances is est.spawn().distances  # shared
+    gid = graph.goal_ids[0]
+    g = graph.goals[0]
+    # at the goal the walking distance is 0; from a point in sight, never shorter than the straight line
+    assert est.walking_distance(gid, (g.x, g.y)) == pytest.approx(0.0, abs=graph.grid.resolution)  # bilinear: within a cell
+    d = est.walking_distance(gid, [[3.0, 10.0], [3.2, 10.0]])
+    assert d.shape == (2,) and np.all(d >= np.hypot(g.x - 3.2, g.y - 10.0) - 0.05)
+    with pytest.raises(am.GoalError, match="no goal"):
+        est.walking_distance("nowhere", (3.0, 10.0))
+    with pytest.raises(am.ParameterError, match="distance='field'"):
+        Estimator(graph, Params.preset("paper")).walking_distance(gid, (3.0, 10.0))

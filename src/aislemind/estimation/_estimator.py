@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._buckets import bucket_points
-from .._errors import GoalError, InputError
+from .._errors import GoalError, InputError, ParameterError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph, walking_distance_field
@@ -184,6 +184,35 @@ class Estimator:
         # the cache keeps views of the stack's rows, so each field is held once
         self._field_cache = {(g.x, g.y): stack[i] for i, g in enumerate(graph.goals)}
         return stack
+
+    @property
+    def position(self) -> NDArray[np.float64] | None:
+        """The last accepted pose's position (2,), metres (moved to the nearest free cell when it
+        was slightly inside an obstacle); None before any pose."""
+        return None if self._last_xy is None else self._last_xy.copy()
+
+    @property
+    def heading(self) -> float | None:
+        """The last accepted pose's heading, radians (given, or from the motion); None while
+        neither is known."""
+        return self._heading if self._heading_known else None
+
+    @property
+    def distances(self) -> PathDistances:
+        """The robot-cut path distances on the graph (shared with estimators made by :meth:`spawn`)."""
+        return self._dist
+
+    def walking_distance(self, goal_id: str, xy: ArrayLike) -> NDArray[np.float64]:
+        """Walking distance from points (..., 2) to a goal of the graph, metres, read from the
+        goal's distance field (the default ``distance='field'`` only; robots not counted)."""
+        if self.params.distance != "field":
+            raise ParameterError(f"walking distances need distance='field' (this estimator uses {self.params.distance!r})")
+        if goal_id not in self._goal_col:
+            raise GoalError(f"no goal {goal_id!r} in the graph")
+        pts = np.asarray(xy, dtype=float)
+        rc = self.graph.grid.world_to_continuous(pts.reshape(-1, 2))
+        col = np.array([self._goal_col[goal_id]], dtype=np.intp)
+        return field_sample(self._fields, col, rc)[:, 0].reshape(pts.shape[:-1])
 
     @property
     def active_goals(self) -> tuple[str, ...]:
