@@ -14,13 +14,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
 from rich.console import Console
 
 from ._errors import AislemindError, GoalError, ParameterError
+
+if TYPE_CHECKING:
+    from .io import RobotStream, RobotTrack
 
 app = typer.Typer(
     add_completion=False,
@@ -132,6 +135,7 @@ def graph(
         from .maps import load_map
 
         check_number("--at", at, error=ParameterError)
+        v: float | None
         for name, v in (("--goal-tolerance", goal_tolerance), ("--robot-radius", robot_radius), ("--worker-width", worker_width)):
             check_number(name, v, lo=0, error=ParameterError)
         for name, v in (("--node-spacing", node_spacing), ("--resolution", resolution)):
@@ -202,6 +206,7 @@ def estimate(
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
         prepare_output(output, poses, robots, bag, graph_file, what="estimates")
+        track: RobotTrack | RobotStream | None
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
             from .io._bag import read_bag
@@ -458,7 +463,7 @@ def evaluate(
         def log(msg: str) -> None:
             err.print(f"  {msg}", markup=False)
 
-        run = {"workers": workers, "cluster": cluster}
+        run: dict[str, Any] = {"workers": workers, "cluster": cluster}
         methods = standard_methods()
         sections = []
         chance: dict[str, float] = {}
@@ -609,7 +614,7 @@ def main(argv: list[str] | None = None) -> int:
         if type(exc).__name__ == "NoArgsIsHelpError":
             exc.show()  # type: ignore[attr-defined]
         else:
-            hint = f" (see '{exc.ctx.command_path} --help')" if getattr(exc, "ctx", None) is not None else ""
+            hint = f" (see '{exc.ctx.command_path} --help')" if getattr(exc, "ctx", None) is not None else ""  # type: ignore[attr-defined]
             err.print(f"aislemind: error: {exc.format_message()}{hint}", markup=False)  # type: ignore[attr-defined]
         return exc.exit_code  # type: ignore[attr-defined]
     except click_exception as exc:

@@ -385,7 +385,7 @@ def _noise_name(noise: Any) -> str:
     from ..twin import PoseNoise
 
     for name in ("none", "vr", "hololens"):
-        if noise == PoseNoise.preset(name):  # type: ignore[arg-type]
+        if noise == PoseNoise.preset(name):
             return name
     return "custom"
 

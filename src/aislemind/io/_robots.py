@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,7 +128,7 @@ class RobotStream:
         self.close()
 
 
-def _lines(path: Path) -> Iterator[tuple[int, str | None]]:
+def _lines(path: Path) -> Iterator[tuple[int, str]]:
     """(line number, text) of each line, read in pieces of at most :data:`MAX_LINE` bytes;
     the text is the marker ``_TOO_LONG`` or ``_NOT_UTF8`` for a line that cannot be read."""
     with open_input(path, "robots file") as fh:
@@ -199,7 +199,7 @@ def _parsed(path: Path, report: SkipReport) -> Iterator[tuple[float, tuple[int, 
         yield t, (lineno, frame, tuple(names))
 
 
-def _frames(path: Path, report: SkipReport) -> Iterator[tuple[float, NDArray[np.float64], tuple[str, ...]]]:
+def _frames(path: Path, report: SkipReport) -> Generator[tuple[float, NDArray[np.float64], tuple[str, ...]], None, None]:
     """The good frames of a robots file, lazily: (t, (k, 2) positions, ids)."""
     last = -math.inf
     for t, (lineno, frame, names) in skip_time_outliers(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -78,7 +79,7 @@ class OccupancyGrid:
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, cols) of the grid."""
-        return self.free.shape  # type: ignore[return-value]
+        return self.free.shape
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -93,7 +94,8 @@ class OccupancyGrid:
         large canvas of unknown space is shown at the arena's size. Any yaw is taken into
         account (the box holds the rotated map's mapped cells)."""
         known = ~self.unknown if self.unknown is not None else np.ones(self.shape, bool)
-        rows_any, cols_any = known.any(axis=1), known.any(axis=0)
+        # a 2-D array reduced along one axis: an array (numpy's stubs also allow a scalar)
+        rows_any, cols_any = cast(NDArray[np.bool_], known.any(axis=1)), cast(NDArray[np.bool_], known.any(axis=0))
         if not rows_any.any():
             r0, r1, c0, c1 = 0, self.shape[0], 0, self.shape[1]
         else:

@@ -6,7 +6,7 @@ import math
 import re
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
@@ -152,7 +152,7 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     values = [_as_number(v) for v in origin]
     if any(v is None for v in values):
         raise MapError(f"{path}: field 'origin' must hold numbers (got {cut(origin)})")
-    origin_t = tuple(values) + ((0.0,) if len(origin) == 2 else ())
+    origin_t = cast(tuple[float, ...], tuple(values)) + ((0.0,) if len(origin) == 2 else ())  # no None: checked above
     if not all(np.isfinite(origin_t)):
         raise MapError(f"{path}: field 'origin' must be finite (got {cut(origin)})")
     negate = _field(doc, "negate", path, 0)

@@ -340,6 +340,7 @@ class Engine:
             raise Rejected("goal_not_on_floor")
         if cur is None and len(self.wanted) >= self.params.max_goals:
             raise Rejected("too_many_goals")
+        assert msg.x is not None and msg.y is not None  # a goal not removed has both
         self.wanted[gid] = Goal(gid, float(msg.x), float(msg.y))
 
     # -- robots ----------------------------------------------------------------------

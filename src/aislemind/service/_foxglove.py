@@ -31,13 +31,15 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._errors import ParameterError
 
 if TYPE_CHECKING:
+    import asyncio
+
     from ._engine import Engine, Outgoing
 
 __all__ = ["DEFAULT_PORT", "FoxgloveBridge", "parse_host_port"]
@@ -103,7 +105,7 @@ class FoxgloveBridge:
         self.period = 1.0 / rate
         self._last = -math.inf
         self._dirty = True
-        self._trailing = None
+        self._trailing: asyncio.TimerHandle | None = None
         self.ctx = foxglove.Context()
         self.map = GridChannel("/map", context=self.ctx)
         self.graph = SceneUpdateChannel("/graph", context=self.ctx)
@@ -113,7 +115,7 @@ class FoxgloveBridge:
         self.robots_json = foxglove.Channel("/aislemind/robots", schema=_ROBOTS_SCHEMA, context=self.ctx)
         self.workers_json = foxglove.Channel("/aislemind/workers", schema=_WORKERS_SCHEMA, context=self.ctx)
         self.goals_json = foxglove.Channel("/aislemind/goals", schema=_GOALS_SCHEMA, context=self.ctx)
-        self._static: dict[str, tuple[object, object]] = {}
+        self._static: dict[str, tuple[Any, object]] = {}  # topic: (its channel, of one of three classes; message)
         self._build_static()
         try:
             self.server = foxglove.start_server(name=f"aislemind {engine.config.site}", host=host, port=port,
@@ -312,7 +314,7 @@ class FoxgloveBridge:
                 if xy is None:
                     continue
                 x, y = float(xy[0]), float(xy[1])
-                th = w.est._heading
+                th: float | None = w.est._heading
                 th = float(th) if th is not None and math.isfinite(th) else None
                 last = eng.latest.get(wid)
                 state, p = "unknown", None

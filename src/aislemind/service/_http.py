@@ -42,6 +42,9 @@ from .._errors import GoalError, ParameterError
 from ._messages import RESERVED_GOAL_IDS
 
 if TYPE_CHECKING:
+    import uvicorn
+
+    from ..estimation import Estimator
     from ._engine import Engine
     from ._mqtt import BrokerSettings, Service
 
@@ -320,10 +323,10 @@ class Dashboard:
         self.frames_dropped = 0
         self.frame_seconds = 0.0
         self._graph_version = 0
-        self._template = None
+        self._template: Estimator | None = None
         self._png: bytes | None = None
         self._map: dict | None = None
-        self._server = None
+        self._server: uvicorn.Server | None = None
         self._sock: socket.socket | None = None
         self._port: int | None = None
         self._wcache: dict[str, tuple[tuple, str]] = {}  # worker id: ((last pose, headerId), its JSON)
@@ -736,6 +739,7 @@ class Dashboard:
             access_log=False, timeout_graceful_shutdown=2,
         )
         self._server = server = _Server(config)
+        assert self._sock is not None  # bound just above
         serving = asyncio.create_task(server.serve(sockets=[self._sock]))
         ticker = asyncio.create_task(self._broadcast())
         stopper = asyncio.create_task(stop.wait())

@@ -11,7 +11,9 @@ import json
 import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from types import ModuleType
 
+_orjson: ModuleType | None
 try:  # a fast JSON parser (Apache-2.0 OR MIT); the standard library's when it is missing
     import orjson as _orjson
 except ImportError:  # pragma: no cover - orjson is a dependency

@@ -18,6 +18,8 @@ import ssl
 import time
 import uuid
 from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
 from urllib.parse import urlsplit
 
 from .._errors import ParameterError
@@ -129,6 +131,7 @@ def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, cli
     )
 
 
+_orjson: ModuleType | None
 try:  # a fast JSON serialiser (Apache-2.0 OR MIT); the standard library's when it is missing
     import orjson as _orjson
 except ImportError:  # pragma: no cover - orjson is a dependency
@@ -222,6 +225,7 @@ class Service:
         consume = asyncio.create_task(self._consume(client))
         ticker = asyncio.create_task(self._ticker(client))
         stopper = asyncio.create_task(stop.wait())
+        t: asyncio.Task[Any]
         try:
             done, _ = await asyncio.wait({consume, ticker, stopper}, return_when=asyncio.FIRST_COMPLETED)
         finally:

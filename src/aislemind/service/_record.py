@@ -46,6 +46,11 @@ from .._errors import InputError, ParameterError
 from ._messages import MAX_PAYLOAD, format_timestamp
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import BinaryIO
+
+    from mcap.writer import Writer
+
     from ..graph import Goal
     from ._engine import Engine, Outgoing
 
@@ -148,7 +153,7 @@ def grid_to_npz(grid) -> bytes:
     }
     if grid.unknown is not None:
         arrays["unknown"] = np.asarray(grid.unknown, dtype=bool)
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stub: a ** dict could fill its allow_pickle: bool
     return buf.getvalue()
 
 
@@ -200,6 +205,7 @@ def _strict_loads(payload: bytes) -> object:
     return json.loads(payload, parse_constant=_refuse)
 
 
+_loads: Callable[[bytes], object]
 try:  # orjson (if installed) is strict already and several times faster
     from orjson import loads as _loads
 except ImportError:  # pragma: no cover - orjson is optional
@@ -268,8 +274,8 @@ class Recorder:
         self._last_ns = 0
         self.flush_seconds = flush_seconds
         self._flushed_ns = 0
-        self._writer = None
-        self._stream = None
+        self._writer: Writer | None = None
+        self._stream: BinaryIO | None = None
         self._floorplan = grid_to_npz(engine.grid)
         self._open()
 
@@ -352,26 +358,26 @@ class Recorder:
         path = segment_path(self.path, index)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = path.open("wb")
+            self._stream = stream = path.open("wb")
         except OSError as exc:
             if index == 1:  # at start: the command line's fault, one line
                 raise InputError(f"{path}: cannot write the recording ({exc.strerror or exc})") from None
             raise
         self._chunk_size = max(4096, min(1024 * 1024, self.max_bytes // 16))
-        self._writer = Writer(
-            self._stream, chunk_size=self._chunk_size,
+        self._writer = writer = Writer(
+            stream, chunk_size=self._chunk_size,
             compression=CompressionType.ZSTD if self.compression else CompressionType.NONE,
         )
-        self._writer.start(profile="", library="aislemind")
-        self._writer.add_metadata("aislemind.recording", self._metadata(index))
+        writer.start(profile="", library="aislemind")
+        writer.add_metadata("aislemind.recording", self._metadata(index))
         t = self.now_ns()
-        self._writer.add_attachment(create_time=t, log_time=t, name="floorplan.npz", media_type="application/x-npz",
-                                    data=self._floorplan)
+        writer.add_attachment(create_time=t, log_time=t, name="floorplan.npz", media_type="application/x-npz",
+                              data=self._floorplan)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._summary_reserve = 1024
         self._pending = 0
-        self._size_seen = self._stream.tell()
+        self._size_seen = stream.tell()
         self._chunks = 0
         self._file_messages = 0
         self._flushed_ns = self._last_ns
@@ -392,6 +398,8 @@ class Recorder:
         cid = self._channels.get(topic)
         if cid is not None:
             return cid
+        writer = self._writer
+        assert writer is not None  # called by _write only, with a file open
         if callable(schema):
             schema = schema(topic)
         sid = 0
@@ -400,10 +408,10 @@ class Recorder:
             sid = self._schemas.get(name, 0)
             if not sid:
                 data = json.dumps(doc).encode()
-                sid = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
+                sid = writer.register_schema(name=name, encoding="jsonschema", data=data)
                 self._schemas[name] = sid
                 self._summary_reserve += len(data) + len(name) + 32  # repeated in the summary
-        cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        cid = writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
         self._channels[topic] = cid
         # the channel repeated in the summary, its count in the statistics, its index per chunk
         self._summary_reserve += 2 * len(topic) + 64
@@ -424,6 +432,7 @@ class Recorder:
             if t - self._flushed_ns >= self.flush_seconds * 1e9:  # a killed service loses at most this much
                 self._writer.flush()
                 self._flushed_ns = t
+            assert self._stream is not None  # open whenever the writer is
             size = self._stream.tell()
             if size != self._size_seen:  # a chunk went out (the message just added included)
                 self._size_seen, self._pending = size, 0
@@ -447,6 +456,7 @@ class Recorder:
     def _finish(self) -> None:
         if self._writer is not None:
             self._writer.finish()
+            assert self._stream is not None  # open whenever the writer is
             self._stream.close()
             self._writer = None
 

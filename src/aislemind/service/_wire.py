@@ -24,7 +24,7 @@ import contextlib
 import socket
 import ssl
 import uuid
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import aiomqtt
 import paho.mqtt.client as mqtt
@@ -282,7 +282,7 @@ class WireClient:
             with contextlib.suppress(Exception):
                 c._sock_close()
             raise BrokerError(f"cannot connect to {self.host}:{self.port}: {exc}") from exc
-        raw = c.socket()
+        raw = cast(socket.socket, c.socket())  # TCP (or TLS) transport: a socket once connected
         with contextlib.suppress(OSError):
             # small messages go out at once (Nagle and the peer's delayed ACK hold them ~40 ms)
             raw.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -319,22 +319,27 @@ class WireClient:
         while not self._inbox:
             if self._failure is not None:
                 raise self._failure
-            self._ready.clear()
-            await self._ready.wait()
+            ready = self._ready
+            assert ready is not None  # set by connect()
+            ready.clear()
+            await ready.wait()
         batch, self._inbox = self._inbox, []
         return batch
 
     def _on_readable(self) -> None:
+        wire, ready = self._wire, self._ready
+        assert wire is not None and ready is not None  # the reader is added by connect(), after both
         try:
-            self._wire.pump(self._paho_read)
+            wire.pump(self._paho_read)
         except Exception as exc:  # noqa: BLE001 - a read failing: the connection is unusable
             self._fail(exc)
         if self._inbox:
-            self._ready.set()
+            ready.set()
 
     def _paho_read(self) -> None:
         """Let paho read the packets queued for it (CONNACK, SUBACK, PUBACK, QoS 1 messages, the end)."""
         c, w = self._client, self._wire
+        assert w is not None  # called from _on_readable only
         while w.paho_pending() or (w.eof and not w.closed):
             rc = c.loop_read()
             if rc != mqtt.MQTT_ERR_SUCCESS or (w.eof and not w.paho_pending()):
@@ -391,6 +396,7 @@ class WireClient:
         rc, mid = self._client.subscribe(topics)
         if rc != mqtt.MQTT_ERR_SUCCESS:
             raise BrokerError(f"subscribe failed ({mqtt.error_string(rc)})")
+        assert mid is not None  # paho gives a message id whenever the subscribe succeeded
         fut = self._pending[mid] = self._loop.create_future()
         try:
             await self._wait(fut)

@@ -43,7 +43,7 @@ def save_animation(
     trail: float = 15.0,
     title: str | None = None,
     dpi: int = 72,
-    progress: Callable[[Sequence[float]], Iterable[float]] | None = None,
+    progress: Callable[[NDArray[np.float64]], Iterable[float]] | None = None,
 ) -> Path:
     """Write a GIF of a run.
 
