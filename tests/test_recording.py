@@ -252,9 +252,17 @@ def test_recording_bad_files_one_line(lab1, tmp_path):
         assert r.returncode == 2, (name, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("aislemind: error: ") and text in lines[0], (name, r.stderr)
-    # cut short (a killed recorder) or damaged in the middle: a warning, what came before replays
+    # cut short (a killed recorder) or damaged in the middle of a chunk: a warning, what came
+    # before replays (damage is found by the chunk's CRC and its compression; 64 zero bytes
+    # between two records would read as unknown records, which MCAP readers skip)
+    from mcap.reader import make_reader
+
+    with rec.files[0].open("rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    mid = chunks[len(chunks) // 2]
+    at = mid.chunk_start_offset + mid.chunk_length // 2
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
-    (tmp_path / "dmg.mcap").write_bytes(data[: len(data) // 2] + bytes(64) + data[len(data) // 2 + 64:])
+    (tmp_path / "dmg.mcap").write_bytes(data[:at] + bytes(64) + data[at + 64:])
     full = replay(rec.files[0])
     for name in ("cut", "dmg"):
         r = subprocess.run([str(EXE), "replay", str(tmp_path / f"{name}.mcap")], capture_output=True, text=True, timeout=60)
@@ -264,6 +272,13 @@ def test_recording_bad_files_one_line(lab1, tmp_path):
             part = replay(tmp_path / f"{name}.mcap")
         assert 0 < len(part.intentions) < len(full.intentions)
         assert_same_intentions(part.intentions, full.intentions[: len(part.intentions)])
+    # cut exactly between two records (after a middle chunk and its message indexes): still
+    # a recording that ends early
+    at = mid.chunk_start_offset + mid.chunk_length + mid.message_index_length
+    (tmp_path / "clean-cut.mcap").write_bytes(data[:at])
+    with pytest.warns(UserWarning, match="ends early"):
+        part = replay(tmp_path / "clean-cut.mcap")
+    assert 0 < len(part.intentions) < len(full.intentions)
 
 
 def test_recording_settings_and_max_bytes_checked(lab1, tmp_path):

@@ -100,7 +100,7 @@ def _records(path: Path) -> Iterator[Any]:
     with fh:
         n = 0
         try:
-            for rec in StreamReader(fh, record_size_limit=1 << 30).records:
+            for rec in StreamReader(fh, validate_crcs=True, record_size_limit=1 << 30).records:
                 if isinstance(rec, DataEnd):
                     return
                 n += 1
@@ -112,6 +112,12 @@ def _records(path: Path) -> Iterator[Any]:
             warnings.warn(f"{path}: recording ends early or is damaged after {n} records ({what}); "
                           "replayed what came before", AislemindWarning, stacklevel=2)
             return
+        # the records ran out cleanly between two of them, but a closed recording ends with
+        # its DataEnd record: this one was cut short there (a killed recorder)
+        if n == 0:
+            raise InputError(f"{path}: not an MCAP recording (no records)")
+        warnings.warn(f"{path}: recording ends early or is damaged after {n} records (no data end); "
+                      "replayed what came before", AislemindWarning, stacklevel=2)
 
 
 def open_recording(path: str | Path) -> Recording:
