@@ -96,3 +96,18 @@ def test_position_heading_distances_and_walking_distance(graph):
         est.walking_distance("nowhere", (3.0, 10.0))
     with pytest.raises(am.ParameterError, match="distance='field'"):
         Estimator(graph, Params.preset("paper")).walking_distance(gid, (3.0, 10.0))
+
+
+def test_a_goal_added_live_keeps_the_robots_cutting_the_new_graph(graph):
+    # a robot known before a new goal arrives must cut the new graph's ways too (it used to
+    # be forgotten until the robots moved)
+    robots = np.array([[11.0, 10.0]])
+    est = Estimator(graph, PARAMS)
+    est.update_robots(robots)
+    est.update(0.0, 3.0, 10.0, 0.0)
+    est.add_goal(am.Goal("new", 15.0, 10.0))
+    fresh = am.PathDistances(est.graph, PARAMS.robot_radius, worker_width=PARAMS.worker_width)
+    fresh.update(robots)
+    assert fresh.blocked.any()  # the robot does cut a way here
+    assert np.array_equal(est.distances.blocked, fresh.blocked)
+    assert np.array_equal(est.distances.matrix, fresh.matrix)

@@ -147,6 +147,8 @@ class Estimator:
         # the robots the distances were cut for: one box, shared with spawned estimators as the
         # distances are (a new graph, for a goal added live, takes the positions along)
         self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
+        if len(self._robot_box[0]):
+            self._dist.update(self._robot_box[0])  # the new graph's distances cut by the robots known
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         # goals that join or leave at set times: checked on every pose only when there are any
         self._scheduled = any(g.added_at is not None or g.removed_at is not None for g in graph.goals)

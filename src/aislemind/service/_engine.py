@@ -431,10 +431,11 @@ class Engine:
         if e.state not in RESERVED_GOAL_IDS:
             est = w.est
             f = goal_field(est, e.state)
-            if f is not None and est._last_xy is not None:
+            xy = est.position
+            if f is not None and xy is not None:
                 goal = est.graph.goals[est._goal_col[e.state]]
                 # predicted_path's points; the worker's last cell chain is reused when it can be
-                path = w.memo.path(self.grid, f, est._last_xy, (goal.x, goal.y), est._fields, est._goal_col[e.state])
+                path = w.memo.path(self.grid, f, xy, (goal.x, goal.y), est._fields, est._goal_col[e.state])
         w.header_id += 1
         payload = {
             "headerId": w.header_id,

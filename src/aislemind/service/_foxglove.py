@@ -296,7 +296,7 @@ class FoxgloveBridge:
                                          color=Color(r=1.0, g=1.0, b=1.0, a=1.0), text=rid)],
                 ))
             g = eng.template.graph
-            blocked = np.asarray(eng.template._dist.blocked, dtype=bool)
+            blocked = np.asarray(eng.template.distances.blocked, dtype=bool)
             if blocked.any():
                 pts = []
                 for (u, v), b in zip(g.edge_nodes, blocked):
@@ -310,11 +310,11 @@ class FoxgloveBridge:
         if self.workers.has_sinks() or self.workers_json.has_sinks():
             ents, rows = [], []
             for wid, w in eng.workers.items():
-                xy = w.est._last_xy
+                xy = w.est.position
                 if xy is None:
                     continue
                 x, y = float(xy[0]), float(xy[1])
-                th: float | None = w.est._heading
+                th: float | None = w.est.heading
                 th = float(th) if th is not None and math.isfinite(th) else None
                 last = eng.latest.get(wid)
                 state, p = "unknown", None

@@ -258,8 +258,8 @@ def worker_view(engine: "Engine", wid: str) -> dict:
     last intention (state, probabilities, predicted path), or nulls before the first one."""
     w = engine.workers[wid]
     est = w.est
-    xy = est._last_xy
-    heading = getattr(est, "_heading", None)
+    xy = est.position
+    heading = est.heading
     it = engine.latest.get(wid)
     probs = None
     if it is not None:
@@ -352,7 +352,7 @@ class Dashboard:
         """One live frame: every worker, robot and goal, and the edges robots cut."""
         eng = self.engine
         version = self.graph_version()
-        blocked = getattr(eng.template._dist, "blocked", None)
+        blocked = eng.template.distances.blocked
         return {
             "type": "frame",
             "t": time.time(),
@@ -383,7 +383,7 @@ class Dashboard:
         if len(cache) > len(eng.workers):
             for wid in [k for k in cache if k not in eng.workers]:
                 del cache[wid]
-        blocked = getattr(eng.template._dist, "blocked", None)
+        blocked = eng.template.distances.blocked
         rest = {
             "type": "frame",
             "t": time.time(),
