@@ -22,32 +22,43 @@ __all__ = ["PathMemo", "goal_field", "predicted_path"]
 _SQRT2 = math.sqrt(2.0)
 
 
+# the 8 neighbours in the order the steepest-descent rule scans them (row-major over
+# dr, dc in -1..1 without the centre): index k of a step is its place here
+_DR = (-1, -1, -1, 0, 0, 1, 1, 1)
+_DC = (-1, 0, 1, -1, 1, -1, 0, 1)
+
+
+@njit(cache=True, nogil=True)
+def _steepest(field: NDArray[np.float32], r: int, c: int) -> int:  # pragma: no cover - jit
+    """The neighbour (0..7, see ``_DR``/``_DC``) of cell (r, c) with the steepest drop of the
+    field per metre (the first of equals), or -1 where no neighbour is lower."""
+    rows, cols = field.shape
+    f = field[r, c]
+    best, bk = 0.0, -1
+    for k in range(8):
+        rr, cc = r + _DR[k], c + _DC[k]
+        if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+            continue
+        v = field[rr, cc]
+        if not (v < f):
+            continue
+        slope = (f - v) / (_SQRT2 if _DR[k] != 0 and _DC[k] != 0 else 1.0)
+        if slope > best:
+            best, bk = slope, k
+    return bk
+
+
 @njit(cache=True, nogil=True)
 def _descend(field: NDArray[np.float32], r: int, c: int, max_steps: int) -> NDArray[np.int64]:  # pragma: no cover - jit
     """Cells (n, 2) of the 8-neighbour steepest descent from (r, c) until no neighbour is lower."""
-    rows, cols = field.shape
     out = np.empty((max_steps + 1, 2), np.int64)
     out[0, 0], out[0, 1] = r, c
     n = 1
-    f = field[r, c]
     while n <= max_steps:
-        best, br, bc = 0.0, -1, -1
-        for dr in range(-1, 2):
-            for dc in range(-1, 2):
-                if dr == 0 and dc == 0:
-                    continue
-                rr, cc = r + dr, c + dc
-                if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
-                    continue
-                v = field[rr, cc]
-                if not (v < f):
-                    continue
-                slope = (f - v) / (_SQRT2 if dr != 0 and dc != 0 else 1.0)
-                if slope > best:
-                    best, br, bc = slope, rr, cc
-        if br < 0:
+        k = _steepest(field, r, c)
+        if k < 0:
             break
-        r, c, f = br, bc, field[br, bc]
+        r, c = r + _DR[k], c + _DC[k]
         out[n, 0], out[n, 1] = r, c
         n += 1
     return out[:n]
@@ -210,43 +221,25 @@ def _directions(field: NDArray[np.float32]) -> NDArray[np.int8]:  # pragma: no c
     out = np.full((rows, cols), -1, np.int8)
     for r in range(rows):
         for c in range(cols):
-            f = field[r, c]
-            best, k, bk = 0.0, -1, -1
-            for dr in range(-1, 2):
-                for dc in range(-1, 2):
-                    if dr == 0 and dc == 0:
-                        continue
-                    k += 1
-                    rr, cc = r + dr, c + dc
-                    if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
-                        continue
-                    v = field[rr, cc]
-                    if not (v < f):
-                        continue
-                    slope = (f - v) / (_SQRT2 if dr != 0 and dc != 0 else 1.0)
-                    if slope > best:
-                        best, bk = slope, k
-            out[r, c] = bk
+            out[r, c] = _steepest(field, r, c)
     return out
 
 
 @njit(cache=True, nogil=True)
 def _follow(dirs: NDArray[np.int8], r: int, c: int, max_steps: int) -> NDArray[np.int64]:  # pragma: no cover - jit
     """:func:`_descend`'s cells from (r, c), read off :func:`_directions`."""
-    dr_of = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
-    dc_of = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
     n = 1
     k = dirs[r, c]
     rr, cc = r, c
     while k >= 0 and n <= max_steps:  # count first: one allocation
-        rr, cc = rr + dr_of[k], cc + dc_of[k]
+        rr, cc = rr + _DR[k], cc + _DC[k]
         k = dirs[rr, cc]
         n += 1
     out = np.empty((n, 2), np.int64)
     out[0, 0], out[0, 1] = r, c
     for i in range(1, n):
         k = dirs[r, c]
-        r, c = r + dr_of[k], c + dc_of[k]
+        r, c = r + _DR[k], c + _DC[k]
         out[i, 0], out[i, 1] = r, c
     return out
 
