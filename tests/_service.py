@@ -16,9 +16,11 @@ import queue
 import shutil
 import socket
 import subprocess
+import sys
 import threading
 import time
 import uuid
+from pathlib import Path
 from urllib.parse import urlsplit
 
 import paho.mqtt.client as mqtt
@@ -138,6 +140,26 @@ def wait_health(probe: Probe, site: str, state: str = "ONLINE", timeout: float =
     topic = f"aislemind/v1/{site}/service"
     _, payload, _ = probe.wait_for(lambda t, p, r: t == topic and p and json.loads(p)["state"] == state, timeout)
     return json.loads(payload)
+
+
+def intentions(probe: Probe, n: int, timeout: float = 60.0) -> list[dict]:
+    """The next ``n`` intention messages the probe receives (decoded)."""
+    out = []
+    while len(out) < n:
+        _, p, _ = probe.wait_for(lambda t, p, r: t.endswith("/intention"), timeout)
+        out.append(json.loads(p))
+    return out
+
+
+def publish_lab1(url: str, site: str) -> subprocess.CompletedProcess:
+    """``aislemind publish lab-1`` at full speed onto ``url`` for ``site`` (its own manufacturer),
+    from a fixed start time, as the end-to-end tests replay it."""
+    exe = Path(sys.executable).with_name("aislemind")
+    return subprocess.run(
+        [str(exe), "publish", "lab-1", "--broker", url, "--site", site, "--speed", "0",
+         "--start", "2026-12-15T00:00:00Z", "--manufacturer", site],
+        capture_output=True, text=True, timeout=120,
+    )
 
 
 def clear_retained(host: str, port: int, topics: list[str]) -> None:

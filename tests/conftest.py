@@ -24,3 +24,15 @@ def hall3x3():
     """generate_warehouse(3, 3) at 0.1 m: 38 m x 19.2 m, blocks 8 x 2.4 m, aisles 3 m, cross aisles 4 m."""
     layout = generate_warehouse(3, 3, resolution=RES)
     return layout, rasterize(layout)
+
+
+@pytest.fixture(scope="module")
+def broker():
+    """The test broker (the real Mosquitto of ``AISLEMIND_TEST_MQTT``, else an embedded one),
+    per module; test_service_mqtt.py keeps its own, which also reports which one it is."""
+    from _service import discover_broker
+
+    info, emb = discover_broker()
+    yield info
+    if emb is not None:
+        emb.stop()

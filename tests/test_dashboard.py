@@ -29,7 +29,7 @@ pytest.importorskip("fastapi", reason="the dashboard needs the web extra (pip in
 pytest.importorskip("uvicorn", reason="the dashboard needs the web extra (pip install 'aislemind[web]')")
 pytest.importorskip("prometheus_client", reason="the dashboard needs the web extra (pip install 'aislemind[web]')")
 
-from _service import Probe, clear_retained, discover_broker, unique  # noqa: E402
+from _service import Probe, clear_retained, unique  # noqa: E402
 from aislemind._errors import ParameterError  # noqa: E402
 from aislemind.service import Engine, EngineConfig  # noqa: E402
 from aislemind.service._http import Dashboard, HttpSettings, parse_http  # noqa: E402
@@ -52,14 +52,6 @@ def _browser_missing() -> str | None:
 
 
 needs_browser = pytest.mark.skipif(_browser_missing() is not None, reason=_browser_missing() or "")
-
-
-@pytest.fixture(scope="module")
-def broker():
-    info, emb = discover_broker()
-    yield info
-    if emb is not None:
-        emb.stop()
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +113,19 @@ class DashThread:
             self._loop.call_soon_threadsafe(self._stop.set)
         self.thread.join(15)
         assert not self.thread.is_alive()
+
+
+def dashboard_url(proc: subprocess.Popen, timeout: float) -> str | None:
+    """The URL a running ``serve --http`` / ``live-demo`` prints on stderr ("dashboard on URL"),
+    or None when it ends or ``timeout`` seconds pass first."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stderr.readline()
+        if not line:
+            return None
+        if "dashboard on " in line:
+            return line.split("dashboard on ", 1)[1].strip()
+    return None
 
 
 def http(method: str, url: str, body=None, token: str | None = None, raw: bytes | None = None, timeout: float = 10):
@@ -230,14 +235,7 @@ def test_serve_cli_serves_the_dashboard_with_a_token(broker):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
     try:
-        url = None
-        end = time.monotonic() + 60
-        while url is None and time.monotonic() < end:
-            line = proc.stderr.readline()
-            if not line:
-                break
-            if "dashboard on " in line:
-                url = line.split("dashboard on ", 1)[1].strip()
+        url = dashboard_url(proc, 60)
         assert url is not None, proc.stderr.read() if proc.poll() is not None else "no dashboard line"
         status, _, body = http("GET", url + "healthz")
         assert status in (200, 503) and json.loads(body)["site"] == site
@@ -715,14 +713,8 @@ def test_live_demo_starts_the_dashboard_and_prints_its_url():
     proc = subprocess.Popen([str(EXE), "live-demo", "lab-1", "--speed", "0", "--site", unique("dash-test-"), "--keep-open"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        url = None
         end = time.monotonic() + 90
-        while url is None and time.monotonic() < end:
-            line = proc.stderr.readline()
-            if not line:
-                break
-            if "dashboard on " in line:
-                url = line.split("dashboard on ", 1)[1].strip()
+        url = dashboard_url(proc, 90)
         assert url is not None and url.startswith("http://127.0.0.1:"), proc.stderr.read() if proc.poll() is not None else url
         while time.monotonic() < end:
             line = proc.stdout.readline()

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _service import Probe, ServiceThread, clear_retained, discover_broker, unique, wait_health
+from _service import Probe, ServiceThread, clear_retained, intentions, publish_lab1, unique, wait_health
 from aislemind.service import Engine, EngineConfig
 from aislemind.service._publish import plan_messages
 from aislemind.service._record import EVENT_GOALS, EVENT_TICK, RAW, Recorder, segment_path, segment_paths
@@ -29,14 +29,6 @@ EXE = Path(sys.executable).with_name("aislemind")
 @pytest.fixture(scope="module")
 def lab1():
     return simulate("lab-1")
-
-
-@pytest.fixture(scope="module")
-def broker():
-    info, emb = discover_broker()
-    yield info
-    if emb is not None:
-        emb.stop()
 
 
 def assert_same_intentions(got: list[dict], want: list[dict]) -> None:
@@ -180,17 +172,10 @@ def test_recording_cli_serve_publish_replay(broker, lab1, tmp_path):
     )
     try:
         wait_health(probe, site, "ONLINE")
-        pub = subprocess.run(
-            [str(EXE), "publish", "lab-1", "--broker", url, "--site", site, "--speed", "0",
-             "--start", "2026-12-15T00:00:00Z", "--manufacturer", site],
-            capture_output=True, text=True, timeout=120,
-        )
+        pub = publish_lab1(url, site)
         assert pub.returncode == 0, pub.stderr
         ref = reference(lab1)
-        got = []
-        while len(got) < len(ref):
-            _, p, _ = probe.wait_for(lambda t, p, r: t.endswith("/intention"), 60)
-            got.append(json.loads(p))
+        got = intentions(probe, len(ref))
         assert_same(got, ref)
         serve.send_signal(signal.SIGTERM)
         assert serve.wait(30) == 0

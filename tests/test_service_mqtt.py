@@ -13,7 +13,17 @@ from pathlib import Path
 
 import pytest
 
-from _service import Mosquitto, Probe, ServiceThread, clear_retained, discover_broker, unique, wait_health
+from _service import (
+    Mosquitto,
+    Probe,
+    ServiceThread,
+    clear_retained,
+    discover_broker,
+    intentions,
+    publish_lab1,
+    unique,
+    wait_health,
+)
 from aislemind.service import Engine, EngineConfig, shard_of
 from aislemind.service._publish import plan_messages
 from aislemind.service._schemas import load_schema, validator
@@ -53,14 +63,6 @@ def test_service_broker_is_mosquitto(broker):
     assert broker.port > 0
 
 
-def intentions(probe: Probe, n: int, timeout: float = 60.0) -> list[dict]:
-    out = []
-    while len(out) < n:
-        _, p, _ = probe.wait_for(lambda t, p, r: t.endswith("/intention"), timeout)
-        out.append(json.loads(p))
-    return out
-
-
 def send_plan(probe: Probe, plan, site: str, worker: str = "w1", poses_only: bool = False, start: int = 0, stop: int | None = None) -> int:
     """Publish the plan's robot and pose messages for ``site`` / ``worker``; returns poses sent."""
     n = 0
@@ -95,11 +97,7 @@ def test_service_end_to_end_publish_serve_equals_offline(broker, lab1, tmp_path)
     )
     try:
         validator(load_schema("service")).validate(wait_health(probe, site, "ONLINE"))
-        pub = subprocess.run(
-            [str(EXE), "publish", "lab-1", "--broker", url, "--site", site, "--speed", "0",
-             "--start", "2026-12-15T00:00:00Z", "--manufacturer", site],
-            capture_output=True, text=True, timeout=120,
-        )
+        pub = publish_lab1(url, site)
         assert pub.returncode == 0, pub.stderr
         ref = reference(lab1)
         got = intentions(probe, len(ref))
