@@ -193,12 +193,21 @@ class ServiceThread:
             self._loop = asyncio.get_running_loop()
             self._stop = asyncio.Event()
             self._started.set()
-            await self.service.run(self._stop)
+            await self._serve()
 
         try:
             asyncio.run(main())
         except BaseException as exc:  # noqa: BLE001 - surfaced by the test
             self.error = exc
+            self._failed()
+
+    async def _serve(self) -> None:
+        """What runs on the loop (subclasses add tasks beside the service)."""
+        assert self._stop is not None
+        await self.service.run(self._stop)
+
+    def _failed(self) -> None:
+        """Called on the service thread when the loop ended with an error."""
 
     def call(self, fn):
         """Run ``fn()`` on the service's loop and return its result (thread-safe access to the engine)."""

@@ -29,7 +29,7 @@ pytest.importorskip("fastapi", reason="the dashboard needs the web extra (pip in
 pytest.importorskip("uvicorn", reason="the dashboard needs the web extra (pip install 'aislemind[web]')")
 pytest.importorskip("prometheus_client", reason="the dashboard needs the web extra (pip install 'aislemind[web]')")
 
-from _service import Probe, clear_retained, unique  # noqa: E402
+from _service import Probe, ServiceThread, clear_retained, unique  # noqa: E402
 from aislemind._errors import ParameterError  # noqa: E402
 from aislemind.service import Engine, EngineConfig  # noqa: E402
 from aislemind.service._http import Dashboard, HttpSettings, parse_http  # noqa: E402
@@ -62,23 +62,16 @@ def lab1():
 # ---- helpers --------------------------------------------------------------------------
 
 
-class DashThread:
+class DashThread(ServiceThread):
     """A service and its dashboard on their own event loop in a thread (port picked by the OS)."""
 
     def __init__(self, engine: Engine, host: str, port: int, token: str | None = None, fps: float = 5.0) -> None:
-        from aislemind.service._mqtt import BrokerSettings, Service
-
         self.engine = engine
-        self.service = Service(engine, BrokerSettings(host=host, port=port), stats_interval=1.0)
         self.settings = HttpSettings("127.0.0.1", 0, token, fps)
         self.url: str | None = None
         self.dash = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
         self._ready = threading.Event()
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
+        super().__init__(engine, host, port, stats_interval=1.0)
         assert self._ready.wait(30), "dashboard did not start"
         assert self.error is None, self.error
         end = time.monotonic() + 30
@@ -86,32 +79,19 @@ class DashThread:
             assert time.monotonic() < end, "service did not connect"
             time.sleep(0.05)
 
-    def _run(self) -> None:
-        async def main() -> None:
-            self._loop = asyncio.get_running_loop()
-            self._stop = asyncio.Event()
-            self.dash = Dashboard(self.engine, self.service.broker, self.settings, self.service)
-            self.dash.bind()
-            self.url = self.dash.url
-            self._ready.set()
-            await asyncio.gather(self.service.run(self._stop), self.dash.run(self._stop))
+    async def _serve(self) -> None:
+        assert self._stop is not None
+        self.dash = Dashboard(self.engine, self.service.broker, self.settings, self.service)
+        self.dash.bind()
+        self.url = self.dash.url
+        self._ready.set()
+        await asyncio.gather(self.service.run(self._stop), self.dash.run(self._stop))
 
-        try:
-            asyncio.run(main())
-        except BaseException as exc:  # noqa: BLE001 - surfaced by the test
-            self.error = exc
-            self._ready.set()
-
-    def call(self, fn):
-        async def wrap():
-            return fn()
-
-        return asyncio.run_coroutine_threadsafe(wrap(), self._loop).result(10)
+    def _failed(self) -> None:
+        self._ready.set()
 
     def stop(self) -> None:
-        if self._loop is not None and self._stop is not None and self.thread.is_alive():
-            self._loop.call_soon_threadsafe(self._stop.set)
-        self.thread.join(15)
+        super().stop()
         assert not self.thread.is_alive()
 
 
