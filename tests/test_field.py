@@ -7,7 +7,7 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from aislemind import GoalError
-from aislemind.graph._field import sample_field, walking_distance_field
+from aislemind.graph._field import sample_field, walking_distance_field, walking_distance_fields
 from aislemind.maps import OccupancyGrid
 
 RES = 0.05
@@ -140,3 +140,23 @@ def test_the_way_round_a_robot_disc_equals_the_walk_round_it_on_the_grid():
     assert np.all(walk > straight + 0.05)  # the disc is in the way of every start
     np.testing.assert_allclose(d[:, 0, 0], walk, rtol=0.02)
     np.testing.assert_allclose(d[:, 1, 0], d[:, 0, 0])
+
+
+def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cache(monkeypatch):
+    grid = _grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
+    points = [(1.0, 1.0), (10.5, 7.0), (11.0, 1.0)]
+    cache: dict = {}
+    stack = walking_distance_fields(grid, points, cache)
+    assert stack.shape == (3, *grid.shape) and not stack.flags.writeable
+    for i, p in enumerate(points):
+        assert np.array_equal(stack[i], walking_distance_field(grid, p))
+        assert np.shares_memory(cache[p], stack)  # each field held once
+    # a point already in the cache is not solved again
+    from aislemind.graph import _field
+
+    solved = []
+    monkeypatch.setattr(_field, "walking_distance_field", lambda g, p: solved.append(p) or np.zeros(g.shape, np.float32))
+    again = walking_distance_fields(grid, [points[1], (2.0, 7.0)], cache)
+    assert solved == [(2.0, 7.0)]
+    assert np.array_equal(again[0], stack[1])
+    assert walking_distance_fields(grid, []).shape == (0, *grid.shape)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import warnings
 from collections import deque
 from collections.abc import Sequence
@@ -15,7 +14,8 @@ from .._buckets import bucket_points
 from .._errors import GoalError, InputError, ParameterError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
-from ..graph import Goal, PathDistances, VoronoiGraph, walking_distance_field
+from ..graph import Goal, PathDistances, VoronoiGraph
+from ..graph._field import walking_distance_fields
 from ..graph._jit import field_sample
 from ..io import SkipReport
 from . import _jit
@@ -168,23 +168,8 @@ class Estimator:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
         already solved at the same place (a graph rebuilt for a goal added live) is reused."""
         cache = dict(getattr(self, "_field_cache", {}))
-        todo = list(dict.fromkeys((g.x, g.y) for g in graph.goals if (g.x, g.y) not in cache))
-        if len(todo) > 1:
-            # fast marching releases the GIL: one thread per core solves the goals side by side
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(min(len(todo), os.cpu_count() or 1)) as pool:
-                cache.update(zip(todo, pool.map(lambda key: walking_distance_field(graph.grid, key), todo)))
-        else:
-            cache.update((key, walking_distance_field(graph.grid, key)) for key in todo)
-        fields = [cache[(g.x, g.y)] for g in graph.goals]
-        if not fields:
-            self._field_cache = {}
-            return np.zeros((0, *graph.grid.shape), np.float32)
-        stack = np.stack(fields)
-        stack.setflags(write=False)
-        # the cache keeps views of the stack's rows, so each field is held once
-        self._field_cache = {(g.x, g.y): stack[i] for i, g in enumerate(graph.goals)}
+        stack = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals], cache)
+        self._field_cache = cache
         return stack
 
     @property

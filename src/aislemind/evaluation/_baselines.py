@@ -193,10 +193,9 @@ class CostDifference:
         self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
         self._fields = None
         if distance == "field":
-            from ..graph import walking_distance_field
+            from ..graph._field import walking_distance_fields
 
-            fields = [walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals]
-            self._fields = np.stack(fields) if fields else np.zeros((0, *graph.grid.shape), np.float32)
+            self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
             self._cols = np.arange(len(graph.goals), dtype=np.intp)
         if self._dist is not None:
             self._samples = _edge_samples(graph, spacing)
@@ -317,14 +316,13 @@ class ProgressRule:
     def __init__(self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5) -> None:
         if rule not in ("recent", "covered"):
             raise ParameterError(f"rule must be 'recent' or 'covered' (got {rule!r})")
-        from ..graph import walking_distance_field
+        from ..graph._field import walking_distance_fields
 
         self.graph = graph
         self.rule = rule
         self.window = _check_positive("window", window)
         self.goal_ids = graph.goal_ids
-        fields = [walking_distance_field(graph.grid, (g.x, g.y)) for g in graph.goals]
-        self._fields = np.stack(fields) if fields else np.zeros((0, *graph.grid.shape), np.float32)
+        self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
         self._cols = np.arange(len(graph.goals), dtype=np.intp)
         self._history: deque[tuple[float, NDArray[np.float64]]] = deque()
         self._start: NDArray[np.float64] | None = None

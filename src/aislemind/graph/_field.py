@@ -12,13 +12,16 @@ within 1 % beyond a metre in open space, and within 2 % (median 1 %) round corne
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._errors import GoalError
 from ..maps import OccupancyGrid
 
-__all__ = ["walking_distance_field", "sample_field"]
+__all__ = ["walking_distance_field", "walking_distance_fields", "sample_field"]
 
 _SEED_CELLS = 3.0  # radius of the exact (straight-line) seed disc round the goal, cells
 
@@ -82,6 +85,32 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
     out.setflags(write=False)
     return out
+
+
+def walking_distance_fields(
+    grid: OccupancyGrid, points: Sequence[tuple[float, float]], cache: dict | None = None
+) -> NDArray[np.float32]:
+    """(len(points), rows, cols) stack of :func:`walking_distance_field` for each point, metres,
+    read-only. Fast marching releases the GIL: the points are solved side by side, a thread per
+    core. ``cache`` (point -> field) supplies fields already solved; it is updated to hold views
+    of the stack's rows, so each field is held once."""
+    cache = {} if cache is None else cache
+    todo = list(dict.fromkeys(p for p in points if p not in cache))
+    if len(todo) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(len(todo), os.cpu_count() or 1)) as pool:
+            cache.update(zip(todo, pool.map(lambda key: walking_distance_field(grid, key), todo)))
+    else:
+        cache.update((key, walking_distance_field(grid, key)) for key in todo)
+    if not points:
+        cache.clear()
+        return np.zeros((0, *grid.shape), np.float32)
+    stack = np.stack([cache[p] for p in points])
+    stack.setflags(write=False)
+    cache.clear()
+    cache.update({p: stack[i] for i, p in enumerate(points)})
+    return stack
 
 
 def sample_field(field: NDArray[np.float32], grid: OccupancyGrid, points: ArrayLike) -> NDArray[np.float64]:
