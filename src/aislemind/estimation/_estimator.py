@@ -15,7 +15,7 @@ from .._errors import GoalError, InputError, ParameterError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph
-from ..graph._field import walking_distance_fields
+from ..graph._field import sample_field, walking_distance_fields
 from ..graph._jit import field_sample
 from ..io import SkipReport
 from . import _jit
@@ -196,10 +196,7 @@ class Estimator:
             raise ParameterError(f"walking distances need distance='field' (this estimator uses {self.params.distance!r})")
         if goal_id not in self._goal_col:
             raise GoalError(f"no goal {goal_id!r} in the graph")
-        pts = np.asarray(xy, dtype=float)
-        rc = self.graph.grid.world_to_continuous(pts.reshape(-1, 2))
-        col = np.array([self._goal_col[goal_id]], dtype=np.intp)
-        return field_sample(self._fields, col, rc)[:, 0].reshape(pts.shape[:-1])
+        return sample_field(self._fields[self._goal_col[goal_id]], self.graph.grid, xy)
 
     @property
     def active_goals(self) -> tuple[str, ...]:

@@ -9,6 +9,7 @@ sent to each worker process once) or, given ``cluster``, on a Dask cluster.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -117,19 +118,20 @@ class LegResult:
     n_timed: int = 0
 
 
-def _compiled_kernels() -> int:
-    """How many compiled specialisations the package's numba kernels hold (it grows when
-    a kernel is compiled, or loaded from the disk cache, on first use)."""
+@functools.cache
+def _kernel_dispatchers() -> tuple[Any, ...]:
+    """The package's numba kernels (each a dispatcher with its compiled ``signatures``)."""
     from ..estimation import _jit as est_jit
     from ..graph import _jit as graph_jit
     from ..maps import _sight_jit
 
-    return sum(
-        len(getattr(f, "signatures", ()))
-        for m in (est_jit, graph_jit, _sight_jit)
-        for f in vars(m).values()
-        if hasattr(f, "py_func")
-    )
+    return tuple(f for m in (est_jit, graph_jit, _sight_jit) for f in vars(m).values() if hasattr(f, "py_func"))
+
+
+def _compiled_kernels() -> int:
+    """How many compiled specialisations the package's numba kernels hold (it grows when
+    a kernel is compiled, or loaded from the disk cache, on first use)."""
+    return sum(len(f.signatures) for f in _kernel_dispatchers())
 
 
 def replay_leg(
