@@ -75,7 +75,7 @@ def _profile(g, params, poses, frames) -> list[dict]:
     est = Estimator(g, params)
     from aislemind.estimation import _estimator as estmod
 
-    owners = {"est": est, "dist": est._dist, "jit": _jit, "estmod": estmod}
+    owners = {"est": est, "dist": est.distances, "jit": _jit, "estmod": estmod}
     spent = {label: 0.0 for label, _, _ in _STAGES}
     saved = []
 
@@ -172,7 +172,7 @@ def run() -> list[dict]:
         walks = ", ".join(f"{np.median(t) * 1e3:.3g}" for t in passes)
         rows.append({"section": SECTION, "case": f"preset {preset} ({g.n_nodes} nodes)", "metric": "update time",
                      "median": float(np.median(times)) * 1e3, "p99": float(np.percentile(times, 99)) * 1e3, "unit": "ms",
-                     "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est._dist.recomputations} distance "
+                     "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est.distances.recomputations} distance "
                              f"recomputations each); medians per walk {walks} ms; the calls that update: median "
                              f"{np.median(full) * 1e3:.3g} ms, p99 {np.percentile(full, 99) * 1e3:.3g} ms; target <= 0.5 ms median (default)"})
         rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",

@@ -269,8 +269,7 @@ def offline_update_ms(files: tuple[Path, Path], n_walks: int = 3, steps: int = 6
         est = template.spawn()
         for s in range(steps):
             t0 = time.perf_counter()
-            est._dist.update(robots[s])
-            est._robots = robots[s]
+            est.update_robots(robots[s])
             t1 = time.perf_counter()
             est.update(36000.0 + s / _hall.RATE, float(xy[s, 0]), float(xy[s, 1]), float(th[s]))
             t2 = time.perf_counter()

@@ -88,7 +88,7 @@ def stage_times(eng, msgs, warm: int) -> dict[str, float]:
 
     wrap(_engine, "parse_pose", "pose parse + checks")
     wrap(_engine, "parse_robot_position", "robot message parse + checks")
-    wrap(eng.template._dist, "update", "robots applied (PathDistances.update)")
+    wrap(eng.template.distances, "update", "robots applied (PathDistances.update)")
     wrap(Estimator, "update", "Estimator.update")
     if hasattr(_path, "PathMemo"):
         wrap(_path.PathMemo, "path", "predicted path")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 from collections import deque
@@ -32,7 +33,7 @@ _SWAY = 0.1  # metres: a move this much away from a goal still counts as standin
 # robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
     {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
-     "_node_buckets", "_fields", "_field_cache", "_scheduled"}
+     "_node_buckets", "_fields", "_field_views", "_field_cache", "_scheduled"}
 )
 
 
@@ -114,19 +115,97 @@ class Estimator:
     def _robots(self, pts: NDArray[np.float64]) -> None:
         self._robot_box[0] = pts
 
-    def spawn(self) -> Estimator:
+    def spawn(self, carry: Estimator | None = None) -> Estimator:
         """A new estimator, for another worker, that shares this one's floorplan work.
 
         The graph, the robot-cut path distances and the walking distance fields are
-        computed once and shared (robots passed to any of the estimators cut the shared
-        distances and become the robots every one of them sees); the new estimator keeps
-        only its own belief and pose history. Adding a goal to one of them gives it a
-        graph of its own.
+        computed once and shared: robots given to any of the estimators (:meth:`update_robots`,
+        or ``robots=`` in :meth:`update`) cut the shared distances and become the robots every
+        one of them sees. The new estimator keeps only its own belief and pose history.
+        Adding a goal that is not in the graph to one of them gives it a graph of its own.
+
+        Parameters
+        ----------
+        carry : Estimator, optional
+            An estimator of the same floorplan (typically spawned from an estimator this one
+            replaces, e.g. one built by :meth:`with_goals` for a goal set changed live) whose
+            belief and pose history the new estimator takes over. They are moved, not
+            copied: ``carry`` is left with a fresh belief. Goals of ``carry``'s graph that
+            this graph lacks are removed (their probability moves to unknown, as
+            :meth:`remove_goal`); goals of this graph that ``carry``'s graph lacked are
+            added (as :meth:`add_goal`); goals in both keep their probability, also when
+            they moved. None (default): a fresh belief.
+
+        Returns
+        -------
+        Estimator
+
+        See Also
+        --------
+        with_goals : the same floorplan with another goal set, carrying a copy of the belief.
         """
         new = Estimator.__new__(Estimator)
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _SHARED})
         new._fresh_belief()
+        if carry is not None:
+            state = carry._belief_state()
+            carry._fresh_belief()
+            new._take_belief(state, carry.graph.goal_ids)
         return new
+
+    def with_goals(self, goals: Sequence[Goal]) -> Estimator:
+        """This estimator on its floorplan's graph with another goal set, belief carried over.
+
+        The goals are linked into the same Voronoi graph (as :meth:`add_goal` does for one
+        goal); the walking distance fields of goals that did not move are reused, and the
+        robots known now cut the new graph's path distances. The new estimator continues a
+        copy of this one's belief and pose history (this one is unchanged): goals removed
+        give their probability to unknown, goals added enter the model as in
+        :meth:`add_goal`, goals kept (moved or not) keep their probability.
+        Estimators spawned from the result share its graph, fields and robots, not this one's.
+
+        Parameters
+        ----------
+        goals : sequence of Goal
+            The whole new goal set (it replaces the graph's goals).
+
+        Returns
+        -------
+        Estimator
+
+        Raises
+        ------
+        GoalError
+            A goal outside the map, deep inside an obstacle or seeing no Voronoi point
+            (as :func:`~aislemind.graph.build_graph`), or more goals than the model holds.
+        """
+        new = Estimator.__new__(Estimator)
+        # parameters and the per-graph work that does not depend on the goals (_set_graph
+        # replaces the rest; the robots' positions and the field cache are taken along)
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _SHARED})
+        new._set_graph(self.graph.with_goals(tuple(goals)))
+        new._fresh_belief()
+        new._take_belief(copy.deepcopy(self._belief_state()), self.graph.goal_ids)
+        return new
+
+    def _belief_state(self) -> dict:
+        """This estimator's own state: belief, pose history, report (everything not shared by :meth:`spawn`)."""
+        return {k: v for k, v in self.__dict__.items() if k not in _SHARED}
+
+    def _take_belief(self, state: dict, old_goals: tuple[str, ...]) -> None:
+        """Continue ``state`` (a :meth:`_belief_state` of an estimator whose graph had the goals
+        ``old_goals``) on this graph: goals this graph lacks are removed, goals it added are added."""
+        self.__dict__.update(state)
+        hmm = self._hmm
+        if hmm is None:
+            return
+        new_ids = self.graph.goal_ids
+        for gid in old_goals:
+            if gid not in new_ids and gid in hmm.goal_ids:
+                self.remove_goal(gid)
+        for gid in new_ids:
+            if gid not in old_goals and gid not in hmm.goal_ids:
+                self.add_goal(gid)
 
     def _fresh_belief(self) -> None:
         self.report = SkipReport("poses")
@@ -163,6 +242,11 @@ class Estimator:
             graph.goal_geodesic  # noqa: B018
         if self.params.distance == "field":
             self._fields = self._goal_fields(graph)
+            views = {}
+            for gid, j in self._goal_col.items():
+                views[gid] = view = self._fields[j]
+                view.flags.writeable = False
+            self._field_views = views  # goal_field's arrays: the same objects while the graph stays
 
     def _goal_fields(self, graph: VoronoiGraph) -> NDArray[np.float32]:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
@@ -197,6 +281,35 @@ class Estimator:
         if goal_id not in self._goal_col:
             raise GoalError(f"no goal {goal_id!r} in the graph")
         return sample_field(self._fields[self._goal_col[goal_id]], self.graph.grid, xy)
+
+    def goal_field(self, goal_id: str) -> NDArray[np.float32]:
+        """A goal's walking distance field, as the default ``distance='field'`` reads it.
+
+        Parameters
+        ----------
+        goal_id : str
+            A goal of the graph (active or not).
+
+        Returns
+        -------
+        (rows, cols) ndarray of float32
+            Walking distance to the goal from every cell of the grid, metres (``inf`` where
+            the goal cannot be reached; robots not counted). Read-only, and the same array
+            object on every call while the graph stays (estimators made by :meth:`spawn`
+            share it), so it can key a cache.
+
+        Raises
+        ------
+        ParameterError
+            The estimator does not use ``distance='field'``.
+        GoalError
+            No such goal in the graph.
+        """
+        if self.params.distance != "field":
+            raise ParameterError(f"walking distance fields need distance='field' (this estimator uses {self.params.distance!r})")
+        if goal_id not in self._goal_col:
+            raise GoalError(f"no goal {goal_id!r} in the graph")
+        return self._field_views[goal_id]
 
     @property
     def active_goals(self) -> tuple[str, ...]:

@@ -250,8 +250,7 @@ class Engine:
         except Exception:  # noqa: BLE001 - only a warm-up: the first updates are then slower
             pass
         finally:
-            self.template._dist.update(none)
-            self.template._robots = none
+            self.template.update_robots(none)  # the scratch shared the template's robots
 
     # -- goals -----------------------------------------------------------------------
     @staticmethod
@@ -272,11 +271,11 @@ class Engine:
     def build_template(self, goals: tuple[Goal, ...]) -> Estimator:
         """A new template estimator for ``goals``, reusing the walking distance fields of goals
         that did not move. Pure computation, safe in a worker thread while the loop goes on."""
-        new = self.template.spawn()  # shares the field cache; _set_graph then gives it its own graph
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            # the same GVD with the goals relinked, as Estimator.add_goal does
-            new._set_graph(self.template.graph.with_goals(goals))
+            # the same GVD with the goals relinked, as Estimator.add_goal does (the template's
+            # belief is never updated: the new one starts fresh too)
+            new = self.template.with_goals(goals)
         path_warm(new)
         return new
 
@@ -284,26 +283,11 @@ class Engine:
         """Use ``template`` (built for ``goals`` by :meth:`build_template`) from now on; every
         worker's belief moves to an estimator spawned from it (goals added start fresh in it,
         goals removed give their probability to unknown, goals moved keep theirs)."""
-        from ..estimation._estimator import _SHARED
-
-        old_ids, new_ids = list(self.goals), [g.id for g in goals]
-        added = [g for g in new_ids if g not in old_ids]
-        removed = [g for g in old_ids if g not in new_ids]
-        template._dist.update(self._robots_arr)
-        template._robots = self._robots_arr
+        template.update_robots(self._robots_arr)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             for w in self.workers.values():
-                est = template.spawn()
-                est.__dict__.update({k: v for k, v in w.est.__dict__.items() if k not in _SHARED})
-                if est._hmm is not None:
-                    for gid in removed:
-                        if gid in est._hmm.goal_ids:
-                            est.remove_goal(gid)
-                    for gid in added:
-                        if gid not in est._hmm.goal_ids:
-                            est.add_goal(gid)
-                w.est = est
+                w.est = template.spawn(carry=w.est)  # the belief moves to the new graph
         self.template = template
         self.goals = {g.id: g for g in goals}
         for tap in self.taps:
@@ -380,8 +364,7 @@ class Engine:
         if np.array_equal(arr, self._robots_arr):
             return
         self._robots_arr = arr
-        self.template._dist.update(arr)
-        self.template._robots = arr
+        self.template.update_robots(arr)  # every worker's estimator shares the template's robots
 
     # -- workers ---------------------------------------------------------------------
     def owns(self, worker_id: str) -> bool:
@@ -412,11 +395,9 @@ class Engine:
             w = _Worker(self.template.spawn(), now, msg.t_us)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                w.est._robots = self._robots_arr
                 e = w.est.update(t, msg.x, msg.y, msg.theta)
             self.workers[wid] = w
         else:
-            w.est._robots = self._robots_arr
             e = w.est.update(t, msg.x, msg.y, msg.theta)
         w.seen, w.last_us = now, msg.t_us
         if e is None:
@@ -433,9 +414,10 @@ class Engine:
             f = goal_field(est, e.state)
             xy = est.position
             if f is not None and xy is not None:
-                goal = est.graph.goals[est._goal_col[e.state]]
+                goal = est.graph.goals[est.graph.goal_ids.index(e.state)]
                 # predicted_path's points; the worker's last cell chain is reused when it can be
-                path = w.memo.path(self.grid, f, xy, (goal.x, goal.y), est._fields, est._goal_col[e.state])
+                # (the field is the same array while the graph stays: it keys the memo)
+                path = w.memo.path(self.grid, f, xy, (goal.x, goal.y), f, 0)
         w.header_id += 1
         payload = {
             "headerId": w.header_id,

@@ -119,12 +119,11 @@ def _simplify(pts: NDArray[np.float64], tol: float) -> NDArray[np.bool_]:  # pra
 
 def goal_field(estimator, goal_id: str) -> NDArray[np.float32] | None:
     """The walking distance field (rows, cols; metres) of ``goal_id`` in an estimator with
-    the 'field' distance, read-only; None when the estimator keeps no fields."""
-    fields = getattr(estimator, "_fields", None)
-    col = estimator._goal_col.get(goal_id)
-    if fields is None or col is None or col >= len(fields):
+    the 'field' distance (:meth:`~aislemind.estimation.Estimator.goal_field`: read-only, the
+    same array while the graph stays); None when the estimator keeps no fields or has no such goal."""
+    if estimator.params.distance != "field" or goal_id not in estimator.graph.goal_ids:
         return None
-    return fields[col]
+    return estimator.goal_field(goal_id)
 
 
 def predicted_path(grid, field: NDArray[np.float32], start_xy, goal_xy, tolerance: float | None = None) -> list[tuple[float, float]]:
@@ -192,8 +191,9 @@ class PathMemo:
         self.pos = 0
 
     def path(self, grid, field, start_xy, goal_xy, owner, col: int, tolerance: float | None = None) -> list[tuple[float, float]]:
-        """:func:`predicted_path` (the same points), reusing the last chain when ``field`` is
-        row ``col`` of the same array ``owner`` (the estimator's field stack) as last time."""
+        """:func:`predicted_path` (the same points), reusing the last chain when ``(owner, col)``
+        names the same field as last time (``owner`` an array that lives as long as the field:
+        the field itself with ``col`` 0, as the engine passes, or the stack it is row ``col`` of)."""
         r, c = _start_cell(grid, start_xy)
         cells = None
         if self.cells is not None and self.col == col and self.owner is not None and self.owner() is owner:
@@ -274,14 +274,10 @@ def warm(estimator) -> None:
     """Make the first predicted paths as cheap as the next ones: the step directions of every
     goal field of ``estimator`` computed, the compiled functions loaded (a service calls this
     when it builds a template, not in the first intention)."""
-    fields = getattr(estimator, "_fields", None)
-    if fields is None or not len(fields):
-        return
     grid = estimator.graph.grid
-    for col in estimator._goal_col.values():
-        if col >= len(fields):
+    for g in estimator.graph.goals:
+        field = goal_field(estimator, g.id)
+        if field is None:
             continue
-        field = fields[col]
-        descent_directions(fields, col, field)
-        g = estimator.graph.goals[col]
-        PathMemo().path(grid, field, (g.x, g.y), (g.x, g.y), fields, col)
+        descent_directions(field, 0, field)  # keyed as the engine's memo keys it: (the field, 0)
+        PathMemo().path(grid, field, (g.x, g.y), (g.x, g.y), field, 0)
