@@ -1,6 +1,7 @@
 """A simulated benchmark suite: many short walks with ground truth from the digital twin.
 
-Warehouses (:data:`SUITE_WORLDS`): the reconstructed ``'lab'`` (3 goals, HoloLens pose
+Warehouses (:data:`SUITE_WORLDS`): the reconstructed ``'lab'`` (the built-in layout
+``'lab-block'``, the earlier reconstruction of the paper's laboratory; 3 goals, HoloLens pose
 noise) and ``'large'`` (4 goals, VR noise) and a generated 4 x 5 block hall ``'gen-4x5'``
 (4 picking places, VR noise). Behaviours (:data:`BEHAVIOURS`):
 
@@ -79,6 +80,12 @@ __all__ = [
 
 BEHAVIOURS: tuple[str, ...] = ("plain", "change-of-mind", "hesitation", "detour", "wandering")
 SUITE_WORLDS: tuple[str, ...] = ("lab", "large", "gen-4x5")
+#: Built-in layout (and goal set) of a suite world where the two names differ. The
+#: suite's training world 'lab' keeps the geometry the model selection was made on,
+#: the built-in 'lab-block'; the built-in 'lab' layout was redrawn afterwards (twelve
+#: racks with aisles) for the scenarios and the demo. The world keeps its name 'lab'
+#: because the legs' random draws are keyed on it.
+_LAYOUT_OF: dict[str, str] = {"lab": "lab-block"}
 # Held-out worlds (evaluation only, never tuned on): defined in _worlds.py; HELDOUT_WORLDS
 # is re-exported here so that both lists sit side by side.
 
@@ -137,9 +144,12 @@ def suite_world(name: str, resolution: float = 0.05) -> SuiteWorld:
         )
         return SuiteWorld(name, fp, goals, PoseNoise.preset("vr"), fleet=8)
     if name in ("lab", "large"):
-        fp = load_map(name, resolution=resolution)
+        # the suite's 'lab' is the built-in 'lab-block' (the earlier reconstruction, on
+        # which the defaults were selected), not today's 'lab' layout: see _LAYOUT_OF
+        layout_name = _LAYOUT_OF.get(name, name)
+        fp = load_map(layout_name, resolution=resolution)
         noise = PoseNoise.preset("hololens" if name == "lab" else "vr")
-        return SuiteWorld(name, fp, _builtin_goals(name, fp), noise, fleet=2 if name == "lab" else 6)
+        return SuiteWorld(name, fp, _builtin_goals(layout_name, fp), noise, fleet=2 if name == "lab" else 6)
     # -- held-out worlds (_worlds.py) --
     if name in HELDOUT_WORLDS:
         fp, goals, noise, fleet = heldout_parts(name, resolution)
