@@ -580,21 +580,47 @@ class Estimator:
         hmm = self._ensure_hmm(None)
         cols = np.array([self._goal_col[g] for g in hmm.goal_ids], dtype=np.intp)
         r = float(np.hypot(*(xy - l_prev)))
-        alts = self._alternatives(l_prev, r)
-        positions = np.vstack([xy[None, :], alts])
-        # the real pose with its own heading, the alternatives with the 8 headings:
-        # one sight-line computation per position serves all its headings
-        headings = self._headings.copy()
-        headings[0] = theta
-        out = self._distances(positions, headings, cols)
+        out = self._field_motion(xy, theta, l_prev, r, cols) if self._fused and self.params.distance == "field" else None
         if out is None:
-            return None
-        v, defined, real_ok = _jit.motion_validation(*out, 1e-9)
-        if not real_ok:
-            return None
+            alts = self._alternatives(l_prev, r)
+            positions = np.vstack([xy[None, :], alts])
+            # the real pose with its own heading, the alternatives with the 8 headings:
+            # one sight-line computation per position serves all its headings
+            headings = self._headings.copy()
+            headings[0] = theta
+            dist = self._distances(positions, headings, cols)
+            if dist is None:
+                return None
+            v, defined, real_ok = _jit.motion_validation(*dist, 1e-9)
+            if not real_ok:
+                return None
+            out = (*dist, v, defined)
+        d_all, ok, v, defined = out
         if self.params.emission == "rational":
-            self._evidence = self._rational_evidence(out[0], out[1], xy, l_prev, cols, r)
+            self._evidence = self._rational_evidence(d_all, ok, xy, l_prev, cols, r)
         return v, defined
+
+    # the common case in one compiled call (_field_motion); False: always the step-by-step path
+    # above (the tests compare the two)
+    _fused = True
+
+    def _field_motion(
+        self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64], r: float, cols: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.bool_]] | None:
+        """``_alternatives``, ``_field_distances`` and the motion validation in one compiled call
+        (:func:`_jit.field_motion`: the same operations); None on a rotated grid (the step-by-step path)."""
+        grid = self.graph.grid
+        if grid.origin[2] != 0.0:
+            return None
+        p = self.params
+        b = self._node_buckets
+        ox, oy, _ = grid.origin
+        return _jit.field_motion(
+            xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
+            grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, self._dist.blocked,
+            self._dist.matrix, self._dist.free_matrix, self.graph.node_xy, self._node_rc, b.origin, b.cell, b.shape, b.start, b.order,
+            p.max_candidates, p.sigma, p.use_heading,
+        )  # fmt: skip
 
     def _rational_evidence(
         self,

@@ -16,13 +16,14 @@ import math
 import numpy as np
 from numba import njit
 
-from ..graph._jit import _segment_point
+from ..graph._jit import _segment_point, field_sample
 from ..maps._sight_jit import _march
 from ._kernels import _TWO_LOG_PI
 
 __all__ = [
     "association",
     "backtrack",
+    "field_motion",
     "free_points",
     "geodesic_walk",
     "hmm_step",
@@ -457,3 +458,150 @@ def backtrack(psi, n, state):
         out[i] = state
         state = psi[i, state]
     return out
+
+
+@njit(cache=True, nogil=True)
+def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clear, fields, cols, goal_xy,
+                 robots, radius, blocked, matrix, free_matrix, node_xy, node_rc, b_origin, b_cell, b_shape, b_start, b_order,
+                 max_candidates, sigma, use_heading):
+    """One update's distances and motion validation with ``distance='field'`` in one call: the
+    estimator's ``_alternatives``, ``_field_distances`` (with ``_detour_by_association``) and
+    :func:`motion_validation`, the same operations in the same order, on an unrotated grid
+    (continuous cells ``(y - oy, x - ox) / res``).
+
+    Position 0 is the real pose ``xy``, the others the alternatives ``l_prev + r * circle`` on
+    free cells; heading slot 0 is ``theta``, the others ``headings[1:]``. The distances are
+    the fields' samples (:func:`~aislemind.graph._jit.field_sample`); with robots, where they
+    cut ways of the graph (``blocked`` (n_edges,)), the detour they force from the nodes near
+    here (``matrix - free_matrix``, the path distances (n_nodes, all goals) with and without
+    robots; ``inf`` where NaN, as ``PathDistances.detour``), weighted by the association with
+    the nodes in sight (robot discs hiding nodes), and the way round the discs (:func:`round_discs`).
+
+    Returns
+    -------
+    d : (P, H, g) distances, metres; ok : (P, H) which are defined (all of them)
+    v, defined : (g,) :func:`motion_validation`'s (``real_ok`` is always true here)
+    """
+    n_circle = circle.shape[0]
+    n_head = headings.shape[0]
+    n_goals = cols.shape[0]
+    rows, n_cols = free.shape
+    # the real pose, then the alternatives on free cells (_alternatives, free_points)
+    pos = np.empty((n_circle + 1, 2))
+    rc = np.empty((n_circle + 2, 2))  # the last row: the positions' centre
+    pos[0, 0], pos[0, 1] = xy[0], xy[1]
+    rc[0, 0], rc[0, 1] = (xy[1] - oy) / res, (xy[0] - ox) / res
+    n_pos = 1
+    for i in range(n_circle):
+        px = l_prev[0] + r * circle[i, 0]
+        py = l_prev[1] + r * circle[i, 1]
+        ry, rx = (py - oy) / res, (px - ox) / res
+        cr, cc = math.floor(ry), math.floor(rx)
+        if 0 <= cr < rows and 0 <= cc < n_cols and free[int(cr), int(cc)]:
+            pos[n_pos, 0], pos[n_pos, 1] = px, py
+            rc[n_pos, 0], rc[n_pos, 1] = ry, rx
+            n_pos += 1
+    positions = pos[:n_pos]
+    walk = field_sample(fields, cols, rc[:n_pos])  # (P, g)
+    ok = np.ones((n_pos, n_head), dtype=np.bool_)
+    d = np.empty((n_pos, n_head, n_goals))
+    for p in range(n_pos):
+        for h in range(n_head):
+            for j in range(n_goals):
+                d[p, h, j] = walk[p, j]
+    if robots.shape[0] > 0 and n_goals > 0:
+        cut = False
+        for e in range(blocked.shape[0]):
+            if blocked[e]:
+                cut = True
+                break
+        if cut:
+            _add_detour(d, positions, rc, n_pos, theta, headings, robots, radius, matrix, free_matrix, cols, node_xy, node_rc,
+                        b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, use_heading,
+                        oy, ox, res, free, clear)
+        goals = np.empty((n_goals, 2))
+        for j in range(n_goals):
+            goals[j, 0], goals[j, 1] = goal_xy[cols[j], 0], goal_xy[cols[j], 1]
+        round_discs(d, positions, goals, robots, radius, walk)
+    v, defined, _ = motion_validation(d, ok, 1e-9)
+    return d, ok, v, defined
+
+
+@njit(cache=True, nogil=True)
+def _add_detour(d, positions, rc, n_pos, theta, headings, robots, radius, matrix, free_matrix, cols, node_xy, node_rc,
+                b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, use_heading, oy, ox, res, free, clear):
+    """:func:`field_motion`'s part of ``_detour_by_association``: add to ``d`` the extra walk
+    robots force from the nodes near here, association-weighted over the nodes in sight."""
+    n_goals = cols.shape[0]
+    cx, cy = 0.0, 0.0
+    for p in range(n_pos):
+        cx += positions[p, 0]
+        cy += positions[p, 1]
+    cx /= n_pos
+    cy /= n_pos
+    spread = -np.inf
+    for p in range(n_pos):
+        spread = max(spread, math.hypot(positions[p, 0] - cx, positions[p, 1] - cy))
+    rc[n_pos, 0], rc[n_pos, 1] = (cy - oy) / res, (cx - ox) / res
+    dist, idx = nearest_nodes(node_xy, b_origin, b_cell, b_shape, b_start, b_order, cx, cy, max_candidates)
+    reach = dist[0] + 2 * spread + 4.0 * sigma
+    n_keep = 0
+    for k in range(dist.shape[0]):
+        if dist[k] <= reach:
+            n_keep += 1
+    kept = np.empty(n_keep, dtype=np.intp)
+    last = 0.0
+    n_keep = 0
+    for k in range(dist.shape[0]):
+        if dist[k] <= reach:
+            kept[n_keep] = idx[k]
+            last = dist[k]
+            n_keep += 1
+    det = np.empty((n_keep, n_goals))
+    any_detour = False
+    for k in range(n_keep):
+        for j in range(n_goals):
+            x = matrix[kept[k], cols[j]] - free_matrix[kept[k], cols[j]]
+            det[k, j] = np.inf if math.isnan(x) else x
+            if det[k, j] != 0.0:
+                any_detour = True
+    if not any_detour:  # no way from any node near here is longer for the robots: nothing to add
+        return
+    nodes_rc = np.empty((n_keep, 2))
+    nodes_xy = np.empty((n_keep, 2))
+    for k in range(n_keep):
+        nodes_rc[k, 0], nodes_rc[k, 1] = node_rc[kept[k], 0], node_rc[kept[k], 1]
+        nodes_xy[k, 0], nodes_xy[k, 1] = node_xy[kept[k], 0], node_xy[kept[k], 1]
+    visible = visibility(rc[:n_pos], nodes_rc, rc[n_pos], spread / res, free, clear, 0.5)
+    # a robot disc hides the nodes behind it; only robots within reach of a sight line can
+    n_near = 0
+    for q in range(robots.shape[0]):
+        if math.hypot(robots[q, 0] - cx, robots[q, 1] - cy) <= last + spread + radius:
+            n_near += 1
+    if n_near:
+        near = np.empty((n_near, 2))
+        n_near = 0
+        for q in range(robots.shape[0]):
+            if math.hypot(robots[q, 0] - cx, robots[q, 1] - cy) <= last + spread + radius:
+                near[n_near, 0], near[n_near, 1] = robots[q, 0], robots[q, 1]
+                n_near += 1
+        robots_hide(positions, nodes_xy, near, radius, visible)
+    seen = False
+    for p in range(n_pos):
+        for k in range(n_keep):
+            if visible[p, k]:
+                seen = True
+    if not seen:
+        return
+    heads = headings.copy()
+    heads[0] = theta
+    c, ok = association(positions, heads, nodes_xy, visible, sigma, use_heading)
+    approach = np.zeros((n_pos, n_keep))
+    base = np.zeros((n_pos, n_goals))
+    out = motion_distances(c, ok, det, approach, False, base)
+    n_head = d.shape[1]
+    for p in range(n_pos):
+        for h in range(n_head):
+            if ok[p, h]:
+                for j in range(n_goals):
+                    d[p, h, j] += out[p, h, j]
