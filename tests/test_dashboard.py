@@ -710,7 +710,7 @@ def test_live_demo_starts_the_dashboard_and_prints_its_url():
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0
         last = out.strip().splitlines()[-1]
-        assert last.startswith("live-demo lab-1: 486 poses in, ")
+        assert last.startswith("live-demo lab-1: 569 poses in, ")
         assert int(last.split(", ")[1].split()[0]) == w["headerId"]  # the page's worker had every intention
     finally:
         if proc.poll() is None:

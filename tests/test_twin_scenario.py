@@ -72,11 +72,11 @@ def test_lab_1_tells_the_papers_story(tmp_path):
     replans = [t for t, e in r.events if e.startswith("replanned to R117")]
     assert replans, r.events  # the robot cut the first path
     i = int(np.searchsorted(r.t, replans[0]))
-    assert r.true_xy[i, 1] > 12.0  # still in the top aisle when it turned back
+    assert r.true_xy[i, 1] > 12.4  # still in the top aisle when it turned back
     assert r.true_xy[:, 1].min() < 2.5  # then took the bottom aisle
     assert math.dist(r.true_xy[-1], (1.5, 1.4)) < 0.5  # and ended at P
-    # it walked past R17's niche without turning in
-    assert np.hypot(*(r.true_xy - (8.0, 4.2)).T).min() > 1.5
+    # it walked past R17's aisle without turning in
+    assert np.hypot(*(r.true_xy - (7.2, 4.4)).T).min() > 1.5
     assert r.robots.ids[0] == ("parked", "mobile")
     # HoloLens-like noise: centimetres
     err = np.hypot(*(r.xy - r.true_xy).T)
@@ -116,11 +116,11 @@ def test_goal_times_reach_goals_yaml(tmp_path):
     goals = [{"id": "A", "node": "R117"}, {"id": "B", "node": "R17", "added_at": 3.0, "removed_at": 8.0}]
     r = simulate(write(tmp_path, base(goals=goals, duration=2.0, worker={"start": "R32", "script": [{"go": "A"}]})))
     out = yaml.safe_load(write_simulation(r, tmp_path / "o")["goals"].read_text())["goals"]
-    assert out[1] == {"id": "B", "x": 8.0, "y": 4.2, "added_at": 3.0, "removed_at": 8.0}
+    assert out[1] == {"id": "B", "x": 7.2, "y": 4.4, "added_at": 3.0, "removed_at": 8.0}
 
 
 def test_recorded_trajectory_instead_of_a_script(tmp_path):
-    (tmp_path / "walk.csv").write_text("t,x,y,truth\n0,1.5,13.6,R117\n0.5,2.0,13.6,R117\n1.0,2.5,13.6,R117\n")
+    (tmp_path / "walk.csv").write_text("t,x,y,truth\n0,1.5,13.7,R117\n0.5,2.0,13.7,R117\n1.0,2.5,13.7,R117\n")
     r = simulate(write(tmp_path, base(worker={"trajectory": "walk.csv"})))
     assert_allclose(r.true_xy[:, 0], [1.5, 2.0, 2.5])
     assert r.truth == ("R117",) * 3
@@ -131,7 +131,7 @@ def test_go_to_a_point_and_a_layout_node(tmp_path):
     r = simulate(write(tmp_path, base(worker={"start": "R32", "script": [{"go": [6.0, 13.6]}, {"go": "R21"}]})))
     labels = list(dict.fromkeys(r.truth))
     assert labels == ["(6, 13.6)", "R21"]
-    assert math.dist(r.true_xy[-1], (1.5, 10.5)) < 0.5
+    assert math.dist(r.true_xy[-1], (1.5, 10.6)) < 0.5
 
 
 @pytest.mark.parametrize(

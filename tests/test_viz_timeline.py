@@ -84,10 +84,10 @@ def test_timeline_png_is_written(tmp_path):
 
 def test_animation_gif_has_one_frame_per_step(tmp_path):
     fp = load_map("lab", resolution=0.2)
-    g = build_graph(fp.grid, [Goal("A", 18.5, 11.1)])
+    g = build_graph(fp.grid, [Goal("A", 18.5, 11.2)])
     t = np.arange(0, 4.01, 0.1)
-    xy = np.column_stack([1.5 + t, np.full_like(t, 13.6)])
-    robots = parked_track([(4.0, 4.2)], ["p"], duration=4.0, rate=10.0)
+    xy = np.column_stack([1.5 + t, np.full_like(t, 13.7)])
+    robots = parked_track([(12.8, 4.4)], ["p"], duration=4.0, rate=10.0)
     s = series_from_estimates(
         [Estimate(float(x), ("A",), np.array([0.5]), 0.3, 0.2, "A", np.zeros(1)) for x in t[1::5]]
     )

@@ -5,7 +5,8 @@ paper's laboratory and larger VR warehouses. Their geometry is RECONSTRUCTED:
 the paper publishes the node names (R32, R117, R17, R108/R109, R15, R107, R101,
 P, R100) and the story of each experiment, not the floorplans; the layouts keep
 those names and make the stories possible (see the comments at the top of
-``data/layouts/lab.yaml`` and ``large.yaml``). :func:`generate_warehouse` makes
+``data/layouts/lab.yaml`` and ``large.yaml``; ``lab-block`` is the earlier lab
+reconstruction, kept for the evaluation). :func:`generate_warehouse` makes
 halls of any size. Fleets produce :class:`aislemind.io.RobotTrack`; simulated
 workers walk behaviour scripts and record their true intention per sample;
 :func:`simulate` runs a whole scenario file (built-in: lab-1, lab-2,

@@ -1,9 +1,10 @@
 # The paper's second laboratory experiment (Petkovic et al., Section 5): the
 # worker heads for R117 and changes its mind for R17 (turning back west) while the
-# mobile robot drives along the bottom aisle and up the west lane to R100, cutting
-# the best way to R17. When the worker sees it, it turns round again for the long
-# way to R17 (east, past R117) and finally returns to its first goal, R117.
-# Reconstructed lab warehouse; the robot's route is ours.
+# mobile robot drives west along the bottom aisle and up the west lane to R100,
+# cutting the best way to R17 (west lane, bottom aisle). When the worker sees it, it
+# turns round again for the long way to R17 (east along the top aisle, past R117)
+# and finally returns to its first goal, R117.
+# Reconstructed lab warehouse (data/layouts/lab.yaml); the robot's route is ours.
 name: lab-2
 description: changes of mind between R117 and R17 while a robot blocks the way to R17
 warehouse: lab
