@@ -106,6 +106,7 @@ async def _generator(host: str, port: int, site: str, manufacturer: str, n: int,
     late = []
     t0 = time.perf_counter() + 0.05
     wall0 = time.time()
+    cpu0 = time.process_time()
     events = [(s, phase, kind, j) for s in range(steps) for phase, kind, j in sched]
     i = 0
     while i < len(events):
@@ -133,11 +134,12 @@ async def _generator(host: str, port: int, site: str, manufacturer: str, n: int,
                 n_pose += 1
         c.flush()
     elapsed = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     await asyncio.sleep(0.2)
     await c.disconnect()
     lt = np.array(late) * 1e3
     return {"poses": n_pose, "robots": n_robot, "elapsed": elapsed, "wall0": wall0,
-            "late_p99_ms": float(np.percentile(lt, 99)) if len(lt) else 0.0}
+            "late_p99_ms": float(np.percentile(lt, 99)) if len(lt) else 0.0, "cpu_s": cpu}
 
 
 async def _receiver(host: str, port: int, site: str, out: str, shards: int = 1) -> dict:
@@ -216,12 +218,15 @@ def _merge(by_shard: dict[str, dict]) -> dict:
     for st in sts:
         for k, v in (st.get("rejected") or {}).items():
             rejected[k] = rejected.get(k, 0) + v
-    eng = [st.get("engineMs") or {} for st in sts]
-    p50 = [e["p50"] for e in eng if e.get("p50") is not None]
-    p99 = [e["p99"] for e in eng if e.get("p99") is not None]
+    def pct(key: str) -> dict:
+        eng = [st.get(key) or {} for st in sts]
+        p50 = [e["p50"] for e in eng if e.get("p50") is not None]
+        p99 = [e["p99"] for e in eng if e.get("p99") is not None]
+        return {"p50": float(np.mean(p50)) if p50 else None, "p99": max(p99) if p99 else None}
+
     return {"messagesIn": {"pose": pose, "visualization": vis}, "intentionsOut": sum(st.get("intentionsOut", 0) for st in sts),
             "errors": sum(st.get("errors", 0) for st in sts), "rejected": rejected,
-            "engineMs": {"p50": float(np.mean(p50)) if p50 else None, "p99": max(p99) if p99 else None}}
+            "engineMs": pct("engineMs"), "engineUpdateMs": pct("engineUpdateMs")}
 
 
 def _role(argv: list[str]) -> int:
@@ -264,19 +269,22 @@ def offline_update_ms(files: tuple[Path, Path], n_walks: int = 3, steps: int = 6
     net = _hall.AisleNet()
     walks = _hall.worker_walks(n_walks, steps, seed=99, net=net)
     robots = _hall.robot_walks(steps, seed=99, net=net)
-    times, cut = [], []
+    times, cut, updated = [], [], []
     for xy, th in walks:
         est = template.spawn()
         for s in range(steps):
             t0 = time.perf_counter()
             est.update_robots(robots[s])
             t1 = time.perf_counter()
-            est.update(36000.0 + s / _hall.RATE, float(xy[s, 0]), float(xy[s, 1]), float(th[s]))
+            e = est.update(36000.0 + s / _hall.RATE, float(xy[s, 0]), float(xy[s, 1]), float(th[s]))
             t2 = time.perf_counter()
             times.append(t2 - t1)
             cut.append(t1 - t0)
+            updated.append(e is not None)
     a = np.array(times[10:]) * 1e3
+    u = a[np.array(updated[10:])]
     return {"update_ms": float(np.median(a)), "update_mean_ms": float(np.mean(a)), "update_p99_ms": float(np.percentile(a, 99)),
+            "per_update_ms": float(np.median(u)), "per_update_p99_ms": float(np.percentile(u, 99)), "n_updated": len(u),
             "robots_ms": float(np.median(cut[10:]) * 1e3), "updates": len(a)}
 
 
@@ -287,7 +295,8 @@ def _python_role(role: str, **kw) -> subprocess.Popen:
     return subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
 
-def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path, shards: int = 1) -> dict:
+def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path, shards: int = 1,
+            broker_pid: int | None = None) -> dict:
     import psutil
 
     site = f"bench{uuid.uuid4().hex[:8]}"
@@ -310,8 +319,15 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         def cpu_now() -> float:
             return sum(c.user + c.system for c in (p.cpu_times() for p in procs))
 
+        others = [psutil.Process(recv.pid)] + ([psutil.Process(broker_pid)] if broker_pid else [])
+
+        def cpu_of(p) -> float:
+            c = p.cpu_times()
+            return c.user + c.system
+
         rss0 = sum(p.memory_info().rss for p in procs)
         cpu0, w0 = cpu_now(), time.perf_counter()
+        others0 = [cpu_of(p) for p in others]
         gen = _python_role("generator", host=host, port=port, site=site, manufacturer=manufacturer,
                            workers=n_workers, seconds=seconds, seed=n_workers)
         g = json.loads(gen.communicate(timeout=seconds + 120)[0].strip().splitlines()[-1])
@@ -319,6 +335,7 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         recv.stdin.flush()
         recv.stdout.readline()  # the service has caught up (or stopped making progress)
         cpu1, w1 = cpu_now(), time.perf_counter()
+        others1 = [cpu_of(p) for p in others]
         rss1 = sum(p.memory_info().rss for p in procs)
         recv.stdin.write("stop\n")
         recv.stdin.flush()
@@ -353,6 +370,11 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         "cpu_us_per_pose": cpu / max(1, g["poses"]) * 1e6,
         "mem_per_worker_kib": (rss1 - rss0) / n_workers / 1024,
         "engine_p50_ms": (st.get("engineMs") or {}).get("p50"), "engine_p99_ms": (st.get("engineMs") or {}).get("p99"),
+        "engine_update_p50_ms": (st.get("engineUpdateMs") or {}).get("p50"),
+        "engine_update_p99_ms": (st.get("engineUpdateMs") or {}).get("p99"),
+        "receiver_cpu_share": (others1[0] - others0[0]) / window,
+        "broker_cpu_share": (others1[1] - others0[1]) / window if broker_pid else None,
+        "generator_cpu_share": g["cpu_s"] / g["elapsed"],
         "gen_late_p99_ms": g["late_p99_ms"], "errors": st.get("errors"), "rejected": st.get("rejected"),
         "max_ms_by_second": [float(lat_us[sec == k].max() / 1e3) if (sec == k).any() else None
                              for k in range(int(seconds) + 1)] if len(lat_us) else [],
@@ -363,13 +385,17 @@ def ok(r: dict) -> bool:
     return r["p99_ms"] <= P99_LIMIT_MS and r["lost"] == 0
 
 
-def sweep(workers: list[int], seconds: float, shards: int = 1) -> dict | None:
+def sweep(workers: list[int], seconds: float, shards: int = 1, fresh_broker: bool = False, every: bool = False,
+          pause: float = 0.0) -> dict | None:
+    """One run per N (``one_run``) on a Mosquitto of our own (one per N with ``fresh_broker``),
+    until two N in a row fail (``every``: all of them), ``pause`` seconds idle before each."""
     import _hall
 
     tmp = Path(tempfile.mkdtemp(prefix="aislemind-bench-"))
     own = None
+    mosquitto = bool(shutil.which("mosquitto") or Path("/usr/sbin/mosquitto").exists())
     try:
-        if shutil.which("mosquitto") or Path("/usr/sbin/mosquitto").exists():
+        if mosquitto:
             own = _OwnMosquitto(tmp)
             b = ("127.0.0.1", own.port)
         else:
@@ -381,14 +407,20 @@ def sweep(workers: list[int], seconds: float, shards: int = 1) -> dict | None:
         offline = offline_update_ms(files)
         rows = []
         for n in workers:
-            r = one_run(*b, files, n, seconds, tmp, shards)
+            if fresh_broker and own is not None and rows:
+                own.stop()
+                own = _OwnMosquitto(tmp)
+                b = ("127.0.0.1", own.port)
+            time.sleep(pause)
+            r = one_run(*b, files, n, seconds, tmp, shards, broker_pid=own.proc.pid if own is not None else None)
             r["load"] = os.getloadavg()[0]
             rows.append(r)
             print(f"  N={n}: p99 {r['p99_ms']:.1f} ms, lost {r['lost']}, CPU {r['cpu_share']:.2f}, load {r['load']:.2f}", file=sys.stderr, flush=True)
-            if len(rows) >= 2 and not ok(rows[-1]) and not ok(rows[-2]):
+            if not every and len(rows) >= 2 and not ok(rows[-1]) and not ok(rows[-2]):
                 break  # two in a row: not one unlucky window on a shared machine
         return {"rows": rows, "offline": offline, "seconds": seconds, "shards": shards, "load_start": load0, "load_end": os.getloadavg(),
-                "broker": "own mosquitto (set_tcp_nodelay true)" if own else f"{b[0]}:{b[1]}"}
+                "broker": ("own mosquitto (set_tcp_nodelay true)" + (", a fresh one per N" if fresh_broker else ", one for the sweep"))
+                if own else f"{b[0]}:{b[1]}", "pause": pause}
     finally:
         if own is not None:
             own.stop()
@@ -398,19 +430,25 @@ def sweep(workers: list[int], seconds: float, shards: int = 1) -> dict | None:
 def table(res: dict) -> str:
     rows, off = res["rows"], res["offline"]
     good = [r["workers"] for r in rows if ok(r)]
-    head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | CPU per worker (ms/s) | "
-            "CPU per pose (µs) | memory per worker (KiB) | engine ms/update p50 / p99 | offline ms/update p50 / p99 | load avg |")
-    out = [head, "|" + "---|" * 13]
+    head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | broker / generator / receiver CPU (cores) | "
+            "CPU per worker (ms/s) | CPU per pose (µs) | memory per worker (KiB) | engine ms per pose p50 / p99 | "
+            "engine ms per update p50 / p99 | offline ms per update p50 / p99 | load avg |")
+    out = [head, "|" + "---|" * 15]
 
     def ms(v):
         return "n/a" if v is None else f"{v:.3f}"
 
+    def cores(v):
+        return "n/a" if v is None else f"{v:.2f}"
+
     for r in rows:
         out.append(
             f"| {r['workers']} | {r['poses']} | {r['lost']} ({r['lost_in']} + {r['lost_out']}) | {r['p50_ms']:.2f} | "
-            f"{r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | {r['cpu_share']:.2f} | {r['cpu_per_worker_ms_per_s']:.2f} | "
-            f"{r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | {ms(r['engine_p50_ms'])} / {ms(r['engine_p99_ms'])} | "
-            f"{off['update_ms']:.3f} / {off['update_p99_ms']:.3f} | {r['load']:.2f} |")
+            f"{r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | {r['cpu_share']:.2f} | "
+            f"{cores(r.get('broker_cpu_share'))} / {cores(r.get('generator_cpu_share'))} / {cores(r.get('receiver_cpu_share'))} | "
+            f"{r['cpu_per_worker_ms_per_s']:.2f} | {r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | "
+            f"{ms(r['engine_p50_ms'])} / {ms(r['engine_p99_ms'])} | {ms(r.get('engine_update_p50_ms'))} / {ms(r.get('engine_update_p99_ms'))} | "
+            f"{off['per_update_ms']:.3f} / {off['per_update_p99_ms']:.3f} | {r['load']:.2f} |")
     best = max(good) if good else None
     notes = [
         "",
@@ -418,11 +456,14 @@ def table(res: dict) -> str:
         f"(the sweep stops after two N in a row fail)",
         f"- {res['seconds']:.0f} s of load per N, {'a fresh `aislemind serve`' if res.get('shards', 1) == 1 else str(res['shards']) + ' fresh `aislemind serve --shard I/' + str(res['shards']) + '` processes (CPU and memory: their sums)'} per N; latency leaves out the first {WARMUP:.0f} s "
         "(every worker's estimator is created then); broker: " + res["broker"],
-        "- engine ms/update: the service's own timer round each pose (estimator, predicted path, intention payload; "
-        "robots applied before it, MQTT and JSON parsing outside it); CPU per pose is everything the service process spent "
-        "(MQTT in and out, robots, stats) over the poses",
-        f"- offline `Estimator.update` on the same hall and walks (robots applied before, as the service does): "
-        f"p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} updates; "
+        "- engine ms: the service's own timer round each pose (estimator, predicted path, intention payload; "
+        "robots applied before it, MQTT and JSON parsing outside it), over every pose and over the poses that updated the "
+        "estimate (sent an intention; the default updates once the worker has walked 0.2 m: about half the poses at 10 Hz), "
+        "the service's last 20 000 of each; CPU per pose is everything the service process spent "
+        "(MQTT in and out, robots, stats) over the poses; broker, generator and receiver CPU in the same window",
+        f"- offline `Estimator.update` on the same hall and walks in this run (robots applied before, as the service does): "
+        f"per update (the calls that returned an estimate, {off['n_updated']}) p50 {off['per_update_ms']:.3f} ms, p99 {off['per_update_p99_ms']:.3f} ms; "
+        f"per call p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} calls; "
         f"robots' `PathDistances.update` per 10 Hz frame {off['robots_ms']:.3f} ms (once per robot message in the service)",
         f"- load average (1 min) {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end "
         f"({os.cpu_count()} CPUs, shared with other work): the numbers move with it",
@@ -447,8 +488,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--json", type=Path, help="also write the raw rows here")
     ap.add_argument("--shards", type=int, default=1, help="serve processes (--shard I/K each); CPU and memory are their sums")
+    ap.add_argument("--fresh-broker", action="store_true", help="a fresh Mosquitto of our own for every N")
+    ap.add_argument("--every", action="store_true", help="run every N given (not stopping after two failures)")
+    ap.add_argument("--pause", type=float, default=0.0, help="seconds idle before each N")
     args = ap.parse_args(argv)
-    res = sweep(args.workers, args.seconds, args.shards)
+    res = sweep(args.workers, args.seconds, args.shards, args.fresh_broker, args.every, args.pause)
     if res is None:
         print("no MQTT broker (install mosquitto, or set AISLEMIND_TEST_MQTT / run one on 127.0.0.1:1883)")
         return 1

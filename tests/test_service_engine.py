@@ -397,3 +397,12 @@ def test_service_warm_up_leaves_the_shared_distances_as_built(lab1):
     fresh = Estimator(eng.template.graph, eng.params)
     assert len(eng.template._robots) == 0 and not eng.template._dist.blocked.any()
     np.testing.assert_array_equal(eng.template._dist.matrix, fresh._dist.matrix)
+
+
+def test_service_stats_time_the_updates_apart_from_every_pose(lab1):
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    got = feed(eng, plan_messages(lab1, start_us=DAY0))
+    st = eng.stats_payload()
+    validator(load_schema("stats")).validate(st)
+    assert st["engineUpdateMs"]["samples"] == len(got) == st["intentionsOut"]
+    assert st["engineMs"]["samples"] == len(lab1) > len(got)

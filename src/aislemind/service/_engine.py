@@ -163,6 +163,7 @@ class _Stats:
     errors: int = 0
     latency: deque = field(default_factory=lambda: deque(maxlen=20000))
     engine_time: deque = field(default_factory=lambda: deque(maxlen=20000))
+    update_time: deque = field(default_factory=lambda: deque(maxlen=20000))  # engine_time of the poses that sent an intention
 
 
 class Engine:
@@ -404,7 +405,9 @@ class Engine:
             self.stats.engine_time.append(time.perf_counter() - t0)
             return None
         out = self._intention(wid, w, e, msg.t_us)
-        self.stats.engine_time.append(time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        self.stats.engine_time.append(dt)
+        self.stats.update_time.append(dt)
         return out
 
     def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
@@ -534,4 +537,5 @@ class Engine:
             "goals": list(self.goals),
             "latencyMs": pct(s.latency),
             "engineMs": pct(s.engine_time),
+            "engineUpdateMs": pct(s.update_time),
         }
