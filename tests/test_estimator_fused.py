@@ -28,9 +28,9 @@ def _assert_equal(fused, plain):
 
 def _both(monkeypatch, run):
     """``run()`` with the fused update and with the step-by-step one; how many step-by-step
-    updates added a robots' detour by association."""
+    updates added a robots' detour."""
     calls = []
-    orig = Estimator._detour_by_association
+    orig = Estimator._robot_detour
 
     def counted(self, *a):
         out = orig(self, *a)
@@ -40,7 +40,7 @@ def _both(monkeypatch, run):
     fused = run()
     with monkeypatch.context() as m:
         m.setattr(Estimator, "_fused", False)
-        m.setattr(Estimator, "_detour_by_association", counted)
+        m.setattr(Estimator, "_robot_detour", counted)
         plain = run()
     return fused, plain, sum(calls)
 
@@ -66,5 +66,5 @@ def test_fused_update_equals_the_step_by_step_one_past_robots_that_cut_ways(monk
         return Estimator(graph, PARAMS).run(poses, frames)
 
     fused, plain, detours = _both(monkeypatch, run)
-    assert detours > 5  # the detour by association was taken
+    assert detours > 5  # the robots' detour was taken
     _assert_equal(fused, plain)

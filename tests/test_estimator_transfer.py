@@ -170,3 +170,48 @@ def test_spawned_estimators_see_the_robots_any_of_them_was_given():
     assert second._robots.shape == (1, 2) and np.isinf(second._dist.matrix[g.node_xy[:, 0] < 13.0][:, 0]).all()
     out = run(second, walk([(5.0, 1.0), (12.0, 1.0)]))  # robots=None: the known ones
     assert all(e.probabilities["E"] < 0.2 for e in out[5:])
+
+
+def test_visible_detour_is_the_shortest_way_through_a_node_in_sight_minus_the_free_one():
+    from aislemind.estimation import _jit
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        P, K, g = rng.integers(1, 6), rng.integers(1, 7), rng.integers(1, 4)
+        approach = rng.uniform(0, 5, (P, K))
+        visible = rng.random((P, K)) < 0.6
+        base = rng.uniform(0, 30, (K, g))
+        detour = np.where(rng.random((K, g)) < 0.2, np.inf, rng.uniform(0, 10, (K, g)) * (rng.random((K, g)) < 0.5))
+        got = _jit.visible_detour(approach, visible, base, detour)
+        for p in range(P):
+            for j in range(g):
+                ways = [(approach[p, k] + base[k, j], approach[p, k] + base[k, j] + detour[k, j]) for k in range(K) if visible[p, k]]
+                want = min(c for _, c in ways) - min(f for f, _ in ways) if ways else 0.0
+                assert got[p, j] == want or (np.isinf(want) and np.isinf(got[p, j]))
+
+
+def test_walking_the_long_way_round_a_robot_never_counts_as_faster_than_walking():
+    """Two goals behind a robot that blocks the short way (lab-block, the worker walks the long
+    way round): the evidence per direction sample stays in the range walks without robots
+    reach (about 1.35 nats). Weighting each node's detour by the heading's association gave up
+    to 5 nats to one goal of the two the long way serves alike, and called it for 20 s."""
+    from aislemind.evaluation import suite_legs
+    from aislemind.evaluation._suite import suite_graph
+
+    leg = next(
+        lg for lg in suite_legs(split="train", worlds=["lab"], behaviours=["detour"]) if lg.meta.get("seed") == 4
+    )
+    assert leg.meta.get("robots") == "parked"
+    est = Estimator(suite_graph("lab", 1.0))
+    top, calls = [], []
+    for k, row in enumerate(leg.poses):
+        e = est.update(*row, robots=leg.robots[k])
+        if e is not None:
+            top.append(float(np.max(est._evidence[0])))
+            calls.append(e.state)
+    assert max(top) < 1.5
+    # the shared long way (the first 80 % of the walk) is not one goal's: R108 is never the
+    # state for long before the worker turns to R17 at the end
+    early = calls[: int(0.8 * len(calls))]
+    assert early.count("R108") < 0.2 * len(early)
+    assert calls[-1] == "R17"

@@ -33,7 +33,7 @@ _SWAY = 0.1  # metres: a move this much away from a goal still counts as standin
 # robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
     {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
-     "_node_buckets", "_fields", "_field_views", "_field_cache", "_scheduled"}
+     "_node_buckets", "_fields", "_node_field", "_field_views", "_field_cache", "_scheduled"}
 )
 
 
@@ -242,6 +242,8 @@ class Estimator:
             graph.goal_geodesic  # noqa: B018
         if self.params.distance == "field":
             self._fields = self._goal_fields(graph)
+            # each node's walking distance to every goal (n, g): the robots' detour goes through nodes
+            self._node_field = field_sample(self._fields, np.arange(len(self._fields)), self._node_rc)
             views = {}
             for gid, j in self._goal_col.items():
                 views[gid] = view = self._fields[j]
@@ -511,17 +513,21 @@ class Estimator:
             return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
         d = np.repeat(walk[:, None, :], H, axis=1)
         if self._dist.blocked.any():
-            detour = self._detour_by_association(positions, headings, cols)
+            detour = self._robot_detour(positions, cols)
             if detour is not None:
-                d += detour
+                d += detour[:, None, :]
         _jit.round_discs(d, positions, self._goal_xy[cols], self._robots, p.robot_radius, walk)
         return d, ok
 
-    def _detour_by_association(
-        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
+    def _robot_detour(
+        self, positions: NDArray[np.float64], cols: NDArray[np.intp]
     ) -> NDArray[np.float64] | None:
-        """(P, H, g) extra walk that robots blocking ways of the graph force, weighted by the
-        association with the Voronoi nodes in sight (0 where no node is in sight)."""
+        """(P, g) extra walk that robots blocking ways of the graph force from each position:
+        the shortest way through a Voronoi node in sight (straight to the node, then its
+        walking distance and the detour robots force from it) minus the same way without
+        robots (0 where no node is in sight, ``inf`` where every way in sight is cut off).
+        Heading-free, and it changes by at most the distance a position moves while the same
+        nodes stay in sight: the evidence compares positions, not headings."""
         p = self.params
         grid = self.graph.grid
         centre = positions.mean(axis=0)
@@ -535,9 +541,9 @@ class Estimator:
             return None
         visible = self._sight(rc, spread, idx)
         node_xy = self.graph.node_xy[idx]
-        # a robot disc hides the nodes behind it: the worker cannot associate with (and walk
-        # to) the far side of the robot that blocks the way. Only robots within reach of a
-        # sight line (position -> node) can.
+        # a robot disc hides the nodes behind it: the worker cannot walk to the far side of
+        # the robot that blocks the way. Only robots within reach of a sight line
+        # (position -> node) can.
         visible = np.ascontiguousarray(visible)
         robots = self._robots
         near = np.hypot(*(robots - centre).T) <= dist[-1] + spread + p.robot_radius
@@ -545,12 +551,8 @@ class Estimator:
             _jit.robots_hide(positions, node_xy, np.ascontiguousarray(robots[near]), p.robot_radius, visible)
         if not visible.any():
             return None
-        c, ok = _jit.association(positions, headings, node_xy, visible, p.sigma, p.use_heading)
-        approach = np.zeros((len(positions), len(idx)))
-        base = np.zeros((len(positions), len(cols)))
-        out = _jit.motion_distances(c, ok, detour, approach, False, base)
-        out[~ok] = 0.0
-        return out
+        approach = np.hypot(node_xy[None, :, 0] - positions[:, None, 0], node_xy[None, :, 1] - positions[:, None, 1])  # (P, K)
+        return _jit.visible_detour(approach, visible, np.ascontiguousarray(self._node_field[idx[:, None], cols]), detour)
 
     def _nearest(self, xy: NDArray[np.float64], k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
         """The k nodes nearest a point: distances (metres) and node indices, nearest first."""
@@ -618,8 +620,8 @@ class Estimator:
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
             grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, self._dist.blocked,
-            self._dist.matrix, self._dist.free_matrix, self.graph.node_xy, self._node_rc, b.origin, b.cell, b.shape, b.start, b.order,
-            p.max_candidates, p.sigma, p.use_heading,
+            self._dist.matrix, self._dist.free_matrix, self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell,
+            b.shape, b.start, b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 
     def _rational_evidence(

@@ -156,6 +156,32 @@ def geodesic_walk(approach, visible, geodesic):
 
 
 @njit(cache=True, nogil=True)
+def visible_detour(approach, visible, base, detour):
+    """(P, g) extra walk robots force from each position: the shortest way through a node in
+    sight, ``min_k a_pk + B_kj + X_kj``, minus the same without robots, ``min_k a_pk + B_kj``
+    (``approach`` (P, K) metres to the nodes, ``visible`` (P, K), ``base`` (K, g) the nodes'
+    walking distances, ``detour`` (K, g) the extra path robots force from them, ``inf`` where
+    cut). 0 where no node is in sight; ``inf`` where every way in sight is cut off. It does not
+    depend on the heading, and it changes by at most the distance a position moves while the
+    same nodes stay in sight."""
+    n_pos, n_nodes = approach.shape
+    n_goals = base.shape[1]
+    out = np.zeros((n_pos, n_goals))
+    for p in range(n_pos):
+        for j in range(n_goals):
+            free = np.inf
+            cut = np.inf
+            for k in range(n_nodes):
+                if visible[p, k]:
+                    w = approach[p, k] + base[k, j]
+                    free = min(free, w)
+                    cut = min(cut, w + detour[k, j])
+            if free < np.inf:
+                out[p, j] = cut - free
+    return out
+
+
+@njit(cache=True, nogil=True)
 def robots_hide(positions, goals, robots, radius, seen):
     """Clear ``seen[p, j]`` (in place) where a robot disc meets the segment position p -> goal j."""
     for p in range(positions.shape[0]):
@@ -462,10 +488,10 @@ def backtrack(psi, n, state):
 
 @njit(cache=True, nogil=True)
 def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clear, fields, cols, goal_xy,
-                 robots, radius, blocked, matrix, free_matrix, node_xy, node_rc, b_origin, b_cell, b_shape, b_start, b_order,
-                 max_candidates, sigma, use_heading):
+                 robots, radius, blocked, matrix, free_matrix, node_xy, node_rc, node_field, b_origin, b_cell, b_shape,
+                 b_start, b_order, max_candidates, sigma):
     """One update's distances and motion validation with ``distance='field'`` in one call: the
-    estimator's ``_alternatives``, ``_field_distances`` (with ``_detour_by_association``) and
+    estimator's ``_alternatives``, ``_field_distances`` (with ``_robot_detour``) and
     :func:`motion_validation`, the same operations in the same order, on an unrotated grid
     (continuous cells ``(y - oy, x - ox) / res``).
 
@@ -474,8 +500,9 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
     the fields' samples (:func:`~aislemind.graph._jit.field_sample`); with robots, where they
     cut ways of the graph (``blocked`` (n_edges,)), the detour they force from the nodes near
     here (``matrix - free_matrix``, the path distances (n_nodes, all goals) with and without
-    robots; ``inf`` where NaN, as ``PathDistances.detour``), weighted by the association with
-    the nodes in sight (robot discs hiding nodes), and the way round the discs (:func:`round_discs`).
+    robots; ``inf`` where NaN, as ``PathDistances.detour``) taken through the nodes in sight
+    (robot discs hiding nodes; :func:`visible_detour` with the nodes' walking distances
+    ``node_field`` (n_nodes, all goals)), and the way round the discs (:func:`round_discs`).
 
     Returns
     -------
@@ -516,9 +543,8 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
                 cut = True
                 break
         if cut:
-            _add_detour(d, positions, rc, n_pos, theta, headings, robots, radius, matrix, free_matrix, cols, node_xy, node_rc,
-                        b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, use_heading,
-                        oy, ox, res, free, clear)
+            _add_detour(d, positions, rc, n_pos, robots, radius, matrix, free_matrix, cols, node_xy, node_rc, node_field,
+                        b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear)
         goals = np.empty((n_goals, 2))
         for j in range(n_goals):
             goals[j, 0], goals[j, 1] = goal_xy[cols[j], 0], goal_xy[cols[j], 1]
@@ -528,10 +554,10 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
 
 
 @njit(cache=True, nogil=True)
-def _add_detour(d, positions, rc, n_pos, theta, headings, robots, radius, matrix, free_matrix, cols, node_xy, node_rc,
-                b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, use_heading, oy, ox, res, free, clear):
-    """:func:`field_motion`'s part of ``_detour_by_association``: add to ``d`` the extra walk
-    robots force from the nodes near here, association-weighted over the nodes in sight."""
+def _add_detour(d, positions, rc, n_pos, robots, radius, matrix, free_matrix, cols, node_xy, node_rc, node_field,
+                b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear):
+    """:func:`field_motion`'s part of ``_robot_detour``: add to ``d`` the extra walk robots
+    force, through the nodes near here in sight (:func:`visible_detour`)."""
     n_goals = cols.shape[0]
     cx, cy = 0.0, 0.0
     for p in range(n_pos):
@@ -593,15 +619,17 @@ def _add_detour(d, positions, rc, n_pos, theta, headings, robots, radius, matrix
                 seen = True
     if not seen:
         return
-    heads = headings.copy()
-    heads[0] = theta
-    c, ok = association(positions, heads, nodes_xy, visible, sigma, use_heading)
-    approach = np.zeros((n_pos, n_keep))
-    base = np.zeros((n_pos, n_goals))
-    out = motion_distances(c, ok, det, approach, False, base)
+    approach = np.empty((n_pos, n_keep))
+    base = np.empty((n_keep, n_goals))
+    for p in range(n_pos):
+        for k in range(n_keep):
+            approach[p, k] = math.hypot(nodes_xy[k, 0] - positions[p, 0], nodes_xy[k, 1] - positions[p, 1])
+    for k in range(n_keep):
+        for j in range(n_goals):
+            base[k, j] = node_field[kept[k], cols[j]]
+    out = visible_detour(approach, visible, base, det)
     n_head = d.shape[1]
     for p in range(n_pos):
         for h in range(n_head):
-            if ok[p, h]:
-                for j in range(n_goals):
-                    d[p, h, j] += out[p, h, j]
+            for j in range(n_goals):
+                d[p, h, j] += out[p, j]
