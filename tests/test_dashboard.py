@@ -729,7 +729,7 @@ def test_check_goal_refuses_what_the_service_would_refuse(lab1):
     assert dash.check_goal("dock", 13.8, 13.5) == (13.8, 13.5)
     for gid, x, y, msg in [("unknown", 13.8, 13.5, "reserved"), ("a/b", 13.8, 13.5, "goal id"), ("", 13.8, 13.5, "goal id"),
                            ("tab\there", 13.8, 13.5, "goal id"), ("dock", math.nan, 13.5, "finite"),
-                           ("dock", 8.0, 8.0, "off the map or inside an obstacle"), ("dock", -50.0, 1.0, "off the map")]:
+                           ("dock", 10.0, 8.8, "off the map or inside an obstacle"), ("dock", -50.0, 1.0, "off the map")]:
         with pytest.raises(GoalError, match=msg):
             dash.check_goal(gid, x, y)
     eng.wanted = {f"g{i}": Goal(f"g{i}", 13.8, 13.5) for i in range(eng.params.max_goals)}
