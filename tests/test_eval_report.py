@@ -14,6 +14,7 @@ from aislemind.evaluation._report import (
     commitment_markdown,
     comparison_markdown,
     comparison_rows,
+    now_markdown,
     summary_markdown,
     summary_row,
     write_evaluation_report,
@@ -120,6 +121,18 @@ def test_summary_says_n_a_for_false_alarms_of_a_method_without_an_irrational_sta
     assert rows[0]["commit_true"] == 1.0 and rows[0]["now@50"] == 1.0
 
 
+def test_the_top_1_of_the_moment_table_shows_each_methods_mean_against_the_goal_of_the_moment() -> None:
+    legs = _legs(2)
+    ours = _table("ours", [[1, 1, 0, 1], [0, 1, 1, 1]])
+    base = _table("base", [[0, 0, 0, 1], [0, 1, 0, 1]], irrational=False)
+    rows = [summary_row("sim", t, legs) for t in (ours, base)]
+    lines = now_markdown(rows).splitlines()
+    assert lines[0] == "| method | 25 % | 50 % | 75 % | 90 % |"
+    assert lines[2] == "| ours | 0.50 | 1.00 | 0.50 | 1.00 |"
+    assert lines[3] == "| base | 0.00 | 0.50 | 0.00 | 1.00 |"
+    assert now_markdown(rows, (0.25, 0.33)) == ""  # no such fraction scored: no table
+
+
 def test_report_with_three_sections(tmp_path) -> None:
     sections = []
     for k, name in enumerate(("sim", "real", "held-out")):
@@ -137,6 +150,7 @@ def test_report_with_three_sections(tmp_path) -> None:
     assert md.count("| ours minus | 25 % | 50 % | 75 % | 90 % |") == 3
     assert md.count("| base | +1.00 [+1.00, +1.00] ahead | +0.00 [+0.00, +0.00] not distinguishable |") == 3
     assert md.count("| method | true goal | wrong goal |") == 3
+    assert md.count("Top-1 against the goal the worker heads to at that moment") == 3
     with (tmp_path / "out" / "comparison.csv").open() as fh:
         comp = list(csv.DictReader(fh))
     assert len(comp) == 3 * 4 and {r["verdict"] for r in comp} == {"ahead", "not distinguishable"}

@@ -22,6 +22,7 @@ __all__ = [
     "comparison_rows",
     "delays_by_kind",
     "leg_rows",
+    "now_markdown",
     "summary_markdown",
     "summary_row",
     "write_evaluation_report",
@@ -149,6 +150,18 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
             str(r["failed"]),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def now_markdown(rows: Sequence[dict[str, Any]], fractions: Sequence[float] = (0.25, 0.5, 0.75, 0.9)) -> str:
+    """Top-1 against the goal the worker heads to at that moment (``now@…`` of the
+    :func:`summary_row` rows) at ``fractions`` observed; "–" where no leg heads to a goal then."""
+    keys = [f"now@{round(100 * f)}" for f in fractions]
+    if not rows or any(k not in rows[0] for k in keys):
+        return ""
+    head = ["method", *(f"{round(100 * f)} %" for f in fractions)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * len(keys)) + "|"]
+    lines += ["| " + " | ".join([r["method"], *(_fmt(float(r[k])) for k in keys)]) + " |" for r in rows]
     return "\n".join(lines)
 
 
@@ -395,6 +408,15 @@ def write_evaluation_report(
                 f"Top-1 of {tabs[0].name} minus each method's, 95 % paired bootstrap interval over legs:",
                 "",
                 comparison_markdown(compared[name]),
+                "",
+            ]
+        now = now_markdown(rows)
+        if now:
+            md += [
+                "Top-1 against the goal the worker heads to at that moment (the truth of the moment, not the",
+                "leg's final goal; legs whose worker heads to no goal then, wandering or standing, left out):",
+                "",
+                now,
                 "",
             ]
         if tabs:
