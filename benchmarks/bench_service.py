@@ -325,9 +325,25 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
             c = p.cpu_times()
             return c.user + c.system
 
+        def waited(pid: int) -> float:
+            """Seconds the process's threads were runnable but waiting for a CPU (Linux schedstat; 0 elsewhere)."""
+            total = 0.0
+            try:
+                for task in Path(f"/proc/{pid}/task").iterdir():
+                    total += int((task / "schedstat").read_text().split()[1]) / 1e9
+            except (OSError, ValueError, IndexError):
+                pass
+            return total
+
+        def busy() -> float:  # CPU seconds the whole machine spent (every process)
+            c = psutil.cpu_times()
+            return c.user + c.nice + c.system + getattr(c, "irq", 0.0) + getattr(c, "softirq", 0.0) + getattr(c, "steal", 0.0)
+
         rss0 = sum(p.memory_info().rss for p in procs)
         cpu0, w0 = cpu_now(), time.perf_counter()
         others0 = [cpu_of(p) for p in others]
+        busy0 = busy()
+        wait0 = [waited(p.pid) for p in procs], waited(broker_pid) if broker_pid else 0.0
         gen = _python_role("generator", host=host, port=port, site=site, manufacturer=manufacturer,
                            workers=n_workers, seconds=seconds, seed=n_workers)
         g = json.loads(gen.communicate(timeout=seconds + 120)[0].strip().splitlines()[-1])
@@ -336,6 +352,8 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         recv.stdout.readline()  # the service has caught up (or stopped making progress)
         cpu1, w1 = cpu_now(), time.perf_counter()
         others1 = [cpu_of(p) for p in others]
+        busy1 = busy()
+        wait1 = [waited(p.pid) for p in procs], waited(broker_pid) if broker_pid else 0.0
         rss1 = sum(p.memory_info().rss for p in procs)
         recv.stdin.write("stop\n")
         recv.stdin.flush()
@@ -375,6 +393,12 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         "receiver_cpu_share": (others1[0] - others0[0]) / window,
         "broker_cpu_share": (others1[1] - others0[1]) / window if broker_pid else None,
         "generator_cpu_share": g["cpu_s"] / g["elapsed"],
+        # the rest of the machine in the same window: every process's CPU minus the service's, the broker's,
+        # the receiver's and the generator's (its CPU over its own run, most of the window)
+        # runnable but not running (waiting for a CPU), per second of the window
+        "service_wait_ms_per_s": (sum(wait1[0]) - sum(wait0[0])) / window * 1e3,
+        "broker_wait_ms_per_s": (wait1[1] - wait0[1]) / window * 1e3 if broker_pid else None,
+        "foreign_cpu_share": max(0.0, (busy1 - busy0 - cpu - sum(b - a for a, b in zip(others0, others1)) - g["cpu_s"]) / (w1 - w0)),
         "gen_late_p99_ms": g["late_p99_ms"], "errors": st.get("errors"), "rejected": st.get("rejected"),
         "max_ms_by_second": [float(lat_us[sec == k].max() / 1e3) if (sec == k).any() else None
                              for k in range(int(seconds) + 1)] if len(lat_us) else [],
@@ -430,10 +454,10 @@ def sweep(workers: list[int], seconds: float, shards: int = 1, fresh_broker: boo
 def table(res: dict) -> str:
     rows, off = res["rows"], res["offline"]
     good = [r["workers"] for r in rows if ok(r)]
-    head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | broker / generator / receiver CPU (cores) | "
+    head = ("| N | poses | lost (in + out) | p50 ms | p99 ms | msgs/s | service CPU (cores) | broker / generator / receiver CPU (cores) | other processes' CPU (cores) | service / broker waiting for a CPU (ms/s) | "
             "CPU per worker (ms/s) | CPU per pose (µs) | memory per worker (KiB) | engine ms per pose p50 / p99 | "
             "engine ms per update p50 / p99 | offline ms per update p50 / p99 | load avg |")
-    out = [head, "|" + "---|" * 15]
+    out = [head, "|" + "---|" * 17]
 
     def ms(v):
         return "n/a" if v is None else f"{v:.3f}"
@@ -446,6 +470,7 @@ def table(res: dict) -> str:
             f"| {r['workers']} | {r['poses']} | {r['lost']} ({r['lost_in']} + {r['lost_out']}) | {r['p50_ms']:.2f} | "
             f"{r['p99_ms']:.2f} | {r['msgs_per_s']:.0f} | {r['cpu_share']:.2f} | "
             f"{cores(r.get('broker_cpu_share'))} / {cores(r.get('generator_cpu_share'))} / {cores(r.get('receiver_cpu_share'))} | "
+            f"{cores(r.get('foreign_cpu_share'))} | {cores(r.get('service_wait_ms_per_s'))} / {cores(r.get('broker_wait_ms_per_s'))} | "
             f"{r['cpu_per_worker_ms_per_s']:.2f} | {r['cpu_us_per_pose']:.0f} | {r['mem_per_worker_kib']:.0f} | "
             f"{ms(r['engine_p50_ms'])} / {ms(r['engine_p99_ms'])} | {ms(r.get('engine_update_p50_ms'))} / {ms(r.get('engine_update_p99_ms'))} | "
             f"{off['per_update_ms']:.3f} / {off['per_update_p99_ms']:.3f} | {r['load']:.2f} |")
@@ -460,7 +485,8 @@ def table(res: dict) -> str:
         "robots applied before it, MQTT and JSON parsing outside it), over every pose and over the poses that updated the "
         "estimate (sent an intention; the default updates once the worker has walked 0.2 m: about half the poses at 10 Hz), "
         "the service's last 20 000 of each; CPU per pose is everything the service process spent "
-        "(MQTT in and out, robots, stats) over the poses; broker, generator and receiver CPU in the same window",
+        "(MQTT in and out, robots, stats) over the poses; broker, generator and receiver CPU in the same window, and every other process's on the machine (all CPU time minus these four); waiting for a CPU: the time the "
+        "service's (the broker's) threads were runnable but not running (Linux schedstat), per second",
         f"- offline `Estimator.update` on the same hall and walks in this run (robots applied before, as the service does): "
         f"per update (the calls that returned an estimate, {off['n_updated']}) p50 {off['per_update_ms']:.3f} ms, p99 {off['per_update_p99_ms']:.3f} ms; "
         f"per call p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} calls; "
