@@ -337,6 +337,13 @@ def test_service_shards_partition_workers():
             parse_shard(bad)
 
 
+def _along(a, b, res):
+    """Points every 1/20 cell along a segment, off the steps' ends and middles: a diagonal step
+    between two cells passes exactly through the corner they share, which touches no other cell."""
+    n = max(2, int(math.hypot(*(b - a)) / (0.05 * res)) + 1)
+    return a + ((np.arange(n) + 0.3) / n)[:, None] * (b - a)
+
+
 def test_service_predicted_path_walks_down_the_field(lab1):
     grid = lab1.scenario.floorplan.grid
     eng = Engine(grid, lab1.goals)
@@ -348,16 +355,34 @@ def test_service_predicted_path_walks_down_the_field(lab1):
             assert path[0] == start and path[-1] == (g.x, g.y)
             pts = np.array(path)
             assert grid.is_free(pts).all()
-            # every straight piece of the thinned path stays on free floor (within a cell)
+            # every straight piece of the thinned path stays on free floor: it cuts no rack corner
             for a, b in zip(pts[:-1], pts[1:]):
-                n = max(2, int(math.hypot(*(b - a)) / grid.resolution) + 1)
-                seg = a + np.linspace(0, 1, n)[:, None] * (b - a)
-                q, moved = grid.nearest_free(seg)
-                assert np.max(moved) <= 2.5 * grid.resolution
+                assert grid.is_free(_along(a, b, grid.resolution)).all()
             # its length is the walking distance (the field is a distance: no shorter walk exists)
             length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
             d = float(f[grid.cell_of(*start)])
             assert d - 3 * grid.resolution <= length <= 1.05 * d + 3 * grid.resolution
+
+
+def test_service_predicted_paths_cut_no_corner_from_anywhere(lab1):
+    """From 150 random free cells to every goal: thinned, yet every piece on free cells (the
+    thinning once cut rack corners by up to a cell, which a keep-out zone then drew through a rack)."""
+    grid = lab1.scenario.floorplan.grid
+    est = Engine(grid, lab1.goals).template
+    rng = np.random.default_rng(0)
+    cells = np.argwhere(grid.free)
+    points = 0
+    for g in lab1.goals:
+        f = goal_field(est, g.id)
+        for r, c in cells[rng.integers(len(cells), size=150)]:
+            start = tuple(float(v) for v in np.ravel(grid.cell_to_world((r, c))))
+            pts = np.array(predicted_path(grid, f, start, (g.x, g.y)))
+            if not len(pts):
+                continue
+            points += len(pts)
+            for a, b in zip(pts[:-1], pts[1:]):
+                assert grid.is_free(_along(a, b, grid.resolution)).all(), (g.id, start, a, b)
+    assert points < 12 * 3 * 150  # still thinned: a handful of corners per path, not its cells
 
 
 def test_service_timestamps_round_trip():

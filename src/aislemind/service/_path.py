@@ -66,9 +66,10 @@ def _descend(field: NDArray[np.float32], r: int, c: int, max_steps: int) -> NDAr
 
 @njit(cache=True, nogil=True)
 def _polyline(cells: NDArray[np.int64], sx: float, sy: float, gx: float, gy: float, ox: float, oy: float,
-              res: float, cos: float, sin: float, tol: float) -> NDArray[np.float64]:  # pragma: no cover - jit
+              res: float, cos: float, sin: float, tol: float, free: NDArray[np.bool_]) -> NDArray[np.float64]:  # pragma: no cover - jit
     """The cell chain as world points (cell centres, as ``OccupancyGrid.cell_to_world``) with the
-    first replaced by the start (sx, sy) and the goal (gx, gy) appended, thinned by :func:`_simplify`."""
+    first replaced by the start (sx, sy) and the goal (gx, gy) appended, thinned by :func:`_simplify`
+    (no thinned segment crosses a cell that is not ``free``)."""
     n = len(cells)
     pts = np.empty((n + 1, 2))
     for i in range(n):
@@ -78,13 +79,52 @@ def _polyline(cells: NDArray[np.int64], sx: float, sy: float, gx: float, gy: flo
         pts[i, 1] = oy + sin * u + cos * v
     pts[0, 0], pts[0, 1] = sx, sy
     pts[n, 0], pts[n, 1] = gx, gy
-    keep = _simplify(pts, tol)
+    keep = _simplify(pts, tol, free, ox, oy, res, cos, sin)
     return pts[keep]
 
 
 @njit(cache=True, nogil=True)
-def _simplify(pts: NDArray[np.float64], tol: float) -> NDArray[np.bool_]:  # pragma: no cover - jit
-    """Ramer-Douglas-Peucker: which points of the polyline (n, 2) to keep at tolerance ``tol``."""
+def _segment_free(ax: float, ay: float, bx: float, by: float, free: NDArray[np.bool_], ox: float, oy: float,
+                  res: float, cos: float, sin: float) -> bool:  # pragma: no cover - jit
+    """Whether the segment (ax, ay)-(bx, by) (world, metres) crosses only free cells: every
+    cell it passes through, in order (Amanatides & Woo's grid traversal; through a cell
+    corner it steps diagonally). A cell outside the grid is not free."""
+    rows, cols = free.shape
+    u0, v0 = (cos * (ax - ox) + sin * (ay - oy)) / res, (-sin * (ax - ox) + cos * (ay - oy)) / res
+    u1, v1 = (cos * (bx - ox) + sin * (by - oy)) / res, (-sin * (bx - ox) + cos * (by - oy)) / res
+    c, r = int(math.floor(u0)), int(math.floor(v0))
+    c1, r1 = int(math.floor(u1)), int(math.floor(v1))
+    du, dv = u1 - u0, v1 - v0
+    sc = 1 if du > 0 else -1
+    sr = 1 if dv > 0 else -1
+    tx = ((c + (1 if du > 0 else 0)) - u0) / du if du != 0 else np.inf
+    ty = ((r + (1 if dv > 0 else 0)) - v0) / dv if dv != 0 else np.inf
+    dtx = abs(1.0 / du) if du != 0 else np.inf
+    dty = abs(1.0 / dv) if dv != 0 else np.inf
+    for _ in range(abs(c1 - c) + abs(r1 - r) + 2):
+        if r < 0 or r >= rows or c < 0 or c >= cols or not free[r, c]:
+            return False
+        if c == c1 and r == r1:
+            return True
+        if tx < ty:
+            c += sc
+            tx += dtx
+        elif ty < tx:
+            r += sr
+            ty += dty
+        else:
+            c += sc
+            r += sr
+            tx += dtx
+            ty += dty
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _simplify(pts: NDArray[np.float64], tol: float, free: NDArray[np.bool_], ox: float, oy: float, res: float,
+              cos: float, sin: float) -> NDArray[np.bool_]:  # pragma: no cover - jit
+    """Ramer-Douglas-Peucker: which points of the polyline (n, 2) to keep at tolerance ``tol``,
+    also splitting a segment that would cut across a cell that is not free (a rack's corner)."""
     n = len(pts)
     keep = np.zeros(n, np.bool_)
     if n == 0:
@@ -109,7 +149,7 @@ def _simplify(pts: NDArray[np.float64], tol: float) -> NDArray[np.bool_]:  # pra
             d = abs(dx * py - dy * px) / ln if ln > 0 else math.hypot(px, py)
             if d > worst:
                 worst, wi = d, i
-        if worst > tol:
+        if worst > tol or not _segment_free(ax, ay, pts[b, 0], pts[b, 1], free, ox, oy, res, cos, sin):
             keep[wi] = True
             stack[top, 0], stack[top, 1] = a, wi
             stack[top + 1, 0], stack[top + 1, 1] = wi, b
@@ -169,7 +209,7 @@ def _thin(grid, cells, start_xy, goal_xy, tolerance: float | None) -> list[tuple
     tol = 2.0 * grid.resolution if tolerance is None else float(tolerance)
     ox, oy, _ = grid.origin
     pts = _polyline(cells, float(start_xy[0]), float(start_xy[1]), float(goal_xy[0]), float(goal_xy[1]),
-                    float(ox), float(oy), float(grid.resolution), float(grid._cos), float(grid._sin), tol)
+                    float(ox), float(oy), float(grid.resolution), float(grid._cos), float(grid._sin), tol, grid.free)
     return list(map(tuple, pts.tolist()))
 
 
