@@ -385,6 +385,19 @@ def test_service_predicted_paths_cut_no_corner_from_anywhere(lab1):
     assert points < 12 * 3 * 150  # still thinned: a handful of corners per path, not its cells
 
 
+def test_service_predicted_path_to_a_goal_just_inside_a_rack_is_still_thinned(lab1):
+    """A goal a cell inside a rack face (the graph moves it to the floor with a warning; the
+    message keeps the goal's own position): the last piece ends inside the rack, the rest is thinned."""
+    grid = lab1.scenario.floorplan.grid
+    goal = Goal("face", 3.025, 2.825)  # one cell inside the lower-left rack's corner
+    assert not grid.is_free(np.array([[goal.x, goal.y]])).all()
+    with pytest.warns(Warning, match="inside an obstacle"):
+        est = Estimator(build_graph(grid, [goal], node_spacing=1.0))
+    for start in [(1.5, 13.6), (18.5, 1.4), (10.0, 14.0)]:
+        path = predicted_path(grid, goal_field(est, "face"), start, (goal.x, goal.y))
+        assert path[-1] == (goal.x, goal.y) and 2 <= len(path) <= 10
+
+
 def test_service_timestamps_round_trip():
     from aislemind.service import parse_timestamp
 

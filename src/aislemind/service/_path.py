@@ -87,8 +87,9 @@ def _polyline(cells: NDArray[np.int64], sx: float, sy: float, gx: float, gy: flo
 def _segment_free(ax: float, ay: float, bx: float, by: float, free: NDArray[np.bool_], ox: float, oy: float,
                   res: float, cos: float, sin: float) -> bool:  # pragma: no cover - jit
     """Whether the segment (ax, ay)-(bx, by) (world, metres) crosses only free cells: every
-    cell it passes through, in order (Amanatides & Woo's grid traversal; through a cell
-    corner it steps diagonally). A cell outside the grid is not free."""
+    cell it passes through between its ends' cells (a goal a few cm inside a wall, or a pose
+    moved out of one, is still reached), in order (Amanatides & Woo's grid traversal;
+    through a cell corner it steps diagonally). A cell outside the grid is not free."""
     rows, cols = free.shape
     u0, v0 = (cos * (ax - ox) + sin * (ay - oy)) / res, (-sin * (ax - ox) + cos * (ay - oy)) / res
     u1, v1 = (cos * (bx - ox) + sin * (by - oy)) / res, (-sin * (bx - ox) + cos * (by - oy)) / res
@@ -101,11 +102,11 @@ def _segment_free(ax: float, ay: float, bx: float, by: float, free: NDArray[np.b
     ty = ((r + (1 if dv > 0 else 0)) - v0) / dv if dv != 0 else np.inf
     dtx = abs(1.0 / du) if du != 0 else np.inf
     dty = abs(1.0 / dv) if dv != 0 else np.inf
-    for _ in range(abs(c1 - c) + abs(r1 - r) + 2):
-        if r < 0 or r >= rows or c < 0 or c >= cols or not free[r, c]:
-            return False
+    for i in range(abs(c1 - c) + abs(r1 - r) + 2):
         if c == c1 and r == r1:
             return True
+        if i > 0 and (r < 0 or r >= rows or c < 0 or c >= cols or not free[r, c]):
+            return False
         if tx < ty:
             c += sc
             tx += dtx
