@@ -1,0 +1,117 @@
+"""How well can anyone do on the twin's plain walks? An ideal observer's top-1, beside the default's.
+
+The twin's workers walk the shortest way on the floorplan's graph from where the leg starts
+(``twin._worker._Nav.plan``, the rule that generates them). An observer who knows that rule
+and the start keeps, at each fraction of the leg observed, the goals whose route passes
+within ``--tol`` metres of every position seen so far (pose noise and the body's swerving
+stay well inside 0.8 m), leaves out the goal the leg starts from, and names one of them at
+random: top-1 credit ``1/k`` when the true goal is among the ``k`` left, 0 when it is not.
+Where several goals share the way so far, no recogniser that sees only the way so far can
+do better on average. Only ``plain`` legs (one goal, no robots, no change of mind) qualify.
+
+The default's top-1 on the same legs comes from the evaluation's own scoring
+(:func:`~aislemind.evaluation.evaluate_suite`), with a paired bootstrap interval on the
+difference (2000 resamples of the legs, seed 0).
+
+Usage::
+
+    .venv/bin/python benchmarks/ceiling.py -o benchmarks/eval/ceiling.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from aislemind.estimation import PRESETS, Estimator
+from aislemind.evaluation import evaluate_suite, heldout_legs, paired_bootstrap, suite_legs, verdict
+from aislemind.evaluation._suite import suite_graph
+from aislemind.twin._worker import _Nav
+
+FR = (0.25, 0.5, 0.75, 0.9)
+
+
+def ideal_credit(legs, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per leg and fraction: the ideal observer's credit, and whether the true goal stayed consistent."""
+    navs: dict[str, tuple] = {}
+    credit = np.zeros((len(legs), len(FR)))
+    kept = np.zeros((len(legs), len(FR)), bool)
+    for i, leg in enumerate(legs):
+        world = str(leg.meta["world"])
+        if world not in navs:
+            g = suite_graph(world, 1.0)
+            navs[world] = (g, _Nav(g, 1.0))
+        g, nav = navs[world]
+        poses = leg.poses
+        t = poses[:, 0]
+        routes = {}
+        for gid in g.goal_ids:
+            r = nav.plan(poses[0, 1:3], gid)
+            if r is not None and len(r) >= 2:
+                s = np.linspace(0.0, 1.0, 8)[:, None, None]
+                dense = (r[:-1][None] + s * (r[1:] - r[:-1])[None]).reshape(-1, 2)
+                routes[gid] = cKDTree(dense)
+        for j, f in enumerate(FR):
+            k = min(int(np.searchsorted(t, t[0] + f * (t[-1] - t[0]))), len(poses) - 1)
+            seen = poses[: k + 1, 1:3]
+            ok = [gid for gid, tree in routes.items() if gid != leg.start and np.max(tree.query(seen)[0]) <= tol]
+            kept[i, j] = leg.label in ok
+            credit[i, j] = 1.0 / len(ok) if kept[i, j] else 0.0
+    return credit, kept
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", default="benchmarks/eval/ceiling.md")
+    ap.add_argument("--tol", type=float, default=0.8, help="metres a position may lie off the route")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-heldout", action="store_true", help="training worlds only")
+    args = ap.parse_args(argv)
+    p = PRESETS["default"]
+    sets = [
+        ("training worlds, train seeds", suite_legs(split="train", behaviours=["plain"])),
+        ("training worlds, test seeds", suite_legs(split="test", behaviours=["plain"])),
+    ]
+    if not args.no_heldout:
+        sets.append(("held-out worlds", heldout_legs(behaviours=["plain"])))
+    lines = [
+        "# An ideal observer on the twin's plain walks",
+        "",
+        f"Produced by `.venv/bin/python benchmarks/ceiling.py {' '.join(argv if argv is not None else sys.argv[1:])}`."
+        " Method: see the script's docstring.",
+        "",
+        "| legs | n | ideal 25 % | 50 % | 75 % | 90 % | true goal kept at 50 % | default 25 % | 50 % | 75 % | 90 % "
+        "| default − ideal at 50 % |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for name, legs in sets:
+        credit, kept = ideal_credit(legs, args.tol)
+        tab = evaluate_suite(functools.partial(Estimator, params=p), legs, node_spacing=p.node_spacing, workers=args.workers)
+        idx = [tab.fractions.index(f) for f in FR]
+        ours = np.array([np.asarray(r.correct)[idx] for r in tab.legs])
+        d, lo, hi = paired_bootstrap(ours[:, 1], credit[:, 1])
+        lines.append(
+            f"| {name} | {len(legs)} | " + " | ".join(f"{x:.2f}" for x in credit.mean(0)) + f" | {kept[:, 1].mean():.2f} | "
+            + " | ".join(f"{x:.2f}" for x in ours.mean(0)) + f" | {d:+.2f} [{lo:+.2f}, {hi:+.2f}] {verdict(lo, hi)} |"
+        )
+        print(lines[-1], file=sys.stderr)
+    lines += [
+        "",
+        "*true goal kept*: share of legs whose true goal is still consistent with the way so far at 50 %"
+        " (below 1 where the walker's own plan from its first pose differs from the route planned here).",
+        "",
+    ]
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
