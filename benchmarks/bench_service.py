@@ -47,6 +47,13 @@ sys.path.insert(0, str(HERE))
 EXE = Path(sys.executable).with_name("aislemind")
 SECTION = "Live service (100 m x 60 m hall, 5 goals, 24 robots at 10 Hz, N workers at 10 Hz, Mosquitto)"
 WARMUP = 1.0  # seconds of poses at the start left out of the latency percentiles
+NICE: int | None = None  # --nice: the niceness of the benchmark's own processes (None: inherited)
+
+
+def _niced() -> None:
+    """Popen's preexec_fn: this process (and every thread it starts) at niceness NICE."""
+    if NICE is not None:
+        os.setpriority(os.PRIO_PROCESS, 0, NICE)
 P99_LIMIT_MS = 50.0
 
 
@@ -61,7 +68,7 @@ class _OwnMosquitto:
         self.port = free_port()
         conf = tmp / "mosquitto.conf"
         conf.write_text(f"listener {self.port} 127.0.0.1\nallow_anonymous true\nset_tcp_nodelay true\n")
-        self.proc = subprocess.Popen([exe, "-c", str(conf)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.proc = subprocess.Popen([exe, "-c", str(conf)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_niced)
         for _ in range(100):
             if port_in_use("127.0.0.1", self.port):
                 return
@@ -292,7 +299,7 @@ def _python_role(role: str, **kw) -> subprocess.Popen:
     args = [sys.executable, str(Path(__file__).resolve()), "--role", role]
     for k, v in kw.items():
         args += [f"--{k}", str(v)]
-    return subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=_niced)
 
 
 def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seconds: float, tmp: Path, shards: int = 1,
@@ -305,7 +312,7 @@ def one_run(host: str, port: int, files: tuple[Path, Path], n_workers: int, seco
         [str(EXE), "serve", "--map", str(files[0]), "--goals", str(files[1]), "--broker", f"mqtt://{host}:{port}",
          "--site", site, "--manufacturer", manufacturer, "--stats-interval", "1", "--quiet", "--worker-timeout", "600",
          "--shard", f"{i}/{shards}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_niced,
     ) for i in range(1, shards + 1)]
     lat_file = tmp / f"{site}.npy"
     recv = _python_role("receiver", host=host, port=port, site=site, out=lat_file, shards=shards)
@@ -491,6 +498,8 @@ def table(res: dict) -> str:
         f"per update (the calls that returned an estimate, {off['n_updated']}) p50 {off['per_update_ms']:.3f} ms, p99 {off['per_update_p99_ms']:.3f} ms; "
         f"per call p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} calls; "
         f"robots' `PathDistances.update` per 10 Hz frame {off['robots_ms']:.3f} ms (once per robot message in the service)",
+        ("- the broker, service, generator and receiver ran at niceness " + str(res["nice"]) + " (other work on the machine at 0 or niced)"
+         if res.get("nice") is not None else "- the broker, service, generator and receiver ran at the niceness they inherited"),
         f"- load average (1 min) {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end "
         f"({os.cpu_count()} CPUs, shared with other work): the numbers move with it",
     ]
@@ -517,8 +526,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh-broker", action="store_true", help="a fresh Mosquitto of our own for every N")
     ap.add_argument("--every", action="store_true", help="run every N given (not stopping after two failures)")
     ap.add_argument("--pause", type=float, default=0.0, help="seconds idle before each N")
+    ap.add_argument("--nice", type=int, help="niceness of the broker, service, generator and receiver (e.g. -10, as root: "
+                    "other work on a shared machine then takes the CPU only when they leave it)")
     args = ap.parse_args(argv)
+    global NICE
+    NICE = args.nice
     res = sweep(args.workers, args.seconds, args.shards, args.fresh_broker, args.every, args.pause)
+    if res is not None:
+        res["nice"] = NICE
     if res is None:
         print("no MQTT broker (install mosquitto, or set AISLEMIND_TEST_MQTT / run one on 127.0.0.1:1883)")
         return 1
