@@ -15,9 +15,7 @@ from .._buckets import bucket_points
 from .._errors import GoalError, InputError, ParameterError
 from .._validation import as_goal_arg, as_robots, check_estimator_args
 from .._warnings import AislemindWarning
-from ..graph import Goal, PathDistances, VoronoiGraph
-from ..graph._field import sample_field, walking_distance_fields
-from ..graph._jit import field_sample
+from ..graph import Goal, PathDistances, VoronoiGraph, field_sample, sample_field, walking_distance_fields
 from ..io import SkipReport
 from . import _jit
 from ._estimate import Estimate

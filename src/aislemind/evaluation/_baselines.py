@@ -193,7 +193,7 @@ class CostDifference:
         self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
         self._fields = None
         if distance == "field":
-            from ..graph._field import walking_distance_fields
+            from ..graph import walking_distance_fields
 
             self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
             self._cols = np.arange(len(graph.goals), dtype=np.intp)
@@ -226,7 +226,7 @@ class CostDifference:
         graph_cost = self._graph_cost(p, idx, self._dist.matrix, self._dist.blocked)
         if self._fields is None:
             return graph_cost
-        from ..graph._jit import field_sample
+        from ..graph import field_sample
 
         walk = field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
         if not self._dist.blocked.any():
@@ -316,7 +316,7 @@ class ProgressRule:
     def __init__(self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5) -> None:
         if rule not in ("recent", "covered"):
             raise ParameterError(f"rule must be 'recent' or 'covered' (got {rule!r})")
-        from ..graph._field import walking_distance_fields
+        from ..graph import walking_distance_fields
 
         self.graph = graph
         self.rule = rule
@@ -329,7 +329,7 @@ class ProgressRule:
         self.skipped = 0
 
     def _walking(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        from ..graph._jit import field_sample
+        from ..graph import field_sample
 
         return field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
 

@@ -90,10 +90,24 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
 def walking_distance_fields(
     grid: OccupancyGrid, points: Sequence[tuple[float, float]], cache: dict | None = None
 ) -> NDArray[np.float32]:
-    """(len(points), rows, cols) stack of :func:`walking_distance_field` for each point, metres,
-    read-only. Fast marching releases the GIL: the points are solved side by side, a thread per
-    core. ``cache`` (point -> field) supplies fields already solved; it is updated to hold views
-    of the stack's rows, so each field is held once."""
+    """The :func:`walking_distance_field` of each point, stacked, metres.
+
+    Fast marching releases the GIL: the points are solved side by side, a thread per core.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    points : sequence of (x, y)
+        The goals, world metres; each must lie on a free cell.
+    cache : dict, optional
+        Point -> field of fields already solved (they are not solved again). It is updated
+        to hold views of the returned stack's rows, so each field is held once.
+
+    Returns
+    -------
+    (len(points), rows, cols) ndarray of float32
+        Read-only; ``inf`` where no walk reaches (see :func:`walking_distance_field`).
+    """
     cache = {} if cache is None else cache
     todo = list(dict.fromkeys(p for p in points if p not in cache))
     if len(todo) > 1:

@@ -125,11 +125,25 @@ def fill_chains(m, cols, d_core, inner_node, inner_chain, inner_pos, inner_s, ch
 
 @njit(cache=True, nogil=True)
 def field_sample(fields, cols, rc):
-    """(P, g) bilinear samples of the fields ``fields[cols]`` ((n, rows, cols) with ``cols``
-    (g,) indices) at continuous (row, col) points.
+    """Bilinear samples of several walking distance fields at many points, metres.
 
-    The four cell centres round each point take part where finite (free and reached),
-    their weights renormalised; ``inf`` where none is.
+    The batched form of :func:`~aislemind.graph.sample_field`, in grid coordinates: the
+    four cell centres round each point take part where finite (free and reached), their
+    weights renormalised. Compiled (numba); it checks nothing.
+
+    Parameters
+    ----------
+    fields : (n, rows, cols) ndarray of float
+        A stack of fields, e.g. :func:`~aislemind.graph.walking_distance_fields`.
+    cols : (g,) ndarray of int
+        The fields to sample (indices into ``fields``).
+    rc : (P, 2) ndarray of float
+        Continuous (row, col) grid points (:meth:`OccupancyGrid.world_to_continuous`).
+
+    Returns
+    -------
+    (P, g) ndarray of float64
+        ``inf`` where none of a point's four neighbouring cell centres is finite.
     """
     n_goals = cols.shape[0]
     rows, n_cols = fields.shape[1], fields.shape[2]
