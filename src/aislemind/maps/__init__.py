@@ -2,7 +2,7 @@
 
 from ._floor import FloorReport, walkable_floor
 from ._grid import OccupancyGrid
-from ._layout import Layout, LayoutNode, Rack, Wall, load_layout, rasterize
+from ._layout import Layout, LayoutNode, Network, Rack, Wall, load_layout, rasterize
 from ._load import Floorplan, builtin_maps, load_map
 from ._ros import load_ros_map, occupancy_from_image
 
@@ -11,6 +11,7 @@ __all__ = [
     "Floorplan",
     "Layout",
     "LayoutNode",
+    "Network",
     "OccupancyGrid",
     "Rack",
     "Wall",

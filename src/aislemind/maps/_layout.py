@@ -62,6 +62,21 @@ class LayoutNode(_Model):
 
 
 class Network(_Model):
+    """The robots' node network of a :class:`Layout` (the paper's R/S/P nodes).
+
+    Parameters
+    ----------
+    nodes : list of LayoutNode
+        The nodes; their ids are unique.
+    edges : list of (str, str)
+        Pairs of node ids the robots drive between.
+
+    Raises
+    ------
+    pydantic.ValidationError
+        A duplicate node id, or an edge naming an unknown node.
+    """
+
     nodes: list[LayoutNode] = Field(default_factory=list)
     edges: list[tuple[str, str]] = Field(default_factory=list)
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 from collections.abc import Collection, Sequence
 
 from .._errors import ParameterError
-from ..maps import Layout, LayoutNode, Rack
-from ..maps._layout import Network
+from ..maps import Layout, LayoutNode, Network, Rack
 
 __all__ = ["generate_warehouse"]
 
