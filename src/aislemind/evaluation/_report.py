@@ -463,6 +463,6 @@ def _legs_line(legs: Sequence[Leg]) -> str:
 
 
 def _save_accuracy_plot(*args: Any, **kwargs: Any) -> Any:
-    from ..viz._accuracy import save_accuracy_plot
+    from ..viz import save_accuracy_plot
 
     return save_accuracy_plot(*args, **kwargs)

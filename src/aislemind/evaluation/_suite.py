@@ -51,12 +51,12 @@ from ..twin import (
     WanderStep,
     WorkerParams,
     add_pose_noise,
+    corridor_groups,
     generate_warehouse,
     random_walk,
     simulate_worker,
     truth_changes,
 )
-from ..twin._fleet import corridor_groups
 from ._leg import Leg
 from ._run import EvaluationTable, Factory, LegResult, evaluate_legs
 from ._worlds import HELDOUT_WORLDS, heldout_parts

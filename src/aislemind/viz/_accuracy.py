@@ -23,17 +23,34 @@ def save_accuracy_plot(
 ) -> Any:
     """Top-1 accuracy against the fraction of the walk observed, one line per method.
 
-    ``panels``: (title, tables, chance level or None) per subplot, any number of them.
     Around each line a shaded bootstrap band: the ``band`` percentile interval of the
-    mean over ``n_boot`` resamples of the legs (:func:`~aislemind.evaluation._stats.bootstrap_band`);
-    None draws no bands. Returns the path.
+    mean over ``n_boot`` resamples of the legs (:func:`~aislemind.evaluation.bootstrap_band`).
+
+    Parameters
+    ----------
+    panels : sequence of (str, sequence of EvaluationTable, float or None)
+        One subplot each, any number of them: its title, the tables of its methods
+        (:func:`~aislemind.evaluation.evaluate_methods`) and the chance level (None: no line).
+    path : str or path-like
+        The image to write (matplotlib picks the format from the suffix).
+    band : float or None
+        Coverage of the bands; None draws no bands.
+    n_boot : int
+        Bootstrap resamples of each band.
+    seed : int
+        Seed of the resampling.
+
+    Returns
+    -------
+    path
+        ``path``, as given.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..evaluation._stats import bootstrap_band
+    from ..evaluation import bootstrap_band
 
     n_panels = max(len(panels), 1)
     cols = min(n_panels, 3)
