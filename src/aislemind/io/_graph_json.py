@@ -84,7 +84,25 @@ def read_graph_json(path: str | Path, grid: Any) -> VoronoiGraph:
 
 
 def read_graph_doc(path: str | Path) -> dict[str, Any]:
-    """The JSON document of a graph file (bounded in size), or :class:`InputError`."""
+    """The JSON document of a graph file written by ``aislemind graph -o``.
+
+    Read it once to take its goals (:func:`graph_goals`) before the floor the graph is
+    rebuilt on (:func:`graph_from_json`); :func:`read_graph_json` does both in one step.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        The document, as :func:`graph_to_json` wrote it.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, is too large, is not JSON, or is not such a document.
+    """
     from .._validation import MAX_YAML_BYTES, open_input
 
     path = Path(path)
@@ -106,7 +124,24 @@ def read_graph_doc(path: str | Path) -> dict[str, Any]:
 
 
 def graph_goals(doc: dict[str, Any], where: str = "graph") -> tuple[Goal, ...]:
-    """The goals (as placed) of a graph document."""
+    """The goals of a graph document, as they were placed when the graph was built.
+
+    Parameters
+    ----------
+    doc : dict
+        A :func:`read_graph_doc` document.
+    where : str
+        The document's name in error messages (its path).
+
+    Returns
+    -------
+    tuple of Goal
+
+    Raises
+    ------
+    InputError
+        A damaged document (a goal without its fields).
+    """
     try:
         return tuple(Goal(g["id"], g["x"], g["y"], g["added_at"], g["removed_at"]) for g in doc["goals"])
     except (KeyError, TypeError) as exc:
