@@ -55,7 +55,24 @@ _RED = (0.84, 0.15, 0.16)
 
 
 def parse_host_port(text: str | None) -> tuple[str, int]:
-    """``HOST:PORT``, ``:PORT``, ``HOST`` or empty / None (127.0.0.1:8765)."""
+    """The address of a :class:`FoxgloveBridge` from text (the ``--foxglove`` value).
+
+    Parameters
+    ----------
+    text : str or None
+        ``HOST:PORT``, ``:PORT`` or ``HOST`` (IPv6 as ``[::1]:PORT``); empty or None:
+        127.0.0.1:8765.
+
+    Returns
+    -------
+    host : str
+    port : int
+
+    Raises
+    ------
+    ParameterError
+        A port that is not a number from 0 to 65535.
+    """
     if not text:
         return "127.0.0.1", DEFAULT_PORT
     host, sep, port_s = text.rpartition(":")

@@ -173,7 +173,13 @@ def listen(settings: HttpSettings, any_port: bool = False) -> HttpSettings:
 
 
 def web_available() -> bool:
-    """Whether the ``web`` extra (FastAPI, uvicorn, prometheus-client) is installed."""
+    """Whether the dashboard can run: the ``web`` extra is installed.
+
+    Returns
+    -------
+    bool
+        True when FastAPI, uvicorn and prometheus-client import.
+    """
     try:
         import fastapi  # noqa: F401
         import prometheus_client  # noqa: F401

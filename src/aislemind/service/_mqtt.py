@@ -109,8 +109,25 @@ def service_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, 
 
 
 def make_client(b: BrokerSettings, *, will: tuple[str, bytes] | None = None, client_id: str | None = None, **kw):
-    """An ``aiomqtt.Client`` for ``b`` (not yet connected), with a retained QoS 1 last will
-    (the publisher, the dashboard's goal editor, tests; the service itself uses :func:`service_client`)."""
+    """An MQTT client for a broker, not yet connected (the publisher, the dashboard's goal
+    editor, tests; the service itself uses :func:`service_client`).
+
+    Parameters
+    ----------
+    b : BrokerSettings
+        The broker: address, credentials, TLS, keepalive and client id.
+    will : (str, bytes), optional
+        Topic and payload of a retained QoS 1 last will.
+    client_id : str, optional
+        Instead of ``b.client_id`` (default: a random ``aislemind-...`` id).
+    **kw
+        Passed on to ``aiomqtt.Client``.
+
+    Returns
+    -------
+    aiomqtt.Client
+        Enter it (``async with``) to connect.
+    """
     import aiomqtt
 
     tls_context = _tls_context(b)

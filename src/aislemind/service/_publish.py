@@ -184,7 +184,23 @@ async def publish_run(plan: PublishPlan, broker: BrokerSettings, speed: float = 
 
 
 def start_time(text: str | None) -> int | None:
-    """``--start`` ISO 8601 UTC as microseconds since 1970, or None (now)."""
+    """The wall-clock start of a published run (the ``--start`` value).
+
+    Parameters
+    ----------
+    text : str or None
+        An ISO 8601 UTC time such as ``2026-12-15T10:00:00Z``; None: now.
+
+    Returns
+    -------
+    int or None
+        Microseconds since 1970 UTC (``start_us`` of :func:`plan_messages`), None for now.
+
+    Raises
+    ------
+    ParameterError
+        Not such a time.
+    """
     if text is None:
         return None
     from ._messages import Rejected, parse_timestamp

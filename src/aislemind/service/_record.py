@@ -20,7 +20,7 @@ channel                                  what
 =======================================  ============================================
 
 Each message's log time is wall-clock nanoseconds, advanced by the engine's monotonic clock
-(so it never goes back), and it is also the clock :func:`~aislemind.service._replay.replay`
+(so it never goes back), and it is also the clock :func:`~aislemind.service.replay`
 gives the engine. Every file starts with a metadata record ``aislemind.recording`` (site,
 engine settings, parameters, the goal set then in use) and the floorplan as an attachment
 ``floorplan.npz``, so it replays on its own.

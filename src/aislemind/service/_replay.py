@@ -121,8 +121,17 @@ def _records(path: Path) -> Iterator[Any]:
 
 
 def open_recording(path: str | Path) -> Recording:
-    """The recording at ``path`` (a file, or ``FILE.mcap`` whose segments ``FILE-0001.mcap``,
-    ... exist): its files and the first file's metadata and floorplan.
+    """A recording of ``aislemind serve --record``: its files and the first file's metadata
+    and floorplan.
+
+    Parameters
+    ----------
+    path : str or Path
+        One file, or ``FILE.mcap`` whose segments ``FILE-0001.mcap``, ... exist.
+
+    Returns
+    -------
+    Recording
 
     Raises
     ------
@@ -163,7 +172,7 @@ def replay(path: str | Path, params: Params | None = None, progress=None, on_eng
         ``progress(iterator) -> iterator`` wrapped round the message stream (a progress bar).
     on_engine : callable, optional
         Called with the replay's engine before the first message (to add taps, e.g. a
-        :class:`~aislemind.service._foxglove.FoxgloveBridge`).
+        :class:`~aislemind.service.FoxgloveBridge`).
     speed : float, optional
         Pace the messages at this many times their recorded rate (None or 0: as fast as possible).
 
@@ -243,8 +252,20 @@ def _messages(paths: list[Path]) -> Iterator[tuple[str, int, bytes]]:
 
 
 def compare_intentions(a: list[dict], b: list[dict]) -> float:
-    """The largest difference between two intention lists' probabilities (inf when their
-    workers, pose times, states or goal sets differ)."""
+    """The largest difference between two intention lists' probabilities.
+
+    Parameters
+    ----------
+    a, b : list of dict
+        Intention payloads in order (e.g. the two lists of a :func:`replay` result).
+
+    Returns
+    -------
+    float
+        The largest absolute difference of any goal's, *unknown*'s or *irrational*'s
+        probability; ``inf`` when the lists' lengths, workers, pose times, states or goal
+        sets differ.
+    """
     if len(a) != len(b):
         return float("inf")
     worst = 0.0
@@ -260,8 +281,18 @@ def compare_intentions(a: list[dict], b: list[dict]) -> float:
 
 
 def recording_size(paths: list[Path]) -> int:
-    """The number of messages in the files, from their summaries (0 when a file has none,
-    e.g. one not closed cleanly): for a progress bar."""
+    """The number of messages in a recording's files, from their summaries: for a progress bar.
+
+    Parameters
+    ----------
+    paths : list of Path
+        The files (``Recording.paths`` of :func:`open_recording`).
+
+    Returns
+    -------
+    int
+        0 when a file cannot be read or has no summary (e.g. one not closed cleanly).
+    """
     from mcap.reader import make_reader
 
     total = 0
