@@ -471,7 +471,7 @@ def _line_of(item: object) -> int | None:
 # -- the estimator's arguments ---------------------------------------------------------------
 def check_estimator_args(graph: object, params: object) -> None:
     """``Estimator(graph, params)``: a :class:`VoronoiGraph` and a :class:`Params` (or None)."""
-    from .estimation._params import Params
+    from .estimation import Params
     from .graph import VoronoiGraph
 
     if not isinstance(graph, VoronoiGraph):

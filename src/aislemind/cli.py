@@ -209,7 +209,7 @@ def estimate(
         track: RobotTrack | RobotStream | None
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
-            from .io._bag import read_bag
+            from .io import read_bag
 
             if poses is not None or robots is not None:
                 raise ParameterError("--bag replaces --poses and --robots (use --pose-topic, --robots-topic)")
@@ -224,7 +224,7 @@ def estimate(
             raise MapError("no floorplan: give --map (or --map-topic with --bag)")
         fp = load_map(map, resolution=resolution, max_cells=max_cells) if map is not None else None
         if graph_file is not None:
-            from .io._graph_json import graph_from_json, graph_goals, read_graph_doc
+            from .io import graph_from_json, graph_goals, read_graph_doc
 
             if goals is not None:
                 raise ParameterError("--graph holds its goals: give --goals or --graph, not both")
@@ -428,9 +428,15 @@ def evaluate(
         import os
 
         from ._errors import InputError, ParameterError
-        from .evaluation import evaluate_methods, standard_methods, suite_legs, thor_setup, write_evaluation_report
-        from .evaluation._report import summary_markdown
-        from .evaluation._suite import suite_world
+        from .evaluation import (
+            evaluate_methods,
+            standard_methods,
+            suite_legs,
+            suite_world,
+            summary_markdown,
+            thor_setup,
+            write_evaluation_report,
+        )
 
         if split not in ("train", "test", "all"):
             raise ParameterError(f"--split must be train, test or all (got {split!r})")
@@ -475,7 +481,7 @@ def evaluate(
             chance[name] = float(np.mean([1 / len(suite_world(leg.meta["world"], resolution).goals) for leg in legs]))
 
         if not no_heldout:
-            from .evaluation._worlds import HELDOUT_WORLDS, heldout_legs
+            from .evaluation import HELDOUT_WORLDS, heldout_legs
 
             err.print(f"simulating the held-out worlds ({', '.join(HELDOUT_WORLDS)}) ...", markup=False)
             simulated("held-out worlds, twin workers", heldout_legs(quick=quick, resolution=resolution))
@@ -485,7 +491,7 @@ def evaluate(
                 except ImportError:
                     notes.append("JuPedSim walks skipped: jupedsim is not installed (pip install 'aislemind[jps]')")
                 else:
-                    from .evaluation._jps import jupedsim_legs
+                    from .evaluation import jupedsim_legs
 
                     err.print("JuPedSim walks in the held-out worlds ...", markup=False)
                     seeds = range(1) if quick else range(6)
@@ -529,8 +535,7 @@ def params(
 ) -> None:
     """List every key of --params with its default and meaning (units included), or print a preset as YAML."""
     with _user_errors():
-        from .estimation import Params
-        from .estimation._params import PRESETS
+        from .estimation import PRESETS, Params
 
         docs = _parameter_docs(Params.__doc__ or "")
         if show is not None:
@@ -650,7 +655,7 @@ def _http_settings(http: str | None, token: str | None, fps: float, *, optional:
     starts; ``optional`` (live-demo): no dashboard without the web extra, any free port if this one is taken."""
     if http is None or http.lower() in ("off", "none", ""):
         return None
-    from .service._http import listen, parse_http, web_available
+    from .service import listen, parse_http, web_available
 
     if not web_available():
         if optional:
@@ -667,7 +672,7 @@ async def _run_service(svc: Any, http_settings: Any, stop: Any) -> None:
     if http_settings is None:
         await svc.run(stop)
         return
-    from .service._http import serve_with_dashboard
+    from .service import serve_with_dashboard
 
     await serve_with_dashboard(svc, http_settings, stop, lambda url: err.print(f"aislemind: dashboard on {url}", markup=False))
 
@@ -676,8 +681,7 @@ async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, 
     """The broker to use: ``settings``, or (None) an embedded broker entered on ``stack``."""
     if settings is not None:
         return settings
-    from .service._broker import embedded_broker
-    from .service._mqtt import BrokerSettings
+    from .service import BrokerSettings, embedded_broker
 
     port = await stack.enter_async_context(embedded_broker())
     err.print(f"aislemind: embedded MQTT broker on mqtt://127.0.0.1:{port}", markup=False)
@@ -685,7 +689,7 @@ async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, 
 
 
 def _broker_settings(url: str, username, client_id, keepalive, ca_file, insecure):
-    from .service._mqtt import BrokerSettings
+    from .service import BrokerSettings
 
     return BrokerSettings.from_url(
         url, username=username, client_id=client_id, keepalive=keepalive,
@@ -774,16 +778,16 @@ def serve(
             import asyncio
             import contextlib
 
-            from .service._mqtt import Service
+            from .service import Service
 
             async with contextlib.AsyncExitStack() as stack:
                 if record is not None:
-                    from .service._record import Recorder
+                    from .service import Recorder
 
                     rec = stack.enter_context(Recorder(record, engine, max_bytes=record_max_bytes, keep=record_keep))
                     err.print(f"aislemind: recording to {rec.files[0]} (next files every {record_max_bytes} bytes)", markup=False)
                 if foxglove is not None:
-                    from .service._foxglove import FoxgloveBridge, parse_host_port
+                    from .service import FoxgloveBridge, parse_host_port
 
                     fx = stack.enter_context(FoxgloveBridge(engine, *parse_host_port(foxglove)))
                     err.print(f"aislemind: Foxglove on {fx.url}" + ("" if fx.host in ("127.0.0.1", "localhost", "::1")
@@ -826,7 +830,7 @@ def publish(
     """Play a digital-twin scenario onto MQTT: robots as VDA 5050 2.1.0, the worker's poses and the truth."""
     with _user_errors():
         from ._errors import ParameterError
-        from .service._publish import plan_messages, start_time
+        from .service import plan_messages, start_time
         from .twin import load_scenario
         from .twin import simulate as run_sim
 
@@ -844,7 +848,7 @@ def publish(
             import asyncio
             import contextlib
 
-            from .service._publish import publish_run
+            from .service import publish_run
 
             async with contextlib.AsyncExitStack() as stack:
                 b = await _broker_or_embedded(stack, settings, client_id, keepalive)
@@ -879,8 +883,7 @@ def live_demo(
         import json as json_
 
         from ._errors import ParameterError
-        from .service import Engine, EngineConfig
-        from .service._publish import plan_messages
+        from .service import Engine, EngineConfig, plan_messages
         from .twin import load_scenario
         from .twin import simulate as run_sim
 
@@ -897,9 +900,7 @@ def live_demo(
             import asyncio
             import contextlib
 
-            from .service._messages import parse_timestamp
-            from .service._mqtt import Service, make_client
-            from .service._publish import publish_run
+            from .service import Service, make_client, parse_timestamp, publish_run
 
             async with contextlib.AsyncExitStack() as stack:
                 b = await _broker_or_embedded(stack, settings, None, 30)
@@ -956,8 +957,8 @@ def replay(
     with _user_errors():
         from ._validation import prepare_output, write_text
         from .estimation import Params
-        from .service._replay import compare_intentions, open_recording, recording_size
-        from .service._replay import replay as run_replay
+        from .service import compare_intentions, open_recording, recording_size
+        from .service import replay as run_replay
 
         rec = open_recording(recording)
         if output is not None:
@@ -967,7 +968,7 @@ def replay(
         bridges = []
         if foxglove is not None:
             from ._errors import ParameterError
-            from .service._foxglove import FoxgloveBridge, parse_host_port
+            from .service import FoxgloveBridge, parse_host_port
 
             if not (np.isfinite(speed) and speed >= 0):
                 raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
