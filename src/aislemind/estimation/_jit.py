@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
+# numba kernels call kernels by direct reference: an allowed private cross-import (ALLOWED in tests/test_api.py)
 from ..graph._jit import _segment_point, field_sample
 from ..maps._sight_jit import _march
 from ._kernels import _TWO_LOG_PI

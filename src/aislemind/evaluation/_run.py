@@ -121,6 +121,7 @@ class LegResult:
 @functools.cache
 def _kernel_dispatchers() -> tuple[Any, ...]:
     """The package's numba kernels (each a dispatcher with its compiled ``signatures``)."""
+    # the kernel modules themselves: an allowed private cross-import (ALLOWED in tests/test_api.py)
     from ..estimation import _jit as est_jit
     from ..graph import _jit as graph_jit
     from ..maps import _sight_jit
