@@ -48,12 +48,16 @@ EXE = Path(sys.executable).with_name("aislemind")
 SECTION = "Live service (100 m x 60 m hall, 5 goals, 24 robots at 10 Hz, N workers at 10 Hz, Mosquitto)"
 WARMUP = 1.0  # seconds of poses at the start left out of the latency percentiles
 NICE: int | None = None  # --nice: the niceness of the benchmark's own processes (None: inherited)
+REALTIME = False  # --realtime: the benchmark's own processes under SCHED_RR (priority 1)
 
 
 def _niced() -> None:
-    """Popen's preexec_fn: this process (and every thread it starts) at niceness NICE."""
+    """Popen's preexec_fn: this process (and every thread it starts) at niceness NICE, or
+    round-robin real-time (the kernel's RT throttling still leaves others 5 % of each second)."""
     if NICE is not None:
         os.setpriority(os.PRIO_PROCESS, 0, NICE)
+    if REALTIME:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(1))
 P99_LIMIT_MS = 50.0
 
 
@@ -498,7 +502,9 @@ def table(res: dict) -> str:
         f"per update (the calls that returned an estimate, {off['n_updated']}) p50 {off['per_update_ms']:.3f} ms, p99 {off['per_update_p99_ms']:.3f} ms; "
         f"per call p50 {off['update_ms']:.3f} ms, mean {off['update_mean_ms']:.3f} ms, p99 {off['update_p99_ms']:.3f} ms over {off['updates']} calls; "
         f"robots' `PathDistances.update` per 10 Hz frame {off['robots_ms']:.3f} ms (once per robot message in the service)",
-        ("- the broker, service, generator and receiver ran at niceness " + str(res["nice"]) + " (other work on the machine at 0 or niced)"
+        ("- the broker, service, generator and receiver ran under SCHED_RR (real-time, priority 1): other work on the machine "
+         "did not delay them (a diagnostic, not a deployment)" if res.get("realtime") else
+         "- the broker, service, generator and receiver ran at niceness " + str(res["nice"]) + " (other work on the machine at 0 or niced)"
          if res.get("nice") is not None else "- the broker, service, generator and receiver ran at the niceness they inherited"),
         f"- load average (1 min) {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end "
         f"({os.cpu_count()} CPUs, shared with other work): the numbers move with it",
@@ -528,12 +534,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pause", type=float, default=0.0, help="seconds idle before each N")
     ap.add_argument("--nice", type=int, help="niceness of the broker, service, generator and receiver (e.g. -10, as root: "
                     "other work on a shared machine then takes the CPU only when they leave it)")
+    ap.add_argument("--realtime", action="store_true", help="the broker, service, generator and receiver under SCHED_RR "
+                    "(as root; a diagnostic: what the service does when other work on the machine never delays it)")
     args = ap.parse_args(argv)
-    global NICE
-    NICE = args.nice
+    global NICE, REALTIME
+    NICE, REALTIME = args.nice, args.realtime
     res = sweep(args.workers, args.seconds, args.shards, args.fresh_broker, args.every, args.pause)
     if res is not None:
-        res["nice"] = NICE
+        res["nice"], res["realtime"] = NICE, REALTIME
     if res is None:
         print("no MQTT broker (install mosquitto, or set AISLEMIND_TEST_MQTT / run one on 127.0.0.1:1883)")
         return 1
