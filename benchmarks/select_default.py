@@ -86,11 +86,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--cache", default="benchmarks/eval/.selection-cache.json")
-    ap.add_argument("--what", choices=("default", "baselines"), default="default")
+    ap.add_argument(
+        "--what",
+        choices=("default", "baselines", "current"),
+        default="default",
+        help="default: search the default's parameters; baselines: tune the baselines; current: score the "
+        "default preset as it is (one table row, printed)",
+    )
     ap.add_argument("--only", action="append", metavar="FAMILY", help="with --what baselines: tune only this family (repeatable)")
     args = ap.parse_args(argv)
     if args.what == "baselines":
         return select_baselines(args, argv)
+    if args.what == "current":
+        return score_current(args)
 
     t_legs, graph_for, _, _ = thor_setup(args.thor)
     s_legs = suite_legs(split="train")
@@ -180,6 +188,24 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines))
     print("\n".join(lines))
+    return 0
+
+
+def score_current(args) -> int:
+    """Score the current default preset on the training data: one row of the selection table."""
+    p = PRESETS["default"]
+    fac = functools.partial(Estimator, params=p)
+    t_legs, graph_for, _, _ = thor_setup(args.thor)
+    thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(p.node_spacing), workers=args.workers))
+    sim = leg_scores(evaluate_suite(fac, suite_legs(split="train"), node_spacing=p.node_spacing, workers=args.workers))
+    fa = float(np.sum(sim["alarms"]) / max(np.sum(sim["hours"]), 1e-9))
+    print(
+        f"| current default | {0.5 * (objective(thor) + objective(sim)):.3f} | "
+        f"{' / '.join(f'{x:.2f}' for x in np.nanmean(thor['acc'], axis=0))} | "
+        f"{np.nanmean(thor['true_late']):.2f} / {np.nanmean(thor['wrong_late']):.2f} | "
+        f"{' / '.join(f'{x:.2f}' for x in np.nanmean(sim['acc'], axis=0))} | "
+        f"{np.nanmean(sim['true_late']):.2f} / {np.nanmean(sim['wrong_late']):.2f} | {fa:.1f} |"
+    )
     return 0
 
 

@@ -234,7 +234,7 @@ def map_png(engine: "Engine") -> bytes:
 
 def map_info(engine: "Engine", version: int) -> dict:
     """The static part of the page: the grid's geometry and the Voronoi graph (world metres)."""
-    from ._path import _simplify
+    from ._path import thin
 
     g = engine.template.graph
     grid = engine.grid
@@ -244,7 +244,7 @@ def map_info(engine: "Engine", version: int) -> dict:
     for poly in g.edge_polylines:
         pts = np.ascontiguousarray(poly, dtype=np.float64)
         if len(pts) > 2:
-            pts = pts[_simplify(pts, tol)]
+            pts = pts[thin(grid, pts, tol)]
         edges.append([[_r(x, 2), _r(y, 2)] for x, y in pts])
     return {
         "site": engine.config.site,

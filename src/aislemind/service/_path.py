@@ -158,6 +158,14 @@ def _simplify(pts: NDArray[np.float64], tol: float, free: NDArray[np.bool_], ox:
     return keep
 
 
+def thin(grid, pts: NDArray[np.float64], tol: float) -> NDArray[np.bool_]:
+    """Which points of a polyline (n, 2) on ``grid`` (world metres) to keep: Ramer-Douglas-Peucker
+    at ``tol`` metres, with no kept piece crossing a cell that is not free (:func:`_simplify`)."""
+    ox, oy, _ = grid.origin
+    return _simplify(np.ascontiguousarray(pts, dtype=np.float64), float(tol), grid.free, float(ox), float(oy),
+                     float(grid.resolution), float(grid._cos), float(grid._sin))  # fmt: skip
+
+
 def goal_field(estimator, goal_id: str) -> NDArray[np.float32] | None:
     """The walking distance field (rows, cols; metres) of ``goal_id`` in an estimator with
     the 'field' distance (:meth:`~aislemind.estimation.Estimator.goal_field`: read-only, the
