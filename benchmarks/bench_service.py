@@ -547,6 +547,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))
+    import shlex
+
+    print(f"- command: `python {shlex.join([str(Path(sys.argv[0])), *argv])}` (from the repository root), "
+          f"{time.strftime('%d %b %Y %H:%M UTC', time.gmtime())}\n")
     print(table(res))
     return 0
 
