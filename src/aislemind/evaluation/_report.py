@@ -128,7 +128,22 @@ def _fmt(v: Any, digits: int = 2) -> str:
 
 
 def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    """A markdown table of :func:`summary_row` rows (one dataset); false alarms/h "n/a" without an irrational state."""
+    """A markdown table of one data set's summary rows, one method per row.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        :func:`summary_row` rows of one data set (as :func:`write_evaluation_report` returns
+        them), the first method first.
+
+    Returns
+    -------
+    str
+        The table (top-1 at every fraction observed, convergence, changes of mind and
+        wandering noticed with their median delays in seconds, false alarms per hour of
+        rational walking -- "n/a" for a method without an irrational state --, the share of
+        time in *unknown*, milliseconds per warm update, failed legs); "" without rows.
+    """
     if not rows:
         return ""
     acc = [k for k in rows[0] if k.startswith("acc@")]

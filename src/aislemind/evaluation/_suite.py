@@ -131,7 +131,25 @@ def _builtin_goals(name: str, fp: Floorplan) -> tuple[Goal, ...]:
 
 @functools.lru_cache(maxsize=16)
 def suite_world(name: str, resolution: float = 0.05) -> SuiteWorld:
-    """One of :data:`SUITE_WORLDS` or :data:`HELDOUT_WORLDS` rasterised at ``resolution`` metres (cached)."""
+    """One of the evaluation's warehouses, rasterised (cached per name and resolution).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`SUITE_WORLDS` (training) or :data:`HELDOUT_WORLDS`.
+    resolution : float
+        Map cell size, metres.
+
+    Returns
+    -------
+    SuiteWorld
+        The floorplan, its goals, the pose noise of its workers and its fleet size.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name.
+    """
     if name == "gen-4x5":
         # 6 m x 2.4 m blocks: a 52 m x 24.6 m hall; picking places mid-aisle and on the border lanes
         layout = generate_warehouse(4, 5, block_width=6.0, resolution=resolution, name="gen-4x5")
