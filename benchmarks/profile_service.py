@@ -132,11 +132,50 @@ def stage_times(eng, msgs, warm: int) -> dict[str, float]:
     return res
 
 
+def pauses(msgs, seconds: float) -> None:
+    """Feed every message to a fresh engine (startup objects frozen, as ``Service.run`` does) and
+    print the slowest messages and the garbage collector's pauses by generation."""
+    import gc
+
+    eng = engine()
+    gc.collect()
+    gc.freeze()
+    spans: list[tuple[int, float]] = []
+    began = [0.0]
+
+    def watch(phase, info):
+        if phase == "start":
+            began[0] = time.perf_counter()
+        else:
+            spans.append((info["generation"], time.perf_counter() - began[0]))
+
+    gc.callbacks.append(watch)
+    took = np.empty(len(msgs))
+    t0 = time.perf_counter()
+    try:
+        for i, (topic, payload) in enumerate(msgs):
+            s = time.perf_counter()
+            eng.handle(topic, payload)
+            took[i] = time.perf_counter() - s
+    finally:
+        gc.callbacks.remove(watch)
+        gc.unfreeze()
+    wall = time.perf_counter() - t0
+    print(f"{len(msgs)} messages ({seconds:g} s of load, all of them from the first) in {wall:.2f} s: "
+          f"{wall / seconds:.2f} of a core; longest message {took.max() * 1e3:.1f} ms, p99.9 {np.percentile(took, 99.9) * 1e3:.2f} ms")
+    for g in range(3):
+        d = [t * 1e3 for gen, t in spans if gen == g]
+        if d:
+            print(f"  garbage collector generation {g}: {len(d)} collections, longest {max(d):.2f} ms, {sum(d):.1f} ms in all")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=200)
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--cprofile", action="store_true")
+    ap.add_argument("--pauses", action="store_true", help="also: a fresh engine (startup frozen out of the garbage "
+                    "collector, as the service does) fed every message: the longest message and the collector's pauses")
     args = ap.parse_args(argv)
     msgs = messages(args.workers, args.seconds)
     warm = len(msgs) // 5
@@ -146,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.workers} workers, {n} poses timed (+ robots at 10 Hz); microseconds per pose message:")
     for k, v in res.items():
         print(f"  {k:45s} {v:8.1f}")
+    if args.pauses:
+        pauses(msgs, args.seconds)
     if args.cprofile:
         import cProfile
         import pstats
