@@ -53,17 +53,17 @@ def _robot_frames(graph, n_robots, n_frames, rng):
     return frames
 
 
-# where an update's time goes: (label, owner, attribute names) timed by wrapping them
+# where an update's time goes: (label, owner, attribute names) timed by wrapping them. The
+# default's update is one compiled call up to the motion validation (Estimator._field_motion);
+# the step-by-step stages (sight lines, alternatives, candidate nodes, robots' detours) run only
+# where it does not apply (other distance modes, rotated grids)
 _STAGES = (
     ("robot-cut path distances (PathDistances.update)", "dist", ("update",)),
-    ("sight lines to candidate nodes", "est", ("_sight",)),
-    ("alternatives on the circle", "est", ("_alternatives",)),
-    ("candidate nodes", "jit", ("nearest_nodes",)),
-    ("walking distances from the fields (compiled)", "estmod", ("field_sample",)),
-    ("robots' detours: association and graph detour, discs (compiled)", "jit",
-     ("association", "motion_distances", "round_discs")),
-    ("validation and evidence (compiled)", "jit", ("motion_validation", "rational_loglik")),
-    ("emission + HMM step", "est", ("_observe",)),
+    ("alternatives, field samples, robots' detours and discs, validation: one compiled call (_field_motion)", "est",
+     ("_field_motion",)),
+    ("step by step instead (_distances: sight lines, candidate nodes, detours, discs)", "est", ("_distances",)),
+    ("rational evidence (_rational_evidence)", "est", ("_rational_evidence",)),
+    ("emission + HMM step (_observe)", "est", ("_observe",)),
 )
 
 
