@@ -81,3 +81,15 @@ def graph_for(layout: Layout, goals, params: am.estimation.Params):
 
 def run(est, poses, robots=None):
     return est.run(poses, robots)
+
+
+def assert_same_estimates(a, b, *, atol: float = 1e-12, v: bool = True) -> None:
+    """Two runs' estimates agree one by one: times, goals and states exactly, probabilities
+    (and, with ``v``, the motion validation) within ``atol``; more than five of them."""
+    assert len(a) == len(b) > 5
+    for x, y in zip(a, b):
+        assert x.t == y.t and x.goal_ids == y.goal_ids and x.state == y.state
+        np.testing.assert_allclose(x.p_goals, y.p_goals, rtol=0, atol=atol)
+        assert abs(x.p_unknown - y.p_unknown) <= atol and abs(x.p_irrational - y.p_irrational) <= atol
+        if v:
+            np.testing.assert_allclose(x.v, y.v, rtol=0, atol=atol)

@@ -10,20 +10,11 @@ import warnings
 import numpy as np
 import pytest
 
-from _worlds import FORK_GOALS, fork_layout, graph_for, walk
+from _worlds import FORK_GOALS, assert_same_estimates, fork_layout, graph_for, walk
 from aislemind.estimation import Estimator, Params
 from aislemind.twin import estimator_graph, replay_estimator, simulate
 
 PARAMS = Params.preset("default")
-
-
-def _assert_equal(fused, plain):
-    assert len(fused) == len(plain) > 5
-    for a, b in zip(fused, plain):
-        assert a.t == b.t and a.goal_ids == b.goal_ids and a.state == b.state
-        np.testing.assert_allclose(a.p_goals, b.p_goals, rtol=0, atol=1e-12)
-        assert abs(a.p_unknown - b.p_unknown) <= 1e-12 and abs(a.p_irrational - b.p_irrational) <= 1e-12
-        np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-12)
 
 
 def _both(monkeypatch, run):
@@ -52,7 +43,7 @@ def test_fused_update_equals_the_step_by_step_one_on_the_twin_scenarios(name, mo
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fused, plain, _ = _both(monkeypatch, lambda: replay_estimator(result, PARAMS, graph))
-    _assert_equal(fused, plain)
+    assert_same_estimates(fused, plain)
 
 
 def test_fused_update_equals_the_step_by_step_one_past_robots_that_cut_ways(monkeypatch):
@@ -67,4 +58,4 @@ def test_fused_update_equals_the_step_by_step_one_past_robots_that_cut_ways(monk
 
     fused, plain, detours = _both(monkeypatch, run)
     assert detours > 5  # the robots' detour was taken
-    _assert_equal(fused, plain)
+    assert_same_estimates(fused, plain)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import aislemind as am
-from _worlds import FORK_GOALS, fork_layout, graph_for, walk
+from _worlds import FORK_GOALS, assert_same_estimates, fork_layout, graph_for, walk
 from aislemind.estimation import Estimator, Params
 from aislemind.estimation._estimator import _SHARED
 from aislemind.graph._field import sample_field, walking_distance_fields
@@ -65,14 +65,6 @@ def _walked(graph):
     return template, worker, later
 
 
-def _assert_close(a, b):
-    assert len(a) == len(b) > 5
-    for x, y in zip(a, b):
-        assert x.t == y.t and x.goal_ids == y.goal_ids and x.state == y.state
-        np.testing.assert_allclose(x.p_goals, y.p_goals, rtol=0, atol=1e-12)
-        assert abs(x.p_unknown - y.p_unknown) <= 1e-12 and abs(x.p_irrational - y.p_irrational) <= 1e-12
-
-
 def test_with_goals_carries_the_belief_as_the_old_service_path_did(graph):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -94,7 +86,7 @@ def test_with_goals_carries_the_belief_as_the_old_service_path_did(graph):
     assert np.array_equal(new._robots, ROBOTS) and new.distances is not worker.distances
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _assert_close(_walk_in(new, later), _walk_in(ref, later))
+        assert_same_estimates(_walk_in(new, later), _walk_in(ref, later), v=False)
     # a copy: the estimator it came from is unchanged and goes on as before
     assert worker._hmm.labels == before[0] and worker.updates == before[2]
     np.testing.assert_array_equal(worker._hmm.probabilities, before[1])
@@ -115,7 +107,7 @@ def test_spawn_carry_moves_the_belief_onto_the_new_template(graph):
     np.testing.assert_array_equal(moved._hmm.probabilities, ref._hmm.probabilities)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _assert_close(_walk_in(moved, later), _walk_in(ref, later))
+        assert_same_estimates(_walk_in(moved, later), _walk_in(ref, later), v=False)
 
 
 def test_with_goals_of_a_fresh_estimator_starts_fresh_and_reuses_unmoved_fields(graph):
