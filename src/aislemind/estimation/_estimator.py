@@ -524,8 +524,9 @@ class Estimator:
         the shortest way through a Voronoi node in sight (straight to the node, then its
         walking distance and the detour robots force from it) minus the same way without
         robots (0 where no node is in sight, ``inf`` where every way in sight is cut off).
-        Heading-free, and it changes by at most the distance a position moves while the same
-        nodes stay in sight: the evidence compares positions, not headings."""
+        Heading-free (the evidence compares positions, not headings); while the same nodes
+        stay in sight, each of its two ways changes by at most the distance a position moves
+        (the detour by at most twice that), where the association's weights could jump."""
         p = self.params
         grid = self.graph.grid
         centre = positions.mean(axis=0)

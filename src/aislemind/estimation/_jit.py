@@ -163,8 +163,8 @@ def visible_detour(approach, visible, base, detour):
     (``approach`` (P, K) metres to the nodes, ``visible`` (P, K), ``base`` (K, g) the nodes'
     walking distances, ``detour`` (K, g) the extra path robots force from them, ``inf`` where
     cut). 0 where no node is in sight; ``inf`` where every way in sight is cut off. It does not
-    depend on the heading, and it changes by at most the distance a position moves while the
-    same nodes stay in sight."""
+    depend on the heading; while the same nodes stay in sight each of the two minima changes
+    by at most the distance a position moves (the difference by at most twice that)."""
     n_pos, n_nodes = approach.shape
     n_goals = base.shape[1]
     out = np.zeros((n_pos, n_goals))
