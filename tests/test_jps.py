@@ -84,6 +84,23 @@ def test_detour_walks_round_a_parked_robot():
     assert suite_world(WORLD).grid.is_free(leg.poses[:, 1:3]).all()
 
 
+def test_blocked_walks_the_long_way_round_a_robot_that_closes_the_way():
+    """The robot closes the agent's shortest way (its disc and the gaps beside it too narrow for
+    a body): the agent walks at least 3 m more than that way, and the estimator's rule cuts a
+    way of the graph there too (less than a worker's width left beside the disc)."""
+    from aislemind.estimation import Estimator
+    from aislemind.evaluation._suite import suite_graph
+
+    leg = jupedsim_leg("narrow-9x4", "blocked", 0)
+    assert leg.meta["robots"] == "blocking" and leg.robots is not None
+    assert leg.length >= leg.meta["route"] + 3.0 - 0.5  # the long way round (pose noise aside)
+    est = Estimator(suite_graph("narrow-9x4", 1.0))
+    est.update_robots(leg.robots[0])
+    assert est.distances.blocked.any()
+    # wide-staging's aisles are all wider than the disc and a body: no such leg there
+    assert jupedsim_legs("wide-staging", [0], behaviours=["blocked"]) == []
+
+
 def test_deterministic_for_a_seed():
     a = jupedsim_leg(WORLD, "change-of-mind", 3)
     b = jupedsim_leg(WORLD, "change-of-mind", 3)

@@ -15,7 +15,8 @@ parameters), body radius 0.2 m, desired speed 1.2-1.4 m/s.
   journey (``switch_agent_journey``) after 30-60 % of the way, where the truth changes;
   ``'detour'``: a parked robot (a 1 m disc cut out of the walkable area) 35-65 % along
   the agent's shortest way, >= 2 m from every goal and 2.5 m from the start; its centre
-  is every robot frame of the leg;
+  is every robot frame of the leg; ``'blocked'``: the same, parked where its disc closes
+  the way (the way round it is at least 3 m longer), so the agent walks the long way round;
 - poses at ``rate`` Hz: the agent's centre, heading = direction of motion (carried over
   while standing), plus the world's tracker noise (:func:`aislemind.twin.add_pose_noise`
   with the world's :class:`PoseNoise`); a noisy pose off the free floor is moved to the
@@ -49,7 +50,7 @@ if TYPE_CHECKING:
 __all__ = ["JPS_BEHAVIOURS", "jupedsim_leg", "jupedsim_legs", "walkable_area"]
 
 #: Behaviours :func:`jupedsim_legs` can simulate.
-JPS_BEHAVIOURS: tuple[str, ...] = ("plain", "change-of-mind", "detour")
+JPS_BEHAVIOURS: tuple[str, ...] = ("plain", "change-of-mind", "detour", "blocked")
 
 MAX_DURATION = 60.0  # seconds
 ARRIVED = 0.5  # metres from the goal
@@ -58,6 +59,7 @@ AGENT_RADIUS = 0.2  # metres
 ROBOT_RADIUS = 1.0  # metres
 EXIT_RADIUS = 0.35  # metres: the exit stage around a goal
 SNAP_LIMIT = 0.3  # metres: a pose further off the free floor drops the draw
+BLOCKED_EXTRA = 3.0  # metres: a 'blocked' robot's way round is at least this much longer
 _ATTEMPTS = 30
 
 
@@ -219,6 +221,39 @@ def _parked_robot(
     return None
 
 
+def _blocking_robot(
+    rng: np.random.Generator,
+    way: NDArray[np.float64],
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    goals_xy: NDArray[np.float64],
+    area: Any,
+    jps: Any,
+) -> tuple[NDArray[np.float64], Any] | None:
+    """A robot centre 35-65 % along the way, >= 2 m from every goal and 2.5 m from the start,
+    whose disc closes the way: with the disc and the gaps beside it too narrow for the agent
+    (within ``2 AGENT_RADIUS`` of it) taken out, the shortest way round is at least
+    ``BLOCKED_EXTRA`` metres longer than the way. Returns the centre and the walkable part
+    that holds the start, or None."""
+    from shapely.geometry import Point
+
+    total = _length(way)
+    for f in rng.uniform(0.35, 0.65, 40):
+        p = _along(way, float(f) * total)
+        if np.hypot(*(goals_xy - p).T).min() < 2.0 or math.dist(p, start) < 2.5:
+            continue
+        # the disc and any gap beside it narrower than the agent's body (the navigation mesh
+        # would route through a sliver the agent cannot pass)
+        cut = area.difference(Point(p).buffer(ROBOT_RADIUS + 2 * AGENT_RADIUS, quad_segs=8))
+        parts = [q for q in getattr(cut, "geoms", [cut]) if q.contains(Point(start))]
+        if not parts or not parts[0].buffer(-AGENT_RADIUS).contains(Point(goal)):
+            continue
+        round_way = _route(jps.RoutingEngine(parts[0]), start, goal)
+        if _length(round_way) >= total + BLOCKED_EXTRA:
+            return p, parts[0]
+    return None
+
+
 def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, resolution: float = 0.05) -> Leg:
     """Simulate one JuPedSim leg in a suite world (deterministic in world, behaviour and seed).
 
@@ -226,7 +261,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
     ----------
     world : str
         A suite or held-out world (:func:`~aislemind.evaluation._suite.suite_world`).
-    behaviour : {'plain', 'change-of-mind', 'detour'}
+    behaviour : {'plain', 'change-of-mind', 'detour', 'blocked'}
     seed : int
     rate : float
         Pose samples per second, Hz.
@@ -238,7 +273,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
     Leg
         ``label``: the goal reached; ``truth``: the goal the agent heads for (changes at
         ``meta['switch_at']``, seconds, for a change of mind); ``robots``: the parked
-        robot's centre at every pose (``'detour'``) or None; ``meta``: world, behaviour,
+        robot's centre at every pose (``'detour'``, ``'blocked'``) or None; ``meta``: world, behaviour,
         seed, resolution, ``simulator='jupedsim'``, ``noise`` (the pose-noise preset
         applied), ``snapped`` (poses moved onto the free floor) and ``route`` (walking
         distance of the first goal's shortest way from the start, metres).
@@ -289,6 +324,11 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
         if behaviour == "change-of-mind":
             final = int(rng.choice([k for k in range(len(w.goals)) if k != first]))
             switch_frac = float(rng.uniform(0.3, 0.6))
+        elif behaviour == "blocked":
+            found = _blocking_robot(rng, way, start, goals_xy[first], goals_xy, area, jps)
+            if found is None:
+                continue
+            robot, walk_area = found
         elif behaviour == "detour":
             robot = _parked_robot(rng, way, start, goals_xy)
             if robot is None:
@@ -359,7 +399,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
             frame = np.asarray(robot, float).reshape(1, 2)
             frame.setflags(write=False)
             robots = tuple(frame for _ in range(len(pos)))
-            meta["robots"] = "parked"
+            meta["robots"] = "parked" if behaviour == "detour" else "blocking"
         meta.update(
             world=world,
             behaviour=behaviour,
@@ -416,7 +456,9 @@ def jupedsim_legs(
     Returns
     -------
     list of Leg
-        Ordered by behaviour, then seed.
+        Ordered by behaviour, then seed. A ``'blocked'`` seed none of whose draws finds a way
+        the robot can close (a world whose aisles are all wider than the disc and an agent's
+        body, such as ``wide-staging``) is left out.
 
     Raises
     ------
@@ -427,4 +469,13 @@ def jupedsim_legs(
     for b in behaviours:
         if b not in JPS_BEHAVIOURS:
             raise ParameterError(f"unknown JuPedSim behaviour {b!r} (known: {', '.join(JPS_BEHAVIOURS)})")
-    return [jupedsim_leg(world, b, int(s), rate=rate, resolution=resolution) for b in behaviours for s in seeds]
+    legs = []
+    for b in behaviours:
+        for s in seeds:
+            try:
+                legs.append(jupedsim_leg(world, b, int(s), rate=rate, resolution=resolution))
+            except InputError:
+                if b != "blocked":
+                    raise
+                # no draw closes a way here: every aisle is wider than the disc and a body
+    return legs
