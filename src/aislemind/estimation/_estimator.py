@@ -276,11 +276,7 @@ class Estimator:
     def walking_distance(self, goal_id: str, xy: ArrayLike) -> NDArray[np.float64]:
         """Walking distance from points (..., 2) to a goal of the graph, metres, read from the
         goal's distance field (the default ``distance='field'`` only; robots not counted)."""
-        if self.params.distance != "field":
-            raise ParameterError(f"walking distances need distance='field' (this estimator uses {self.params.distance!r})")
-        if goal_id not in self._goal_col:
-            raise GoalError(f"no goal {goal_id!r} in the graph")
-        return sample_field(self._fields[self._goal_col[goal_id]], self.graph.grid, xy)
+        return sample_field(self.goal_field(goal_id), self.graph.grid, xy)
 
     def goal_field(self, goal_id: str) -> NDArray[np.float32]:
         """A goal's walking distance field, as the default ``distance='field'`` reads it.
@@ -619,8 +615,8 @@ class Estimator:
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
             grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, self._dist.blocked,
-            self._dist.matrix, self._dist.free_matrix, self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell,
-            b.shape, b.start, b.order, p.max_candidates, p.sigma,
+            self._dist.detour, self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
+            b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 
     def _rational_evidence(

@@ -38,6 +38,7 @@ __all__ = [
     "softmax",
     "transition_matrix",
     "visibility",
+    "visible_detour",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -489,8 +490,8 @@ def backtrack(psi, n, state):
 
 @njit(cache=True, nogil=True)
 def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clear, fields, cols, goal_xy,
-                 robots, radius, blocked, matrix, free_matrix, node_xy, node_rc, node_field, b_origin, b_cell, b_shape,
-                 b_start, b_order, max_candidates, sigma):
+                 robots, radius, blocked, detour, node_xy, node_rc, node_field, b_origin, b_cell, b_shape, b_start,
+                 b_order, max_candidates, sigma):
     """One update's distances and motion validation with ``distance='field'`` in one call: the
     estimator's ``_alternatives``, ``_field_distances`` (with ``_robot_detour``) and
     :func:`motion_validation`, the same operations in the same order, on an unrotated grid
@@ -500,8 +501,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
     free cells; heading slot 0 is ``theta``, the others ``headings[1:]``. The distances are
     the fields' samples (:func:`~aislemind.graph._jit.field_sample`); with robots, where they
     cut ways of the graph (``blocked`` (n_edges,)), the detour they force from the nodes near
-    here (``matrix - free_matrix``, the path distances (n_nodes, all goals) with and without
-    robots; ``inf`` where NaN, as ``PathDistances.detour``) taken through the nodes in sight
+    here (``detour`` (n_nodes, all goals), ``PathDistances.detour``) taken through the nodes in sight
     (robot discs hiding nodes; :func:`visible_detour` with the nodes' walking distances
     ``node_field`` (n_nodes, all goals)), and the way round the discs (:func:`round_discs`).
 
@@ -544,7 +544,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
                 cut = True
                 break
         if cut:
-            _add_detour(d, positions, rc, n_pos, robots, radius, matrix, free_matrix, cols, node_xy, node_rc, node_field,
+            _add_detour(d, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
                         b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear)
         goals = np.empty((n_goals, 2))
         for j in range(n_goals):
@@ -555,7 +555,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
 
 
 @njit(cache=True, nogil=True)
-def _add_detour(d, positions, rc, n_pos, robots, radius, matrix, free_matrix, cols, node_xy, node_rc, node_field,
+def _add_detour(d, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
                 b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear):
     """:func:`field_motion`'s part of ``_robot_detour``: add to ``d`` the extra walk robots
     force, through the nodes near here in sight (:func:`visible_detour`)."""
@@ -588,8 +588,7 @@ def _add_detour(d, positions, rc, n_pos, robots, radius, matrix, free_matrix, co
     any_detour = False
     for k in range(n_keep):
         for j in range(n_goals):
-            x = matrix[kept[k], cols[j]] - free_matrix[kept[k], cols[j]]
-            det[k, j] = np.inf if math.isnan(x) else x
+            det[k, j] = detour[kept[k], cols[j]]
             if det[k, j] != 0.0:
                 any_detour = True
     if not any_detour:  # no way from any node near here is longer for the robots: nothing to add
