@@ -1,4 +1,4 @@
-"""How well can anyone do on the twin's plain walks? An ideal observer's top-1, beside the default's.
+"""A route-aware observer on the twin's plain walks (ties guessed): its top-1 beside the default's.
 
 The twin's workers walk the shortest way on the floorplan's graph from where the leg starts
 (``twin._worker._Nav.plan``, the rule that generates them). An observer who knows that rule
@@ -6,8 +6,9 @@ and the start keeps, at each fraction of the leg observed, the goals whose route
 within ``--tol`` metres of every position seen so far (pose noise and the body's swerving
 stay well inside 0.8 m), leaves out the goal the leg starts from, and names one of them at
 random: top-1 credit ``1/k`` when the true goal is among the ``k`` left, 0 when it is not.
-Where several goals share the way so far, no recogniser that sees only the way so far can
-do better on average. Only ``plain`` legs (one goal, no robots, no change of mind) qualify.
+It treats the goals the way so far fits as equally likely, so it is not an upper bound: a
+recogniser that breaks such ties by other cues can score more. Only ``plain`` legs (one
+goal, no robots, no change of mind) qualify.
 
 The default's top-1 on the same legs comes from the evaluation's own scoring
 (:func:`~aislemind.evaluation.evaluate_suite`), with a paired bootstrap interval on the
@@ -36,8 +37,8 @@ from aislemind.twin._worker import _Nav
 FR = (0.25, 0.5, 0.75, 0.9)
 
 
-def ideal_credit(legs, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per leg and fraction: the ideal observer's credit, and whether the true goal stayed consistent."""
+def observer_credit(legs, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per leg and fraction: the observer's credit, and whether the true goal stayed consistent."""
     navs: dict[str, tuple] = {}
     credit = np.zeros((len(legs), len(FR)))
     kept = np.zeros((len(legs), len(FR)), bool)
@@ -80,17 +81,17 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_heldout:
         sets.append(("held-out worlds", heldout_legs(behaviours=["plain"])))
     lines = [
-        "# An ideal observer on the twin's plain walks",
+        "# A route-aware observer on the twin's plain walks (ties guessed)",
         "",
         f"Produced by `.venv/bin/python benchmarks/ceiling.py {' '.join(argv if argv is not None else sys.argv[1:])}`."
         " Method: see the script's docstring.",
         "",
-        "| legs | n | ideal 25 % | 50 % | 75 % | 90 % | true goal kept at 50 % | default 25 % | 50 % | 75 % | 90 % "
-        "| default − ideal at 50 % |",
+        "| legs | n | observer 25 % | 50 % | 75 % | 90 % | true goal kept at 50 % | default 25 % | 50 % | 75 % | 90 % "
+        "| default − observer at 50 % |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for name, legs in sets:
-        credit, kept = ideal_credit(legs, args.tol)
+        credit, kept = observer_credit(legs, args.tol)
         tab = evaluate_suite(functools.partial(Estimator, params=p), legs, node_spacing=p.node_spacing, workers=args.workers)
         idx = [tab.fractions.index(f) for f in FR]
         ours = np.array([np.asarray(r.correct)[idx] for r in tab.legs])
