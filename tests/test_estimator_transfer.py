@@ -172,7 +172,10 @@ def test_spawned_estimators_see_the_robots_any_of_them_was_given():
     assert all(e.probabilities["E"] < 0.2 for e in out[5:])
 
 
-def test_visible_detour_is_the_shortest_way_through_a_node_in_sight_minus_the_free_one():
+def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_sight():
+    """Where robots lengthen the way through the nodes in sight, the position walks that way
+    (its distance becomes it: the detour added is ``cut - walk``); where they do not, nothing
+    is added. Brute force over random cases."""
     from aislemind.estimation import _jit
 
     rng = np.random.default_rng(3)
@@ -182,12 +185,21 @@ def test_visible_detour_is_the_shortest_way_through_a_node_in_sight_minus_the_fr
         visible = rng.random((P, K)) < 0.6
         base = rng.uniform(0, 30, (K, g))
         detour = np.where(rng.random((K, g)) < 0.2, np.inf, rng.uniform(0, 10, (K, g)) * (rng.random((K, g)) < 0.5))
-        got = _jit.visible_detour(approach, visible, base, detour)
+        walk = rng.uniform(0, 30, (P, g))
+        got = _jit.visible_detour(approach, visible, base, detour, walk)
         for p in range(P):
             for j in range(g):
-                ways = [(approach[p, k] + base[k, j], approach[p, k] + base[k, j] + detour[k, j]) for k in range(K) if visible[p, k]]
-                want = min(c for _, c in ways) - min(f for f, _ in ways) if ways else 0.0
+                ways = [
+                    (approach[p, k] + base[k, j], approach[p, k] + base[k, j] + detour[k, j])
+                    for k in range(K)
+                    if visible[p, k]
+                ]
+                free = min(f for f, _ in ways) if ways else np.inf
+                cut = min(c for _, c in ways) if ways else np.inf
+                want = 0.0 if not ways or cut <= free else max(cut - walk[p, j], cut - free)
                 assert got[p, j] == want or (np.isinf(want) and np.isinf(got[p, j]))
+                if ways and cut > free and np.isfinite(cut) and walk[p, j] <= free:
+                    assert walk[p, j] + got[p, j] == pytest.approx(cut)  # the distance is the way round
 
 
 def test_walking_the_long_way_round_a_robot_never_counts_as_faster_than_walking():

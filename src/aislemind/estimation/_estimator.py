@@ -507,14 +507,14 @@ class Estimator:
             return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
         d = np.repeat(walk[:, None, :], H, axis=1)
         if self._dist.blocked.any():
-            detour = self._robot_detour(positions, cols)
+            detour = self._robot_detour(positions, cols, walk)
             if detour is not None:
                 d += detour[:, None, :]
         _jit.round_discs(d, positions, self._goal_xy[cols], self._robots, p.robot_radius, walk)
         return d, ok
 
     def _robot_detour(
-        self, positions: NDArray[np.float64], cols: NDArray[np.intp]
+        self, positions: NDArray[np.float64], cols: NDArray[np.intp], walk: NDArray[np.float64]
     ) -> NDArray[np.float64] | None:
         """(P, g) extra walk that robots blocking ways of the graph force from each position:
         the shortest way through a Voronoi node in sight (straight to the node, then its
@@ -531,7 +531,7 @@ class Estimator:
         dist, idx = self._nearest(centre, p.max_candidates)
         keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
         idx, dist = idx[keep], dist[keep]
-        detour = self._detour(idx, cols)
+        detour = self._dist.walking_detour(self._node_field)[idx[:, None], cols]
         if not detour.any():  # no way from any node near here is longer for the robots: nothing to add
             return None
         visible = self._sight(rc, spread, idx)
@@ -547,7 +547,8 @@ class Estimator:
         if not visible.any():
             return None
         approach = np.hypot(node_xy[None, :, 0] - positions[:, None, 0], node_xy[None, :, 1] - positions[:, None, 1])  # (P, K)
-        return _jit.visible_detour(approach, visible, np.ascontiguousarray(self._node_field[idx[:, None], cols]), detour)
+        base = np.ascontiguousarray(self._node_field[idx[:, None], cols])
+        return _jit.visible_detour(approach, visible, base, detour, np.ascontiguousarray(walk))
 
     def _nearest(self, xy: NDArray[np.float64], k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
         """The k nodes nearest a point: distances (metres) and node indices, nearest first."""
@@ -615,7 +616,7 @@ class Estimator:
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
             grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, self._dist.blocked,
-            self._dist.detour, self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
+            self._dist.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
             b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 

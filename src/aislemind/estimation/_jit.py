@@ -158,14 +158,19 @@ def geodesic_walk(approach, visible, geodesic):
 
 
 @njit(cache=True, nogil=True)
-def visible_detour(approach, visible, base, detour):
-    """(P, g) extra walk robots force from each position: the shortest way through a node in
-    sight, ``min_k a_pk + B_kj + X_kj``, minus the same without robots, ``min_k a_pk + B_kj``
-    (``approach`` (P, K) metres to the nodes, ``visible`` (P, K), ``base`` (K, g) the nodes'
-    walking distances, ``detour`` (K, g) the extra path robots force from them, ``inf`` where
-    cut). 0 where no node is in sight; ``inf`` where every way in sight is cut off. It does not
-    depend on the heading; while the same nodes stay in sight each of the two minima changes
-    by at most the distance a position moves (the difference by at most twice that)."""
+def visible_detour(approach, visible, base, detour, walk):
+    """(P, g) extra walk robots force from each position. The shortest way through a node in
+    sight, ``cut = min_k a_pk + B_kj + X_kj`` (``approach`` (P, K) metres to the nodes,
+    ``visible`` (P, K), ``base`` (K, g) the nodes' walking distances, ``detour`` (K, g) the
+    extra walk robots force from them, ``inf`` where cut), against the same without robots,
+    ``free = min_k a_pk + B_kj``: where they are equal (to rounding) the robots leave the
+    position's way alone and nothing is added; otherwise the position walks ``cut``, which
+    is added as ``cut - walk`` (``walk`` (P, g) the positions' own walking distances, so the
+    distance becomes ``cut``). Subtracting ``free`` instead would subtract the way through
+    the nodes' own excess over the taut walk, which differs between the way round and the
+    way the robot closed (it under-counted progress round a robot by up to 0.4 m per metre).
+    0 where no node is in sight; ``inf`` where every way in sight is cut off. It does not
+    depend on the heading."""
     n_pos, n_nodes = approach.shape
     n_goals = base.shape[1]
     out = np.zeros((n_pos, n_goals))
@@ -178,8 +183,8 @@ def visible_detour(approach, visible, base, detour):
                     w = approach[p, k] + base[k, j]
                     free = min(free, w)
                     cut = min(cut, w + detour[k, j])
-            if free < np.inf:
-                out[p, j] = cut - free
+            if free < np.inf and cut > free + 1e-9 * (1.0 + free):
+                out[p, j] = max(cut - walk[p, j], cut - free)
     return out
 
 
@@ -544,7 +549,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
                 cut = True
                 break
         if cut:
-            _add_detour(d, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
+            _add_detour(d, walk, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
                         b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear)
         goals = np.empty((n_goals, 2))
         for j in range(n_goals):
@@ -555,7 +560,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
 
 
 @njit(cache=True, nogil=True)
-def _add_detour(d, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
+def _add_detour(d, walk, positions, rc, n_pos, robots, radius, detour, cols, node_xy, node_rc, node_field,
                 b_origin, b_cell, b_shape, b_start, b_order, max_candidates, sigma, oy, ox, res, free, clear):
     """:func:`field_motion`'s part of ``_robot_detour``: add to ``d`` the extra walk robots
     force, through the nodes near here in sight (:func:`visible_detour`)."""
@@ -627,7 +632,7 @@ def _add_detour(d, positions, rc, n_pos, robots, radius, detour, cols, node_xy, 
     for k in range(n_keep):
         for j in range(n_goals):
             base[k, j] = node_field[kept[k], cols[j]]
-    out = visible_detour(approach, visible, base, det)
+    out = visible_detour(approach, visible, base, det, walk)
     n_head = d.shape[1]
     for p in range(n_pos):
         for h in range(n_head):

@@ -151,7 +151,8 @@ class CostDifference:
         'field': the walking distance (a fast-marching distance field per goal, see
         ``aislemind.graph._field.walking_distance_field``: straight on open floor, the
         shortest way round obstacles), plus the detour robots force on the graph
-        (the 'graph' cost with the current robots minus the same cost without them).
+        (through the graph points in sight: each node's walking distance plus the walk the
+        robots force from it, ``PathDistances.walking_detour``, minus the same without robots).
     robot_radius : float
         Metres, for the graph's robot-cut distances (a robot cuts an edge only where it
         leaves less than a worker's width, 0.6 m, beside it: the estimator's rule).
@@ -193,10 +194,13 @@ class CostDifference:
         self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
         self._fields = None
         if distance == "field":
-            from ..graph import walking_distance_fields
+            from ..graph import field_sample, walking_distance_fields
 
             self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
             self._cols = np.arange(len(graph.goals), dtype=np.intp)
+            # each node's walking distance: the robots' detour is walked from the nodes as the
+            # estimator's is (PathDistances.walking_detour)
+            self._node_walk = field_sample(self._fields, self._cols, graph.grid.world_to_continuous(graph.node_xy))
         if self._dist is not None:
             self._samples = _edge_samples(graph, spacing)
             self._tree = cKDTree(self._samples[0]) if len(self._samples[0]) else None
@@ -223,17 +227,17 @@ class CostDifference:
         if self._dist is None:
             return np.hypot(*(self._goal_xy - p).T)
         idx = self._attach(p) if where is None else where
-        graph_cost = self._graph_cost(p, idx, self._dist.matrix, self._dist.blocked)
         if self._fields is None:
-            return graph_cost
+            return self._graph_cost(p, idx, self._dist.matrix, self._dist.blocked)
         from ..graph import field_sample
 
         walk = field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
         if not self._dist.blocked.any():
             return walk
-        free = self._graph_cost(p, idx, self._dist.free_matrix, np.zeros_like(self._dist.blocked))
+        with_robots = self._graph_cost(p, idx, self._node_walk + self._dist.walking_detour(self._node_walk), self._dist.blocked)
+        free = self._graph_cost(p, idx, self._node_walk, np.zeros_like(self._dist.blocked))
         with np.errstate(invalid="ignore"):
-            detour = np.where(np.isfinite(graph_cost), np.maximum(graph_cost - free, 0.0), np.inf)
+            detour = np.where(np.isfinite(with_robots), np.maximum(with_robots - free, 0.0), np.inf)
         return walk + np.where(np.isnan(detour), np.inf, detour)
 
     def _graph_cost(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
@@ -13,6 +15,7 @@ from ._graph import VoronoiGraph
 __all__ = ["PathDistances", "segment_point_distance"]
 
 _MAX_SEGMENT = 0.5  # metres; long segments are cut so the KD-tree query radius stays small
+_SIGHT_REACH = 8.0  # metres: the walking detour's straight moves join nodes in sight up to this far apart
 
 
 def segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -130,6 +133,10 @@ class PathDistances:
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         self.recomputations = 0
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
+        self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
+        # the walking detour's sight pairs (node indices, lengths, a tree of their midpoints) and its last result
+        self._walk_pairs: tuple[NDArray[np.intp], NDArray[np.float64], Any] | None = None
+        self._walk_detour: tuple[tuple[object, ...], NDArray[np.float64]] | None = None
 
     # -- queries ---------------------------------------------------------------
     @property
@@ -149,6 +156,85 @@ class PathDistances:
             d.setflags(write=False)
             self._detour = (self._matrix, d)
         return self._detour[1]
+
+    def walking_detour(self, walk: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n_nodes, n_goals) extra walking distance the robots force from each node, metres.
+
+        :attr:`detour` measures the way round a robot along the Voronoi graph, which
+        meanders through wide aisles (on a way round a closed aisle it came out 9 m longer
+        than the true walk). Here the way round is walked: from a node whose path distance
+        the robots lengthen (:attr:`detour` above rounding), the shortest way along the
+        uncut edges and straight between nodes in sight of each other (up to 8 m apart, the
+        segment passing no robot closer than ``robot_radius + worker_width``, so not through
+        a gap the robot leaves too narrow) to a node whose path distance the robots leave
+        unchanged, plus that node's walking distance ``walk``; minus the node's own walking
+        distance. A node whose path the robots do not lengthen has no detour.
+
+        Parameters
+        ----------
+        walk : (n_nodes, n_goals) ndarray
+            Walking distance from each node to each goal without robots, metres (the goals'
+            distance fields read at the nodes).
+
+        Returns
+        -------
+        (n_nodes, n_goals) ndarray of float64
+            Read-only, at least 0; ``inf`` where the robots cut a goal off (:attr:`detour`
+            is ``inf``) and where ``walk`` is not finite. Computed once per change of the
+            cuts and kept, for every estimator that shares these distances.
+        """
+        key = (self._matrix, self._blocked, walk)
+        cached = self._walk_detour
+        if cached is not None and len(cached[0]) == 3 and all(a is b for a, b in zip(cached[0], key)):
+            return cached[1]
+        det = self.detour
+        out = np.where(np.isfinite(walk), 0.0, np.inf)
+        dirty_any = np.isfinite(walk) & ~(det <= 1e-9 * (1.0 + walk))
+        if dirty_any.any():
+            u, v, w = self._walk_edges()
+            for j in np.flatnonzero(dirty_any.any(axis=0)):
+                out[:, j] = _walk_column(u, v, w, walk[:, j], dirty_any[:, j], out[:, j])
+            out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
+        out.setflags(write=False)
+        self._walk_detour = (key, out)
+        return out
+
+    def _walk_edges(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+        """The uncut edges and the sight pairs no robot stands on: node indices u, v and lengths, metres."""
+        from scipy.spatial import cKDTree
+
+        g = self.graph
+        if self._walk_pairs is None:
+            xy = g.node_xy
+            pairs = (
+                cKDTree(xy).query_pairs(r=_SIGHT_REACH, output_type="ndarray")
+                if g.n_nodes > 1
+                else np.zeros((0, 2), np.intp)
+            )
+            if len(pairs):
+                pairs = pairs[g.grid.line_of_sight(xy[pairs[:, 0]], xy[pairs[:, 1]])]
+            mids = (xy[pairs[:, 0]] + xy[pairs[:, 1]]) / 2 if len(pairs) else np.zeros((0, 2))
+            self._walk_pairs = (
+                pairs,
+                np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T),
+                cKDTree(mids) if len(pairs) else None,
+            )
+        pairs, length, tree = self._walk_pairs
+        keep = np.ones(len(pairs), dtype=bool)
+        reach = self.robot_radius + (self.worker_width or 0.0)
+        if tree is not None and len(self._robots):
+            xy = g.node_xy
+            near = tree.query_ball_point(self._robots, reach + _SIGHT_REACH / 2)
+            for r, cand in zip(self._robots, near):
+                if cand:
+                    c = np.asarray(cand, dtype=np.intp)
+                    hit = segment_point_distance(xy[pairs[c, 0]], xy[pairs[c, 1]], r) <= reach
+                    keep[c[hit]] = False
+        free = ~self._blocked
+        u = np.concatenate([g.edge_nodes[free, 0], pairs[keep, 0]])
+        v = np.concatenate([g.edge_nodes[free, 1], pairs[keep, 1]])
+        w = np.concatenate([self._w[free], length[keep]])
+        return u, v, w
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
@@ -183,6 +269,7 @@ class PathDistances:
         Returns whether the cut edges, and so possibly the distances, changed.
         """
         blocked = self.blocked_by(robots)
+        self._robots = robot_points(robots)
         changed = blocked != self._blocked
         if not changed.any():
             return False
@@ -329,6 +416,44 @@ class PathDistances:
             )  # fmt: skip
         m.setflags(write=False)
         return m
+
+
+def _walk_column(
+    u: NDArray[np.intp],
+    v: NDArray[np.intp],
+    w: NDArray[np.float64],
+    walk: NDArray[np.float64],
+    dirty: NDArray[np.bool_],
+    out: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """One goal's walking detour (see :meth:`PathDistances.walking_detour`): a search from the
+    clean nodes (each starting at its walking distance) over the dirty ones."""
+    idx = np.flatnonzero(dirty)
+    nd = len(idx)
+    local = np.full(len(walk), -1, dtype=np.intp)
+    local[idx] = np.arange(nd)
+    lu, lv = local[u], local[v]
+    start = np.full(nd, np.inf)
+    for here, there in ((lu, v), (lv, u)):  # a dirty node next to a clean one starts at the way through it
+        m = (here >= 0) & (local[there] < 0)
+        np.minimum.at(start, here[m], w[m] + walk[there[m]])
+    both = (lu >= 0) & (lv >= 0)
+    src = nd  # a virtual source joined to every dirty node by its starting value
+    s0 = np.flatnonzero(np.isfinite(start))
+    rows = np.concatenate([lu[both], lv[both], np.full(len(s0), src)])
+    cols = np.concatenate([lv[both], lu[both], s0])
+    vals = np.maximum(np.concatenate([w[both], w[both], start[s0]]), 1e-12)
+    order = np.lexsort((vals, cols, rows))  # a pair joined twice (an edge and a sight line) keeps the shorter
+    rows, cols, vals = rows[order], cols[order], vals[order]
+    first = np.ones(rows.size, dtype=bool)
+    first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+    adj = sparse.csr_matrix((vals[first], (rows[first], cols[first])), shape=(nd + 1, nd + 1))
+    d = dijkstra(adj, directed=True, indices=src)[:nd]
+    col = out.copy()
+    with np.errstate(invalid="ignore"):
+        col[idx] = np.maximum(d - walk[idx], 0.0)
+    col[idx[~np.isfinite(d)]] = np.inf
+    return col
 
 
 def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.bool_]:
