@@ -135,7 +135,7 @@ class PathDistances:
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
         self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
         # the walking detour's sight pairs (node indices, lengths, a tree of their midpoints) and its last result
-        self._walk_pairs: tuple[NDArray[np.intp], NDArray[np.float64], Any] | None = None
+        self._walk_pairs: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
         self._walk_detour: tuple[tuple[object, ...], NDArray[np.float64]] | None = None
 
     # -- queries ---------------------------------------------------------------
@@ -189,19 +189,24 @@ class PathDistances:
             return cached[1]
         det = self.detour
         out = np.where(np.isfinite(walk), 0.0, np.inf)
-        dirty_any = np.isfinite(walk) & ~(det <= 1e-9 * (1.0 + walk))
-        if dirty_any.any():
-            u, v, w = self._walk_edges()
-            for j in np.flatnonzero(dirty_any.any(axis=0)):
-                out[:, j] = _walk_column(u, v, w, walk[:, j], dirty_any[:, j], out[:, j])
+        dirty = np.isfinite(walk) & ~(det <= 1e-9 * (1.0 + walk))
+        if dirty.any():
+            from . import _jit
+
+            indptr, nbr, length, allowed = self._walk_edges()
+            _jit.walk_round(indptr, nbr, length, allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
             out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
         out.setflags(write=False)
         self._walk_detour = (key, out)
         return out
 
-    def _walk_edges(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
-        """The uncut edges and the sight pairs no robot stands on: node indices u, v and lengths, metres."""
+    def _walk_edges(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+        """The walk's adjacency: the edges and the sight pairs as CSR (``indptr``, ``nbr``,
+        ``length``, both directions, built once), and which entries are open now (uncut
+        edges, sight pairs no robot stands on)."""
         from scipy.spatial import cKDTree
+
+        from .._buckets import bucket_points
 
         g = self.graph
         if self._walk_pairs is None:
@@ -213,28 +218,37 @@ class PathDistances:
             )
             if len(pairs):
                 pairs = pairs[g.grid.line_of_sight(xy[pairs[:, 0]], xy[pairs[:, 1]])]
-            mids = (xy[pairs[:, 0]] + xy[pairs[:, 1]]) / 2 if len(pairs) else np.zeros((0, 2))
+            pairs = pairs.reshape(-1, 2)
+            ends = np.concatenate([g.edge_nodes, pairs])  # entry source: edge e, then pair len(edges) + q
+            length = np.concatenate([self._w, np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)])
+            src = np.concatenate([np.arange(len(ends)), np.arange(len(ends))])
+            a, b = np.concatenate([ends[:, 0], ends[:, 1]]), np.concatenate([ends[:, 1], ends[:, 0]])
+            order = np.argsort(a, kind="stable")
+            indptr = np.zeros(g.n_nodes + 1, dtype=np.intp)
+            np.cumsum(np.bincount(a, minlength=g.n_nodes), out=indptr[1:])
+            a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
+            half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
+            reach = self.robot_radius + (self.worker_width or 0.0)
+            # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
+            buckets = bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20)
             self._walk_pairs = (
-                pairs,
-                np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T),
-                cKDTree(mids) if len(pairs) else None,
+                (a_xy, b_xy, buckets, reach, half),
+                (indptr, b[order].astype(np.intp), length[src[order]], src[order]),
             )
-        pairs, length, tree = self._walk_pairs
-        keep = np.ones(len(pairs), dtype=bool)
-        reach = self.robot_radius + (self.worker_width or 0.0)
-        if tree is not None and len(self._robots):
-            xy = g.node_xy
-            near = tree.query_ball_point(self._robots, reach + _SIGHT_REACH / 2)
-            for r, cand in zip(self._robots, near):
-                if cand:
-                    c = np.asarray(cand, dtype=np.intp)
-                    hit = segment_point_distance(xy[pairs[c, 0]], xy[pairs[c, 1]], r) <= reach
-                    keep[c[hit]] = False
-        free = ~self._blocked
-        u = np.concatenate([g.edge_nodes[free, 0], pairs[keep, 0]])
-        v = np.concatenate([g.edge_nodes[free, 1], pairs[keep, 1]])
-        w = np.concatenate([self._w[free], length[keep]])
-        return u, v, w
+        (a_xy, b_xy, buckets, reach, half), (indptr, nbr, length, src) = self._walk_pairs
+        n_pairs = len(a_xy)
+        if n_pairs and len(self._robots):
+            from . import _jit
+
+            none = np.zeros(n_pairs)
+            keep = ~_jit.discs_cut(
+                a_xy, b_xy, none, none, np.arange(n_pairs), n_pairs, buckets.start, buckets.order, buckets.origin,
+                buckets.cell, buckets.shape, reach + half, self._robots, reach, np.inf,
+            )  # fmt: skip
+        else:
+            keep = np.ones(n_pairs, dtype=bool)
+        allowed = np.concatenate([~self._blocked, keep])[src]
+        return indptr, nbr, length, allowed
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
@@ -416,44 +430,6 @@ class PathDistances:
             )  # fmt: skip
         m.setflags(write=False)
         return m
-
-
-def _walk_column(
-    u: NDArray[np.intp],
-    v: NDArray[np.intp],
-    w: NDArray[np.float64],
-    walk: NDArray[np.float64],
-    dirty: NDArray[np.bool_],
-    out: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """One goal's walking detour (see :meth:`PathDistances.walking_detour`): a search from the
-    clean nodes (each starting at its walking distance) over the dirty ones."""
-    idx = np.flatnonzero(dirty)
-    nd = len(idx)
-    local = np.full(len(walk), -1, dtype=np.intp)
-    local[idx] = np.arange(nd)
-    lu, lv = local[u], local[v]
-    start = np.full(nd, np.inf)
-    for here, there in ((lu, v), (lv, u)):  # a dirty node next to a clean one starts at the way through it
-        m = (here >= 0) & (local[there] < 0)
-        np.minimum.at(start, here[m], w[m] + walk[there[m]])
-    both = (lu >= 0) & (lv >= 0)
-    src = nd  # a virtual source joined to every dirty node by its starting value
-    s0 = np.flatnonzero(np.isfinite(start))
-    rows = np.concatenate([lu[both], lv[both], np.full(len(s0), src)])
-    cols = np.concatenate([lv[both], lu[both], s0])
-    vals = np.maximum(np.concatenate([w[both], w[both], start[s0]]), 1e-12)
-    order = np.lexsort((vals, cols, rows))  # a pair joined twice (an edge and a sight line) keeps the shorter
-    rows, cols, vals = rows[order], cols[order], vals[order]
-    first = np.ones(rows.size, dtype=bool)
-    first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
-    adj = sparse.csr_matrix((vals[first], (rows[first], cols[first])), shape=(nd + 1, nd + 1))
-    d = dijkstra(adj, directed=True, indices=src)[:nd]
-    col = out.copy()
-    with np.errstate(invalid="ignore"):
-        col[idx] = np.maximum(d - walk[idx], 0.0)
-    col[idx[~np.isfinite(d)]] = np.inf
-    return col
 
 
 def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.bool_]:

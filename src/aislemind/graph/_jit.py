@@ -1,5 +1,5 @@
 """Compiled (numba) kernels of the graph: where robot discs cut its edges, the path-distance
-chains round cut edges, and bilinear reads of the walking distance fields.
+chains round cut edges, the walk round robots, and bilinear reads of the walking distance fields.
 
 Plain loops, compiled on first use and cached on disk (``cache=True``);
 ``NUMBA_DISABLE_JIT=1`` runs them as plain Python. References: ``tests/test_jit.py``,
@@ -8,6 +8,7 @@ Plain loops, compiled on first use and cached on disk (``cache=True``);
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ __all__ = [
     "discs_cut",
     "field_sample",
     "fill_chains",
+    "walk_round",
 ]
 
 
@@ -181,4 +183,56 @@ def field_sample(fields, cols, rc):
                 out[i, j] = total / mass
             elif count:  # the point sits on the centre of an unreached cell: its finite neighbours
                 out[i, j] = plain / count
+    return out
+
+
+@njit(cache=True, nogil=True)
+def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
+    """The walk round robots from the dirty nodes, in place (``PathDistances.walking_detour``).
+
+    For each goal j: a Dijkstra search over the nodes with ``dirty[:, j]`` (their way to the
+    goal is longer for the robots), each starting at its best step to a clean neighbour
+    ``k`` (``length + walk[k, j]``), stepping only between dirty nodes; ``out[i, j]`` becomes
+    the distance found minus ``walk[i, j]`` (at least 0), ``inf`` where no clean node is
+    reached. ``indptr``, ``nbr``, ``length`` are the CSR adjacency (both directions),
+    ``allowed`` which entries are open now; clean nodes' ``out`` is left as it is.
+    """
+    n, g = walk.shape
+    dist = np.empty(n)
+    for j in range(g):
+        any_dirty = False
+        for i in range(n):
+            if dirty[i, j]:
+                any_dirty = True
+                break
+        if not any_dirty:
+            continue
+        heap = [(0.0, 0)]
+        heap.pop()
+        for i in range(n):
+            dist[i] = np.inf
+            if not dirty[i, j]:
+                continue
+            best = np.inf
+            for e in range(indptr[i], indptr[i + 1]):
+                k = nbr[e]
+                if allowed[e] and not dirty[k, j]:
+                    best = min(best, length[e] + walk[k, j])
+            dist[i] = best
+            if best < np.inf:
+                heapq.heappush(heap, (best, i))
+        while heap:
+            d, i = heapq.heappop(heap)
+            if d > dist[i]:
+                continue
+            for e in range(indptr[i], indptr[i + 1]):
+                k = nbr[e]
+                if allowed[e] and dirty[k, j]:
+                    nd = d + length[e]
+                    if nd < dist[k]:
+                        dist[k] = nd
+                        heapq.heappush(heap, (nd, k))
+        for i in range(n):
+            if dirty[i, j]:
+                out[i, j] = max(dist[i] - walk[i, j], 0.0) if dist[i] < np.inf else np.inf
     return out
