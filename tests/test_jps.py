@@ -101,6 +101,30 @@ def test_blocked_walks_the_long_way_round_a_robot_that_closes_the_way():
     assert jupedsim_legs("wide-staging", [0], behaviours=["blocked"]) == []
 
 
+@pytest.mark.parametrize(("world", "seed"), [("narrow-9x4", 0), ("large", 1)])
+def test_a_blocking_robot_closes_the_way_for_fast_marching_too(world, seed):
+    """JuPedSim's router is not always shortest: in 'lab' it sent agents 3.5 m the long way
+    round a robot at a rack corner that left 2.4 m free beside it (those draws are now
+    rejected). Every 'blocked' robot makes the true shortest walk (fast marching, the disc and the gaps too narrow for
+    a body taken out) at least 3 m longer than the walk without it."""
+    import dataclasses
+
+    from aislemind.evaluation._jps import AGENT_RADIUS, BLOCKED_EXTRA, ROBOT_RADIUS
+    from aislemind.graph import sample_field, walking_distance_field
+
+    leg = jupedsim_leg(world, "blocked", seed)
+    grid = suite_world(world).grid
+    start, goal = leg.poses[0, 1:3], next((g.x, g.y) for g in suite_world(world).goals if g.id == leg.label)
+    robot = leg.robots[0][0]
+    rows, cols = grid.shape
+    xy = grid.cell_to_world(np.indices((rows, cols)).transpose(1, 2, 0))
+    closed = np.hypot(xy[..., 0] - robot[0], xy[..., 1] - robot[1]) <= ROBOT_RADIUS + 2 * AGENT_RADIUS
+    without = dataclasses.replace(grid, free=grid.free & ~closed)
+    free_walk = float(sample_field(walking_distance_field(grid, goal), grid, start))
+    round_walk = float(sample_field(walking_distance_field(without, goal), without, start))
+    assert round_walk >= free_walk + BLOCKED_EXTRA - 0.5  # the start is a noisy pose: half a metre of slack
+
+
 def test_deterministic_for_a_seed():
     a = jupedsim_leg(WORLD, "change-of-mind", 3)
     b = jupedsim_leg(WORLD, "change-of-mind", 3)

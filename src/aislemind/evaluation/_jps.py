@@ -31,6 +31,7 @@ them, and the collision-free speed model itself has no randomness.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import zlib
@@ -40,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import InputError, MapError, ParameterError
+from .._errors import GoalError, InputError, MapError, ParameterError
 from ..twin import add_pose_noise
 from ._leg import Leg
 
@@ -229,27 +230,49 @@ def _blocking_robot(
     goals_xy: NDArray[np.float64],
     area: Any,
     jps: Any,
+    grid: OccupancyGrid,
 ) -> tuple[NDArray[np.float64], Any] | None:
     """A robot centre 35-65 % along the way, >= 2 m from every goal and 2.5 m from the start,
     whose disc closes the way: with the disc and the gaps beside it too narrow for the agent
     (within ``2 AGENT_RADIUS`` of it) taken out, the shortest way round is at least
     ``BLOCKED_EXTRA`` metres longer than the way. Returns the centre and the walkable part
-    that holds the start, or None."""
+    that holds the start, or None.
+
+    The way round is measured twice: by JuPedSim's router (the way the agent will walk) and
+    by fast marching on the grid with the same disc taken out (the true shortest walk). The
+    router's navigation-mesh paths are not always shortest: in the training world ``lab`` it
+    sent agents 3.5 m the long way round a robot at a rack corner that left 2.4 m free beside
+    it, where the walk past the robot was 2 m shorter. Only robots both count as closing the
+    way are kept."""
     from shapely.geometry import Point
 
+    from ..graph import sample_field, walking_distance_field
+
     total = _length(way)
+    free_walk = float(sample_field(walking_distance_field(grid, goal), grid, start))
+    rows, cols = grid.shape
+    centres = np.asarray(grid.cell_to_world(np.indices((rows, cols)).transpose(1, 2, 0)))  # (rows, cols, 2)
     for f in rng.uniform(0.35, 0.65, 40):
         p = _along(way, float(f) * total)
         if np.hypot(*(goals_xy - p).T).min() < 2.0 or math.dist(p, start) < 2.5:
             continue
         # the disc and any gap beside it narrower than the agent's body (the navigation mesh
         # would route through a sliver the agent cannot pass)
-        cut = area.difference(Point(p).buffer(ROBOT_RADIUS + 2 * AGENT_RADIUS, quad_segs=8))
+        reach = ROBOT_RADIUS + 2 * AGENT_RADIUS
+        cut = area.difference(Point(p).buffer(reach, quad_segs=8))
         parts = [q for q in getattr(cut, "geoms", [cut]) if q.contains(Point(start))]
         if not parts or not parts[0].buffer(-AGENT_RADIUS).contains(Point(goal)):
             continue
         round_way = _route(jps.RoutingEngine(parts[0]), start, goal)
-        if _length(round_way) >= total + BLOCKED_EXTRA:
+        if _length(round_way) < total + BLOCKED_EXTRA:
+            continue
+        closed = np.hypot(centres[..., 0] - p[0], centres[..., 1] - p[1]) <= reach
+        without = dataclasses.replace(grid, free=grid.free & ~closed)
+        try:
+            round_walk = float(sample_field(walking_distance_field(without, goal), without, start))
+        except GoalError:
+            continue
+        if round_walk >= free_walk + BLOCKED_EXTRA:
             return p, parts[0]
     return None
 
@@ -325,7 +348,7 @@ def jupedsim_leg(world: str, behaviour: str, seed: int, *, rate: float = 5.0, re
             final = int(rng.choice([k for k in range(len(w.goals)) if k != first]))
             switch_frac = float(rng.uniform(0.3, 0.6))
         elif behaviour == "blocked":
-            found = _blocking_robot(rng, way, start, goals_xy[first], goals_xy, area, jps)
+            found = _blocking_robot(rng, way, start, goals_xy[first], goals_xy, area, jps, grid)
             if found is None:
                 continue
             robot, walk_area = found
