@@ -516,13 +516,15 @@ class Estimator:
     def _robot_detour(
         self, positions: NDArray[np.float64], cols: NDArray[np.intp], walk: NDArray[np.float64]
     ) -> NDArray[np.float64] | None:
-        """(P, g) extra walk that robots blocking ways of the graph force from each position:
-        the shortest way through a Voronoi node in sight (straight to the node, then its
-        walking distance and the detour robots force from it) minus the same way without
-        robots (0 where no node is in sight, ``inf`` where every way in sight is cut off).
-        Heading-free (the evidence compares positions, not headings); while the same nodes
-        stay in sight, each of its two ways changes by at most the distance a position moves
-        (the detour by at most twice that), where the association's weights could jump."""
+        """(P, g) extra walk that robots blocking ways of the graph force from each position.
+        The shortest way through a Voronoi node in sight, straight to the node, then its
+        walking distance and the walk robots force from it (``PathDistances.walking_detour``),
+        against the same way without robots: where the robots make it longer, the position
+        walks it, and what is added is that way minus the position's own walking distance
+        ``walk`` (P, g); elsewhere 0 (also where no node is in sight); ``inf`` where every way
+        in sight is cut off (:func:`_jit.visible_detour`). Heading-free (the evidence compares
+        positions, not headings); while the same nodes stay in sight the way changes by at most
+        the distance a position moves, where the association's weights could jump."""
         p = self.params
         grid = self.graph.grid
         centre = positions.mean(axis=0)
@@ -560,8 +562,9 @@ class Estimator:
         return np.hypot(*(self._goal_xy[cols][None, :, :] - positions[:, None, :]).transpose(2, 0, 1))
 
     def _detour(self, idx: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.float64]:
-        """(K, g) extra path length robots force from each node (``inf`` where they cut a goal off,
-        and where a node never reached the goal)."""
+        """(K, g) extra path length robots force from each node along the Voronoi graph (``inf``
+        where they cut a goal off, and where a node never reached the goal): the 'line' and
+        'geodesic' distances' detour (the default's is ``PathDistances.walking_detour``)."""
         return self._dist.detour[idx[:, None], cols]
 
     def _sight(self, rc: NDArray[np.float64], spread: float, idx: NDArray[np.intp]) -> NDArray[np.bool_]:

@@ -506,7 +506,7 @@ def field_motion(xy, theta, l_prev, r, circle, headings, oy, ox, res, free, clea
     free cells; heading slot 0 is ``theta``, the others ``headings[1:]``. The distances are
     the fields' samples (:func:`~aislemind.graph._jit.field_sample`); with robots, where they
     cut ways of the graph (``blocked`` (n_edges,)), the detour they force from the nodes near
-    here (``detour`` (n_nodes, all goals), ``PathDistances.detour``) taken through the nodes in sight
+    here (``detour`` (n_nodes, all goals), ``PathDistances.walking_detour``) taken through the nodes in sight
     (robot discs hiding nodes; :func:`visible_detour` with the nodes' walking distances
     ``node_field`` (n_nodes, all goals)), and the way round the discs (:func:`round_discs`).
 

@@ -15,7 +15,7 @@ from ._graph import VoronoiGraph
 __all__ = ["PathDistances", "segment_point_distance"]
 
 _MAX_SEGMENT = 0.5  # metres; long segments are cut so the KD-tree query radius stays small
-_SIGHT_REACH = 8.0  # metres: the walking detour's straight moves join nodes in sight up to this far apart
+_SIGHT_REACH = 5.0  # metres: the walking detour's straight moves join nodes in sight up to this far apart
 
 
 def segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -164,7 +164,7 @@ class PathDistances:
         meanders through wide aisles (on a way round a closed aisle it came out 9 m longer
         than the true walk). Here the way round is walked: from a node whose path distance
         the robots lengthen (:attr:`detour` above rounding), the shortest way along the
-        uncut edges and straight between nodes in sight of each other (up to 8 m apart, the
+        uncut edges and straight between nodes in sight of each other (up to 5 m apart, the
         segment passing no robot closer than ``robot_radius + worker_width``, so not through
         a gap the robot leaves too narrow) to a node whose path distance the robots leave
         unchanged, plus that node's walking distance ``walk``; minus the node's own walking
