@@ -169,8 +169,9 @@ def visible_detour(approach, visible, base, detour, walk):
     distance becomes ``cut``). Subtracting ``free`` instead would subtract the way through
     the nodes' own excess over the taut walk, which differs between the way round and the
     way the robot closed (it under-counted progress round a robot by up to 0.4 m per metre).
-    0 where no node is in sight; ``inf`` where every way in sight is cut off. It does not
-    depend on the heading."""
+    Where the robots' effect begins the distance steps up by the nodes' own excess,
+    ``free - walk`` (a few decimetres in aisles). 0 where no node is in sight; ``inf`` where
+    every way in sight is cut off. It does not depend on the heading."""
     n_pos, n_nodes = approach.shape
     n_goals = base.shape[1]
     out = np.zeros((n_pos, n_goals))

@@ -34,11 +34,11 @@ class Params:
         Distance from a pose to each goal. 'field' (the default): the walking distance,
         read from a distance field per goal solved once on the floorplan by fast
         marching (a straight line on open floor, the shortest way round obstacles),
-        plus the walk robots force where they block a way (the shortest way through a
-        Voronoi node in sight, with the walk round the robots from that node, minus the
-        same without robots: ``PathDistances.walking_detour``; ``inf`` when they cut the
-        goal off), plus the way round a robot disc that stands on the straight line to a
-        goal in sight.
+        except where robots block a way and lengthen the way through the Voronoi nodes
+        in sight: there the distance is that way, straight to a node and then its walking
+        distance with the walk round the robots from it (``PathDistances.walking_detour``;
+        ``inf`` when they cut the goal off); plus the way round a robot disc that stands on
+        the straight line to a goal in sight.
         The others modulate Voronoi path distances: 'paper' ``c·F`` (the paper's
         association-weighted path distance); 'approach'
         ``Σ c_i (|p − n_i| + F_ij)``, adding the way to each node; 'sight' as

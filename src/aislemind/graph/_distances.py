@@ -134,7 +134,7 @@ class PathDistances:
         self.recomputations = 0
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
         self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
-        # the walking detour's sight pairs (node indices, lengths, a tree of their midpoints) and its last result
+        # the walking detour: its sight pairs (ends, buckets) and CSR adjacency, built once; its last result
         self._walk_pairs: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
         self._walk_detour: tuple[tuple[object, ...], NDArray[np.float64]] | None = None
 
