@@ -28,14 +28,18 @@ def ring() -> OccupancyGrid:
     return OccupancyGrid(free=free, resolution=RES, origin=(-RES, -RES, 0.0), source="ring")
 
 
-@pytest.fixture(scope="module")
-def setup():
+def ring_setup():
     grid = ring()
     g = am.build_graph(grid, [am.Goal("B", 18.5, 1.0), am.Goal("T", 10.0, 7.0)], node_spacing=1.0)
     fields = walking_distance_fields(grid, [(q.x, q.y) for q in g.goals], {})
     walk = field_sample(fields, np.arange(len(fields)), grid.world_to_continuous(g.node_xy))
     d = am.PathDistances(g, robot_radius=1.0, worker_width=0.6)
     return grid, g, walk, d
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return ring_setup()
 
 
 def true_with_robot(grid: OccupancyGrid, g, goal: int) -> np.ndarray:
@@ -97,3 +101,33 @@ def test_computed_once_per_change_of_the_cuts(setup):
     assert d.walking_detour(walk) is first
     d.update([[10.0, 7.0]])
     assert d.walking_detour(walk) is not first
+
+
+def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
+    """The estimator on the ring: the robot closes the bottom aisle, the worker starts west of
+    it and walks the long way round (up the west aisle, along the top, down the east one) to
+    the goal beyond the robot. Every step of that way brings the goal nearer by the walking
+    distance with the robot, so it is never called irrational, the goal beyond gains already
+    on the first stretch, and once past the top goal it is the most likely state to the end."""
+    from aislemind.estimation import Estimator
+
+    grid, g, walk, _ = ring_setup()
+    est = Estimator(g)
+    est.update_robots([ROBOT])
+    way = np.array([(5.0, 1.0), (1.2, 1.0), (1.2, 7.0), (18.8, 7.0), (18.8, 1.0), (18.5, 1.0)])
+    poses, t = [], 0.0
+    for a, b in zip(way[:-1], way[1:]):
+        n = max(1, int(np.hypot(*(b - a)) / 0.12))
+        th = float(np.arctan2(*(b - a)[::-1]))
+        for s in np.arange(n) / n:
+            poses.append((t, *(a + (b - a) * s), th))
+            t += 0.1
+    out = [(pose, e) for pose in poses if (e := est.update(*pose)) is not None]  # robots: the known one
+    assert len(out) > 50 and all(e.state != "irrational" for _, e in out)
+    # up the west aisle, walking away from the goal's way without the robot: the way round
+    # counts as progress (mean P(B) 0.44; with the detour measured along the Voronoi graph,
+    # 17 Dec, 0.21 and never the most likely state there)
+    west = [e.probabilities["B"] for (_, x, y, _), e in out if x < 2.0 and 2.0 <= y < 6.5]
+    assert west and np.mean(west) > 0.3
+    past_top = [e for (_, x, y, _), e in out if (x > 14.0 and y > 6.0) or x > 18.0]
+    assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
