@@ -185,7 +185,7 @@ def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_si
         visible = rng.random((P, K)) < 0.6
         base = rng.uniform(0, 30, (K, g))
         detour = np.where(rng.random((K, g)) < 0.2, np.inf, rng.uniform(0, 10, (K, g)) * (rng.random((K, g)) < 0.5))
-        walk = rng.uniform(0, 30, (P, g))
+        walk = np.where(rng.random((P, g)) < 0.1, np.inf, rng.uniform(0, 30, (P, g)))  # inf: no walk reaches
         got = _jit.visible_detour(approach, visible, base, detour, walk)
         for p in range(P):
             for j in range(g):
@@ -196,7 +196,11 @@ def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_si
                 ]
                 free = min(f for f, _ in ways) if ways else np.inf
                 cut = min(c for _, c in ways) if ways else np.inf
-                want = 0.0 if not ways or cut <= free else max(cut - walk[p, j], cut - free)
+                if not ways or cut <= free:
+                    want = 0.0
+                else:
+                    want = max(cut - walk[p, j], cut - free) if np.isfinite(walk[p, j]) else cut - free
+                assert not np.isnan(got[p, j])
                 assert got[p, j] == want or (np.isinf(want) and np.isinf(got[p, j]))
                 if ways and cut > free and np.isfinite(cut) and walk[p, j] <= free:
                     assert walk[p, j] + got[p, j] == pytest.approx(cut)  # the distance is the way round

@@ -91,16 +91,31 @@ def test_no_detour_where_robots_lengthen_no_path_and_inf_where_they_cut_the_goal
     assert np.all(d.walking_detour(walk)[np.isfinite(walk)] == 0.0)
 
 
-def test_computed_once_per_change_of_the_cuts(setup):
+def test_kept_while_nothing_it_reads_changes_and_always_what_a_fresh_search_gives(setup):
     grid, g, walk, d = setup
+
+    def fresh():
+        f = am.PathDistances(g, robot_radius=1.0, worker_width=0.6)
+        f.update(d._robots)
+        return f.walking_detour(walk)
+
     d.update([ROBOT])
     first = d.walking_detour(walk)
     assert d.walking_detour(walk) is first  # shared by every estimator reading these distances
     assert not first.flags.writeable
-    d.update([ROBOT + [0.05, 0.0]])  # the same edges cut: kept
+    d.update([ROBOT])  # the same robots again
     assert d.walking_detour(walk) is first
+    # a second robot in the west aisle leaves every edge as it was (the aisle is 3 m wide) but
+    # stands on sight lines the way round takes: searched again, as a fresh search gives
+    second = [ROBOT, [1.82, 4.64]]
+    assert not d.update(second)
+    again = d.walking_detour(walk)
+    assert again is not first and np.array_equal(again, fresh())
+    assert np.any(again[np.isfinite(again)] != first[np.isfinite(first)])
+    d.update([ROBOT])  # it leaves: back to the first answer
+    assert np.array_equal(d.walking_detour(walk), first)
     d.update([[10.0, 7.0]])
-    assert d.walking_detour(walk) is not first
+    assert np.array_equal(d.walking_detour(walk), fresh())
 
 
 def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():

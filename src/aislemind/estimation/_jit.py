@@ -185,7 +185,8 @@ def visible_detour(approach, visible, base, detour, walk):
                     free = min(free, w)
                     cut = min(cut, w + detour[k, j])
             if free < np.inf and cut > free + 1e-9 * (1.0 + free):
-                out[p, j] = max(cut - walk[p, j], cut - free)
+                # (a position no walk reaches, walk inf, keeps the difference: inf - inf is NaN)
+                out[p, j] = max(cut - walk[p, j], cut - free) if walk[p, j] < np.inf else cut - free
     return out
 
 

@@ -136,7 +136,7 @@ class PathDistances:
         self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
         # the walking detour: its sight pairs (ends, buckets) and CSR adjacency, built once; its last result
         self._walk_pairs: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
-        self._walk_detour: tuple[tuple[object, ...], NDArray[np.float64]] | None = None
+        self._walk_detour: dict[str, Any] | None = None
 
     # -- queries ---------------------------------------------------------------
     @property
@@ -180,30 +180,39 @@ class PathDistances:
         -------
         (n_nodes, n_goals) ndarray of float64
             Read-only, at least 0; ``inf`` where the robots cut a goal off (:attr:`detour`
-            is ``inf``) and where ``walk`` is not finite. Computed once per change of the
-            cuts and kept, for every estimator that shares these distances.
+            is ``inf``) and where ``walk`` is not finite. Kept, for every estimator that
+            shares these distances, and searched again only when the cuts change or robots
+            that moved open or close a sight line the search may use.
         """
-        key = (self._matrix, self._blocked, walk)
-        cached = self._walk_detour
-        if cached is not None and len(cached[0]) == 3 and all(a is b for a, b in zip(cached[0], key)):
-            return cached[1]
+        c = self._walk_detour
+        same_cuts = c is not None and c["matrix"] is self._matrix and c["blocked"] is self._blocked and c["walk"] is walk
+        # no node's way is longer for the robots: where they stand does not matter; otherwise
+        # robots that moved may open or close sight lines without changing the cuts
+        if c is not None and same_cuts and (c["keep"] is None or np.array_equal(c["robots"], self._robots)):
+            return c["out"]
         det = self.detour
         out = np.where(np.isfinite(walk), 0.0, np.inf)
         dirty = np.isfinite(walk) & ~(det <= 1e-9 * (1.0 + walk))
+        keep = None
         if dirty.any():
             from . import _jit
 
-            indptr, nbr, length, allowed = self._walk_edges()
+            indptr, nbr, length, allowed, keep = self._walk_edges()
+            if c is not None and same_cuts and c["keep"] is not None and np.array_equal(keep, c["keep"]):
+                c["robots"] = self._robots  # the same sight lines open: the same search
+                return c["out"]
             _jit.walk_round(indptr, nbr, length, allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
             out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
         out.setflags(write=False)
-        self._walk_detour = (key, out)
+        self._walk_detour = {"matrix": self._matrix, "blocked": self._blocked, "walk": walk, "robots": self._robots, "keep": keep, "out": out}
         return out
 
-    def _walk_edges(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+    def _walk_edges(
+        self,
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
         """The walk's adjacency: the edges and the sight pairs as CSR (``indptr``, ``nbr``,
-        ``length``, both directions, built once), and which entries are open now (uncut
-        edges, sight pairs no robot stands on)."""
+        ``length``, both directions, built once), which entries are open now (uncut edges,
+        sight pairs no robot stands on), and which sight pairs are open."""
         from scipy.spatial import cKDTree
 
         from .._buckets import bucket_points
@@ -248,7 +257,7 @@ class PathDistances:
         else:
             keep = np.ones(n_pairs, dtype=bool)
         allowed = np.concatenate([~self._blocked, keep])[src]
-        return indptr, nbr, length, allowed
+        return indptr, nbr, length, allowed, keep
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
