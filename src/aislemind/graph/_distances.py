@@ -198,8 +198,13 @@ class PathDistances:
             from . import _jit
 
             indptr, nbr, length, allowed, keep = self._walk_edges()
-            if c is not None and same_cuts and c["keep"] is not None and np.array_equal(keep, c["keep"]):
-                c["robots"] = self._robots  # the same sight lines open: the same search
+            # the sight lines the search can take: those with an end at a node it searches
+            assert self._walk_pairs is not None  # built by _walk_edges
+            pairs = self._walk_pairs[0][5]
+            on = np.asarray(dirty.any(axis=1))
+            used = on[pairs[:, 0]] | on[pairs[:, 1]]
+            if c is not None and same_cuts and c["keep"] is not None and np.array_equal(keep[used], c["keep"][used]):
+                c["robots"] = self._robots  # the same sight lines open where it searches: the same search
                 return c["out"]
             _jit.walk_round(indptr, nbr, length, allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
             out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
@@ -241,10 +246,10 @@ class PathDistances:
             # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
             buckets = bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20)
             self._walk_pairs = (
-                (a_xy, b_xy, buckets, reach, half),
+                (a_xy, b_xy, buckets, reach, half, pairs),
                 (indptr, b[order].astype(np.intp), length[src[order]], src[order]),
             )
-        (a_xy, b_xy, buckets, reach, half), (indptr, nbr, length, src) = self._walk_pairs
+        (a_xy, b_xy, buckets, reach, half, _), (indptr, nbr, length, src) = self._walk_pairs
         n_pairs = len(a_xy)
         if n_pairs and len(self._robots):
             from . import _jit

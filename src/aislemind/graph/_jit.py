@@ -8,7 +8,6 @@ Plain loops, compiled on first use and cached on disk (``cache=True``);
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -187,6 +186,42 @@ def field_sample(fields, cols, rc):
 
 
 @njit(cache=True, nogil=True)
+def _heap_push(hd, hi, size, d, i):
+    """Push (d, i) on the binary min-heap held in ``hd``/``hi`` (``size`` entries); new size."""
+    k = size
+    hd[k], hi[k] = d, i
+    while k > 0:
+        up = (k - 1) // 2
+        if hd[up] <= hd[k]:
+            break
+        hd[up], hd[k] = hd[k], hd[up]
+        hi[up], hi[k] = hi[k], hi[up]
+        k = up
+    return size + 1
+
+
+@njit(cache=True, nogil=True)
+def _heap_pop(hd, hi, size):
+    """Pop the smallest (d, i) from the heap; returns d, i and the new size."""
+    d, i = hd[0], hi[0]
+    size -= 1
+    hd[0], hi[0] = hd[size], hi[size]
+    k = 0
+    while True:
+        a = 2 * k + 1
+        if a >= size:
+            break
+        if a + 1 < size and hd[a + 1] < hd[a]:
+            a += 1
+        if hd[k] <= hd[a]:
+            break
+        hd[a], hd[k] = hd[k], hd[a]
+        hi[a], hi[k] = hi[k], hi[a]
+        k = a
+    return d, i, size
+
+
+@njit(cache=True, nogil=True)
 def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
     """The walk round robots from the dirty nodes, in place (``PathDistances.walking_detour``).
 
@@ -199,6 +234,9 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
     """
     n, g = walk.shape
     dist = np.empty(n)
+    # a node is pushed once as a start and once per improvement along an entry
+    hd = np.empty(n + nbr.shape[0])
+    hi = np.empty(n + nbr.shape[0], dtype=np.int64)
     for j in range(g):
         any_dirty = False
         for i in range(n):
@@ -207,8 +245,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
                 break
         if not any_dirty:
             continue
-        heap = [(0.0, 0)]
-        heap.pop()
+        size = 0
         for i in range(n):
             dist[i] = np.inf
             if not dirty[i, j]:
@@ -220,9 +257,9 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
                     best = min(best, length[e] + walk[k, j])
             dist[i] = best
             if best < np.inf:
-                heapq.heappush(heap, (best, i))
-        while heap:
-            d, i = heapq.heappop(heap)
+                size = _heap_push(hd, hi, size, best, i)
+        while size > 0:
+            d, i, size = _heap_pop(hd, hi, size)
             if d > dist[i]:
                 continue
             for e in range(indptr[i], indptr[i + 1]):
@@ -231,7 +268,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
                     nd = d + length[e]
                     if nd < dist[k]:
                         dist[k] = nd
-                        heapq.heappush(heap, (nd, k))
+                        size = _heap_push(hd, hi, size, nd, k)
         for i in range(n):
             if dirty[i, j]:
                 out[i, j] = max(dist[i] - walk[i, j], 0.0) if dist[i] < np.inf else np.inf
