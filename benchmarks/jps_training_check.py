@@ -9,6 +9,7 @@ to close are left out) and 4 of each other behaviour, per world. Top-1 at 25 / 5
 Usage::
 
     .venv/bin/python benchmarks/jps_training_check.py            # about 5 minutes on 2 cores
+    .venv/bin/python benchmarks/jps_training_check.py --default-only --param alpha=0.4   # a variant
 """
 
 from __future__ import annotations
@@ -29,14 +30,20 @@ FR = (0.25, 0.5, 0.75, 0.9)
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of the default (repeatable)")
+    ap.add_argument("--default-only", action="store_true", help="score only the default (with --param: the variant)")
     args = ap.parse_args(argv)
+    params = PRESETS["default"].replace(**{k: float(v) for k, v in (a.split("=", 1) for a in args.param)})
     legs = [leg for w in SUITE_WORLDS for leg in jupedsim_legs(w, range(20), behaviours=("blocked",))]
     legs += [leg for w in SUITE_WORLDS for leg in jupedsim_legs(w, range(4), behaviours=("plain", "change-of-mind", "detour"))]
+    label = "aislemind (default" + "".join(f", {a}" for a in args.param) + ")"
     methods = {
-        "aislemind (default)": functools.partial(Estimator, params=PRESETS["default"]),
+        label: functools.partial(Estimator, params=params),
         "cost difference, walking distance": functools.partial(CostDifference, distance="field", beta=TUNED_BASELINES["field"]),
         "rule: recent progress": functools.partial(ProgressRule, rule="recent", window=TUNED_BASELINES["recent_window"]),
     }
+    if args.default_only:
+        methods = {label: methods[label]}
     beh = np.array([leg.meta["behaviour"] for leg in legs])
     print(f"{len(legs)} JuPedSim legs in {', '.join(SUITE_WORLDS)}")
     print("| method | behaviour | legs | top-1 @25/50/75/90 | true / wrong late | false alarms |")
@@ -52,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
             tops = " / ".join(f"{acc[m, fr.index(f)].mean():.2f}" for f in FR)
             alarms = sum(r.alarms for r, k in zip(tab.legs, m) if k)
             print(f"| {name} | {b} | {m.sum()} | {tops} | {np.nanmean(tl[m]):.2f} / {np.nanmean(wl[m]):.2f} | {alarms} |")
+        tops = " / ".join(f"{acc[:, fr.index(f)].mean():.2f}" for f in FR)
+        print(f"| {name} | all | {len(legs)} | {tops} | {np.nanmean(tl):.2f} / {np.nanmean(wl):.2f} | {sum(r.alarms for r in tab.legs)} |")
     return 0
 
 
