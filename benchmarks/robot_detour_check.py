@@ -3,8 +3,8 @@
 The walk: training world ``large``, seed 1 (brown -> yellow; a parked robot closes the aisle,
 the agent walks the long way round by the bottom aisle, past purple). Along it, every fifth
 pose: the default's distance to yellow with the robot (the way through the Voronoi nodes in
-sight with the walk round the robot from them, ``PathDistances.walking_detour``; until 18 Dec
-the walking distance plus the detour measured along the Voronoi graph, 9 m too long here),
+sight with the walk round the robot from them, ``PathDistances.walking_detour``; until the evening of
+17 Dec (5f5ad3e) the walking distance plus the detour measured along the Voronoi graph, 9 m too long here),
 the free walking distance (no robot),
 and the true walking distance with the robot: fast marching on the grid with the robot's
 disc, widened by the gap that the estimator's rule counts as closed (``worker_width``),
