@@ -125,6 +125,16 @@ def test_a_blocking_robot_closes_the_way_for_fast_marching_too(world, seed):
     assert round_walk >= free_walk + BLOCKED_EXTRA - 0.5  # the start is a noisy pose: half a metre of slack
 
 
+def test_a_robot_the_router_alone_calls_blocking_is_not_drawn():
+    """'lab', seed 2: every draw whose robot JuPedSim's router routes 3 m round leaves a way
+    past it for fast marching (the robot at a rack corner with 2.4 m free beside it, before
+    the check); no 'blocked' leg is left for this seed."""
+    from aislemind._errors import InputError
+
+    with pytest.raises(InputError, match="no JuPedSim blocked leg in lab for seed 2"):
+        jupedsim_leg("lab", "blocked", 2)
+
+
 def test_deterministic_for_a_seed():
     a = jupedsim_leg(WORLD, "change-of-mind", 3)
     b = jupedsim_leg(WORLD, "change-of-mind", 3)

@@ -134,8 +134,9 @@ class PathDistances:
         self.recomputations = 0
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
         self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
-        # the walking detour: its sight pairs (ends, buckets) and CSR adjacency, built once; its last result
-        self._walk_pairs: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
+        # the walking detour: its graph (sight pairs and CSR adjacency, _walk_graph), built once
+        # on first use, and its last result
+        self._walk: dict[str, Any] | None = None
         self._walk_detour: dict[str, Any] | None = None
 
     # -- queries ---------------------------------------------------------------
@@ -197,72 +198,72 @@ class PathDistances:
         if dirty.any():
             from . import _jit
 
-            indptr, nbr, length, allowed, keep = self._walk_edges()
+            w = self._walk_graph()
+            allowed, keep = self._open_entries(w)
             # the sight lines the search can take: those with an end at a node it searches
-            assert self._walk_pairs is not None  # built by _walk_edges
-            pairs = self._walk_pairs[0][5]
+            pairs = w["pairs"]
             on = np.asarray(dirty.any(axis=1))
             used = on[pairs[:, 0]] | on[pairs[:, 1]]
             if c is not None and same_cuts and c["keep"] is not None and np.array_equal(keep[used], c["keep"][used]):
                 c["robots"] = self._robots  # the same sight lines open where it searches: the same search
                 return c["out"]
-            _jit.walk_round(indptr, nbr, length, allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
+            _jit.walk_round(w["indptr"], w["nbr"], w["length"], allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
             out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
         out.setflags(write=False)
         self._walk_detour = {"matrix": self._matrix, "blocked": self._blocked, "walk": walk, "robots": self._robots, "keep": keep, "out": out}
         return out
 
-    def _walk_edges(
-        self,
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
-        """The walk's adjacency: the edges and the sight pairs as CSR (``indptr``, ``nbr``,
-        ``length``, both directions, built once), which entries are open now (uncut edges,
-        sight pairs no robot stands on), and which sight pairs are open."""
+    def _walk_graph(self) -> dict[str, Any]:
+        """The walk's graph, built on first use: the sight pairs (nodes in sight up to 5 m
+        apart, their ends and a bucketing of their midpoints for the robots' test) and the
+        CSR adjacency of the edges and the pairs, both directions (``src``: each entry's
+        edge e, or pair ``n_edges + q``)."""
+        if self._walk is not None:
+            return self._walk
         from scipy.spatial import cKDTree
 
         from .._buckets import bucket_points
 
         g = self.graph
-        if self._walk_pairs is None:
-            xy = g.node_xy
-            pairs = (
-                cKDTree(xy).query_pairs(r=_SIGHT_REACH, output_type="ndarray")
-                if g.n_nodes > 1
-                else np.zeros((0, 2), np.intp)
-            )
-            if len(pairs):
-                pairs = pairs[g.grid.line_of_sight(xy[pairs[:, 0]], xy[pairs[:, 1]])]
-            pairs = pairs.reshape(-1, 2)
-            ends = np.concatenate([g.edge_nodes, pairs])  # entry source: edge e, then pair len(edges) + q
-            length = np.concatenate([self._w, np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)])
-            src = np.concatenate([np.arange(len(ends)), np.arange(len(ends))])
-            a, b = np.concatenate([ends[:, 0], ends[:, 1]]), np.concatenate([ends[:, 1], ends[:, 0]])
-            order = np.argsort(a, kind="stable")
-            indptr = np.zeros(g.n_nodes + 1, dtype=np.intp)
-            np.cumsum(np.bincount(a, minlength=g.n_nodes), out=indptr[1:])
-            a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
-            half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
-            reach = self.robot_radius + (self.worker_width or 0.0)
+        xy = g.node_xy
+        pairs = cKDTree(xy).query_pairs(r=_SIGHT_REACH, output_type="ndarray") if g.n_nodes > 1 else np.zeros((0, 2), np.intp)
+        if len(pairs):
+            pairs = pairs[g.grid.line_of_sight(xy[pairs[:, 0]], xy[pairs[:, 1]])]
+        pairs = pairs.reshape(-1, 2)
+        ends = np.concatenate([g.edge_nodes, pairs])
+        length = np.concatenate([self._w, np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)])
+        src = np.concatenate([np.arange(len(ends)), np.arange(len(ends))])
+        a, b = np.concatenate([ends[:, 0], ends[:, 1]]), np.concatenate([ends[:, 1], ends[:, 0]])
+        order = np.argsort(a, kind="stable")
+        indptr = np.zeros(g.n_nodes + 1, dtype=np.intp)
+        np.cumsum(np.bincount(a, minlength=g.n_nodes), out=indptr[1:])
+        a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
+        half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
+        reach = self.robot_radius + (self.worker_width or 0.0)
+        self._walk = {
+            "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half,
             # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
-            buckets = bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20)
-            self._walk_pairs = (
-                (a_xy, b_xy, buckets, reach, half, pairs),
-                (indptr, b[order].astype(np.intp), length[src[order]], src[order]),
-            )
-        (a_xy, b_xy, buckets, reach, half, _), (indptr, nbr, length, src) = self._walk_pairs
-        n_pairs = len(a_xy)
+            "buckets": bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20),
+            "indptr": indptr, "nbr": b[order].astype(np.intp), "length": length[src[order]], "src": src[order],
+        }  # fmt: skip
+        return self._walk
+
+    def _open_entries(self, w: dict[str, Any]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Which adjacency entries of the walk's graph ``w`` are open now (uncut edges, sight
+        pairs no robot comes within ``robot_radius + worker_width`` of), and which pairs."""
+        n_pairs = len(w["pairs"])
         if n_pairs and len(self._robots):
             from . import _jit
 
+            b = w["buckets"]
             none = np.zeros(n_pairs)
             keep = ~_jit.discs_cut(
-                a_xy, b_xy, none, none, np.arange(n_pairs), n_pairs, buckets.start, buckets.order, buckets.origin,
-                buckets.cell, buckets.shape, reach + half, self._robots, reach, np.inf,
+                w["a_xy"], w["b_xy"], none, none, np.arange(n_pairs), n_pairs, b.start, b.order, b.origin, b.cell,
+                b.shape, w["reach"] + w["half"], self._robots, w["reach"], np.inf,
             )  # fmt: skip
         else:
             keep = np.ones(n_pairs, dtype=bool)
-        allowed = np.concatenate([~self._blocked, keep])[src]
-        return indptr, nbr, length, allowed, keep
+        return np.concatenate([~self._blocked, keep])[w["src"]], keep
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
