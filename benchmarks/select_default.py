@@ -19,6 +19,7 @@ Usage::
 
     .venv/bin/python benchmarks/select_default.py --thor ../shared/data/thor -o benchmarks/eval/selection.md
     .venv/bin/python benchmarks/select_default.py --what baselines --thor ../shared/data/thor -o benchmarks/eval/selection-baselines.md
+    .venv/bin/python benchmarks/select_default.py --what current --thor ../shared/data/thor --param body_radius=0.25
     .venv/bin/python benchmarks/select_default.py --what baselines --only "progress over the last seconds" \
         --only "share of the walking distance covered" --thor ../shared/data/thor -o benchmarks/eval/selection-rules.md
 """
@@ -94,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
         "default preset as it is (one table row, printed)",
     )
     ap.add_argument("--only", action="append", metavar="FAMILY", help="with --what baselines: tune only this family (repeatable)")
+    ap.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE", help="with --what current: score the default with this override (repeatable)"
+    )
     args = ap.parse_args(argv)
     if args.what == "baselines":
         return select_baselines(args, argv)
@@ -191,21 +195,33 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _value(text: str) -> object:
+    """A ``--param`` value: a number when it reads as one, else the text."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def score_current(args) -> int:
-    """Score the current default preset on the training data: one row of the selection table."""
-    p = PRESETS["default"]
+    """Score the current default preset (with any ``--param`` overrides) on the training data:
+    one row of the selection table."""
+    over = {k: _value(v) for k, v in (a.split("=", 1) for a in args.param)}
+    p = PRESETS["default"].replace(**over)
     fac = functools.partial(Estimator, params=p)
     t_legs, graph_for, _, _ = thor_setup(args.thor)
     thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(p.node_spacing), workers=args.workers))
     sim = leg_scores(evaluate_suite(fac, suite_legs(split="train"), node_spacing=p.node_spacing, workers=args.workers))
     fa = float(np.sum(sim["alarms"]) / max(np.sum(sim["hours"]), 1e-9))
+    name = "current default" + "".join(f", {k}={v}" for k, v in over.items())
     print(
-        f"| current default | {0.5 * (objective(thor) + objective(sim)):.3f} | "
+        f"| {name} | {0.5 * (objective(thor) + objective(sim)):.3f} | "
         f"{' / '.join(f'{x:.2f}' for x in np.nanmean(thor['acc'], axis=0))} | "
         f"{np.nanmean(thor['true_late']):.2f} / {np.nanmean(thor['wrong_late']):.2f} | "
         f"{' / '.join(f'{x:.2f}' for x in np.nanmean(sim['acc'], axis=0))} | "
         f"{np.nanmean(sim['true_late']):.2f} / {np.nanmean(sim['wrong_late']):.2f} | {fa:.1f} |"
     )
+    print(f"objective per data set: THÖR {objective(thor):.3f}, sim {objective(sim):.3f}")
     return 0
 
 

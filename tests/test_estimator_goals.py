@@ -124,7 +124,7 @@ def test_goal_field_is_the_walking_distance_field_read_only_and_shared(graph):
     f = est.goal_field("N")
     assert f is est.goal_field("N") and f is est.spawn().goal_field("N")
     assert f.shape == graph.grid.shape and f.dtype == np.float32 and not f.flags.writeable
-    np.testing.assert_array_equal(f, walking_distance_fields(graph.grid, [(N.x, N.y)])[0])
+    np.testing.assert_array_equal(f, walking_distance_fields(graph.grid, [(N.x, N.y)], body_radius=PARAMS.body_radius)[0])
     pts = np.array([[11.0, 5.0], [3.0, 10.0], [15.5, 9.7]])
     np.testing.assert_array_equal(est.walking_distance("N", pts), sample_field(f, graph.grid, pts))
     with pytest.raises(am.GoalError, match="no goal"):

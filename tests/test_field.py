@@ -145,18 +145,162 @@ def test_the_way_round_a_robot_disc_equals_the_walk_round_it_on_the_grid():
 def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cache(monkeypatch):
     grid = _grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
     points = [(1.0, 1.0), (10.5, 7.0), (11.0, 1.0)]
-    cache: dict = {}
-    stack = walking_distance_fields(grid, points, cache)
-    assert stack.shape == (3, *grid.shape) and not stack.flags.writeable
-    for i, p in enumerate(points):
-        assert np.array_equal(stack[i], walking_distance_field(grid, p))
-        assert np.shares_memory(cache[p], stack)  # each field held once
-    # a point already in the cache is not solved again
+    for r in (0.0, 0.25):
+        cache: dict = {}
+        stack = walking_distance_fields(grid, points, cache, body_radius=r)
+        assert stack.shape == (3, *grid.shape) and not stack.flags.writeable
+        for i, p in enumerate(points):
+            assert np.array_equal(stack[i], walking_distance_field(grid, p, body_radius=r))
+            assert np.shares_memory(cache[(*p, r)], stack)  # each field held once
+    # a point already in the cache (at the same body radius) is not solved again
     from aislemind.graph import _field
 
     solved = []
-    monkeypatch.setattr(_field, "walking_distance_field", lambda g, p: solved.append(p) or np.zeros(g.shape, np.float32))
-    again = walking_distance_fields(grid, [points[1], (2.0, 7.0)], cache)
-    assert solved == [(2.0, 7.0)]
+    monkeypatch.setattr(
+        _field, "walking_distance_field", lambda g, p, **kw: solved.append((*p, kw["body_radius"])) or np.zeros(g.shape, np.float32)
+    )
+    again = walking_distance_fields(grid, [points[1], (2.0, 7.0)], cache, body_radius=0.25)
+    assert solved == [(2.0, 7.0, 0.25)]
     assert np.array_equal(again[0], stack[1])
+    walking_distance_fields(grid, [points[1]], cache, body_radius=0.5)
+    assert solved[-1] == (10.5, 7.0, 0.5)  # another radius is another field
     assert walking_distance_fields(grid, []).shape == (0, *grid.shape)
+
+
+# -- a walker with a body: the centre keeps body_radius from every wall --------------------
+R_BODY = 0.25
+
+
+def test_with_a_body_the_way_round_obstacles_keeps_the_radius_from_them():
+    """Between the shortest ways round the box inflated to a square by r / sqrt(2) (inside the
+    rounded box the centre must stay out of) and by r (outside it)."""
+    boxes = [(4.0, 2.0, 6.0, 6.0), (8.0, 5.0, 9.0, 8.0)]
+    grid = _grid(12.0, 8.0, boxes)
+    src, targets = (2.0, 4.0), [(9.5, 3.0), (7.0, 1.0), (10.5, 6.5), (7.0, 7.0)]
+    got = sample_field(walking_distance_field(grid, src, body_radius=R_BODY), grid, np.array(targets))
+
+    def grown(a):
+        return [(x0 - a, y0 - a, x1 + a, y1 + a) for x0, y0, x1, y1 in boxes]
+
+    hall = (12.0 - 2 * R_BODY, 8.0 - 2 * R_BODY)  # the hall's walls keep the centre off too
+    shift = np.array([R_BODY, R_BODY])
+
+    def exact(a):
+        moved = [(x0 - R_BODY, y0 - R_BODY, x1 - R_BODY, y1 - R_BODY) for x0, y0, x1, y1 in grown(a)]
+        return _exact(moved, np.array(src) - shift, [np.array(t) - shift for t in targets], hall=hall)
+
+    lo, hi = exact(R_BODY / np.sqrt(2.0)), exact(R_BODY)
+    point = sample_field(walking_distance_field(grid, src), grid, np.array(targets))
+    assert np.all(hi > point + 0.05)  # the body makes a difference on every one of these ways
+    assert np.all(got >= 0.99 * lo) and np.all(got <= 1.02 * hi)
+
+
+def test_with_a_body_a_gap_narrower_than_the_walker_is_no_way_through():
+    # two boxes across the hall, 0.4 m apart; a 0.8 m door in another wall
+    narrow = _grid(12.0, 8.0, [(5.0, 0.0, 5.5, 3.8), (5.0, 4.2, 5.5, 8.0)])
+    door = _grid(12.0, 8.0, [(5.0, 0.0, 5.5, 3.6), (5.0, 4.4, 5.5, 8.0)])
+    far = np.array([9.0, 4.0])
+    assert sample_field(walking_distance_field(narrow, (2.0, 4.0)), narrow, far) == pytest.approx(7.0, rel=0.01)
+    assert sample_field(walking_distance_field(narrow, (2.0, 4.0), body_radius=R_BODY), narrow, far) == np.inf
+    assert sample_field(walking_distance_field(door, (2.0, 4.0), body_radius=R_BODY), door, far) == pytest.approx(7.0, rel=0.01)
+
+
+def test_with_a_body_a_hole_a_cell_wide_in_a_drawn_wall_does_not_leak():
+    free = np.ones((160, 240), bool)
+    free[:, 120] = False  # a wall one cell thick across the map at x = 6 m
+    free[80, 120] = True  # with a hole of one cell at y = 4 m (a ROS map's speckle)
+    grid = OccupancyGrid(free, RES)
+    there = np.array([9.0, 4.0])
+    assert sample_field(walking_distance_field(grid, (3.0, 4.0)), grid, there) == pytest.approx(6.0, rel=0.01)
+    f = walking_distance_field(grid, (3.0, 4.0), body_radius=R_BODY)
+    assert sample_field(f, grid, there) == np.inf
+    assert np.isfinite(sample_field(f, grid, np.array([5.0, 1.0])))  # this side is all reached
+
+
+def test_with_a_body_a_goal_at_a_wall_is_walked_to_where_one_stands_and_cramped_cells_read_their_exit():
+    grid = _grid(12.0, 8.0, [])
+    f = walking_distance_field(grid, (3.0, 0.05), body_radius=R_BODY)  # the goal touches the wall at y = 0
+    spot = np.array([3.0, R_BODY + RES / 2])  # the nearest cell a centre can take
+    pts = np.array([[3.0, 4.0], [7.0, 5.0], [3.0, 0.05]])
+    np.testing.assert_allclose(sample_field(f, grid, pts[:2]), np.hypot(*(pts[:2] - spot).T), rtol=0.01, atol=0.03)
+    # the goal's own cell is cramped: it reads the step to the standing spot
+    assert sample_field(f, grid, pts[2]) == pytest.approx(spot[1] - 0.05, abs=0.04)
+    assert np.isfinite(f[grid.free]).all()  # every free cell of an open hall is reached
+    # open floor well away from walls: the straight line, as for a point
+    p = walking_distance_field(grid, (6.0, 4.0))
+    b = walking_distance_field(grid, (6.0, 4.0), body_radius=R_BODY)
+    roomy = grid.clearance >= R_BODY + RES
+    np.testing.assert_allclose(b[roomy], p[roomy], atol=0.02)
+
+
+def test_the_estimator_and_the_walking_distance_baselines_take_the_body_radius():
+    """``Params.body_radius`` reaches the estimator's fields (a wall with a hole a cell wide is a
+    wall for it), the baselines take the same keyword, and a negative radius is refused."""
+    import aislemind as am
+    from aislemind.estimation import PRESETS, Estimator
+    from aislemind.evaluation._baselines import CostDifference, ProgressRule
+
+    free = np.ones((160, 240), bool)
+    free[:, 120] = False
+    free[80, 120] = True  # the hole, at (6.0, 4.0)
+    grid = OccupancyGrid(free, RES)
+    g = am.build_graph(grid, [am.Goal("E", 9.0, 4.0), am.Goal("W", 1.0, 4.0)], node_spacing=1.0)
+    here = np.array([3.0, 4.0])
+    point = Estimator(g)  # the default: a point walker, through the hole
+    assert PRESETS["default"].body_radius == 0.0
+    assert point.walking_distance("E", here) == pytest.approx(6.0, rel=0.01)
+    body = Estimator(g, PRESETS["default"].replace(body_radius=0.25))
+    assert body.walking_distance("E", here) == np.inf and body.walking_distance("W", here) == pytest.approx(2.0, rel=0.02)
+    for rec in (CostDifference(g, distance="field", body_radius=0.25), ProgressRule(g, body_radius=0.25)):
+        assert np.array_equal(rec._fields[0], body.goal_field("E"))
+    with pytest.raises(am.ParameterError, match="body_radius"):
+        PRESETS["default"].replace(body_radius=-0.1)
+    with pytest.raises(am.ParameterError, match="body_radius"):
+        ProgressRule(g, body_radius=-0.1)
+
+
+def test_band_exits_against_dijkstra_over_the_cramped_cells():
+    """The compiled search from the roomy cells into the cramped ones (8 neighbours, no corner
+    cutting, depth-limited) against scipy's Dijkstra on the same cell graph."""
+    from scipy.sparse import coo_matrix
+
+    from aislemind.graph._jit import band_exits
+
+    rng = np.random.default_rng(3)
+    free = rng.random((30, 40)) > 0.25
+    roomy = free & (rng.random(free.shape) > 0.7)
+    depth = 4.5
+    src, dist = band_exits(roomy, free, depth)
+    rows, cols = free.shape
+    n = rows * cols
+    a, b, w = [], [], []
+    for r in range(rows):
+        for c in range(cols):
+            if not free[r, c]:
+                continue
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, cc = r + dr, c + dc
+                    if (dr, dc) == (0, 0) or not (0 <= rr < rows and 0 <= cc < cols) or not free[rr, cc] or roomy[rr, cc]:
+                        continue
+                    if dr and dc and not (free[r + dr, c] and free[r, c + dc]):
+                        continue
+                    a.append(r * cols + c)
+                    b.append(rr * cols + cc)
+                    w.append(np.hypot(dr, dc))
+    for k in np.flatnonzero(roomy.reshape(-1)):  # one source joined to every roomy cell
+        a.append(n)
+        b.append(int(k))
+        w.append(1e-12)  # (a weight of 0 would be no edge)
+    m = coo_matrix((w, (a, b)), shape=(n + 1, n + 1)).tocsr()
+    ref = dijkstra(m, directed=True, indices=n)[:n].reshape(rows, cols)
+    ref[roomy] = 0.0
+    ref[ref > depth + 1e-9] = np.inf
+    ref[~free] = np.inf
+    np.testing.assert_allclose(np.where(np.isinf(ref), -1, dist), np.where(np.isinf(ref), -1, ref), atol=1e-9)
+    assert np.array_equal(src >= 0, np.isfinite(ref))
+    assert roomy.reshape(-1)[src[src >= 0]].all()  # every exit is a roomy cell
+    # the exit found is as far as the distance says (a step along the floor is never shorter than the straight line)
+    rr, cc = np.nonzero(src >= 0)
+    k = src[rr, cc]
+    assert np.all(np.hypot(rr - k // cols, cc - k % cols) <= dist[rr, cc] + 1e-9)

@@ -252,7 +252,7 @@ class Estimator:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal
         already solved at the same place (a graph rebuilt for a goal added live) is reused."""
         cache = dict(getattr(self, "_field_cache", {}))
-        stack = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals], cache)
+        stack = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals], cache, body_radius=self.params.body_radius)
         self._field_cache = cache
         return stack
 

@@ -86,6 +86,15 @@ class Params:
         is taken to be arriving at that goal ('rational' emission).
     arrival_rate : float
         Evidence for the goal being arrived at, nats per second ('rational' emission).
+    body_radius : float
+        Metres a walker's centre keeps from walls in the walking distance ('field'): the
+        walk is solved for the centre, so a gap narrower than twice this (or a hole in a
+        drawn wall) is no way through, and the way round a corner keeps this from it
+        (``aislemind.graph.walking_distance_field``). 0 (the default): a point walker,
+        the shortest way hugs corners. 0.25 fitted THÖR's people and the twin's training
+        legs better but JuPedSim's training walks worse, so it stays an option
+        (``benchmarks/eval/selection.md``, night of 17 Dec); set it for maps whose walls
+        are drawn with holes.
     worker_width : float or None
         A robot cuts a way of the graph only where the free width it leaves beside its
         disc is narrower than this, metres; elsewhere the worker walks round it. None:
@@ -164,6 +173,7 @@ class Params:
     distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 3.0
+    body_radius: float = 0.0
     worker_width: float | None = 0.6
     use_heading: bool = True
     node_spacing: float | None = 1.0
@@ -211,6 +221,7 @@ class Params:
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
         need(self.arrival_rate >= 0, f"'arrival_rate' must be >= 0 nats per second (got {self.arrival_rate})")
         need(self.max_interval is None or self.max_interval > 0, f"'max_interval' must be positive seconds or null (got {self.max_interval})")
+        need(self.body_radius >= 0, f"'body_radius' must be >= 0 metres (got {self.body_radius})")
         need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")

@@ -156,6 +156,9 @@ class CostDifference:
     robot_radius : float
         Metres, for the graph's robot-cut distances (a robot cuts an edge only where it
         leaves less than a worker's width, 0.6 m, beside it: the estimator's rule).
+    body_radius : float
+        Metres the walker's centre keeps from walls in the 'field' distance (the
+        estimator's ``Params.body_radius``).
     k_nodes : int
         How many nearest graph points to try for the attachment (graph variant).
     spacing : float
@@ -176,6 +179,7 @@ class CostDifference:
         beta: float = 1.0,
         distance: Literal["graph", "euclidean", "field"] = "graph",
         robot_radius: float = 1.0,
+        body_radius: float = 0.0,
         k_nodes: int = 16,
         spacing: float = 0.25,
         margin: float = 0.05,
@@ -196,7 +200,8 @@ class CostDifference:
         if distance == "field":
             from ..graph import field_sample, walking_distance_fields
 
-            self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
+            r = _check_positive("body_radius", body_radius, zero=True)
+            self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals], body_radius=r)
             self._cols = np.arange(len(graph.goals), dtype=np.intp)
             # each node's walking distance: the robots' detour is walked from the nodes as the
             # estimator's is (PathDistances.walking_detour)
@@ -310,6 +315,9 @@ class ProgressRule:
     rule : {'recent', 'covered'}
     window : float
         Seconds of recent walk for ``rule='recent'``.
+    body_radius : float
+        Metres the walker's centre keeps from walls in the walking distance (the
+        estimator's ``Params.body_radius``).
 
     Attributes
     ----------
@@ -317,7 +325,9 @@ class ProgressRule:
         Poses ignored because they were not finite or not on the map.
     """
 
-    def __init__(self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5) -> None:
+    def __init__(
+        self, graph: VoronoiGraph, *, rule: Literal["recent", "covered"] = "recent", window: float = 1.5, body_radius: float = 0.0
+    ) -> None:
         if rule not in ("recent", "covered"):
             raise ParameterError(f"rule must be 'recent' or 'covered' (got {rule!r})")
         from ..graph import walking_distance_fields
@@ -326,7 +336,8 @@ class ProgressRule:
         self.rule = rule
         self.window = _check_positive("window", window)
         self.goal_ids = graph.goal_ids
-        self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals])
+        r = _check_positive("body_radius", body_radius, zero=True)
+        self._fields = walking_distance_fields(graph.grid, [(g.x, g.y) for g in graph.goals], body_radius=r)
         self._cols = np.arange(len(graph.goals), dtype=np.intp)
         self._history: deque[tuple[float, NDArray[np.float64]]] = deque()
         self._start: NDArray[np.float64] | None = None

@@ -8,12 +8,24 @@ marching method (scikit-fmm, second order) solves once per goal in about 0.2 µs
 Measured against exact shortest paths (a visibility graph over rectangle corners) it is
 within 1 % beyond a metre in open space, and within 2 % (median 1 %) round corners
 (``tests/test_field.py``).
+
+A person is not a point: with ``body_radius`` r > 0 (the estimator's ``Params.body_radius``)
+the walk is solved for the person's centre, which keeps r from every wall. The march runs
+on the roomy cells only (clearance at least r), so a gap narrower than 2 r between
+obstacles, or a hole a cell wide in a drawn wall, is not a way through, and the way round
+a corner keeps r from it. A goal within r of a wall is walked to the nearest roomy cell
+(where the person stands to reach it). The cramped free cells near walls, where a tracked
+person can still stand, read the walking distance of their nearest roomy cell plus the
+straight step to it; a cramped cell with no roomy cell within about 2 r (a passage
+narrower than a person) is not reached. A goal with no roomy cell that near is solved as
+a point (r = 0).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,7 +38,9 @@ __all__ = ["walking_distance_field", "walking_distance_fields", "sample_field"]
 _SEED_CELLS = 3.0  # radius of the exact (straight-line) seed disc round the goal, cells
 
 
-def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.float32]:
+def walking_distance_field(
+    grid: OccupancyGrid, xy: ArrayLike, *, body_radius: float = 0.0, _exits: _Exits | None = None
+) -> NDArray[np.float32]:
     """Walking distance from the centre of every cell to the point ``xy``, metres.
 
     Parameters
@@ -34,6 +48,8 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     grid : OccupancyGrid
     xy : (2,) array_like
         The goal, world metres; it must lie on a free cell.
+    body_radius : float
+        Metres the walker's centre keeps from walls (see the module notes); 0: a point.
 
     Returns
     -------
@@ -46,17 +62,69 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     distance exactly; fast marching (second order) fills the rest of the free space
     from that seed. Obstacle cells are masked: no walk passes through them.
     """
-    import skfmm  # imported here: graphs that never need a field do not pay for it
-
     p = np.asarray(xy, dtype=float).reshape(2)
     rc = grid.world_to_continuous(p)
     rows, cols = grid.shape
     cell = np.floor(rc).astype(np.intp)
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols) or not grid.free[cell[0], cell[1]]:
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
+    if not body_radius > 0:
+        return _march(grid, grid.free, rc, cell)
+    exits = _exits if _exits is not None else _band_exits(grid, body_radius)
+    k = int(exits.src[cell[0], cell[1]])
+    if k < 0:  # no room for a person near the goal: walked to as a point
+        return _march(grid, grid.free, rc, cell)
+    spot = np.array([k // cols, k % cols])
+    seed_rc = rc if exits.roomy[cell[0], cell[1]] else spot + 0.5
+    out = _march(grid, exits.roomy, seed_rc, spot, keep=True, margin=exits.margin)
+    # the cramped cells: their nearest roomy cell's walking distance plus the step to it
+    br, bc = exits.band.nonzero()
+    src = exits.src[br, bc]
+    step = np.hypot(br - src // cols, bc - src % cols) * grid.resolution
+    out[br, bc] = out.reshape(-1)[src] + step.astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
+class _Exits(NamedTuple):
+    """The roomy cells of a grid for one body radius, and each cramped cell's way out."""
+
+    roomy: NDArray[np.bool_]  # free, and at least the radius from every wall
+    src: NDArray[np.int64]  # flat index of the nearest roomy cell along the floor (-1: none near)
+    band: NDArray[np.bool_]  # free, not roomy, with a roomy cell near
+    margin: float  # cells of clearance a free cell needs to be roomy
+
+
+def _band_exits(grid: OccupancyGrid, body_radius: float) -> _Exits:
+    from ._jit import band_exits
+
+    res = grid.resolution
+    # clearance is centre to centre: the wall's face is half a cell nearer
+    margin = body_radius / res + 0.5
+    roomy = grid.free & (grid.clearance_cells >= margin)
+    src, _ = band_exits(roomy, grid.free, 2.0 * body_radius / res + 1.5)
+    band = grid.free & ~roomy & (src >= 0)
+    return _Exits(roomy, src, band, margin)
+
+
+def _march(
+    grid: OccupancyGrid,
+    free: NDArray[np.bool_],
+    rc: NDArray[np.float64],
+    cell: NDArray[np.intp],
+    keep: bool = False,
+    margin: float = 0.0,
+) -> NDArray[np.float32]:
+    """Fast marching from the continuous cell ``rc`` (in cell ``cell``) over the cells of
+    ``free`` (the grid's, or its roomy cells: then ``margin``, the cells of clearance they
+    lack, keeps the seed disc inside them). ``keep``: return the array writable (the
+    caller fills more cells and freezes it)."""
+    import skfmm  # imported here: graphs that never need a field do not pay for it
+
+    rows, cols = grid.shape
     res = grid.resolution
     # the seed disc must not reach past a wall: keep it inside the goal's clearance
-    clear = float(grid.clearance_cells[cell[0], cell[1]])
+    clear = float(grid.clearance_cells[cell[0], cell[1]]) - margin
     r0 = float(np.clip(clear - 1.0, 0.75, _SEED_CELLS))
     # the straight distance is needed only in a window round the seed disc: fast marching
     # reads the level set's values next to its zero contour, and only the sign elsewhere
@@ -69,7 +137,6 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
     straight = np.hypot(rr, cc)  # cells, in the window
     level = np.full(grid.shape, float(h), dtype=float)
     level[win] = straight - r0
-    free = grid.free
     seed = np.zeros(grid.shape, dtype=bool)
     seed[win] = (straight <= r0) & free[win]
     out = np.full(grid.shape, np.inf, dtype=np.float32)
@@ -77,18 +144,18 @@ def walking_distance_field(grid: OccupancyGrid, xy: ArrayLike) -> NDArray[np.flo
         d = skfmm.distance(np.ma.MaskedArray(level, mask=~free), dx=1.0, order=2)
     except ValueError:  # no zero contour in the free space (the goal's pocket is its seed): only the seed
         out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
-        out.setflags(write=False)
+        out.setflags(write=keep)
         return out
     data = np.ma.getdata(d)
     reached = ~np.ma.getmaskarray(d) & free & np.isfinite(data)
     np.multiply(data + r0, res, out=out, where=reached, casting="same_kind")
     out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
-    out.setflags(write=False)
+    out.setflags(write=keep)
     return out
 
 
 def walking_distance_fields(
-    grid: OccupancyGrid, points: Sequence[tuple[float, float]], cache: dict | None = None
+    grid: OccupancyGrid, points: Sequence[tuple[float, float]], cache: dict | None = None, *, body_radius: float = 0.0
 ) -> NDArray[np.float32]:
     """The :func:`walking_distance_field` of each point, stacked, metres.
 
@@ -100,8 +167,11 @@ def walking_distance_fields(
     points : sequence of (x, y)
         The goals, world metres; each must lie on a free cell.
     cache : dict, optional
-        Point -> field of fields already solved (they are not solved again). It is updated
-        to hold views of the returned stack's rows, so each field is held once.
+        ``(x, y, body_radius)`` -> field of fields already solved (they are not solved
+        again). It is updated to hold views of the returned stack's rows, so each field is
+        held once.
+    body_radius : float
+        Metres the walker's centre keeps from walls (see :func:`walking_distance_field`).
 
     Returns
     -------
@@ -109,21 +179,28 @@ def walking_distance_fields(
         Read-only; ``inf`` where no walk reaches (see :func:`walking_distance_field`).
     """
     cache = {} if cache is None else cache
-    todo = list(dict.fromkeys(p for p in points if p not in cache))
+    r = float(body_radius)
+    keys = [(float(x), float(y), r) for x, y in points]
+    todo = list(dict.fromkeys(k for k in keys if k not in cache))
+    exits = _band_exits(grid, r) if todo and r > 0 else None
+
+    def solve(key: tuple[float, float, float]) -> NDArray[np.float32]:
+        return walking_distance_field(grid, key[:2], body_radius=r, _exits=exits)
+
     if len(todo) > 1:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(min(len(todo), os.cpu_count() or 1)) as pool:
-            cache.update(zip(todo, pool.map(lambda key: walking_distance_field(grid, key), todo)))
+            cache.update(zip(todo, pool.map(solve, todo)))
     else:
-        cache.update((key, walking_distance_field(grid, key)) for key in todo)
-    if not points:
+        cache.update((key, solve(key)) for key in todo)
+    if not keys:
         cache.clear()
         return np.zeros((0, *grid.shape), np.float32)
-    stack = np.stack([cache[p] for p in points])
+    stack = np.stack([cache[k] for k in keys])
     stack.setflags(write=False)
     cache.clear()
-    cache.update({p: stack[i] for i, p in enumerate(points)})
+    cache.update({k: stack[i] for i, k in enumerate(keys)})
     return stack
 
 

@@ -1,5 +1,6 @@
 """Compiled (numba) kernels of the graph: where robot discs cut its edges, the path-distance
-chains round cut edges, the walk round robots, and bilinear reads of the walking distance fields.
+chains round cut edges, the walk round robots, bilinear reads of the walking distance fields,
+and the way out of the cells too near a wall for a walker's body.
 
 Plain loops, compiled on first use and cached on disk (``cache=True``);
 ``NUMBA_DISABLE_JIT=1`` runs them as plain Python. References: ``tests/test_jit.py``,
@@ -14,6 +15,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "band_exits",
     "discs_cut",
     "field_sample",
     "fill_chains",
@@ -273,3 +275,67 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
             if dirty[i, j]:
                 out[i, j] = max(dist[i] - walk[i, j], 0.0) if dist[i] < np.inf else np.inf
     return out
+
+
+@njit(cache=True, nogil=True)
+def band_exits(cfree, free, depth):
+    """Each free cell's nearest roomy cell along the floor: a multi-source Dijkstra
+    (8 neighbours, steps of 1 and sqrt 2 cells) from the cells of ``cfree`` into the other
+    cells of ``free``, no farther than ``depth`` cells (``_field.walking_distance_field``).
+
+    Returns ``src`` (rows, cols) int64, the flat index of the nearest ``cfree`` cell (itself
+    on ``cfree``; -1 where none is within ``depth``), and ``dist`` (rows, cols) float64, the
+    steps to it in cells (``inf`` where ``src`` is -1).
+    """
+    rows, cols = free.shape
+    src = np.full((rows, cols), -1, dtype=np.int64)
+    dist = np.full((rows, cols), np.inf)
+    cap = 1024
+    hd = np.empty(cap)
+    hi = np.empty(cap, dtype=np.int64)
+    size = 0
+    diag = math.sqrt(2.0)
+    for r in range(rows):
+        for c in range(cols):
+            if not cfree[r, c]:
+                continue
+            src[r, c] = r * cols + c
+            dist[r, c] = 0.0
+            edge = False  # a roomy cell next to a cramped free one seeds the search
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < rows and 0 <= cc < cols and free[rr, cc] and not cfree[rr, cc]:
+                        edge = True
+            if edge:
+                if size == cap:
+                    cap *= 2
+                    hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
+                    hd2[:size], hi2[:size] = hd[:size], hi[:size]
+                    hd, hi = hd2, hi2
+                size = _heap_push(hd, hi, size, 0.0, r * cols + c)
+    while size > 0:
+        d, k, size = _heap_pop(hd, hi, size)
+        r, c = k // cols, k % cols
+        if d > dist[r, c]:
+            continue
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                rr, cc = r + dr, c + dc
+                if not (0 <= rr < rows and 0 <= cc < cols) or not free[rr, cc] or cfree[rr, cc]:
+                    continue
+                if dr != 0 and dc != 0 and not (free[r + dr, c] and free[r, c + dc]):
+                    continue  # no cutting through the corner of an obstacle cell
+                nd = d + (diag if dr != 0 and dc != 0 else 1.0)
+                if nd <= depth and nd < dist[rr, cc]:
+                    dist[rr, cc] = nd
+                    src[rr, cc] = src[r, c]
+                    if size == cap:
+                        cap *= 2
+                        hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
+                        hd2[:size], hi2[:size] = hd[:size], hi[:size]
+                        hd, hi = hd2, hi2
+                    size = _heap_push(hd, hi, size, nd, rr * cols + cc)
+    return src, dist
