@@ -99,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         "--param", action="append", default=[], metavar="NAME=VALUE", help="with --what current: score the default with this override (repeatable)"
     )
     args = ap.parse_args(argv)
+    if args.param and args.what != "current":
+        ap.error("--param needs --what current")
     if args.what == "baselines":
         return select_baselines(args, argv)
     if args.what == "current":
@@ -196,7 +198,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _value(text: str) -> object:
-    """A ``--param`` value: a number when it reads as one, else the text."""
+    """A ``--param`` value: true / false / null, a number when it reads as one, else the text."""
+    words = {"true": True, "false": False, "null": None, "none": None}
+    if text.lower() in words:
+        return words[text.lower()]
     try:
         return float(text)
     except ValueError:

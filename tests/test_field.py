@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
+import aislemind as am_errors
 from aislemind import GoalError
 from aislemind.graph._field import sample_field, walking_distance_field, walking_distance_fields
 from aislemind.maps import OccupancyGrid
@@ -217,20 +218,45 @@ def test_with_a_body_a_hole_a_cell_wide_in_a_drawn_wall_does_not_leak():
     assert np.isfinite(sample_field(f, grid, np.array([5.0, 1.0])))  # this side is all reached
 
 
-def test_with_a_body_a_goal_at_a_wall_is_walked_to_where_one_stands_and_cramped_cells_read_their_exit():
+def test_with_a_body_a_goal_at_a_wall_is_walked_to_by_way_of_where_one_stands():
     grid = _grid(12.0, 8.0, [])
-    f = walking_distance_field(grid, (3.0, 0.05), body_radius=R_BODY)  # the goal touches the wall at y = 0
-    spot = np.array([3.0, R_BODY + RES / 2])  # the nearest cell a centre can take
-    pts = np.array([[3.0, 4.0], [7.0, 5.0], [3.0, 0.05]])
-    np.testing.assert_allclose(sample_field(f, grid, pts[:2]), np.hypot(*(pts[:2] - spot).T), rtol=0.01, atol=0.03)
-    # the goal's own cell is cramped: it reads the step to the standing spot
-    assert sample_field(f, grid, pts[2]) == pytest.approx(spot[1] - 0.05, abs=0.04)
+    goal = np.array([3.0, 0.05])  # touches the wall at y = 0
+    f = walking_distance_field(grid, goal, body_radius=R_BODY)
+    spot = np.array([3.025, 0.325])  # the nearest cell centre a body's centre can take (clearance 0.3 > r + half a cell)
+    far = np.array([[3.0, 4.0], [7.0, 5.0], [0.5, 6.0]])
+    want = np.hypot(*(far - spot).T) + np.hypot(*(spot - goal))
+    np.testing.assert_allclose(sample_field(f, grid, far), want, rtol=0.01, atol=0.03)
+    # the last steps onto the goal, through the cells too near the wall, still approach it
+    onto = sample_field(f, grid, np.column_stack([np.full(12, 3.0), np.linspace(1.0, 0.05, 12)]))
+    assert np.all(np.diff(onto) < 0) and onto[-1] < 0.06
     assert np.isfinite(f[grid.free]).all()  # every free cell of an open hall is reached
     # open floor well away from walls: the straight line, as for a point
     p = walking_distance_field(grid, (6.0, 4.0))
     b = walking_distance_field(grid, (6.0, 4.0), body_radius=R_BODY)
     roomy = grid.clearance >= R_BODY + RES
     np.testing.assert_allclose(b[roomy], p[roomy], atol=0.02)
+
+
+def test_with_a_body_a_pocket_of_room_smaller_than_the_body_does_not_strand_a_goal():
+    """Two boxes 0.6 m apart leave a clearance peak between them, a few cells with room for
+    the body's centre that no way of roomy cells joins to the rest: a goal beside it is
+    still reached from the whole hall (by way of the open floor), as for a point walker."""
+    grid = _grid(12.0, 8.0, [(4.0, 3.0, 6.0, 3.7), (4.0, 4.3, 6.0, 5.0)])
+    goal = (5.0, 4.0)  # in the 0.6 m slot between the boxes
+    f = walking_distance_field(grid, goal, body_radius=R_BODY)
+    p = walking_distance_field(grid, goal)
+    assert np.isfinite(f[np.isfinite(p)]).mean() > 0.99
+    far = np.array([[1.0, 4.0], [10.0, 1.0]])
+    assert np.all(sample_field(f, grid, far) >= sample_field(p, grid, far) - 1e-3)
+
+
+def test_a_negative_or_not_finite_body_radius_is_refused():
+    grid = _grid(4.0, 4.0, [])
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(am_errors.ParameterError, match="body_radius"):
+            walking_distance_field(grid, (2.0, 2.0), body_radius=bad)
+        with pytest.raises(am_errors.ParameterError, match="body_radius"):
+            walking_distance_fields(grid, [(2.0, 2.0)], body_radius=bad)
 
 
 def test_the_estimator_and_the_walking_distance_baselines_take_the_body_radius():
@@ -300,7 +326,8 @@ def test_band_exits_against_dijkstra_over_the_cramped_cells():
     np.testing.assert_allclose(np.where(np.isinf(ref), -1, dist), np.where(np.isinf(ref), -1, ref), atol=1e-9)
     assert np.array_equal(src >= 0, np.isfinite(ref))
     assert roomy.reshape(-1)[src[src >= 0]].all()  # every exit is a roomy cell
-    # the exit found is as far as the distance says (a step along the floor is never shorter than the straight line)
-    rr, cc = np.nonzero(src >= 0)
-    k = src[rr, cc]
-    assert np.all(np.hypot(rr - k // cols, cc - k % cols) <= dist[rr, cc] + 1e-9)
+    # and it is an exit at that distance: the floor way from it (through cramped cells) is as long
+    for k in np.unique(src[(src >= 0) & ~roomy]):
+        mine = (src == k) & ~roomy
+        from_k = dijkstra(m, directed=True, indices=int(k))[:n].reshape(rows, cols)
+        np.testing.assert_allclose(from_k[mine], dist[mine], atol=1e-9)

@@ -155,6 +155,7 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     out = [(pose, e) for pose in poses if (e := est.update(*pose)) is not None]
     assert all(e.state != "irrational" for _, e in out)
     west = [e.probabilities for (_, x, y, _), e in out if x < 2.0 and 2.0 <= y < 6.5]
-    assert all(p["B"] > p["T"] for p in west)
+    assert west and all(p["B"] > p["T"] for p in west)
+    assert np.mean([p["B"] for p in west]) < 0.3  # B no longer stands out: T's way is the same
     past_top = [e for (_, x, y, _), e in out if (x > 14.0 and y > 6.0) or x > 18.0]
-    assert all(e.state == "B" for e in past_top[len(past_top) // 3 :])
+    assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])

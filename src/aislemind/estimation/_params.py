@@ -92,9 +92,9 @@ class Params:
         drawn wall) is no way through, and the way round a corner keeps this from it
         (``aislemind.graph.walking_distance_field``). 0 (the default): a point walker,
         the shortest way hugs corners. 0.25 fitted THÖR's people and the twin's training
-        legs better but JuPedSim's training walks worse, so it stays an option
-        (``benchmarks/eval/selection.md``, night of 17 Dec); set it for maps whose walls
-        are drawn with holes.
+        legs better but JuPedSim's training walks worse (level over the three), so it
+        stays an option (``benchmarks/eval/selection.md``, night of 17 Dec); set it for
+        maps whose walls are drawn with holes.
     worker_width : float or None
         A robot cuts a way of the graph only where the free width it leaves beside its
         disc is narrower than this, metres; elsewhere the worker walks round it. None:

@@ -158,7 +158,8 @@ class CostDifference:
         leaves less than a worker's width, 0.6 m, beside it: the estimator's rule).
     body_radius : float
         Metres the walker's centre keeps from walls in the 'field' distance (the
-        estimator's ``Params.body_radius``).
+        estimator's ``Params.body_radius``); read, and checked, only with
+        ``distance='field'``.
     k_nodes : int
         How many nearest graph points to try for the attachment (graph variant).
     spacing : float

@@ -13,16 +13,18 @@ A person is not a point: with ``body_radius`` r > 0 (the estimator's ``Params.bo
 the walk is solved for the person's centre, which keeps r from every wall. The march runs
 on the roomy cells only (clearance at least r), so a gap narrower than 2 r between
 obstacles, or a hole a cell wide in a drawn wall, is not a way through, and the way round
-a corner keeps r from it. A goal within r of a wall is walked to the nearest roomy cell
-(where the person stands to reach it). The cramped free cells near walls, where a tracked
-person can still stand, read the walking distance of their nearest roomy cell plus the
-straight step to it; a cramped cell with no roomy cell within about 2 r (a passage
-narrower than a person) is not reached. A goal with no roomy cell that near is solved as
-a point (r = 0).
+a corner keeps r from it; a pocket of roomy cells smaller than the body's disc (a
+clearance peak between two obstacles) counts as cramped. A goal within r of a wall is
+walked to by way of the nearest roomy cell (where the person stands to reach it) plus the
+step from there. The cramped free cells near walls, where a tracked person can still
+stand, read the shortest way to them from a roomy cell (or from the goal) stepping at most
+about 2 r through cramped cells, so a passage narrower than a person is not reached. A
+goal with no roomy cell that near is solved as a point (r = 0).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -30,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._errors import GoalError
+from .._errors import GoalError, ParameterError
 from ..maps import OccupancyGrid
 
 __all__ = ["walking_distance_field", "walking_distance_fields", "sample_field"]
@@ -68,43 +70,67 @@ def walking_distance_field(
     cell = np.floor(rc).astype(np.intp)
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols) or not grid.free[cell[0], cell[1]]:
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
-    if not body_radius > 0:
+    r = _radius(body_radius)
+    if r == 0:
         return _march(grid, grid.free, rc, cell)
-    exits = _exits if _exits is not None else _band_exits(grid, body_radius)
+    from ._jit import band_fill
+
+    exits = _exits if _exits is not None else _band_exits(grid, r)
     k = int(exits.src[cell[0], cell[1]])
     if k < 0:  # no room for a person near the goal: walked to as a point
         return _march(grid, grid.free, rc, cell)
-    spot = np.array([k // cols, k % cols])
-    seed_rc = rc if exits.roomy[cell[0], cell[1]] else spot + 0.5
-    out = _march(grid, exits.roomy, seed_rc, spot, keep=True, margin=exits.margin)
-    # the cramped cells: their nearest roomy cell's walking distance plus the step to it
-    br, bc = exits.band.nonzero()
-    src = exits.src[br, bc]
-    step = np.hypot(br - src // cols, bc - src % cols) * grid.resolution
-    out[br, bc] = out.reshape(-1)[src] + step.astype(np.float32)
+    if exits.roomy[cell[0], cell[1]]:
+        out = _march(grid, exits.roomy, rc, cell, keep=True, margin=exits.margin)
+        goal_cell = (-1, -1)
+    else:  # the goal is too near a wall to stand on: walked to by way of the nearest roomy cell
+        spot = np.array([k // cols, k % cols])
+        out = _march(grid, exits.roomy, spot + 0.5, spot, keep=True, margin=exits.margin)
+        out += np.float32(np.hypot(*(rc - spot - 0.5)) * grid.resolution)
+        goal_cell = (int(cell[0]), int(cell[1]))
+    # the cramped cells: the shortest step through them from a roomy cell (or the goal)
+    band_fill(out, exits.roomy, exits.band, exits.depth, grid.resolution, *goal_cell)
     out.setflags(write=False)
     return out
 
 
-class _Exits(NamedTuple):
-    """The roomy cells of a grid for one body radius, and each cramped cell's way out."""
+def _radius(body_radius: float) -> float:
+    r = float(body_radius)
+    if not (math.isfinite(r) and r >= 0):
+        raise ParameterError(f"body_radius must be a non-negative number of metres (got {body_radius!r})")
+    return r
 
-    roomy: NDArray[np.bool_]  # free, and at least the radius from every wall
+
+class _Exits(NamedTuple):
+    """The roomy cells of a grid for one body radius, and the cramped cells near them."""
+
+    roomy: NDArray[np.bool_]  # free, at least the radius from every wall, in a room as big as a body
     src: NDArray[np.int64]  # flat index of the nearest roomy cell along the floor (-1: none near)
     band: NDArray[np.bool_]  # free, not roomy, with a roomy cell near
     margin: float  # cells of clearance a free cell needs to be roomy
+    depth: float  # cells a way may step through cramped cells
 
 
 def _band_exits(grid: OccupancyGrid, body_radius: float) -> _Exits:
+    from scipy import ndimage as ndi
+
     from ._jit import band_exits
 
     res = grid.resolution
     # clearance is centre to centre: the wall's face is half a cell nearer
     margin = body_radius / res + 0.5
     roomy = grid.free & (grid.clearance_cells >= margin)
-    src, _ = band_exits(roomy, grid.free, 2.0 * body_radius / res + 1.5)
+    # a roomy pocket smaller than a body's disc (a clearance peak between two obstacles) is
+    # no room to walk in: its cells count as cramped
+    labels, n = ndi.label(roomy)
+    if n:
+        sizes = np.bincount(labels.reshape(-1), minlength=n + 1)
+        small = sizes < max(1.0, math.pi * (body_radius / res) ** 2)
+        small[0] = False
+        roomy &= ~small[labels]
+    depth = 2.0 * body_radius / res + 1.5
+    src, _ = band_exits(roomy, grid.free, depth)
     band = grid.free & ~roomy & (src >= 0)
-    return _Exits(roomy, src, band, margin)
+    return _Exits(roomy, src, band, margin, depth)
 
 
 def _march(
@@ -179,7 +205,7 @@ def walking_distance_fields(
         Read-only; ``inf`` where no walk reaches (see :func:`walking_distance_field`).
     """
     cache = {} if cache is None else cache
-    r = float(body_radius)
+    r = _radius(body_radius)
     keys = [(float(x), float(y), r) for x, y in points]
     todo = list(dict.fromkeys(k for k in keys if k not in cache))
     exits = _band_exits(grid, r) if todo and r > 0 else None

@@ -16,6 +16,7 @@ from numba import njit
 
 __all__ = [
     "band_exits",
+    "band_fill",
     "discs_cut",
     "field_sample",
     "fill_chains",
@@ -339,3 +340,74 @@ def band_exits(cfree, free, depth):
                         hd, hi = hd2, hi2
                     size = _heap_push(hd, hi, size, nd, rr * cols + cc)
     return src, dist
+
+
+@njit(cache=True, nogil=True)
+def band_fill(out, roomy, band, depth, res, goal_r, goal_c):
+    """The walking distance of the cramped cells near walls, in place
+    (``_field.walking_distance_field``): a Dijkstra search (8 neighbours, steps of 1 and
+    sqrt 2 cells, no corner cutting) from the reached ``roomy`` cells at their value in
+    ``out`` (metres), and from the goal's cell ``(goal_r, goal_c)`` at 0 when it is not roomy
+    (pass -1 otherwise), into the cells of ``band``; a cell takes the smallest value plus
+    ``res`` per cell stepped, over ways that step at most ``depth`` cells through the band
+    (so a way through a gap narrower than a body is no way to the band beyond it)."""
+    rows, cols = out.shape
+    best = out.astype(np.float64)  # the search's own values: out's float32 would round them
+    step_len = np.empty(rows * cols)  # cells stepped through the band on the best way so far
+    step_len[:] = np.inf
+    cap = 1024
+    hd = np.empty(cap)
+    hi = np.empty(cap, dtype=np.int64)
+    size = 0
+    diag = math.sqrt(2.0)
+    for r in range(rows):
+        for c in range(cols):
+            seed = False
+            if r == goal_r and c == goal_c and band[r, c]:
+                best[r, c] = 0.0
+                seed = True
+            elif roomy[r, c] and best[r, c] < np.inf:
+                for dr in range(-1, 2):
+                    for dc in range(-1, 2):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < rows and 0 <= cc < cols and band[rr, cc]:
+                            seed = True
+            if seed:
+                step_len[r * cols + c] = 0.0
+                if size == cap:
+                    cap *= 2
+                    hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
+                    hd2[:size], hi2[:size] = hd[:size], hi[:size]
+                    hd, hi = hd2, hi2
+                size = _heap_push(hd, hi, size, best[r, c], r * cols + c)
+    while size > 0:
+        d, k, size = _heap_pop(hd, hi, size)
+        r, c = k // cols, k % cols
+        if d > best[r, c]:
+            continue
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                rr, cc = r + dr, c + dc
+                if not (0 <= rr < rows and 0 <= cc < cols) or not band[rr, cc]:
+                    continue
+                if dr != 0 and dc != 0 and not ((band[r + dr, c] or roomy[r + dr, c]) and (band[r, c + dc] or roomy[r, c + dc])):
+                    continue  # no cutting through the corner of a wall
+                step = diag if dr != 0 and dc != 0 else 1.0
+                sl = step_len[k] + step
+                nd = d + step * res
+                if sl <= depth and nd < best[rr, cc]:
+                    best[rr, cc] = nd
+                    step_len[rr * cols + cc] = sl
+                    if size == cap:
+                        cap *= 2
+                        hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
+                        hd2[:size], hi2[:size] = hd[:size], hi[:size]
+                        hd, hi = hd2, hi2
+                    size = _heap_push(hd, hi, size, nd, rr * cols + cc)
+    for r in range(rows):
+        for c in range(cols):
+            if band[r, c]:
+                out[r, c] = best[r, c]
+    return out
