@@ -331,3 +331,50 @@ def test_band_exits_against_dijkstra_over_the_cramped_cells():
         mine = (src == k) & ~roomy
         from_k = dijkstra(m, directed=True, indices=int(k))[:n].reshape(rows, cols)
         np.testing.assert_allclose(from_k[mine], dist[mine], atol=1e-9)
+
+
+def _random_boxes(seed, n=25):
+    rng = np.random.default_rng(seed)
+    boxes = []
+    for _ in range(n):
+        x, y = rng.uniform(0.5, 11.0), rng.uniform(0.5, 7.0)
+        boxes.append((x, y, x + rng.uniform(0.2, 1.2), y + rng.uniform(0.2, 1.2)))
+    return _grid(12.0, 8.0, boxes)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_with_a_body_every_cramped_cell_whose_way_to_room_is_reached_reads_at_most_that_way(seed):
+    """Among clutter: a cell too near a wall reads at most its nearest roomy cell's walking
+    distance plus the floor steps to it (finite wherever that cell is reached), and never
+    less than the point walker's distance (a body's way is no shorter)."""
+    from aislemind.graph._field import _band_exits
+
+    grid = _random_boxes(seed)
+    exits = _band_exits(grid, R_BODY)
+    rows, cols = grid.shape
+    goal = next((x, y) for x, y in [(6.0, 4.0), (1.0, 1.0), (11.0, 7.0), (3.0, 6.0)] if exits.roomy[grid.cell_of(x, y)])
+    f = walking_distance_field(grid, goal, body_radius=R_BODY)
+    p = walking_distance_field(grid, goal)
+    br, bc = np.nonzero(exits.band)
+    src = exits.src[br, bc]
+    via = f.reshape(-1)[src].astype(float) + exits.dist[br, bc] * RES
+    reached = np.isfinite(via)
+    assert reached.sum() > 1000
+    assert np.all(np.isfinite(f[br, bc][reached]))
+    assert np.all(f[br, bc][reached] <= via[reached] + 1e-4)
+    ok = np.isfinite(f) & grid.free
+    assert np.all(f[ok] >= p[ok] - 0.03)
+
+
+def test_with_a_body_no_short_cut_through_a_hole_reaches_the_cells_beside_it():
+    """A wall a cell thick with a one-cell hole, open at the top end: walking along the far
+    side 0.2 m from the wall (cells too near it), the distance shows no dip at the hole."""
+    free = np.ones((160, 240), bool)
+    free[:140, 120] = False  # a wall at x = 6 m from the bottom to y = 7 m
+    free[80, 120] = True  # a hole at y = 4 m
+    grid = OccupancyGrid(free, RES)
+    f = walking_distance_field(grid, (3.0, 4.0), body_radius=R_BODY)
+    along = sample_field(f, grid, np.column_stack([np.full(41, 6.2), np.linspace(3.0, 5.0, 41)]))
+    assert np.all(np.isfinite(along))
+    assert np.all(np.diff(along) < 0.01)  # nearer the top end, where the way round comes down: only falling
+    assert along[20] > 6.0  # at the hole: the way round (over 7 m), not 0.4 m through it

@@ -88,7 +88,7 @@ def walking_distance_field(
         out += np.float32(np.hypot(*(rc - spot - 0.5)) * grid.resolution)
         goal_cell = (int(cell[0]), int(cell[1]))
     # the cramped cells: the shortest step through them from a roomy cell (or the goal)
-    band_fill(out, exits.roomy, exits.band, exits.depth, grid.resolution, *goal_cell)
+    band_fill(out, grid.free, exits.roomy, exits.band, exits.dist, exits.depth, grid.resolution, *goal_cell)
     out.setflags(write=False)
     return out
 
@@ -106,6 +106,7 @@ class _Exits(NamedTuple):
     roomy: NDArray[np.bool_]  # free, at least the radius from every wall, in a room as big as a body
     src: NDArray[np.int64]  # flat index of the nearest roomy cell along the floor (-1: none near)
     band: NDArray[np.bool_]  # free, not roomy, with a roomy cell near
+    dist: NDArray[np.float64]  # floor steps to that roomy cell, cells (0 on roomy cells)
     margin: float  # cells of clearance a free cell needs to be roomy
     depth: float  # cells a way may step through cramped cells
 
@@ -128,9 +129,9 @@ def _band_exits(grid: OccupancyGrid, body_radius: float) -> _Exits:
         small[0] = False
         roomy &= ~small[labels]
     depth = 2.0 * body_radius / res + 1.5
-    src, _ = band_exits(roomy, grid.free, depth)
+    src, dist = band_exits(roomy, grid.free, depth)
     band = grid.free & ~roomy & (src >= 0)
-    return _Exits(roomy, src, band, margin, depth)
+    return _Exits(roomy, src, band, dist, margin, depth)
 
 
 def _march(

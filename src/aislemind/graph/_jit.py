@@ -343,48 +343,50 @@ def band_exits(cfree, free, depth):
 
 
 @njit(cache=True, nogil=True)
-def band_fill(out, roomy, band, depth, res, goal_r, goal_c):
-    """The walking distance of the cramped cells near walls, in place
-    (``_field.walking_distance_field``): a Dijkstra search (8 neighbours, steps of 1 and
-    sqrt 2 cells, no corner cutting) from the reached ``roomy`` cells at their value in
-    ``out`` (metres), and from the goal's cell ``(goal_r, goal_c)`` at 0 when it is not roomy
-    (pass -1 otherwise), into the cells of ``band``; a cell takes the smallest value plus
-    ``res`` per cell stepped, over ways that step at most ``depth`` cells through the band
-    (so a way through a gap narrower than a body is no way to the band beyond it)."""
-    rows, cols = out.shape
-    best = out.astype(np.float64)  # the search's own values: out's float32 would round them
-    step_len = np.empty(rows * cols)  # cells stepped through the band on the best way so far
-    step_len[:] = np.inf
-    cap = 1024
-    hd = np.empty(cap)
-    hi = np.empty(cap, dtype=np.int64)
+def _push_grow(hd, hi, size, d, k):
+    """``_heap_push`` onto arrays that double when full; returns them and the new size."""
+    if size == hd.shape[0]:
+        hd2, hi2 = np.empty(2 * size), np.empty(2 * size, dtype=np.int64)
+        hd2[:size], hi2[:size] = hd[:size], hi[:size]
+        hd, hi = hd2, hi2
+    return hd, hi, _heap_push(hd, hi, size, d, k)
+
+
+@njit(cache=True, nogil=True)
+def _band_search(best, free, band, exit_dist, res, seed_r, seed_c, depth, outward):
+    """One Dijkstra search into the cells of ``band`` (8 neighbours, steps of 1 and sqrt 2
+    cells, no corner cutting past a non-free cell), lowering ``best`` (metres) in place.
+    ``outward``: from every finite cell of ``best`` not in ``band`` that borders the band,
+    stepping only to cells whose ``exit_dist`` (floor steps to the nearest roomy cell) is
+    larger, so a way never climbs back towards room, nor crosses a gap to the band beyond;
+    else from the cell ``(seed_r, seed_c)`` alone, at most ``depth`` cells of steps."""
+    rows, cols = best.shape
+    hd = np.empty(1024)
+    hi = np.empty(1024, dtype=np.int64)
     size = 0
     diag = math.sqrt(2.0)
-    for r in range(rows):
-        for c in range(cols):
-            seed = False
-            if r == goal_r and c == goal_c and band[r, c]:
-                best[r, c] = 0.0
-                seed = True
-            elif roomy[r, c] and best[r, c] < np.inf:
+    if outward:
+        for r in range(rows):
+            for c in range(cols):
+                if band[r, c] or not best[r, c] < np.inf:
+                    continue
+                near = False
                 for dr in range(-1, 2):
                     for dc in range(-1, 2):
                         rr, cc = r + dr, c + dc
                         if 0 <= rr < rows and 0 <= cc < cols and band[rr, cc]:
-                            seed = True
-            if seed:
-                step_len[r * cols + c] = 0.0
-                if size == cap:
-                    cap *= 2
-                    hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
-                    hd2[:size], hi2[:size] = hd[:size], hi[:size]
-                    hd, hi = hd2, hi2
-                size = _heap_push(hd, hi, size, best[r, c], r * cols + c)
+                            near = True
+                if near:
+                    hd, hi, size = _push_grow(hd, hi, size, best[r, c], r * cols + c)
+    else:
+        hd, hi, size = _push_grow(hd, hi, size, best[seed_r, seed_c], seed_r * cols + seed_c)
+    base = best[seed_r, seed_c] if not outward else 0.0
     while size > 0:
         d, k, size = _heap_pop(hd, hi, size)
         r, c = k // cols, k % cols
         if d > best[r, c]:
             continue
+        here = exit_dist[r, c] if band[r, c] else 0.0
         for dr in range(-1, 2):
             for dc in range(-1, 2):
                 if dr == 0 and dc == 0:
@@ -392,20 +394,40 @@ def band_fill(out, roomy, band, depth, res, goal_r, goal_c):
                 rr, cc = r + dr, c + dc
                 if not (0 <= rr < rows and 0 <= cc < cols) or not band[rr, cc]:
                     continue
-                if dr != 0 and dc != 0 and not ((band[r + dr, c] or roomy[r + dr, c]) and (band[r, c + dc] or roomy[r, c + dc])):
-                    continue  # no cutting through the corner of a wall
-                step = diag if dr != 0 and dc != 0 else 1.0
-                sl = step_len[k] + step
-                nd = d + step * res
-                if sl <= depth and nd < best[rr, cc]:
+                if dr != 0 and dc != 0 and not (free[r + dr, c] and free[r, c + dc]):
+                    continue
+                if outward and not exit_dist[rr, cc] > here:
+                    continue
+                nd = d + (diag if dr != 0 and dc != 0 else 1.0) * res
+                if not outward and (nd - base) / res > depth + 1e-9:
+                    continue
+                if nd < best[rr, cc]:
                     best[rr, cc] = nd
-                    step_len[rr * cols + cc] = sl
-                    if size == cap:
-                        cap *= 2
-                        hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
-                        hd2[:size], hi2[:size] = hd[:size], hi[:size]
-                        hd, hi = hd2, hi2
-                    size = _heap_push(hd, hi, size, nd, rr * cols + cc)
+                    hd, hi, size = _push_grow(hd, hi, size, nd, rr * cols + cc)
+
+
+@njit(cache=True, nogil=True)
+def band_fill(out, free, roomy, band, exit_dist, depth, res, goal_r, goal_c):
+    """The walking distance of the cramped cells near walls, in place
+    (``_field.walking_distance_field``): the smaller of two searches into the cells of
+    ``band``, 8 neighbours, steps of 1 and sqrt 2 cells, ``res`` metres a cell, no corner
+    cutting. From the reached ``roomy`` cells at their value in ``out`` (metres), stepping
+    only away from room (to cells of larger ``exit_dist``, the floor steps to the nearest
+    roomy cell from ``band_exits``): every cramped cell whose way to room is reached gets
+    a value, and none from beyond a gap too narrow for a body. And from the goal's own
+    cell ``(goal_r, goal_c)`` at 0 when it is cramped (pass -1 otherwise), at most
+    ``depth`` cells of steps, so the last steps onto a goal at a wall approach it."""
+    rows, cols = out.shape
+    best = out.astype(np.float64)  # the searches' own values: out's float32 would round them
+    _band_search(best, free, band, exit_dist, res, 0, 0, depth, True)
+    if 0 <= goal_r < rows and 0 <= goal_c < cols and band[goal_r, goal_c]:
+        from_goal = np.full((rows, cols), np.inf)
+        from_goal[goal_r, goal_c] = 0.0
+        _band_search(from_goal, free, band, exit_dist, res, goal_r, goal_c, depth, False)
+        for r in range(rows):
+            for c in range(cols):
+                if from_goal[r, c] < best[r, c]:
+                    best[r, c] = from_goal[r, c]
     for r in range(rows):
         for c in range(cols):
             if band[r, c]:
