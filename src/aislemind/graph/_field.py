@@ -17,9 +17,10 @@ a corner keeps r from it; a pocket of roomy cells smaller than the body's disc (
 clearance peak between two obstacles) counts as cramped. A goal within r of a wall is
 walked to by way of the nearest roomy cell (where the person stands to reach it) plus the
 step from there. The cramped free cells near walls, where a tracked person can still
-stand, read the shortest way to them from a roomy cell (or from the goal) stepping at most
-about 2 r through cramped cells, so a passage narrower than a person is not reached. A
-goal with no roomy cell that near is solved as a point (r = 0).
+stand (within about 2 r of room), read the shortest way to them from a roomy cell that
+only steps away from room (so none crosses a gap narrower than a person), or, near a
+cramped goal, from the goal; a passage narrower than a person is not reached. A goal
+with no roomy cell that near is solved as a point (r = 0).
 """
 
 from __future__ import annotations
