@@ -279,6 +279,16 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
 
 
 @njit(cache=True, nogil=True)
+def _push_grow(hd, hi, size, d, k):
+    """``_heap_push`` onto arrays that double when full; returns them and the new size."""
+    if size == hd.shape[0]:
+        hd2, hi2 = np.empty(2 * size), np.empty(2 * size, dtype=np.int64)
+        hd2[:size], hi2[:size] = hd[:size], hi[:size]
+        hd, hi = hd2, hi2
+    return hd, hi, _heap_push(hd, hi, size, d, k)
+
+
+@njit(cache=True, nogil=True)
 def band_exits(cfree, free, depth):
     """Each free cell's nearest roomy cell along the floor: a multi-source Dijkstra
     (8 neighbours, steps of 1 and sqrt 2 cells) from the cells of ``cfree`` into the other
@@ -291,9 +301,8 @@ def band_exits(cfree, free, depth):
     rows, cols = free.shape
     src = np.full((rows, cols), -1, dtype=np.int64)
     dist = np.full((rows, cols), np.inf)
-    cap = 1024
-    hd = np.empty(cap)
-    hi = np.empty(cap, dtype=np.int64)
+    hd = np.empty(1024)
+    hi = np.empty(1024, dtype=np.int64)
     size = 0
     diag = math.sqrt(2.0)
     for r in range(rows):
@@ -309,12 +318,7 @@ def band_exits(cfree, free, depth):
                     if 0 <= rr < rows and 0 <= cc < cols and free[rr, cc] and not cfree[rr, cc]:
                         edge = True
             if edge:
-                if size == cap:
-                    cap *= 2
-                    hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
-                    hd2[:size], hi2[:size] = hd[:size], hi[:size]
-                    hd, hi = hd2, hi2
-                size = _heap_push(hd, hi, size, 0.0, r * cols + c)
+                hd, hi, size = _push_grow(hd, hi, size, 0.0, r * cols + c)
     while size > 0:
         d, k, size = _heap_pop(hd, hi, size)
         r, c = k // cols, k % cols
@@ -333,23 +337,8 @@ def band_exits(cfree, free, depth):
                 if nd <= depth and nd < dist[rr, cc]:
                     dist[rr, cc] = nd
                     src[rr, cc] = src[r, c]
-                    if size == cap:
-                        cap *= 2
-                        hd2, hi2 = np.empty(cap), np.empty(cap, dtype=np.int64)
-                        hd2[:size], hi2[:size] = hd[:size], hi[:size]
-                        hd, hi = hd2, hi2
-                    size = _heap_push(hd, hi, size, nd, rr * cols + cc)
+                    hd, hi, size = _push_grow(hd, hi, size, nd, rr * cols + cc)
     return src, dist
-
-
-@njit(cache=True, nogil=True)
-def _push_grow(hd, hi, size, d, k):
-    """``_heap_push`` onto arrays that double when full; returns them and the new size."""
-    if size == hd.shape[0]:
-        hd2, hi2 = np.empty(2 * size), np.empty(2 * size, dtype=np.int64)
-        hd2[:size], hi2[:size] = hd[:size], hi[:size]
-        hd, hi = hd2, hi2
-    return hd, hi, _heap_push(hd, hi, size, d, k)
 
 
 @njit(cache=True, nogil=True)
