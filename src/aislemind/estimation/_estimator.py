@@ -27,10 +27,11 @@ __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
+_ROUTE_CAP = 8.0  # nats: the most one way round the robots can lead the other (so either can come back)
 # what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
 # robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
-    {"params", "_circle", "_headings", "graph", "_dist", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
+    {"params", "_circle", "_headings", "graph", "_dist", "_dist_wide", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
      "_node_buckets", "_fields", "_node_field", "_field_views", "_field_cache", "_scheduled"}
 )
 
@@ -215,17 +216,25 @@ class Estimator:
         self._ref: tuple[float, NDArray[np.float64], float, tuple[int, int]] | None = None  # t, l', θ', cell at the last update
         self._vf: dict[str, float] = {}
         self._window: deque[tuple[float, dict[str, float]]] = deque()
+        # per goal, where the cautious worker's way round the robots differs from the other:
+        # log-odds of the cautious way given the walk so far, and when it was last updated
+        self._route: dict[str, tuple[float, float]] = {}
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
         self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
+        # a cautious worker's way round the robots (Params.wide_berth): cut where less than the
+        # wide berth is left beside a robot; None: one way only
+        p = self.params
+        berth = p.wide_berth if p.distance == "field" and p.emission == "rational" else None
+        self._dist_wide = None if berth is None else PathDistances(graph, p.robot_radius, worker_width=berth)
         # the robots the distances were cut for: one box, shared with spawned estimators as the
         # distances are (a new graph, for a goal added live, takes the positions along)
         self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
         if len(self._robot_box[0]):
-            self._dist.update(self._robot_box[0])  # the new graph's distances cut by the robots known
+            self._cut(self._robot_box[0])  # the new graph's distances cut by the robots known
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         # goals that join or leave at set times: checked on every pose only when there are any
         self._scheduled = any(g.added_at is not None or g.removed_at is not None for g in graph.goals)
@@ -320,7 +329,7 @@ class Estimator:
             if isinstance(goal, str):
                 raise GoalError(f"goal {gid!r} is not in the graph; pass a Goal with its position")
             self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))
-            self._dist.update(self._robots)
+            self._cut(self._robots)
         hmm = self._ensure_hmm(None)
         hmm.add_goal(gid, self.params.max_goals)
         _warn_if_many(len(hmm.goal_ids))
@@ -493,11 +502,14 @@ class Estimator:
         return d, ok
 
     def _field_distances(
-        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp]
+        self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp],
+        dist: PathDistances | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Walking distance (P, H, g) from the fields, plus what robots add: the graph detour
-        where they block a way, and the way round a disc on the straight line to a goal in sight."""
+        where they block a way, and the way round a disc on the straight line to a goal in sight.
+        ``dist``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
         p = self.params
+        dist = self._dist if dist is None else dist
         grid = self.graph.grid
         P, H = len(positions), len(headings)
         rc = grid.world_to_continuous(positions)
@@ -506,15 +518,15 @@ class Estimator:
         if not len(self._robots) or not len(cols):
             return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
         d = np.repeat(walk[:, None, :], H, axis=1)
-        if self._dist.blocked.any():
-            detour = self._robot_detour(positions, cols, walk)
+        if dist.blocked.any():
+            detour = self._robot_detour(positions, cols, walk, dist)
             if detour is not None:
                 d += detour[:, None, :]
         _jit.round_discs(d, positions, self._goal_xy[cols], self._robots, p.robot_radius, walk)
         return d, ok
 
     def _robot_detour(
-        self, positions: NDArray[np.float64], cols: NDArray[np.intp], walk: NDArray[np.float64]
+        self, positions: NDArray[np.float64], cols: NDArray[np.intp], walk: NDArray[np.float64], cut: PathDistances
     ) -> NDArray[np.float64] | None:
         """(P, g) extra walk that robots blocking ways of the graph force from each position.
         The shortest way through a Voronoi node in sight, straight to the node, then its
@@ -533,7 +545,7 @@ class Estimator:
         dist, idx = self._nearest(centre, p.max_candidates)
         keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
         idx, dist = idx[keep], dist[keep]
-        detour = self._dist.walking_detour(self._node_field)[idx[:, None], cols]
+        detour = cut.walking_detour(self._node_field)[idx[:, None], cols]
         if not detour.any():  # no way from any node near here is longer for the robots: nothing to add
             return None
         visible = self._sight(rc, spread, idx)
@@ -581,8 +593,11 @@ class Estimator:
         hmm = self._ensure_hmm(None)
         cols = np.array([self._goal_col[g] for g in hmm.goal_ids], dtype=np.intp)
         r = float(np.hypot(*(xy - l_prev)))
-        out = self._field_motion(xy, theta, l_prev, r, cols) if self._fused and self.params.distance == "field" else None
+        fused = self._fused and self.params.distance == "field"
+        out = self._field_motion(xy, theta, l_prev, r, cols) if fused else None
+        positions = headings = None
         if out is None:
+            fused = False
             alts = self._alternatives(l_prev, r)
             positions = np.vstack([xy[None, :], alts])
             # the real pose with its own heading, the alternatives with the 8 headings:
@@ -598,7 +613,16 @@ class Estimator:
             out = (*dist, v, defined)
         d_all, ok, v, defined = out
         if self.params.emission == "rational":
-            self._evidence = self._rational_evidence(d_all, ok, xy, l_prev, cols, r)
+            d_wide = None
+            wide = self._dist_wide
+            if wide is not None and self.params.distance == "field" and not np.array_equal(wide.blocked, self._dist.blocked):
+                # the cautious worker's way round the robots differs here: the same move's distances on it
+                if fused:
+                    d_wide = self._field_motion(xy, theta, l_prev, r, cols, wide)[0]  # type: ignore[index]
+                else:
+                    assert positions is not None and headings is not None
+                    d_wide = self._field_distances(positions, headings, cols, wide)[0]
+            self._evidence = self._rational_evidence(d_all, ok, xy, l_prev, cols, r, d_wide)
         return v, defined
 
     # the common case in one compiled call (_field_motion); False: always the step-by-step path
@@ -606,20 +630,23 @@ class Estimator:
     _fused = True
 
     def _field_motion(
-        self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64], r: float, cols: NDArray[np.intp]
+        self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64], r: float, cols: NDArray[np.intp],
+        dist: PathDistances | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.bool_]] | None:
         """``_alternatives``, ``_field_distances`` and the motion validation in one compiled call
-        (:func:`_jit.field_motion`: the same operations); None on a rotated grid (the step-by-step path)."""
+        (:func:`_jit.field_motion`: the same operations); None on a rotated grid (the step-by-step path).
+        ``dist``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
         grid = self.graph.grid
         if grid.origin[2] != 0.0:
             return None
         p = self.params
+        dist = self._dist if dist is None else dist
         b = self._node_buckets
         ox, oy, _ = grid.origin
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
-            grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, self._dist.blocked,
-            self._dist.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
+            grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, dist.blocked,
+            dist.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
             b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 
@@ -631,21 +658,17 @@ class Estimator:
         l_prev: NDArray[np.float64],
         cols: NDArray[np.intp],
         r: float,
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], float]:
+        d_wide: NDArray[np.float64] | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.bool_], float]:
         """Per direction sample, the log-likelihood ratio (g,) of the move's direction under each
-        goal against a random direction (see ``Params.emission``); which goals the worker
-        is arriving at (within ``arrival_radius`` walking metres and not walking away); and
-        how many direction samples the move is worth (metres walked / evidence_length)."""
+        goal against a random direction (see ``Params.emission``); the same on the cautious
+        worker's way round the robots where ``d_wide`` (its distances, as ``d_all``) is given,
+        else None; which goals the worker is arriving at (within ``arrival_radius`` walking
+        metres and not walking away); and how many direction samples the move is worth
+        (metres walked / evidence_length)."""
         p = self.params
-        if r > 1e-9:
-            # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
-            loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
-            loglik = np.where(defined, loglik, 0.0)
-            loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: below any move on open floor
-            if p.distraction > 0:
-                loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
-        else:
-            loglik = np.zeros(len(cols))
+        loglik = self._direction_loglik(d_all, ok, r, len(cols))
+        wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, len(cols))
         if p.distance == "field":
             # the bare walking distance at both ends of the move (robots' detours left out:
             # a worker standing at a goal beside a robot is still standing at it)
@@ -662,7 +685,22 @@ class Estimator:
         with np.errstate(invalid="ignore"):
             # within reach and not walking away (a tracked person standing sways by a few cm)
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
-        return loglik, arriving, r / p.evidence_length
+        return loglik, wide, arriving, r / p.evidence_length
+
+    def _direction_loglik(self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float, g: int) -> NDArray[np.float64]:
+        """(g,) log-likelihood ratio of the move's direction under each goal against a random
+        direction, per direction sample, from the distances ``d_all`` (P, H, g) of the real pose
+        (position 0) and the alternatives (see ``Params.emission``)."""
+        p = self.params
+        if r <= 1e-9:
+            return np.zeros(g)
+        # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
+        loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
+        loglik = np.where(defined, loglik, 0.0)
+        loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: below any move on open floor
+        if p.distraction > 0:
+            loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
+        return loglik
 
     # -- HMM: emission and the goal / unknown / irrational step ----------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:
@@ -708,8 +746,10 @@ class Estimator:
         """HMM step with the rational walker's emission (see ``Params.emission``)."""
         p = self.params
         hmm = self._ensure_hmm(None)
-        sample, arriving, scale = self._evidence
+        sample, wide, arriving, scale = self._evidence
         g = len(sample)
+        if wide is not None:
+            sample = self._mix_routes(t, hmm.goal_ids, sample, wide, scale)
         log_b = np.empty(g + 2)
         log_b[:g] = sample
         # unknown: the walker heads for one of the two best goals, undecided which (their
@@ -728,6 +768,29 @@ class Estimator:
         hmm.step(b / b.sum(), *p.per_update(dt, g))
         self.updates += 1
         return self._estimate(t, v)
+
+    def _mix_routes(
+        self, t: float, ids: Sequence[str], sample: NDArray[np.float64], wide: NDArray[np.float64], scale: float
+    ) -> NDArray[np.float64]:
+        """Each goal's evidence (per direction sample) averaged over the two ways round the
+        robots, the usual one (``sample``) and the cautious worker's (``wide``), weighted by how
+        well each has fitted this walk so far (a worker keeps to the way they chose); goals whose
+        two ways agree here keep ``sample`` exactly. See ``Params.wide_berth``."""
+        p = self.params
+        out = sample.copy()
+        if scale <= 0:
+            return out
+        for j, gid in enumerate(ids):
+            a, b = float(sample[j]), float(wide[j])
+            if a == b:
+                continue
+            odds, t_was = self._route.get(gid, (0.0, t))
+            odds *= math.exp(-p.alpha * max(t - t_was, 0.0))  # forgotten as the goal states forget (α)
+            log_w = -np.logaddexp(0.0, -odds)  # log of the cautious way's weight, sigmoid(odds)
+            log_u = -np.logaddexp(0.0, odds)
+            out[j] = float(np.logaddexp(log_u + scale * a, log_w + scale * b)) / scale
+            self._route[gid] = (min(max(odds + scale * (b - a), -_ROUTE_CAP), _ROUTE_CAP), t)
+        return out
 
     def _estimate(self, t: float, v: NDArray[np.float64]) -> Estimate:
         hmm = self._ensure_hmm(None)
@@ -787,7 +850,13 @@ class Estimator:
         pts = as_robots(robots, self.report)  # InputError for a bad shape; NaN rows dropped and counted
         if not np.array_equal(pts, self._robots):
             self._robots = pts
-            self._dist.update(pts)
+            self._cut(pts)
+
+    def _cut(self, pts: NDArray[np.float64]) -> None:
+        """Cut the shared path distances (and the cautious worker's, if kept) for robots at ``pts``."""
+        self._dist.update(pts)
+        if self._dist_wide is not None:
+            self._dist_wide.update(pts)
 
     def most_likely_path(self) -> list[str]:
         """The most likely state sequence so far, one label per returned estimate (Viterbi)."""

@@ -99,6 +99,17 @@ class Params:
         A robot cuts a way of the graph only where the free width it leaves beside its
         disc is narrower than this, metres; elsewhere the worker walks round it. None:
         the paper's rule (every edge that meets a disc is cut).
+    wide_berth : float or None
+        A second, cautious way round the robots ('field' distance, 'rational' emission): a
+        worker who keeps this much free width beside a robot, metres, and takes the long
+        way where less is left (a robot carrying a rack is no thing to squeeze past). Where
+        the two ways differ, each goal's evidence is the average of the move's likelihood
+        on either way, weighted by how well each has fitted the walk so far (the route is
+        a choice the worker keeps, forgotten at ``alpha`` as the goal states are); where
+        they agree nothing changes. 1.5 (the default) took one of the two false alarms
+        of the twin's training legs away and changed nothing on the JuPedSim training walks,
+        whose agents squeeze past (``benchmarks/eval/selection.md``, 18 Dec). None: one way,
+        ``worker_width``'s.
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None
@@ -175,6 +186,7 @@ class Params:
     arrival_rate: float = 3.0
     body_radius: float = 0.0
     worker_width: float | None = 0.6
+    wide_berth: float | None = 1.5
     use_heading: bool = True
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
@@ -223,6 +235,7 @@ class Params:
         need(self.max_interval is None or self.max_interval > 0, f"'max_interval' must be positive seconds or null (got {self.max_interval})")
         need(self.body_radius >= 0, f"'body_radius' must be >= 0 metres (got {self.body_radius})")
         need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
+        need(self.wide_berth is None or self.wide_berth >= 0, f"'wide_berth' must be >= 0 metres or null (got {self.wide_berth})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
         need(self.robot_radius >= 0, f"'robot_radius' must be >= 0 metres (got {self.robot_radius})")
         need(self.min_step is None or self.min_step > 0, f"'min_step' must be positive metres or null (got {self.min_step})")

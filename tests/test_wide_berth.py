@@ -1,0 +1,154 @@
+"""A cautious worker's way round the robots (``Params.wide_berth``).
+
+A ring of two 3 m aisles round a rack block, goals at the two ends of the bottom aisle.
+A robot in the bottom aisle leaves 1 m free beside it: a worker fits (``worker_width``
+0.6 m), but a cautious one, who wants 1.5 m beside a robot carrying a rack, walks the long
+way round by the top aisle. Both are rational walks from S to B.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import aislemind as am
+from aislemind import ParameterError
+from aislemind.estimation import Estimator, Params
+from aislemind.maps import OccupancyGrid
+
+RES = 0.05
+ROBOT = np.array([10.0, 1.0])  # disc y 0..2 in the 0..3 m aisle: 1 m left above it
+START = (1.2, 1.5)
+GOAL = am.Goal("B", 18.8, 1.5)
+
+
+def ring() -> OccupancyGrid:
+    """Free 20 m x 9 m, walled round, a block at x 3..17, y 3..6: aisles 3 m wide all round."""
+    rows, cols = round(9.0 / RES), round(20.0 / RES)
+    free = np.zeros((rows + 2, cols + 2), dtype=bool)
+    free[1:-1, 1:-1] = True
+    free[round(3.0 / RES) + 1 : round(6.0 / RES) + 1, round(3.0 / RES) + 1 : round(17.0 / RES) + 1] = False
+    return OccupancyGrid(free=free, resolution=RES, origin=(-RES, -RES, 0.0), source="ring-3m")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return am.build_graph(ring(), [GOAL, am.Goal("S", *START)], node_spacing=1.0)
+
+
+def walk(points, speed=1.2, rate=10.0) -> np.ndarray:
+    """Poses (n, 3) ``t, x, y`` along a polyline at a steady speed."""
+    pts = np.asarray(points, float)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.arange(0.0, seg.sum(), speed / rate)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    xy = np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])], axis=1)
+    return np.column_stack([s / speed, xy])
+
+
+LONG_WAY = walk([START, (1.5, 7.5), (18.5, 7.5), (18.8, 1.5)])  # up, along the top aisle, down
+SHORT_WAY = walk([START, (8.0, 2.5), (12.0, 2.5), (GOAL.x, GOAL.y)])  # through the 1 m beside the robot
+
+
+def states(graph, poses, params):
+    est = Estimator(graph, params)
+    out = est.run(poses, robots=[ROBOT])
+    return est, out
+
+
+def test_the_robot_leaves_a_worker_room_but_not_a_wide_berth(graph):
+    narrow = am.PathDistances(graph, robot_radius=1.0, worker_width=0.6)
+    wide = am.PathDistances(graph, robot_radius=1.0, worker_width=1.5)
+    narrow.update([ROBOT])
+    wide.update([ROBOT])
+    assert not narrow.blocked.any()
+    assert wide.blocked.any()
+
+
+def test_a_cautious_worker_walking_the_long_way_round_is_rational(graph):
+    # the usual way counts only the squeeze past the robot: walking up and away reads as
+    # approaching no goal (the phenomenon the second way is for)
+    _, plain = states(graph, LONG_WAY, Params(wide_berth=None))
+    assert any(e.state == "irrational" for e in plain)
+    est, both = states(graph, LONG_WAY, Params(wide_berth=1.5))
+    assert [e.state for e in both].count("irrational") == 0
+    assert max(e.p_irrational for e in both) < 0.5
+    # B, not unknown, from the first metres up the side aisle on: the long way fits B alone
+    up = [e for e in both if e.t > 2.0]
+    assert up and all(e.state == "B" for e in up)
+    # the route weights are the estimator's own belief, not shared with spawned estimators
+    assert est._route and not est.spawn()._route
+
+
+def test_squeezing_past_is_still_rational_and_settles_on_the_goal(graph):
+    _, plain = states(graph, SHORT_WAY, Params(wide_berth=None))
+    _, both = states(graph, SHORT_WAY, Params(wide_berth=1.5))
+    assert all(e.state != "irrational" for e in both)
+    assert both[-1].state == plain[-1].state == "B"
+    # the second way costs the squeeze little: B's probability at the end within 0.1
+    assert both[-1].p_goals[0] > plain[-1].p_goals[0] - 0.1
+
+
+def test_where_the_two_ways_agree_nothing_changes(graph):
+    # no robot on the ring; on an open hall (the block taken out), a robot that leaves 3.5 m
+    # beside it either way
+    grid = ring()
+    hall = am.build_graph(OccupancyGrid(free=np.pad(np.ones((grid.shape[0] - 2, grid.shape[1] - 2), bool), 1),
+                                        resolution=RES, origin=grid.origin, source="hall"), [GOAL, am.Goal("S", *START)],
+                          node_spacing=1.0)
+    for g, robots in ((graph, []), (hall, [[10.0, 4.5]])):
+        wide = am.PathDistances(g, robot_radius=1.0, worker_width=1.5)
+        wide.update(robots)
+        assert not wide.blocked.any()
+        a = Estimator(g, Params(wide_berth=None)).run(LONG_WAY, robots=robots)
+        b = Estimator(g, Params(wide_berth=1.5)).run(LONG_WAY, robots=robots)
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            assert x.state == y.state
+            np.testing.assert_array_equal(x.p_goals, y.p_goals)
+            assert (x.p_unknown, x.p_irrational) == (y.p_unknown, y.p_irrational)
+
+
+def test_the_step_by_step_path_gives_the_same_estimates(graph, monkeypatch):
+    fused = Estimator(graph, Params(wide_berth=1.5)).run(LONG_WAY[::3], robots=[ROBOT])
+    monkeypatch.setattr(Estimator, "_fused", False)
+    slow = Estimator(graph, Params(wide_berth=1.5)).run(LONG_WAY[::3], robots=[ROBOT])
+    assert [e.state for e in fused] == [e.state for e in slow]
+    np.testing.assert_allclose([e.p_goals for e in fused], [e.p_goals for e in slow], atol=1e-6)
+
+
+def test_mixing_stays_between_the_two_ways_and_follows_the_one_that_fits():
+    est = Estimator.__new__(Estimator)
+    est.params = Params(wide_berth=1.5)
+    est._route = {}
+    usual, cautious = np.array([-1.0, 0.5]), np.array([0.8, 0.5])
+    first = est._mix_routes(0.0, ("A", "B"), usual, cautious, 4.0)
+    assert usual[0] < first[0] < cautious[0]
+    assert first[1] == 0.5 and "B" not in est._route  # the ways agree for B: untouched
+    mixed = [est._mix_routes(0.2 * k, ("A", "B"), usual, cautious, 4.0)[0] for k in range(1, 6)]
+    assert mixed[0] > first[0] and all(np.diff(mixed) >= 0) and cautious[0] - mixed[-1] < 1e-3  # the cautious way fits: it takes over
+    # forgotten at alpha: after a long pause the weights are even again
+    later = est._mix_routes(60.0, ("A", "B"), usual, cautious, 4.0)[0]
+    assert later == pytest.approx(first[0], abs=1e-9)
+
+
+def test_the_default_keeps_a_wide_berth_and_the_paper_one_way(graph):
+    assert Params().wide_berth == 1.5
+    assert Estimator(graph, Params())._dist_wide is not None
+    for name in ("paper", "paper-euclidean", "geodesic"):
+        assert Estimator(graph, Params.preset(name))._dist_wide is None  # their distances have no use for it
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf")])
+def test_a_bad_wide_berth_is_refused_in_one_line(bad):
+    with pytest.raises(ParameterError, match="wide_berth") as exc:
+        Params(wide_berth=bad)
+    assert "\n" not in str(exc.value)
+
+
+def test_wide_berth_reads_from_yaml(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("wide_berth: 2\n")
+    assert Params.from_yaml(f).wide_berth == 2.0
+    f.write_text("wide_berth: null\n")
+    assert Params.from_yaml(f).wide_berth is None
