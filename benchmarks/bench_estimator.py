@@ -147,12 +147,15 @@ def run() -> list[dict]:
     xmin, xmax, ymin, ymax = grid.extent
     goals = [am.Goal("G0", 2.0, 2.0), am.Goal("G1", 98.0, 58.0), am.Goal("G2", 50.0, 2.0), am.Goal("G3", 2.0, 58.0), am.Goal("G4", 52.0, 30.5)]
     rows: list[dict] = []
-    rng = np.random.default_rng(7)
     poses = _walk([(2.0, 2.0), (2.0, 30.5), (60.0, 30.5), (60.0, 2.0)])
-    for preset in ("default", "paper"):
-        params = Params.preset(preset)
+    # the default, the default with one way round the robots (no cautious worker's way: the
+    # ratio is what the second way costs, same run), and the paper's model
+    variants = [("default", Params.preset("default")), ("default, one way round the robots (wide_berth None)",
+                Params.preset("default").replace(wide_berth=None)), ("paper", Params.preset("paper"))]
+    medians: dict[str, float] = {}
+    for preset, params in variants:
         g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
-        frames = _robot_frames(g, 24, len(poses), rng)
+        frames = _robot_frames(g, 24, len(poses), np.random.default_rng(7))  # the same robots for every variant on this graph
         t0 = time.perf_counter()
         Estimator(g, params)  # the one-off work per graph: visibility rasters, walking and path distances
         setup = time.perf_counter() - t0
@@ -170,6 +173,7 @@ def run() -> list[dict]:
             passes.append(np.array(times[1:]))
         times = np.concatenate(passes)
         walks = ", ".join(f"{np.median(t) * 1e3:.3g}" for t in passes)
+        medians[preset] = float(np.median(times))
         rows.append({"section": SECTION, "case": f"preset {preset} ({g.n_nodes} nodes)", "metric": "update time",
                      "median": float(np.median(times)) * 1e3, "p99": float(np.percentile(times, 99)) * 1e3, "unit": "ms",
                      "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est.distances.recomputations} distance "
@@ -182,6 +186,11 @@ def run() -> list[dict]:
         if preset == "default":
             rows += _profile(g, params, poses, frames)
             rows += _history()
+    one_way = "default, one way round the robots (wide_berth None)"
+    for r in rows:
+        if r["case"].startswith("preset default (") and r["metric"] == "update time":
+            r["ratio"] = medians["default"] / medians[one_way]
+            r["note"] += "; ratio column: this median / the one-way variant's, same run and robots"
     return rows
 
 
