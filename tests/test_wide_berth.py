@@ -76,8 +76,21 @@ def test_a_cautious_worker_walking_the_long_way_round_is_rational(graph):
     # B, not unknown, from the first metres up the side aisle on: the long way fits B alone
     up = [e for e in both if e.t > 2.0]
     assert up and all(e.state == "B" for e in up)
-    # the route weights are the estimator's own belief, not shared with spawned estimators
-    assert est._route and not est.spawn()._route
+    assert set(est._route) == {"B", "S"}  # the two ways differed for both goals, and were weighed
+
+
+def test_spawned_estimators_share_the_second_way_and_keep_their_own_weights(graph):
+    est = Estimator(graph, Params())
+    est.run(LONG_WAY[:60], robots=[ROBOT])
+    weights = dict(est._route)
+    assert weights
+    other = est.spawn()
+    assert other._dist_wide is est._dist_wide  # the cuts are floorplan work, shared
+    cut_before = est._dist_wide.blocked.copy()
+    other.update_robots([[10.0, 8.0]])  # the robot drives to the top aisle: both estimators see it
+    assert est._dist_wide.blocked.any() and not np.array_equal(est._dist_wide.blocked, cut_before)
+    other.run(SHORT_WAY)
+    assert est._route == weights  # the route weights are each estimator's own belief
 
 
 def test_squeezing_past_is_still_rational_and_settles_on_the_goal(graph):
@@ -107,14 +120,25 @@ def test_where_the_two_ways_agree_nothing_changes(graph):
             assert x.state == y.state
             np.testing.assert_array_equal(x.p_goals, y.p_goals)
             assert (x.p_unknown, x.p_irrational) == (y.p_unknown, y.p_irrational)
+    # and as the code before the second way (abcf53d) gave them on the hall (equal to the last
+    # bit on the machine they were taken on; 1e-12 leaves room for another numpy's rounding)
+    assert len(b) == 121
+    np.testing.assert_allclose(b[-1].p_goals, [0.9471102098385489, 0.00019688974039130803], rtol=1e-12)
+    assert b[-1].p_unknown == pytest.approx(0.05251072871917401, rel=1e-12)
+    assert sum(e.p_goals[0] for e in b) == pytest.approx(80.8648404321869, rel=1e-12)
 
 
 def test_the_step_by_step_path_gives_the_same_estimates(graph, monkeypatch):
-    fused = Estimator(graph, Params(wide_berth=1.5)).run(LONG_WAY[::3], robots=[ROBOT])
+    fast_est = Estimator(graph, Params(wide_berth=1.5))
+    fused = fast_est.run(LONG_WAY[::3], robots=[ROBOT])
+    one_way = Estimator(graph, Params(wide_berth=None)).run(LONG_WAY[::3], robots=[ROBOT])
     monkeypatch.setattr(Estimator, "_fused", False)
-    slow = Estimator(graph, Params(wide_berth=1.5)).run(LONG_WAY[::3], robots=[ROBOT])
+    slow_est = Estimator(graph, Params(wide_berth=1.5))
+    slow = slow_est.run(LONG_WAY[::3], robots=[ROBOT])
+    assert fast_est._route and slow_est._route  # the second way was used on both paths
     assert [e.state for e in fused] == [e.state for e in slow]
     np.testing.assert_allclose([e.p_goals for e in fused], [e.p_goals for e in slow], atol=1e-6)
+    assert max(abs(a.p_irrational - b.p_irrational) for a, b in zip(fused, one_way)) > 0.5  # and it mattered
 
 
 def test_mixing_stays_between_the_two_ways_and_follows_the_one_that_fits():
@@ -122,10 +146,14 @@ def test_mixing_stays_between_the_two_ways_and_follows_the_one_that_fits():
     est.params = Params(wide_berth=1.5)
     est._route = {}
     usual, cautious = np.array([-1.0, 0.5]), np.array([0.8, 0.5])
+    est.updates = 0
     first = est._mix_routes(0.0, ("A", "B"), usual, cautious, 4.0)
-    assert usual[0] < first[0] < cautious[0]
+    # even odds: the mixture of the two likelihoods of 4 direction samples
+    assert first[0] == pytest.approx(np.logaddexp(np.log(0.5) - 4.0, np.log(0.5) + 3.2) / 4.0, abs=1e-12)
+    assert est._route["A"][0] == pytest.approx(4.0 * 1.8)  # log-odds of the cautious way: + scale (wide - usual)
     assert first[1] == 0.5 and "B" not in est._route  # the ways agree for B: untouched
     mixed = [est._mix_routes(0.2 * k, ("A", "B"), usual, cautious, 4.0)[0] for k in range(1, 6)]
+    assert est._route["A"][0] == 8.0  # capped: either way can come back
     assert mixed[0] > first[0] and all(np.diff(mixed) >= 0) and cautious[0] - mixed[-1] < 1e-3  # the cautious way fits: it takes over
     # forgotten at alpha: after a long pause the weights are even again
     later = est._mix_routes(60.0, ("A", "B"), usual, cautious, 4.0)[0]
@@ -137,6 +165,26 @@ def test_the_default_keeps_a_wide_berth_and_the_paper_one_way(graph):
     assert Estimator(graph, Params())._dist_wide is not None
     for name in ("paper", "paper-euclidean", "geodesic"):
         assert Estimator(graph, Params.preset(name))._dist_wide is None  # their distances have no use for it
+    for p in (Params(distance="geodesic"), Params(emission="paper"),
+              Params(worker_width=None),  # the paper's rule cuts every edge a disc meets: no berth is wider
+              Params(worker_width=1.5), Params(worker_width=2.0)):  # a berth no wider than the usual way's
+        assert Estimator(graph, p)._dist_wide is None
+
+
+def test_a_goal_added_after_the_robots_gets_the_second_way_cut_too(graph):
+    est = Estimator(graph, Params())
+    est.update(0.0, *START, robots=[ROBOT])
+    est.add_goal(am.Goal("M", 10.0, 7.5))
+    assert est._dist_wide is not None and est._dist_wide.blocked.any() and not est._dist.blocked.any()
+    assert est._dist_wide.matrix.shape[1] == 3
+
+
+def test_removing_a_goal_drops_its_route_weights(graph):
+    est = Estimator(graph, Params())
+    est.run(LONG_WAY[:60], robots=[ROBOT])
+    assert "B" in est._route
+    est.remove_goal("B")
+    assert "B" not in est._route
 
 
 @pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf")])

@@ -29,7 +29,7 @@ _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
 _ROUTE_CAP = 8.0  # nats: the most one way round the robots can lead the other (so either can come back)
 # what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
-# robots' cuts, _dist and _robot_box, which every estimator sharing them then sees)
+# robots' cuts, _dist, _dist_wide and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
     {"params", "_circle", "_headings", "graph", "_dist", "_dist_wide", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
      "_node_buckets", "_fields", "_node_field", "_field_views", "_field_cache", "_scheduled"}
@@ -195,6 +195,7 @@ class Estimator:
         """Continue ``state`` (a :meth:`_belief_state` of an estimator whose graph had the goals
         ``old_goals``) on this graph: goals this graph lacks are removed, goals it added are added."""
         self.__dict__.update(state)
+        self._route.clear()  # the ways round the robots were weighed for the old goals' places: start afresh
         hmm = self._hmm
         if hmm is None:
             return
@@ -217,8 +218,8 @@ class Estimator:
         self._vf: dict[str, float] = {}
         self._window: deque[tuple[float, dict[str, float]]] = deque()
         # per goal, where the cautious worker's way round the robots differs from the other:
-        # log-odds of the cautious way given the walk so far, and when it was last updated
-        self._route: dict[str, tuple[float, float]] = {}
+        # log-odds of the cautious way given the walk so far, and when (t, updates) it was last updated
+        self._route: dict[str, tuple[float, float, int]] = {}
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
@@ -226,10 +227,9 @@ class Estimator:
         self.graph = graph
         self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
         # a cautious worker's way round the robots (Params.wide_berth): cut where less than the
-        # wide berth is left beside a robot; None: one way only
-        p = self.params
-        berth = p.wide_berth if p.distance == "field" and p.emission == "rational" else None
-        self._dist_wide = None if berth is None else PathDistances(graph, p.robot_radius, worker_width=berth)
+        # wide berth is left beside a robot; None: one way only (also where the berth would not
+        # be wider than the usual way's, or the paper's rule already cuts every edge a disc meets)
+        self._dist_wide = PathDistances(graph, self.params.robot_radius, worker_width=self.params.wide_berth) if self._cautious() else None
         # the robots the distances were cut for: one box, shared with spawned estimators as the
         # distances are (a new graph, for a goal added live, takes the positions along)
         self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
@@ -339,6 +339,15 @@ class Estimator:
         hmm = self._ensure_hmm(None)
         hmm.remove_goal(goal_id)
         self._vf.pop(goal_id, None)
+        self._route.pop(goal_id, None)
+
+    def _cautious(self) -> bool:
+        """Whether this estimator keeps the cautious worker's second way (``Params.wide_berth``)."""
+        p = self.params
+        return (
+            p.wide_berth is not None and p.worker_width is not None and p.wide_berth > p.worker_width
+            and p.distance == "field" and p.emission == "rational"
+        )
 
     def _ensure_hmm(self, t: float | None) -> IntentionHMM:
         if self._hmm is None:
@@ -775,7 +784,13 @@ class Estimator:
         """Each goal's evidence (per direction sample) averaged over the two ways round the
         robots, the usual one (``sample``) and the cautious worker's (``wide``), weighted by how
         well each has fitted this walk so far (a worker keeps to the way they chose); goals whose
-        two ways agree here keep ``sample`` exactly. See ``Params.wide_berth``."""
+        two ways give the same evidence here keep ``sample`` exactly. See ``Params.wide_berth``.
+
+        The weights are the posterior of a route chosen once, from even odds: the log-odds
+        ``o`` of the cautious way gain ``scale · (wide − sample)`` per update. They are
+        forgotten as the goal states are (shrunk by ``e^(−α dt)``, or ``1 − α`` per update with
+        ``rates='update'``), which tempers old evidence rather than modelling a switch of way,
+        and kept within ±8 nats so that either way can come back."""
         p = self.params
         out = sample.copy()
         if scale <= 0:
@@ -784,12 +799,15 @@ class Estimator:
             a, b = float(sample[j]), float(wide[j])
             if a == b:
                 continue
-            odds, t_was = self._route.get(gid, (0.0, t))
-            odds *= math.exp(-p.alpha * max(t - t_was, 0.0))  # forgotten as the goal states forget (α)
+            odds, t_was, n_was = self._route.get(gid, (0.0, t, self.updates))
+            if p.rates == "second":
+                odds *= math.exp(-p.alpha * max(t - t_was, 0.0))
+            else:
+                odds *= (1.0 - p.alpha) ** (self.updates - n_was)
             log_w = -np.logaddexp(0.0, -odds)  # log of the cautious way's weight, sigmoid(odds)
             log_u = -np.logaddexp(0.0, odds)
             out[j] = float(np.logaddexp(log_u + scale * a, log_w + scale * b)) / scale
-            self._route[gid] = (min(max(odds + scale * (b - a), -_ROUTE_CAP), _ROUTE_CAP), t)
+            self._route[gid] = (min(max(odds + scale * (b - a), -_ROUTE_CAP), _ROUTE_CAP), t, self.updates)
         return out
 
     def _estimate(self, t: float, v: NDArray[np.float64]) -> Estimate:

@@ -103,10 +103,11 @@ class Params:
         A second, cautious way round the robots ('field' distance, 'rational' emission): a
         worker who keeps this much free width beside a robot, metres, and takes the long
         way where less is left (a robot carrying a rack is no thing to squeeze past). Where
-        the two ways differ, each goal's evidence is the average of the move's likelihood
-        on either way, weighted by how well each has fitted the walk so far (the route is
-        a choice the worker keeps, forgotten at ``alpha`` as the goal states are); where
-        they agree nothing changes. 1.5 (the default) took one of the two false alarms
+        the two ways cut different edges, each goal's evidence is the average of the move's
+        likelihood on either way, weighted by how well each has fitted the walk so far (the
+        route is a choice the worker keeps, forgotten at ``alpha`` as the goal states are);
+        where they cut the same edges nothing changes. Used only when wider than
+        ``worker_width`` (with ``worker_width`` None every edge a disc meets is cut already). 1.5 (the default) took one of the two false alarms
         of the twin's training legs away and changed nothing on the JuPedSim training walks,
         whose agents squeeze past (``benchmarks/eval/selection.md``, 18 Dec). None: one way,
         ``worker_width``'s.
