@@ -148,10 +148,10 @@ def run() -> list[dict]:
     goals = [am.Goal("G0", 2.0, 2.0), am.Goal("G1", 98.0, 58.0), am.Goal("G2", 50.0, 2.0), am.Goal("G3", 2.0, 58.0), am.Goal("G4", 52.0, 30.5)]
     rows: list[dict] = []
     poses = _walk([(2.0, 2.0), (2.0, 30.5), (60.0, 30.5), (60.0, 2.0)])
-    # the default, the default with one way round the robots (no cautious worker's way: the
-    # ratio is what the second way costs, same run), and the paper's model
-    variants = [("default", Params.preset("default")), ("default, one way round the robots (wide_berth None)",
-                Params.preset("default").replace(wide_berth=None)), ("paper", Params.preset("paper"))]
+    # the default, the default with a cautious worker's second way round the robots (the ratio
+    # is what the second way costs, same run and robots), and the paper's model
+    variants = [("default", Params.preset("default")), ("default with the cautious way (wide_berth 1.5)",
+                Params.preset("default").replace(wide_berth=1.5)), ("paper", Params.preset("paper"))]
     medians: dict[str, float] = {}
     for preset, params in variants:
         g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
@@ -186,11 +186,11 @@ def run() -> list[dict]:
         if preset == "default":
             rows += _profile(g, params, poses, frames)
             rows += _history()
-    one_way = "default, one way round the robots (wide_berth None)"
+    cautious = "default with the cautious way (wide_berth 1.5)"
     for r in rows:
-        if r["case"].startswith("preset default (") and r["metric"] == "update time":
-            r["ratio"] = medians["default"] / medians[one_way]
-            r["note"] += "; ratio column: this median / the one-way variant's, same run and robots"
+        if r["case"].startswith(f"preset {cautious} (") and r["metric"] == "update time":
+            r["ratio"] = medians[cautious] / medians["default"]
+            r["note"] += "; ratio column: this median / the default's, same run and robots"
     return rows
 
 

@@ -80,7 +80,7 @@ def test_a_cautious_worker_walking_the_long_way_round_is_rational(graph):
 
 
 def test_spawned_estimators_share_the_second_way_and_keep_their_own_weights(graph):
-    est = Estimator(graph, Params())
+    est = Estimator(graph, Params(wide_berth=1.5))
     est.run(LONG_WAY[:60], robots=[ROBOT])
     weights = dict(est._route)
     assert weights
@@ -160,19 +160,19 @@ def test_mixing_stays_between_the_two_ways_and_follows_the_one_that_fits():
     assert later == pytest.approx(first[0], abs=1e-9)
 
 
-def test_the_default_keeps_a_wide_berth_and_the_paper_one_way(graph):
-    assert Params().wide_berth == 1.5
-    assert Estimator(graph, Params())._dist_wide is not None
+def test_the_second_way_is_an_option_kept_only_where_it_can_differ(graph):
+    assert Params().wide_berth is None and Estimator(graph, Params())._dist_wide is None  # off by default
+    assert Estimator(graph, Params(wide_berth=1.5))._dist_wide is not None
     for name in ("paper", "paper-euclidean", "geodesic"):
-        assert Estimator(graph, Params.preset(name))._dist_wide is None  # their distances have no use for it
+        assert Estimator(graph, Params.preset(name).replace(wide_berth=1.5))._dist_wide is None  # their distances have no use for it
     for p in (Params(distance="geodesic"), Params(emission="paper"),
               Params(worker_width=None),  # the paper's rule cuts every edge a disc meets: no berth is wider
               Params(worker_width=1.5), Params(worker_width=2.0)):  # a berth no wider than the usual way's
-        assert Estimator(graph, p)._dist_wide is None
+        assert Estimator(graph, p.replace(wide_berth=1.5))._dist_wide is None
 
 
 def test_a_goal_added_after_the_robots_gets_the_second_way_cut_too(graph):
-    est = Estimator(graph, Params())
+    est = Estimator(graph, Params(wide_berth=1.5))
     est.update(0.0, *START, robots=[ROBOT])
     est.add_goal(am.Goal("M", 10.0, 7.5))
     assert est._dist_wide is not None and est._dist_wide.blocked.any() and not est._dist.blocked.any()
@@ -180,7 +180,7 @@ def test_a_goal_added_after_the_robots_gets_the_second_way_cut_too(graph):
 
 
 def test_removing_a_goal_drops_its_route_weights(graph):
-    est = Estimator(graph, Params())
+    est = Estimator(graph, Params(wide_berth=1.5))
     est.run(LONG_WAY[:60], robots=[ROBOT])
     assert "B" in est._route
     est.remove_goal("B")

@@ -107,10 +107,11 @@ class Params:
         likelihood on either way, weighted by how well each has fitted the walk so far (the
         route is a choice the worker keeps, forgotten at ``alpha`` as the goal states are);
         where they cut the same edges nothing changes. Used only when wider than
-        ``worker_width`` (with ``worker_width`` None every edge a disc meets is cut already). 1.5 (the default) took one of the two false alarms
+        ``worker_width`` (with ``worker_width`` None every edge a disc meets is cut already).
+        None (the default): one way, ``worker_width``'s. 1.5 took one of the two false alarms
         of the twin's training legs away and changed nothing on the JuPedSim training walks,
-        whose agents squeeze past (``benchmarks/eval/selection.md``, 18 Dec). None: one way,
-        ``worker_width``'s.
+        whose agents squeeze past; held out it changed nothing distinguishable, and it cost
+        the live service 40 % of its workers (``benchmarks/eval/selection.md``, 18 Dec).
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None
@@ -187,7 +188,7 @@ class Params:
     arrival_rate: float = 3.0
     body_radius: float = 0.0
     worker_width: float | None = 0.6
-    wide_berth: float | None = 1.5
+    wide_berth: float | None = None
     use_heading: bool = True
     node_spacing: float | None = 1.0
     robot_radius: float = 1.0
