@@ -6,7 +6,7 @@ import numpy as np
 
 import aislemind as am
 from aislemind.graph import Goal
-from aislemind.maps import Layout
+from aislemind.maps import Layout, OccupancyGrid
 
 RES = 0.1
 
@@ -55,6 +55,16 @@ def loop_layout() -> Layout:
 
 
 LOOP_GOALS = (Goal("G1", 11.0, 11.0), Goal("G2", 23.0, 11.0))
+
+
+def aisle_ring(height: float, block_y: tuple[float, float], res: float = 0.05) -> OccupancyGrid:
+    """Free 20 m x ``height`` m, walled round, with a rack block at x 3..17 m, y ``block_y``:
+    aisles all round it (bottom ``block_y[0]`` wide, top ``height - block_y[1]``, sides 3 m)."""
+    rows, cols = round(height / res), round(20.0 / res)
+    free = np.zeros((rows + 2, cols + 2), dtype=bool)
+    free[1:-1, 1:-1] = True
+    free[round(block_y[0] / res) + 1 : round(block_y[1] / res) + 1, round(3.0 / res) + 1 : round(17.0 / res) + 1] = False
+    return OccupancyGrid(free=free, resolution=res, origin=(-res, -res, 0.0), source=f"ring {height:g} m")
 
 
 def walk(points, speed: float = 1.4, rate: float = 10.0, t0: float = 0.0, noise: float = 0.0, seed: int = 0):

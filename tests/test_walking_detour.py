@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import aislemind as am
+from _worlds import aisle_ring
 from aislemind.graph import field_sample, walking_distance_fields
 from aislemind.maps import OccupancyGrid
 
@@ -20,12 +21,8 @@ ROBOT = np.array([10.0, 1.0])
 
 
 def ring() -> OccupancyGrid:
-    """Free 20 m x 8 m, walled round, a block at x 3..17, y 2..6: aisles 2 m wide all round."""
-    rows, cols = round(8.0 / RES), round(20.0 / RES)
-    free = np.zeros((rows + 2, cols + 2), dtype=bool)
-    free[1:-1, 1:-1] = True
-    free[round(2.0 / RES) + 1 : round(6.0 / RES) + 1, round(3.0 / RES) + 1 : round(17.0 / RES) + 1] = False
-    return OccupancyGrid(free=free, resolution=RES, origin=(-RES, -RES, 0.0), source="ring")
+    """Free 20 m x 8 m, walled round, a block at x 3..17, y 2..6: aisles 2 m wide top and bottom."""
+    return aisle_ring(8.0, (2.0, 6.0), RES)
 
 
 def ring_setup():

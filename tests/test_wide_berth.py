@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import aislemind as am
+from _worlds import aisle_ring
 from aislemind import ParameterError
 from aislemind.estimation import Estimator, Params
 from aislemind.maps import OccupancyGrid
@@ -24,11 +25,7 @@ GOAL = am.Goal("B", 18.8, 1.5)
 
 def ring() -> OccupancyGrid:
     """Free 20 m x 9 m, walled round, a block at x 3..17, y 3..6: aisles 3 m wide all round."""
-    rows, cols = round(9.0 / RES), round(20.0 / RES)
-    free = np.zeros((rows + 2, cols + 2), dtype=bool)
-    free[1:-1, 1:-1] = True
-    free[round(3.0 / RES) + 1 : round(6.0 / RES) + 1, round(3.0 / RES) + 1 : round(17.0 / RES) + 1] = False
-    return OccupancyGrid(free=free, resolution=RES, origin=(-RES, -RES, 0.0), source="ring-3m")
+    return aisle_ring(9.0, (3.0, 6.0), RES)
 
 
 @pytest.fixture(scope="module")
