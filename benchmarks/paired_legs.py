@@ -3,7 +3,8 @@
 Legs are matched by data set and source, and kept only where label and duration agree (a
 changed generator can give a seed another walk). Prints, per data set, the mean top-1 at 25 / 50 / 75 / 90 % in each file and the difference
 (second minus first) with its 95 % paired bootstrap interval (``paired_bootstrap``: 2000
-resamples of the legs, seed 0) and its verdict.
+resamples of the legs, seed 0) and its verdict; then, the same way, the false irrational
+alarms per leg (with their totals) and the true and wrong goal's shares of the second halves.
 
 Usage::
 
@@ -46,9 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.method}: {args.after} minus {args.before}, legs both hold")
     print("| data set | legs | fraction | before | after | after minus before |")
     print("|---|---:|---:|---:|---:|---|")
+    paired = {}
     for ds in dict.fromkeys(k[0] for k in after):
         # the same leg: same source, label and duration (a generator change can give a seed another walk)
-        keys = [
+        paired[ds] = keys = [
             k for k in after
             if k[0] == ds and k in before and all(before[k][c] == after[k][c] for c in ("label", "duration_s"))
         ]
@@ -57,7 +59,26 @@ def main(argv: list[str] | None = None) -> int:
             y = np.array([float(after[k][f"acc@{f}"]) for k in keys])
             d, lo, hi = paired_bootstrap(y, x)
             print(f"| {ds} | {len(keys)} | {f} % | {x.mean():.2f} | {y.mean():.2f} | {d:+.2f} [{lo:+.2f}, {hi:+.2f}] {verdict(lo, hi)} |")
+    print()
+    print("| data set | legs | per leg | before | after | after minus before |")
+    print("|---|---:|---|---:|---:|---|")
+    measures = (("false alarms", "alarms"), ("true goal, 2nd half", "late_commit_true"), ("wrong goal, 2nd half", "late_commit_wrong"))
+    for ds, keys in paired.items():
+        for name, col in measures:
+            x = np.array([_number(before[k][col]) for k in keys])
+            y = np.array([_number(after[k][col]) for k in keys])
+            if np.isnan(x).all() and np.isnan(y).all():
+                continue  # a method without that measure
+            d, lo, hi = paired_bootstrap(y, x)
+            total = f" (in all {np.nansum(x):.0f} / {np.nansum(y):.0f})" if col == "alarms" else ""
+            print(f"| {ds} | {len(keys)} | {name}{total} | {np.nanmean(x):.3f} | {np.nanmean(y):.3f} | "
+                  f"{d:+.3f} [{lo:+.3f}, {hi:+.3f}] {verdict(lo, hi)} |")
     return 0
+
+
+def _number(text: str) -> float:
+    """A legs.csv cell as a float (empty: NaN)."""
+    return float(text) if text.strip() else float("nan")
 
 
 if __name__ == "__main__":
