@@ -152,10 +152,14 @@ def run() -> list[dict]:
     # is what the second way costs, same run and robots), and the paper's model
     variants = [("default", Params.preset("default")), ("default with the cautious way (wide_berth 1.5)",
                 Params.preset("default").replace(wide_berth=1.5)), ("paper", Params.preset("paper"))]
+    cautious = variants[1][0]
     medians: dict[str, float] = {}
+    worlds: dict[float | None, tuple] = {}  # node spacing -> graph and robot frames, the same for every variant on it
     for preset, params in variants:
-        g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
-        frames = _robot_frames(g, 24, len(poses), np.random.default_rng(7))  # the same robots for every variant on this graph
+        if params.node_spacing not in worlds:
+            g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
+            worlds[params.node_spacing] = (g, _robot_frames(g, 24, len(poses), np.random.default_rng(7)))
+        g, frames = worlds[params.node_spacing]
         t0 = time.perf_counter()
         Estimator(g, params)  # the one-off work per graph: visibility rasters, walking and path distances
         setup = time.perf_counter() - t0
@@ -179,6 +183,9 @@ def run() -> list[dict]:
                      "note": f"3 walks of {len(passes[0])} poses at 10 Hz ({est.updates} updates, {est.distances.recomputations} distance "
                              f"recomputations each); medians per walk {walks} ms; the calls that update: median "
                              f"{np.median(full) * 1e3:.3g} ms, p99 {np.percentile(full, 99) * 1e3:.3g} ms; target <= 0.5 ms median (default)"})
+        if preset == cautious:
+            rows[-1]["ratio"] = medians[cautious] / medians["default"]
+            rows[-1]["note"] += "; ratio column: this median / the default's, same run and robots"
         rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",
                      "median": setup, "unit": "s",
                      "note": "default: walking distance fields (5 goals, fast marching at 5 cm) and path distances; "
@@ -186,11 +193,6 @@ def run() -> list[dict]:
         if preset == "default":
             rows += _profile(g, params, poses, frames)
             rows += _history()
-    cautious = "default with the cautious way (wide_berth 1.5)"
-    for r in rows:
-        if r["case"].startswith(f"preset {cautious} (") and r["metric"] == "update time":
-            r["ratio"] = medians[cautious] / medians["default"]
-            r["note"] += "; ratio column: this median / the default's, same run and robots"
     return rows
 
 

@@ -18,8 +18,9 @@ import argparse
 import functools
 
 import numpy as np
+from _overrides import default_with
 
-from aislemind.estimation import PRESETS, Estimator
+from aislemind.estimation import Estimator
 from aislemind.evaluation import evaluate_suite, jupedsim_legs
 from aislemind.evaluation._baselines import CostDifference, ProgressRule
 from aislemind.evaluation._suite import SUITE_WORLDS, TUNED_BASELINES
@@ -33,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of the default (repeatable)")
     ap.add_argument("--default-only", action="store_true", help="score only the default (with --param: the variant)")
     args = ap.parse_args(argv)
-    params = PRESETS["default"].replace(**{k: float(v) for k, v in (a.split("=", 1) for a in args.param)})
+    params = default_with(args.param)
     legs = [leg for w in SUITE_WORLDS for leg in jupedsim_legs(w, range(20), behaviours=("blocked",))]
     legs += [leg for w in SUITE_WORLDS for leg in jupedsim_legs(w, range(4), behaviours=("plain", "change-of-mind", "detour"))]
     label = "aislemind (default" + "".join(f", {a}" for a in args.param) + ")"

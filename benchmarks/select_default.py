@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _overrides import overrides
 
 from aislemind.estimation import PRESETS, Estimator
 from aislemind.evaluation import evaluate_legs, evaluate_suite, suite_legs, thor_setup
@@ -197,21 +198,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _value(text: str) -> object:
-    """A ``--param`` value: true / false / null, a number when it reads as one, else the text."""
-    words = {"true": True, "false": False, "null": None, "none": None}
-    if text.lower() in words:
-        return words[text.lower()]
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
 def score_current(args) -> int:
     """Score the current default preset (with any ``--param`` overrides) on the training data:
     one row of the selection table."""
-    over = {k: _value(v) for k, v in (a.split("=", 1) for a in args.param)}
+    over = overrides(args.param)
     p = PRESETS["default"].replace(**over)
     fac = functools.partial(Estimator, params=p)
     t_legs, graph_for, _, _ = thor_setup(args.thor)

@@ -15,7 +15,9 @@ from __future__ import annotations
 import argparse
 import collections
 
-from aislemind.estimation import PRESETS, Estimator
+from _overrides import default_with
+
+from aislemind.estimation import Estimator
 from aislemind.evaluation import thor_setup
 
 
@@ -25,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--walk", help="print this walk's estimates (a source such as thor:12048)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of the default (repeatable)")
     args = ap.parse_args(argv)
-    params = PRESETS["default"].replace(**{k: float(v) for k, v in (a.split("=", 1) for a in args.param)})
+    params = default_with(args.param)
     legs, graph_for, _, _ = thor_setup(args.thor)
     graph = graph_for(params.node_spacing)
     shares = collections.Counter()

@@ -512,13 +512,13 @@ class Estimator:
 
     def _field_distances(
         self, positions: NDArray[np.float64], headings: NDArray[np.float64], cols: NDArray[np.intp],
-        dist: PathDistances | None = None,
+        cut: PathDistances | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Walking distance (P, H, g) from the fields, plus what robots add: the graph detour
         where they block a way, and the way round a disc on the straight line to a goal in sight.
-        ``dist``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
+        ``cut``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
         p = self.params
-        dist = self._dist if dist is None else dist
+        cut = self._dist if cut is None else cut
         grid = self.graph.grid
         P, H = len(positions), len(headings)
         rc = grid.world_to_continuous(positions)
@@ -527,8 +527,8 @@ class Estimator:
         if not len(self._robots) or not len(cols):
             return np.broadcast_to(walk[:, None, :], (P, H, len(cols))), ok
         d = np.repeat(walk[:, None, :], H, axis=1)
-        if dist.blocked.any():
-            detour = self._robot_detour(positions, cols, walk, dist)
+        if cut.blocked.any():
+            detour = self._robot_detour(positions, cols, walk, cut)
             if detour is not None:
                 d += detour[:, None, :]
         _jit.round_discs(d, positions, self._goal_xy[cols], self._robots, p.robot_radius, walk)
@@ -602,11 +602,10 @@ class Estimator:
         hmm = self._ensure_hmm(None)
         cols = np.array([self._goal_col[g] for g in hmm.goal_ids], dtype=np.intp)
         r = float(np.hypot(*(xy - l_prev)))
-        fused = self._fused and self.params.distance == "field"
-        out = self._field_motion(xy, theta, l_prev, r, cols) if fused else None
+        out = self._field_motion(xy, theta, l_prev, r, cols) if self._fused and self.params.distance == "field" else None
+        fused = out is not None  # None also on a rotated grid: the step-by-step path
         positions = headings = None
         if out is None:
-            fused = False
             alts = self._alternatives(l_prev, r)
             positions = np.vstack([xy[None, :], alts])
             # the real pose with its own heading, the alternatives with the 8 headings:
@@ -624,7 +623,7 @@ class Estimator:
         if self.params.emission == "rational":
             d_wide = None
             wide = self._dist_wide
-            if wide is not None and self.params.distance == "field" and not np.array_equal(wide.blocked, self._dist.blocked):
+            if wide is not None and not np.array_equal(wide.blocked, self._dist.blocked):  # (kept for 'field' only)
                 # the cautious worker's way round the robots differs here: the same move's distances on it
                 if fused:
                     d_wide = self._field_motion(xy, theta, l_prev, r, cols, wide)[0]  # type: ignore[index]
@@ -640,22 +639,22 @@ class Estimator:
 
     def _field_motion(
         self, xy: NDArray[np.float64], theta: float, l_prev: NDArray[np.float64], r: float, cols: NDArray[np.intp],
-        dist: PathDistances | None = None,
+        cut: PathDistances | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.bool_]] | None:
         """``_alternatives``, ``_field_distances`` and the motion validation in one compiled call
         (:func:`_jit.field_motion`: the same operations); None on a rotated grid (the step-by-step path).
-        ``dist``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
+        ``cut``: the robot-cut distances to walk round the robots by (default: the estimator's)."""
         grid = self.graph.grid
         if grid.origin[2] != 0.0:
             return None
         p = self.params
-        dist = self._dist if dist is None else dist
+        cut = self._dist if cut is None else cut
         b = self._node_buckets
         ox, oy, _ = grid.origin
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
-            grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, dist.blocked,
-            dist.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
+            grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, cut.blocked,
+            cut.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
             b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 
