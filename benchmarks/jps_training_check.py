@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     label = "aislemind (default" + "".join(f", {a}" for a in args.param) + ")"
     methods = {
         label: functools.partial(Estimator, params=params),
-        "cost difference, walking distance": functools.partial(CostDifference, distance="field", beta=TUNED_BASELINES["field"]),
-        "rule: recent progress": functools.partial(ProgressRule, rule="recent", window=TUNED_BASELINES["recent_window"]),
+        "cost difference, walking distance": functools.partial(CostDifference, distance="field", beta=TUNED_BASELINES["field"], body_radius=params.body_radius),
+        "rule: recent progress": functools.partial(ProgressRule, rule="recent", window=TUNED_BASELINES["recent_window"], body_radius=params.body_radius),
     }
     if args.default_only:
         methods = {label: methods[label]}

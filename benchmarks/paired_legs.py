@@ -4,7 +4,9 @@ Legs are matched by data set and source, and kept only where label and duration 
 changed generator can give a seed another walk). Prints, per data set, the mean top-1 at 25 / 50 / 75 / 90 % in each file and the difference
 (second minus first) with its 95 % paired bootstrap interval (``paired_bootstrap``: 2000
 resamples of the legs, seed 0) and its verdict; then, the same way, the false irrational
-alarms per leg (with their totals) and the true and wrong goal's shares of the second halves.
+alarms per leg (with their totals) and the true and wrong goal's shares of the second halves,
+each verdict in that measure's own direction (*better* / *worse*: fewer alarms and less
+wrong-goal time are better).
 
 Usage::
 
@@ -19,7 +21,7 @@ import csv
 
 import numpy as np
 
-from aislemind.evaluation._stats import paired_bootstrap, verdict
+from aislemind.evaluation._stats import AHEAD, BEHIND, paired_bootstrap, verdict
 
 FR = ("25", "50", "75", "90")
 
@@ -62,9 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("| data set | legs | per leg | before | after | after minus before |")
     print("|---|---:|---|---:|---:|---|")
-    measures = (("false alarms", "alarms"), ("true goal, 2nd half", "late_commit_true"), ("wrong goal, 2nd half", "late_commit_wrong"))
+    # (name, column, whether more is better): the verdict says which way the change goes
+    measures = (("false alarms", "alarms", False), ("true goal, 2nd half", "late_commit_true", True), ("wrong goal, 2nd half", "late_commit_wrong", False))
     for ds, keys in paired.items():
-        for name, col in measures:
+        for name, col, more_is_better in measures:
             x = np.array([_number(before[k][col]) for k in keys])
             y = np.array([_number(after[k][col]) for k in keys])
             if np.isnan(x).all() and np.isnan(y).all():
@@ -72,8 +75,17 @@ def main(argv: list[str] | None = None) -> int:
             d, lo, hi = paired_bootstrap(y, x)
             total = f" (in all {np.nansum(x):.0f} / {np.nansum(y):.0f})" if col == "alarms" else ""
             print(f"| {ds} | {len(keys)} | {name}{total} | {np.nanmean(x):.3f} | {np.nanmean(y):.3f} | "
-                  f"{d:+.3f} [{lo:+.3f}, {hi:+.3f}] {verdict(lo, hi)} |")
+                  f"{d:+.3f} [{lo:+.3f}, {hi:+.3f}] {_better(lo, hi, more_is_better)} |")
     return 0
+
+
+def _better(lo: float, hi: float, more_is_better: bool) -> str:
+    """The verdict on a change whose interval is [lo, hi]: 'better' / 'worse' where it
+    excludes 0 (in the measure's own direction), else the usual 'not distinguishable'."""
+    v = verdict(lo, hi)
+    if v not in (AHEAD, BEHIND):
+        return v
+    return "better" if (v == AHEAD) == more_is_better else "worse"
 
 
 def _number(text: str) -> float:

@@ -20,6 +20,8 @@ Usage::
     .venv/bin/python benchmarks/select_default.py --thor ../shared/data/thor -o benchmarks/eval/selection.md
     .venv/bin/python benchmarks/select_default.py --what baselines --thor ../shared/data/thor -o benchmarks/eval/selection-baselines.md
     .venv/bin/python benchmarks/select_default.py --what current --thor ../shared/data/thor --param body_radius=0.25
+    .venv/bin/python benchmarks/select_default.py --what baselines --only "cost difference, walking distance" \
+        --param beta=0.125 --param body_radius=0.2 --thor ../shared/data/thor -o /tmp/cd-body.md
     .venv/bin/python benchmarks/select_default.py --what baselines --only "progress over the last seconds" \
         --only "share of the walking distance covered" --thor ../shared/data/thor -o benchmarks/eval/selection-rules.md
 """
@@ -97,11 +99,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--only", action="append", metavar="FAMILY", help="with --what baselines: tune only this family (repeatable)")
     ap.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="with --what current: score the default with this override (repeatable)"
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="with --what current: score the default with this override; with --what baselines: this value in place of "
+        "the parameter's grid, for the families that take it (repeatable)",
     )
     args = ap.parse_args(argv)
-    if args.param and args.what != "current":
-        ap.error("--param needs --what current")
+    if args.param and args.what == "default":
+        ap.error("--param needs --what current or --what baselines")
     if args.what == "baselines":
         return select_baselines(args, argv)
     if args.what == "current":
@@ -221,6 +228,7 @@ def score_current(args) -> int:
 
 
 def select_baselines(args, argv) -> int:
+    import inspect
     import itertools
 
     from aislemind.evaluation import _baselines
@@ -237,9 +245,17 @@ def select_baselines(args, argv) -> int:
         "|---|---|---:|---|---|",
     ]
     chosen = []
+    extra = overrides(args.param)
     for name, (cls, fixed, grid) in BASELINE_GRID.items():
         if args.only and name not in args.only:
             continue
+        # a --param takes its parameter out of the grid (it must be one the family takes)
+        takes = inspect.signature(getattr(_baselines, cls)).parameters
+        unknown = [k for k in extra if k not in takes]
+        if unknown:
+            raise SystemExit(f"--param {unknown[0]}: {cls} takes no such parameter")
+        fixed = {**fixed, **extra}
+        grid = {k: v for k, v in grid.items() if k not in extra}
         best = None
         for values in itertools.product(*grid.values()):
             kw = {**fixed, **dict(zip(grid, values))}

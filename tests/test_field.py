@@ -272,17 +272,82 @@ def test_the_estimator_and_the_walking_distance_baselines_take_the_body_radius()
     grid = OccupancyGrid(free, RES)
     g = am.build_graph(grid, [am.Goal("E", 9.0, 4.0), am.Goal("W", 1.0, 4.0)], node_spacing=1.0)
     here = np.array([3.0, 4.0])
-    point = Estimator(g)  # the default: a point walker, through the hole
-    assert PRESETS["default"].body_radius == 0.0
+    point = Estimator(g, PRESETS["default"].replace(body_radius=0.0))  # a point walker, through the hole
     assert point.walking_distance("E", here) == pytest.approx(6.0, rel=0.01)
-    body = Estimator(g, PRESETS["default"].replace(body_radius=0.25))
+    with pytest.warns(am.AislemindWarning, match="a gap narrower than 0.40 m"):  # the hole is the only way through
+        body = Estimator(g)  # the default has a body (0.2 m)
+    assert PRESETS["default"].body_radius == 0.2
     assert body.walking_distance("E", here) == np.inf and body.walking_distance("W", here) == pytest.approx(2.0, rel=0.02)
-    for rec in (CostDifference(g, distance="field", body_radius=0.25), ProgressRule(g, body_radius=0.25)):
+    with pytest.warns(am.AislemindWarning, match="a gap narrower than 0.40 m"):
+        recs = (CostDifference(g, distance="field", body_radius=0.2), ProgressRule(g, body_radius=0.2))
+    for rec in recs:
         assert np.array_equal(rec._fields[0], body.goal_field("E"))
     with pytest.raises(am.ParameterError, match="body_radius"):
         PRESETS["default"].replace(body_radius=-0.1)
     with pytest.raises(am.ParameterError, match="body_radius"):
         ProgressRule(g, body_radius=-0.1)
+
+
+def test_the_default_walks_to_a_door_not_through_a_hole_in_the_wall():
+    """A real map's wall with a one-cell hole (a SLAM speckle): two rooms joined by a 1.2 m door
+    at the top, goal E in the east room, W in the west. A worker walks from beside W up to
+    the door. The default walker has a body, so the hole is a wall and every step towards
+    the door is progress towards E: E is the state from 2 m on, never irrational. A point
+    walker (body_radius 0, the default until 18 Dec) takes the hole for the way to E, 3 m
+    away, so walking up to the door reads as walking away from both goals: irrational."""
+    import aislemind as am
+    from aislemind.estimation import PRESETS, Estimator
+
+    free = np.ones((160, 240), bool)  # 12 m x 8 m
+    free[:, 120] = False  # a wall a cell thick at x = 6 m
+    free[130:154, 120] = True  # the door, y 6.5 .. 7.7 m
+    free[20, 120] = True  # the hole, at (6.0, 1.0)
+    grid = OccupancyGrid(free, RES)
+    g = am.build_graph(grid, [am.Goal("E", 9.0, 1.0), am.Goal("W", 1.0, 1.0)], node_spacing=1.0)
+    way = np.array([(3.0, 1.0), (3.0, 4.0), (5.5, 7.1)])
+    poses, t = [], 0.0
+    for a, b in zip(way[:-1], way[1:]):
+        n = int(np.hypot(*(b - a)) / 0.12)
+        th = float(np.arctan2(*(b - a)[::-1]))
+        for s in np.arange(n) / n:
+            poses.append((t, *(a + (b - a) * s), th))
+            t += 0.1
+    default = Estimator(g).run(poses)
+    assert PRESETS["default"].body_radius > 0
+    assert len(default) > 20 and all(e.state != "irrational" for e in default)
+    assert all(e.state == "E" and e.probabilities["E"] > 0.5 for e in default if e.t >= 2.0 / 1.2)
+    point = Estimator(g, PRESETS["default"].replace(body_radius=0.0)).run(poses)
+    assert sum(e.state == "irrational" for e in point) > len(point) // 2
+
+
+def test_a_gap_the_body_cannot_pass_is_warned_about_where_a_point_could():
+    """Two rooms joined only by a slit 0.35 m wide: a walker with the default body (0.2 m)
+    cannot pass, a point can. The fields say so in one warning naming the gap's width and the
+    floor cut off; a door 1 m wide (and a hole a cell wide beside it) warns of nothing, nor
+    does the point walker."""
+    import warnings
+
+    import aislemind as am
+    from aislemind.estimation import PRESETS, Estimator
+
+    free = np.zeros((160, 240), bool)
+    free[:, :100] = True
+    free[:, 140:] = True  # two rooms 5 m x 8 m, a wall 2 m thick between them
+    free[76:83, 100:140] = True  # the slit, 7 cells (0.35 m)
+    goals = [am.Goal("E", 10.0, 4.0), am.Goal("W", 1.0, 7.0)]
+    slit = am.build_graph(OccupancyGrid(free, RES, source="slit.yaml"), goals, node_spacing=1.0)
+    with pytest.warns(am.AislemindWarning, match=r"slit.yaml: a gap narrower than 0.40 m \(twice body_radius 0.2 m\).*\d+ m² from the goal at \(10.00, 4.00\)") as caught:
+        est = Estimator(slit)
+    assert len([w for w in caught if issubclass(w.category, am.AislemindWarning)]) == 1
+    assert est.walking_distance("E", np.array([3.0, 4.0])) == np.inf
+    door = free.copy()
+    door[70:90, 100:140] = True  # the way through 1 m wide
+    door[20, 100:140] = True  # and a hole a cell wide
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", am.AislemindWarning)
+        est = Estimator(am.build_graph(OccupancyGrid(door, RES), goals, node_spacing=1.0))
+        Estimator(slit, PRESETS["default"].replace(body_radius=0.0))
+    assert est.walking_distance("E", np.array([3.0, 4.0])) == pytest.approx(7.0, rel=0.02)
 
 
 def test_band_exits_against_dijkstra_over_the_cramped_cells():

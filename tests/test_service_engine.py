@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aislemind.estimation import Estimator
-from aislemind.graph import Goal, build_graph
+from aislemind.graph import Goal, build_graph, walking_distance_field
 from aislemind.service import Engine, EngineConfig, format_timestamp, parse_shard, shard_of
 from aislemind.service._messages import MAX_PAYLOAD, REASONS
 from aislemind.service._path import goal_field, predicted_path
@@ -358,10 +358,13 @@ def test_service_predicted_path_walks_down_the_field(lab1):
             # every straight piece of the thinned path stays on free floor: it cuts no rack corner
             for a, b in zip(pts[:-1], pts[1:]):
                 assert grid.is_free(_along(a, b, grid.resolution)).all()
-            # its length is the walking distance (the field is a distance: no shorter walk exists)
+            # its length is the walking distance: no walk on the free floor is shorter than a
+            # point's (the default's walker keeps 0.2 m off corners, which the thinned
+            # polyline may cut by up to its tolerance), and it is no detour
             length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
             d = float(f[grid.cell_of(*start)])
-            assert d - 3 * grid.resolution <= length <= 1.05 * d + 3 * grid.resolution
+            point = float(walking_distance_field(grid, (g.x, g.y))[grid.cell_of(*start)])
+            assert point - 3 * grid.resolution <= length <= 1.05 * d + 3 * grid.resolution
 
 
 def test_service_predicted_paths_cut_no_corner_from_anywhere(lab1):

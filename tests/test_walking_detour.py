@@ -124,7 +124,7 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     from aislemind.estimation import PRESETS, Estimator
 
     grid, g, walk, _ = ring_setup()
-    est = Estimator(g)  # a point walker (body_radius 0): the way hugs the block's corners
+    est = Estimator(g, PRESETS["default"].replace(body_radius=0.0))  # a point walker: the way hugs the block's corners
     est.update_robots([ROBOT])
     way = np.array([(5.0, 1.0), (1.2, 1.0), (1.2, 7.0), (18.8, 7.0), (18.8, 1.0), (18.5, 1.0)])
     poses, t = [], 0.0
@@ -143,11 +143,11 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     assert west and np.mean(west) > 0.3
     past_top = [e for (_, x, y, _), e in out if (x > 14.0 and y > 6.0) or x > 18.0]
     assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
-    # with a body (body_radius 0.25 m), T's way keeps 0.25 m off the block's corner, so walking
+    # with a body (the default's 0.2 m), T's way keeps 0.2 m off the block's corner, so walking
     # west along the bottom aisle is progress towards T as well (the way round to B passes T):
-    # B no longer stands out there (mean P(B) 0.17 against 0.44), but it stays ahead of T,
-    # nothing is irrational, and past the top goal B is the state
-    est = Estimator(g, PRESETS["default"].replace(body_radius=0.25))
+    # B no longer stands out there, but it stays ahead of T, nothing is irrational, and past
+    # the top goal B is the state
+    est = Estimator(g)
     est.update_robots([ROBOT])
     out = [(pose, e) for pose in poses if (e := est.update(*pose)) is not None]
     assert all(e.state != "irrational" for _, e in out)

@@ -89,12 +89,13 @@ class Params:
     body_radius : float
         Metres a walker's centre keeps from walls in the walking distance ('field'): the
         walk is solved for the centre, so a gap narrower than twice this (or a hole in a
-        drawn wall) is no way through, and the way round a corner keeps this from it
-        (``aislemind.graph.walking_distance_field``). 0 (the default): a point walker,
-        the shortest way hugs corners. 0.25 fitted THÖR's people and the twin's training
-        legs better but JuPedSim's training walks worse (level over the three), so it
-        stays an option (``benchmarks/eval/selection.md``, night of 17 Dec); set it for
-        maps whose walls are drawn with holes.
+        drawn wall, a SLAM map's speckle) is no way through, and the way round a corner
+        keeps this from it (``aislemind.graph.walking_distance_field``). 0.2 (the default):
+        a gap under 0.4 m, the floor filter's ``min_width``, is closed; a point walker (0)
+        takes a hole a cell wide in a wall for a door, and a worker walking to the real door
+        reads as walking away from the goal beyond. On the training data the radii 0, 0.1,
+        0.2 and 0.25 are level (0.2 highest by a hair; ``benchmarks/eval/selection.md``,
+        18 Dec, second session).
     worker_width : float or None
         A robot cuts a way of the graph only where the free width it leaves beside its
         disc is narrower than this, metres; elsewhere the worker walks round it. None:
@@ -186,7 +187,7 @@ class Params:
     distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 3.0
-    body_radius: float = 0.0
+    body_radius: float = 0.2
     worker_width: float | None = 0.6
     wide_berth: float | None = None
     use_heading: bool = True

@@ -515,7 +515,8 @@ def standard_methods() -> list[Method]:
     Presets are read when this is called, so a retuned 'default' is what gets measured.
     The baselines' parameters were chosen by ``benchmarks/select_default.py --what
     baselines`` on the same training data and objective as the default's (see
-    ``benchmarks/eval/selection-baselines.md`` and ``selection-rules.md``). The two
+    ``benchmarks/eval/selection-baselines.md`` and ``selection-rules.md``). The ones on
+    the walking distance walk the default's: a walker with its ``body_radius``. The two
     one-line rules (:class:`~aislemind.evaluation.ProgressRule`) are the floor a model
     must clear.
     """
@@ -526,6 +527,7 @@ def standard_methods() -> list[Method]:
         return functools.partial(Estimator, params=PRESETS[preset])
 
     b = TUNED_BASELINES
+    body = PRESETS["default"].body_radius  # the same walking distance as the default's
     return [
         Method("aislemind (default)", est("default"), PRESETS["default"].node_spacing),
         Method("aislemind 0.1 default (geodesic)", est("geodesic"), PRESETS["geodesic"].node_spacing),
@@ -533,7 +535,7 @@ def standard_methods() -> list[Method]:
         Method("paper HMM, straight-line distances", est("paper-euclidean"), PRESETS["paper-euclidean"].node_spacing),
         Method(
             f"cost difference, walking distance (β={b['field']:g}/m)",
-            functools.partial(CostDifference, distance="field", beta=b["field"]),
+            functools.partial(CostDifference, distance="field", beta=b["field"], body_radius=body),
             1.0,
         ),
         Method(f"cost difference, graph (β={b['graph']:g}/m)", functools.partial(CostDifference, distance="graph", beta=b["graph"]), 1.0),
@@ -549,10 +551,10 @@ def standard_methods() -> list[Method]:
         ),
         Method(
             f"rule: most walking progress over the last {b['recent_window']:g} s",
-            functools.partial(ProgressRule, rule="recent", window=b["recent_window"]),
+            functools.partial(ProgressRule, rule="recent", window=b["recent_window"], body_radius=body),
             1.0,
         ),
-        Method("rule: largest share of the walking distance covered", functools.partial(ProgressRule, rule="covered"), 1.0),
+        Method("rule: largest share of the walking distance covered", functools.partial(ProgressRule, rule="covered", body_radius=body), 1.0),
     ]
 
 

@@ -222,6 +222,8 @@ def walking_distance_fields(
             cache.update(zip(todo, pool.map(solve, todo)))
     else:
         cache.update((key, solve(key)) for key in todo)
+    if exits is not None:
+        _warn_cut_off(grid, {k: cache[k] for k in todo}, exits, r)
     if not keys:
         cache.clear()
         return np.zeros((0, *grid.shape), np.float32)
@@ -230,6 +232,36 @@ def walking_distance_fields(
     cache.clear()
     cache.update({k: stack[i] for i, k in enumerate(keys)})
     return stack
+
+
+def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], NDArray[np.float32]], exits: _Exits, r: float) -> None:
+    """Warn (:class:`AislemindWarning`, once per call) where the body closes a way a point
+    walker has: room for a person (at least ``min_area``-like 1 m² of roomy cells) on a goal's
+    own floor region that no walk of the body reaches, because every way there passes a gap
+    narrower than 2 r. A person tracked there reads as walking where no goal can be reached."""
+    import warnings
+
+    from scipy import ndimage as ndi
+
+    from .._warnings import AislemindWarning
+
+    labels, _ = ndi.label(grid.free, structure=np.ones((3, 3), bool))
+    cells = 1.0 / grid.resolution**2  # cells per square metre
+    cut = []
+    for (x, y, _), f in fields.items():
+        rc = np.floor(grid.world_to_continuous(np.array([x, y]))).astype(np.intp)
+        region = labels == labels[rc[0], rc[1]]
+        n = int(np.count_nonzero(region & exits.roomy & ~np.isfinite(f)))
+        if n >= cells:
+            cut.append((x, y, n / cells))
+    if cut:
+        where = "; ".join(f"{a:.0f} m² from the goal at ({x:.2f}, {y:.2f})" for x, y, a in cut[:3]) + ("; ..." if len(cut) > 3 else "")
+        warnings.warn(
+            f"{grid.source}: a gap narrower than {2 * r:.2f} m (twice body_radius {r:g} m) cuts floor off that a point walks "
+            f"to ({where}): a worker tracked there reads as heading for no goal; set body_radius 0 if people pass there",
+            AislemindWarning,
+            stacklevel=3,
+        )
 
 
 def sample_field(field: NDArray[np.float32], grid: OccupancyGrid, points: ArrayLike) -> NDArray[np.float64]:
