@@ -148,21 +148,27 @@ def run() -> list[dict]:
     goals = [am.Goal("G0", 2.0, 2.0), am.Goal("G1", 98.0, 58.0), am.Goal("G2", 50.0, 2.0), am.Goal("G3", 2.0, 58.0), am.Goal("G4", 52.0, 30.5)]
     rows: list[dict] = []
     poses = _walk([(2.0, 2.0), (2.0, 30.5), (60.0, 30.5), (60.0, 2.0)])
-    # the default, the default with a cautious worker's second way round the robots (the ratio
-    # is what the second way costs, same run and robots), and the paper's model
-    variants = [("default", Params.preset("default")), ("default with the cautious way (wide_berth 1.5)",
+    # the default, the default as a point walker (the construction's ratio is what the body
+    # costs), the default with a cautious worker's second way round the robots (the update's
+    # ratio is what the second way costs, same run and robots), and the paper's model
+    variants = [("default", Params.preset("default")), ("default as a point walker (body_radius 0)",
+                Params.preset("default").replace(body_radius=0.0)), ("default with the cautious way (wide_berth 1.5)",
                 Params.preset("default").replace(wide_berth=1.5)), ("paper", Params.preset("paper"))]
-    cautious = variants[1][0]
+    point, cautious = variants[1][0], variants[2][0]
     medians: dict[str, float] = {}
+    setup_of: dict[str, float] = {}
     worlds: dict[float | None, tuple] = {}  # node spacing -> graph and robot frames, the same for every variant on it
     for preset, params in variants:
         if params.node_spacing not in worlds:
             g = am.build_graph(grid, [am.Goal(x.id, *grid.nearest_free(np.array([x.x, x.y]))[0]) for x in goals], node_spacing=params.node_spacing)
             worlds[params.node_spacing] = (g, _robot_frames(g, 24, len(poses), np.random.default_rng(7)))
         g, frames = worlds[params.node_spacing]
-        t0 = time.perf_counter()
-        Estimator(g, params)  # the one-off work per graph: visibility rasters, walking and path distances
-        setup = time.perf_counter() - t0
+        setups = []
+        for _ in range(3):  # the one-off work per graph: visibility rasters, walking and path distances
+            t0 = time.perf_counter()
+            Estimator(g, params)
+            setups.append(time.perf_counter() - t0)
+        setup = setup_of[preset] = float(np.median(setups))  # the first also pays the process's imports and kernel loads
         passes = []
         full = []  # the calls that updated (returned an estimate)
         for _ in range(3):  # three walks, each with a fresh estimator: the spread shows the machine's noise
@@ -186,10 +192,15 @@ def run() -> list[dict]:
         if preset == cautious:
             rows[-1]["ratio"] = medians[cautious] / medians["default"]
             rows[-1]["note"] += "; ratio column: this median / the default's, same run and robots"
+        what = (f"walking distance fields (5 goals, fast marching at 5 cm, body_radius {params.body_radius:g} m) and path distances"
+                if params.distance == "field" else "path distances")
         rows.append({"section": SECTION, "case": f"preset {preset}", "metric": "Estimator construction (once per graph)",
                      "median": setup, "unit": "s",
-                     "note": "default: walking distance fields (5 goals, fast marching at 5 cm) and path distances; "
-                             "paper: path distances; target <= 3 s"})
+                     "note": f"{what}; median of 3 on the same graph ({', '.join(f'{x:.3g}' for x in setups)} s: the first "
+                             "also pays the process's imports and compiled-kernel loads); target <= 3 s (default)"})
+        if preset == point:
+            rows[-1]["ratio"] = setup / setup_of["default"]
+            rows[-1]["note"] += "; ratio column: this median / the default's (the body's cost), same run"
         if preset == "default":
             rows += _profile(g, params, poses, frames)
             rows += _history()
