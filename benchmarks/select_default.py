@@ -52,13 +52,18 @@ SEARCH = {
     "delta": [0.5, 1.05, 2.0],
 }
 FR = (0.25, 0.5, 0.75, 0.9)
+# the families on the walking distance walk the default's (with its body; selection-baselines.md
+# above its last section was tuned on the point walker)
+_BODY = PRESETS["default"].body_radius
 BASELINE_GRID = {
-    "cost difference, walking distance": ("CostDifference", {"distance": "field"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
+    "cost difference, walking distance": (
+        "CostDifference", {"distance": "field", "body_radius": _BODY}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}
+    ),
     "cost difference, graph": ("CostDifference", {"distance": "graph"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
     "cost difference, straight line": ("CostDifference", {"distance": "euclidean"}, {"beta": [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0]}),
     "value iteration": ("GridValueIteration", {}, {"beta": [0.25, 0.5, 1.0, 2.0], "cell": [0.25, 0.4]}),
-    "progress over the last seconds": ("ProgressRule", {"rule": "recent"}, {"window": [0.5, 1.0, 1.5, 2.0, 3.0]}),
-    "share of the walking distance covered": ("ProgressRule", {"rule": "covered"}, {}),
+    "progress over the last seconds": ("ProgressRule", {"rule": "recent", "body_radius": _BODY}, {"window": [0.5, 1.0, 1.5, 2.0, 3.0]}),
+    "share of the walking distance covered": ("ProgressRule", {"rule": "covered", "body_radius": _BODY}, {}),
 }
 
 
@@ -246,14 +251,21 @@ def select_baselines(args, argv) -> int:
     ]
     chosen = []
     extra = overrides(args.param)
+    families = {}
     for name, (cls, fixed, grid) in BASELINE_GRID.items():
         if args.only and name not in args.only:
             continue
-        # a --param takes its parameter out of the grid (it must be one the family takes)
+        # a --param takes its parameter out of the grid; a family that does not take it is
+        # skipped (an error when --only names it)
         takes = inspect.signature(getattr(_baselines, cls)).parameters
         unknown = [k for k in extra if k not in takes]
-        if unknown:
-            raise SystemExit(f"--param {unknown[0]}: {cls} takes no such parameter")
+        if unknown and args.only:
+            raise SystemExit(f"--param {unknown[0]}: {cls} ({name}) takes no such parameter")
+        if not unknown:
+            families[name] = (cls, fixed, grid)
+    if not families:
+        raise SystemExit("no baseline family takes " + ", ".join(f"--param {k}" for k in extra))
+    for name, (cls, fixed, grid) in families.items():
         fixed = {**fixed, **extra}
         grid = {k: v for k, v in grid.items() if k not in extra}
         best = None

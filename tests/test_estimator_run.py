@@ -111,3 +111,16 @@ def test_a_goal_added_live_keeps_the_robots_cutting_the_new_graph(graph):
     assert fresh.blocked.any()  # the robot does cut a way here
     assert np.array_equal(est.distances.blocked, fresh.blocked)
     assert np.array_equal(est.distances.matrix, fresh.matrix)
+
+
+def test_a_goal_added_before_the_first_update_is_active_once(graph):
+    # the HMM is made on the first update (or the first goal change) from the graph's goals:
+    # a new goal linked before it is among them, and adding it again said "already active"
+    est = Estimator(graph, PARAMS)
+    est.add_goal(am.Goal("new", 15.0, 10.0))
+    assert est.active_goals == (*graph.goal_ids, "new")
+    with pytest.raises(am.GoalError, match="already active"):
+        est.add_goal("new")  # a second time it is
+    out = est.run([(0.1 * k, 2.0 + 0.12 * k, 10.0, 0.0) for k in range(20)])
+    assert out and all(e.goal_ids == (*graph.goal_ids, "new") for e in out)
+    assert all(abs(sum(e.p_goals) + e.p_unknown + e.p_irrational - 1.0) < 1e-9 for e in out)

@@ -278,8 +278,8 @@ def test_the_estimator_and_the_walking_distance_baselines_take_the_body_radius()
         body = Estimator(g)  # the default has a body (0.2 m)
     assert PRESETS["default"].body_radius == 0.2
     assert body.walking_distance("E", here) == np.inf and body.walking_distance("W", here) == pytest.approx(2.0, rel=0.02)
-    with pytest.warns(am.AislemindWarning, match="a gap narrower than 0.40 m"):
-        recs = (CostDifference(g, distance="field", body_radius=0.2), ProgressRule(g, body_radius=0.2))
+    # (the map was warned about once, when the estimator solved its fields: not again)
+    recs = (CostDifference(g, distance="field", body_radius=0.2), ProgressRule(g, body_radius=0.2))
     for rec in recs:
         assert np.array_equal(rec._fields[0], body.goal_field("E"))
     with pytest.raises(am.ParameterError, match="body_radius"):
@@ -320,34 +320,73 @@ def test_the_default_walks_to_a_door_not_through_a_hole_in_the_wall():
     assert sum(e.state == "irrational" for e in point) > len(point) // 2
 
 
+def _rooms(slit_rows=(76, 83), door_rows=None, pocket=None):
+    """Two rooms 5 m x 8 m and a wall 2 m thick between them (5 cm cells): joined by a slit
+    (rows, 0.35 m by default), or a door (rows), or by nothing (both None); ``pocket``: a box
+    (r0, r1, c0, c1) of floor cut into the wall, joined to the west room by the slit."""
+    free = np.zeros((160, 240), bool)
+    free[:, :100] = True
+    free[:, 140:] = True
+    if slit_rows is not None:
+        free[slit_rows[0] : slit_rows[1], 100:140] = True
+    if door_rows is not None:
+        free[door_rows[0] : door_rows[1], 100:140] = True
+    if pocket is not None:
+        r0, r1, c0, c1 = pocket
+        free[r0:r1, c0:c1] = True
+    return free
+
+
 def test_a_gap_the_body_cannot_pass_is_warned_about_where_a_point_could():
     """Two rooms joined only by a slit 0.35 m wide: a walker with the default body (0.2 m)
-    cannot pass, a point can. The fields say so in one warning naming the gap's width and the
-    floor cut off; a door 1 m wide (and a hole a cell wide beside it) warns of nothing, nor
-    does the point walker."""
+    cannot pass, a point can. Building the estimator says so in one warning naming the gap's
+    width and the floor cut off, once per map: not again for a goal added live, a goal set
+    changed or a spawned estimator. A door 1 m wide (and a hole a cell wide beside it) warns
+    of nothing."""
     import warnings
 
     import aislemind as am
-    from aislemind.estimation import PRESETS, Estimator
+    from aislemind.estimation import Estimator
 
-    free = np.zeros((160, 240), bool)
-    free[:, :100] = True
-    free[:, 140:] = True  # two rooms 5 m x 8 m, a wall 2 m thick between them
-    free[76:83, 100:140] = True  # the slit, 7 cells (0.35 m)
     goals = [am.Goal("E", 10.0, 4.0), am.Goal("W", 1.0, 7.0)]
-    slit = am.build_graph(OccupancyGrid(free, RES, source="slit.yaml"), goals, node_spacing=1.0)
+    slit = am.build_graph(OccupancyGrid(_rooms(), RES, source="slit.yaml"), goals, node_spacing=1.0)
     with pytest.warns(am.AislemindWarning, match=r"slit.yaml: a gap narrower than 0.40 m \(twice body_radius 0.2 m\).*\d+ m² from the goal at \(10.00, 4.00\)") as caught:
         est = Estimator(slit)
     assert len([w for w in caught if issubclass(w.category, am.AislemindWarning)]) == 1
     assert est.walking_distance("E", np.array([3.0, 4.0])) == np.inf
-    door = free.copy()
-    door[70:90, 100:140] = True  # the way through 1 m wide
-    door[20, 100:140] = True  # and a hole a cell wide
     with warnings.catch_warnings():
         warnings.simplefilter("error", am.AislemindWarning)
+        est.update(0.0, 3.0, 4.0, 0.0)
+        est.add_goal(am.Goal("N", 3.0, 7.5))  # a new goal in the west room: its field is solved, no second warning
+        est.with_goals([am.Goal("E", 10.5, 4.0), goals[1]])  # E moved: solved again, no second warning
+        est.spawn()
+        door = _rooms(door_rows=(70, 90))  # the way through 1 m wide
+        door[20, 100:140] = True  # and a hole a cell wide
         est = Estimator(am.build_graph(OccupancyGrid(door, RES), goals, node_spacing=1.0))
-        Estimator(slit, PRESETS["default"].replace(body_radius=0.0))
     assert est.walking_distance("E", np.array([3.0, 4.0])) == pytest.approx(7.0, rel=0.02)
+
+
+def test_no_warning_where_a_point_is_cut_off_too_or_the_floor_cut_off_is_no_room():
+    """The warning is for floor a point walks to and a body cannot: two rooms with no way
+    between them (a point cannot either), and closets 1.0 m x 0.9 m behind 0.35 m slits (each
+    pocket of room under 1 m²; six of them hold more, and are not added up), warn of nothing."""
+    import warnings
+
+    import aislemind as am
+    from aislemind.estimation import Estimator
+
+    sealed = _rooms(slit_rows=None)
+    closets = _rooms(slit_rows=None)
+    for k in range(6):  # six closets in the wall, each behind its own slit from the west room
+        r0 = 5 + 26 * k
+        closets[r0 : r0 + 20, 104:122] = True  # 1.0 m x 0.9 m of floor, 80 cells (0.2 m²) of room for the body
+        closets[r0 + 6 : r0 + 13, 100:104] = True  # the slit, 7 cells (0.35 m)
+    goals = [am.Goal("E", 10.0, 4.0), am.Goal("W", 1.0, 7.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", am.AislemindWarning)
+        for free in (sealed, closets):
+            est = Estimator(am.build_graph(OccupancyGrid(free, RES), goals, node_spacing=1.0))
+            assert est.walking_distance("E", np.array([3.0, 4.0])) == np.inf  # the rooms are apart
 
 
 def test_band_exits_against_dijkstra_over_the_cramped_cells():

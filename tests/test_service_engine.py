@@ -447,3 +447,22 @@ def test_service_stats_time_the_updates_apart_from_every_pose(lab1):
     validator(load_schema("stats")).validate(st)
     assert st["engineUpdateMs"]["samples"] == len(got) == st["intentionsOut"]
     assert st["engineMs"]["samples"] == len(lab1) > len(got)
+
+
+def test_the_service_logs_a_gap_the_body_cannot_pass(caplog):
+    # the engine silences the warnings that building its estimators repeats at every rebuild,
+    # but a map whose floor a body cannot reach (two rooms joined by a 0.35 m slit) is logged,
+    # once, and not again when the goal set changes
+    from aislemind.maps import OccupancyGrid
+
+    free = np.zeros((160, 240), bool)
+    free[:, :100] = True
+    free[:, 140:] = True
+    free[76:83, 100:140] = True
+    grid = OccupancyGrid(free, 0.05, source="slit.yaml")
+    goals = [Goal("E", 10.0, 4.0), Goal("W", 1.0, 7.0)]
+    with caplog.at_level("WARNING", logger="aislemind.service"):
+        eng = Engine(grid, goals)
+        eng.build_template((*goals, Goal("N", 3.0, 7.5)))
+    said = [r.getMessage() for r in caplog.records if "a gap narrower than 0.40 m" in r.getMessage()]
+    assert len(said) == 1 and said[0].startswith("slit.yaml:")

@@ -325,13 +325,15 @@ class Estimator:
         """Make a goal active now (it enters the HMM at max(min_i P(G_i), 0.1)). A new :class:`Goal` is linked into the graph."""
         goal = as_goal_arg(goal)  # GoalError for anything but a Goal or an id
         gid = goal if isinstance(goal, str) else goal.id
-        if gid not in self._goal_col:
+        linked = gid not in self._goal_col
+        if linked:
             if isinstance(goal, str):
                 raise GoalError(f"goal {gid!r} is not in the graph; pass a Goal with its position")
             self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))
             self._cut(self._robots)
         hmm = self._ensure_hmm(None)
-        hmm.add_goal(gid, self.params.max_goals)
+        if not (linked and gid in hmm.goal_ids):  # before the first update the HMM is made with it
+            hmm.add_goal(gid, self.params.max_goals)
         _warn_if_many(len(hmm.goal_ids))
 
     def remove_goal(self, goal_id: str) -> None:

@@ -90,7 +90,8 @@ class Params:
         Metres a walker's centre keeps from walls in the walking distance ('field'): the
         walk is solved for the centre, so a gap narrower than twice this (or a hole in a
         drawn wall, a SLAM map's speckle) is no way through, and the way round a corner
-        keeps this from it (``aislemind.graph.walking_distance_field``). 0.2 (the default):
+        keeps this from it (``aislemind.graph.walking_distance_field``; on cells smaller
+        than 2r: a map of 0.4 m cells keeps a hole a cell wide open). 0.2 (the default):
         a gap under 0.4 m, the floor filter's ``min_width``, is closed; a point walker (0)
         takes a hole a cell wide in a wall for a door, and a worker walking to the real door
         reads as walking away from the goal beyond. On the training data the radii 0, 0.1,
@@ -383,6 +384,7 @@ PRESETS: dict[str, Params] = {
         lowpass=0.5,
         irrational_window=1.0,
         evidence_step=None,
+        body_radius=0.0,  # not read by its distance; kept as it was, so recorded parameters stay the paper's
     ),
 }
 PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
@@ -390,5 +392,5 @@ PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-e
 # cutting every edge they touch), kept so that its figures can be reproduced.
 PRESETS["geodesic"] = Params(
     name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None, min_step=None,
-    alpha=1.6, beta=0.2, gamma=0.3, delta=1.05,
+    alpha=1.6, beta=0.2, gamma=0.3, delta=1.05, body_radius=0.0,
 )

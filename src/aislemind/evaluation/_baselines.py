@@ -157,9 +157,9 @@ class CostDifference:
         Metres, for the graph's robot-cut distances (a robot cuts an edge only where it
         leaves less than a worker's width, 0.6 m, beside it: the estimator's rule).
     body_radius : float
-        Metres the walker's centre keeps from walls in the 'field' distance (the
-        estimator's ``Params.body_radius``); read, and checked, only with
-        ``distance='field'``.
+        Metres the walker's centre keeps from walls in the 'field' distance, as the
+        estimator's ``Params.body_radius`` (0, the default here: a point; the evaluation
+        passes the default preset's, 0.2); read, and checked, only with ``distance='field'``.
     k_nodes : int
         How many nearest graph points to try for the attachment (graph variant).
     spacing : float
@@ -317,8 +317,9 @@ class ProgressRule:
     window : float
         Seconds of recent walk for ``rule='recent'``.
     body_radius : float
-        Metres the walker's centre keeps from walls in the walking distance (the
-        estimator's ``Params.body_radius``).
+        Metres the walker's centre keeps from walls in the walking distance, as the
+        estimator's ``Params.body_radius`` (0, the default here: a point; the evaluation
+        passes the default preset's, 0.2).
 
     Attributes
     ----------

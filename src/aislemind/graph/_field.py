@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
+import weakref
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -34,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._errors import GoalError, ParameterError
+from .._warnings import AislemindWarning
 from ..maps import OccupancyGrid
 
 __all__ = ["walking_distance_field", "walking_distance_fields", "sample_field"]
@@ -234,32 +237,43 @@ def walking_distance_fields(
     return stack
 
 
-def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], NDArray[np.float32]], exits: _Exits, r: float) -> None:
-    """Warn (:class:`AislemindWarning`, once per call) where the body closes a way a point
-    walker has: room for a person (at least ``min_area``-like 1 m² of roomy cells) on a goal's
-    own floor region that no walk of the body reaches, because every way there passes a gap
-    narrower than 2 r. A person tracked there reads as walking where no goal can be reached."""
-    import warnings
+class _CutOffWarning(AislemindWarning):
+    """A body closes floor off that a point walks to (:func:`_warn_cut_off`); the live service
+    logs it when it builds its estimator (it silences the others, repeated at every rebuild)."""
 
+
+# the grids (and body radii) already warned about: once per floor, not at every goal added live
+_WARNED: weakref.WeakKeyDictionary[OccupancyGrid, set[float]] = weakref.WeakKeyDictionary()
+
+
+def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], NDArray[np.float32]], exits: _Exits, r: float) -> None:
+    """Warn (:class:`AislemindWarning`, once per grid and body radius) where the body closes a
+    way a point walker has: a pocket of room for a person (at least 1 m² of roomy cells, side
+    by side) on a goal's own floor region (its cells joined side by side, as both walks step)
+    that no walk of the body reaches, because every way there passes a gap narrower than 2 r.
+    A worker tracked there cannot be heading for that goal."""
+    if r in _WARNED.get(grid, ()):
+        return
     from scipy import ndimage as ndi
 
-    from .._warnings import AislemindWarning
-
-    labels, _ = ndi.label(grid.free, structure=np.ones((3, 3), bool))
+    labels, _ = ndi.label(grid.free)  # side by side: a point's walk does not cut corners either
     cells = 1.0 / grid.resolution**2  # cells per square metre
     cut = []
     for (x, y, _), f in fields.items():
         rc = np.floor(grid.world_to_continuous(np.array([x, y]))).astype(np.intp)
-        region = labels == labels[rc[0], rc[1]]
-        n = int(np.count_nonzero(region & exits.roomy & ~np.isfinite(f)))
-        if n >= cells:
-            cut.append((x, y, n / cells))
+        pockets, n = ndi.label((labels == labels[rc[0], rc[1]]) & exits.roomy & ~np.isfinite(f))
+        if n:
+            sizes = np.bincount(pockets.reshape(-1), minlength=n + 1)[1:]
+            area = float(sizes[sizes >= cells].sum()) / cells
+            if area > 0:
+                cut.append((x, y, area))
     if cut:
+        _WARNED.setdefault(grid, set()).add(r)
         where = "; ".join(f"{a:.0f} m² from the goal at ({x:.2f}, {y:.2f})" for x, y, a in cut[:3]) + ("; ..." if len(cut) > 3 else "")
         warnings.warn(
             f"{grid.source}: a gap narrower than {2 * r:.2f} m (twice body_radius {r:g} m) cuts floor off that a point walks "
-            f"to ({where}): a worker tracked there reads as heading for no goal; set body_radius 0 if people pass there",
-            AislemindWarning,
+            f"to ({where}): a worker tracked there cannot be heading for that goal; set body_radius 0 if people pass there",
+            _CutOffWarning,
             stacklevel=3,
         )
 

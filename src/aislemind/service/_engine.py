@@ -14,6 +14,7 @@ carried over to an estimator spawned from it.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import warnings
@@ -36,6 +37,8 @@ from ._messages import (
 )
 from ._path import PathMemo, goal_field
 from ._path import warm as path_warm
+
+log = logging.getLogger("aislemind.service")
 
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
@@ -202,9 +205,10 @@ class Engine:
             self.goals[g.id] = g
         if len(self.goals) > self.params.max_goals:
             raise GoalError(f"{len(self.goals)} goals; the model holds at most {self.params.max_goals}")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             self.template: Estimator = Estimator(self._graph(tuple(self.goals.values())), self.params)
+        _log_cut_off(caught)
         path_warm(self.template)  # predicted paths' step directions and compiled code, not in the first intention
         self._warm_estimator()
         self.workers: dict[str, _Worker] = {}
@@ -272,11 +276,12 @@ class Engine:
     def build_template(self, goals: tuple[Goal, ...]) -> Estimator:
         """A new template estimator for ``goals``, reusing the walking distance fields of goals
         that did not move. Pure computation, safe in a worker thread while the loop goes on."""
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             # the same GVD with the goals relinked, as Estimator.add_goal does (the template's
             # belief is never updated: the new one starts fresh too)
             new = self.template.with_goals(goals)
+        _log_cut_off(caught)
         path_warm(new)
         return new
 
@@ -539,3 +544,14 @@ class Engine:
             "engineMs": pct(s.engine_time),
             "engineUpdateMs": pct(s.update_time),
         }
+
+
+def _log_cut_off(caught: list[warnings.WarningMessage]) -> None:
+    """Log the warnings that a body closes floor off a point walks to (the map's, once per
+    map: see ``aislemind.graph._field._warn_cut_off``); the others building an estimator raises
+    (a goal moved off a wall, ...) would repeat at every rebuild and stay silenced, as before."""
+    from ..graph._field import _CutOffWarning
+
+    for w in caught:
+        if issubclass(w.category, _CutOffWarning):
+            log.warning("%s", w.message)
