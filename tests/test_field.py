@@ -368,7 +368,8 @@ def test_a_gap_the_body_cannot_pass_is_warned_about_where_a_point_could():
 
 def test_no_warning_where_a_point_is_cut_off_too_or_the_floor_cut_off_is_no_room():
     """The warning is for floor a point walks to and a body cannot: two rooms with no way
-    between them (a point cannot either), and closets 1.0 m x 0.9 m behind 0.35 m slits (each
+    between them, or a room cut in two by a diagonal wall a cell thick (a point cannot cross
+    either: it steps side by side), and closets 1.0 m x 0.9 m behind 0.35 m slits (each
     pocket of room under 1 m²; six of them hold more, and are not added up), warn of nothing."""
     import warnings
 
@@ -381,10 +382,13 @@ def test_no_warning_where_a_point_is_cut_off_too_or_the_floor_cut_off_is_no_room
         r0 = 5 + 26 * k
         closets[r0 : r0 + 20, 104:122] = True  # 1.0 m x 0.9 m of floor, 80 cells (0.2 m²) of room for the body
         closets[r0 + 6 : r0 + 13, 100:104] = True  # the slit, 7 cells (0.35 m)
+    diagonal = np.ones((160, 240), bool)
+    for i in range(160):  # a wall one cell thick along the diagonal: its sides touch only at corners
+        diagonal[i, 40 + i] = False
     goals = [am.Goal("E", 10.0, 4.0), am.Goal("W", 1.0, 7.0)]
     with warnings.catch_warnings():
         warnings.simplefilter("error", am.AislemindWarning)
-        for free in (sealed, closets):
+        for free in (sealed, closets, diagonal):
             est = Estimator(am.build_graph(OccupancyGrid(free, RES), goals, node_spacing=1.0))
             assert est.walking_distance("E", np.array([3.0, 4.0])) == np.inf  # the rooms are apart
 
