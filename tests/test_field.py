@@ -350,7 +350,7 @@ def test_a_gap_the_body_cannot_pass_is_warned_about_where_a_point_could():
 
     goals = [am.Goal("E", 10.0, 4.0), am.Goal("W", 1.0, 7.0)]
     slit = am.build_graph(OccupancyGrid(_rooms(), RES, source="slit.yaml"), goals, node_spacing=1.0)
-    with pytest.warns(am.AislemindWarning, match=r"slit.yaml: a gap narrower than 0.40 m \(twice body_radius 0.2 m\).*\d+ m² from the goal at \(10.00, 4.00\)") as caught:
+    with pytest.warns(am.NarrowGapWarning, match=r"slit.yaml: a gap narrower than 0.40 m \(twice body_radius 0.2 m\).*\d+ m² from the goal at \(10.00, 4.00\)") as caught:
         est = Estimator(slit)
     assert len([w for w in caught if issubclass(w.category, am.AislemindWarning)]) == 1
     assert est.walking_distance("E", np.array([3.0, 4.0])) == np.inf

@@ -6,7 +6,7 @@ motion validation and a hidden Markov model (Petković et al.).
 """
 
 from ._errors import AislemindError, GoalError, InputError, MapError, NumericalError, ParameterError
-from ._warnings import AislemindWarning
+from ._warnings import AislemindWarning, NarrowGapWarning
 from .graph import Goal, PathDistances, VoronoiGraph, build_graph, load_goals
 from .maps import Floorplan, Layout, OccupancyGrid, builtin_maps, load_layout, load_map, load_ros_map, rasterize
 
@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AislemindError",
     "AislemindWarning",
+    "NarrowGapWarning",
     "Floorplan",
     "Goal",
     "GoalError",

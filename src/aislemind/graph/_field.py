@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._errors import GoalError, ParameterError
-from .._warnings import AislemindWarning
+from .._warnings import NarrowGapWarning
 from ..maps import OccupancyGrid
 
 __all__ = ["walking_distance_field", "walking_distance_fields", "sample_field"]
@@ -237,17 +237,12 @@ def walking_distance_fields(
     return stack
 
 
-class _CutOffWarning(AislemindWarning):
-    """A body closes floor off that a point walks to (:func:`_warn_cut_off`); the live service
-    logs it when it builds its estimator (it silences the others, repeated at every rebuild)."""
-
-
 # the grids (and body radii) already warned about: once per floor, not at every goal added live
 _WARNED: weakref.WeakKeyDictionary[OccupancyGrid, set[float]] = weakref.WeakKeyDictionary()
 
 
 def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], NDArray[np.float32]], exits: _Exits, r: float) -> None:
-    """Warn (:class:`AislemindWarning`, once per grid and body radius) where the body closes a
+    """Warn (:class:`~aislemind.NarrowGapWarning`, once per grid and body radius) where the body closes a
     way a point walker has: a pocket of room for a person (at least 1 m² of roomy cells, side
     by side) on a goal's own floor region (its cells joined side by side, as both walks step)
     that no walk of the body reaches, because every way there passes a gap narrower than 2 r.
@@ -273,7 +268,7 @@ def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], 
         warnings.warn(
             f"{grid.source}: a gap narrower than {2 * r:.2f} m (twice body_radius {r:g} m) cuts floor off that a point walks "
             f"to ({where}): a worker tracked there cannot be heading for that goal; set body_radius 0 if people pass there",
-            _CutOffWarning,
+            NarrowGapWarning,
             stacklevel=3,
         )
 

@@ -547,11 +547,11 @@ class Engine:
 
 
 def _log_cut_off(caught: list[warnings.WarningMessage]) -> None:
-    """Log the warnings that a body closes floor off a point walks to (the map's, once per
-    map: see ``aislemind.graph._field._warn_cut_off``); the others building an estimator raises
+    """Log the warnings that a body closes floor off a point walks to (:class:`NarrowGapWarning`,
+    the map's, once per map); the others building an estimator raises
     (a goal moved off a wall, ...) would repeat at every rebuild and stay silenced, as before."""
-    from ..graph._field import _CutOffWarning
+    from .._warnings import NarrowGapWarning
 
     for w in caught:
-        if issubclass(w.category, _CutOffWarning):
+        if issubclass(w.category, NarrowGapWarning):
             log.warning("%s", w.message)
