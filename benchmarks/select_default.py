@@ -263,7 +263,7 @@ def select_baselines(args, argv) -> int:
             raise SystemExit(f"--param {unknown[0]}: {cls} ({name}) takes no such parameter")
         if not unknown:
             families[name] = (cls, fixed, grid)
-    if not families:
+    if extra and not families:
         raise SystemExit("no baseline family takes " + ", ".join(f"--param {k}" for k in extra))
     for name, (cls, fixed, grid) in families.items():
         fixed = {**fixed, **extra}

@@ -267,7 +267,7 @@ def _warn_cut_off(grid: OccupancyGrid, fields: dict[tuple[float, float, float], 
         where = "; ".join(f"{a:.0f} m² from the goal at ({x:.2f}, {y:.2f})" for x, y, a in cut[:3]) + ("; ..." if len(cut) > 3 else "")
         warnings.warn(
             f"{grid.source}: a gap narrower than {2 * r:.2f} m (twice body_radius {r:g} m) cuts floor off that a point walks "
-            f"to ({where}): a worker tracked there cannot be heading for that goal; set body_radius 0 if people pass there",
+            f"to ({where}): a worker tracked there cannot be heading for the goal named; set body_radius 0 if people pass there",
             NarrowGapWarning,
             stacklevel=3,
         )
