@@ -206,6 +206,26 @@ def test_with_a_body_a_gap_narrower_than_the_walker_is_no_way_through():
     assert sample_field(walking_distance_field(door, (2.0, 4.0), body_radius=R_BODY), door, far) == pytest.approx(7.0, rel=0.01)
 
 
+def test_the_default_body_closes_a_gap_under_0_4_m_and_keeps_a_0_45_m_door_open():
+    """The default's 0.2 m at 5 cm: a gap of 0.40 m (the floor filter's min width) is no way
+    through, a door a scanned map draws 0.45 m wide is; a body of 0.25 m would close that too."""
+    from aislemind.estimation import PRESETS
+
+    r = PRESETS["default"].body_radius
+    far = np.array([9.0, 4.0])
+    for width, open_at_r, open_at_025 in ((0.40, False, False), (0.45, True, False)):
+        free = np.ones((160, 240), bool)
+        free[:, 100:110] = False  # a wall 0.5 m thick at x = 5 m
+        cells = round(width / RES)
+        free[80 - cells // 2 : 80 - cells // 2 + cells, 100:110] = True  # the gap
+        grid = OccupancyGrid(free, RES)
+        for radius, want in ((r, open_at_r), (0.25, open_at_025)):
+            d = sample_field(walking_distance_field(grid, (2.0, 4.0), body_radius=radius), grid, far)
+            assert (d < np.inf) == want, (width, radius, d)
+            if want:
+                assert d == pytest.approx(7.0, rel=0.02)
+
+
 def test_with_a_body_a_hole_a_cell_wide_in_a_drawn_wall_does_not_leak():
     free = np.ones((160, 240), bool)
     free[:, 120] = False  # a wall one cell thick across the map at x = 6 m

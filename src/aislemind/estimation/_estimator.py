@@ -329,8 +329,7 @@ class Estimator:
         if linked:
             if isinstance(goal, str):
                 raise GoalError(f"goal {gid!r} is not in the graph; pass a Goal with its position")
-            self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))
-            self._cut(self._robots)
+            self._set_graph(self.graph.with_goals([*self.graph.goals, goal]))  # cut by the robots known
         hmm = self._ensure_hmm(None)
         if not (linked and gid in hmm.goal_ids):  # before the first update the HMM is made with it
             hmm.add_goal(gid, self.params.max_goals)
