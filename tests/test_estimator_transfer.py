@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import aislemind as am
-from _worlds import run, walk
+from _worlds import assert_same_estimates, run, walk
 from aislemind.estimation import Estimator, Params
 from aislemind.graph import Goal, PathDistances
 from aislemind.maps import Layout
@@ -168,8 +168,14 @@ def test_spawned_estimators_see_the_robots_any_of_them_was_given():
     robot = np.array([[15.0, 1.0]])  # closes the 2 m aisle
     first.update(0.0, 5.0, 1.0, 0.0, robot)
     assert second._robots.shape == (1, 2) and np.isinf(second._dist.matrix[g.node_xy[:, 0] < 13.0][:, 0]).all()
-    out = run(second, walk([(5.0, 1.0), (12.0, 1.0)]))  # robots=None: the known ones
-    assert all(e.probabilities["E"] < 0.2 for e in out[5:])
+    poses = walk([(5.0, 1.0), (12.0, 1.0)])
+    out = run(second, poses)  # robots=None: the known ones
+    # it walks as an estimator told of the robot, not as one that never heard of it (walking
+    # east towards E is progress towards it without the robot, and says nothing about it
+    # while the robot closes the aisle)
+    assert_same_estimates(out, run(Estimator(g, p), poses, robots=robot))
+    free = run(Estimator(g, p), poses)
+    assert all(a.probabilities["E"] < b.probabilities["E"] for a, b in zip(out[5:], free[5:]))
 
 
 def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_sight():

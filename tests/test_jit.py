@@ -250,6 +250,42 @@ def test_motion_validation_equals_the_numpy_kernel():
         assert_allclose(v, v_ref, rtol=1e-12, atol=1e-15)
 
 
+def test_rational_loglik_equals_brute_force():
+    """The von Mises walker's log-likelihood ratio per goal, against the definition: the real
+    move's weight exp(−β d) over the mean weight of the alternatives (rows and slots 1..), the
+    ones that cannot reach the goal weighing 0; a goal no alternative reaches carries no
+    evidence; a real move that cannot reach a goal some alternative reaches is marked cut."""
+    rng = np.random.default_rng(12)
+    seen = {"formula": 0, "none": 0, "cut": 0}
+    for _ in range(300):
+        P, H, g = int(rng.integers(2, 10)), int(rng.integers(2, 6)), int(rng.integers(1, 5))
+        d_all = rng.uniform(0, 20, (P, H, g))
+        d_all[rng.random(d_all.shape) < 0.15] = np.inf
+        if rng.random() < 0.3:
+            d_all[:, :, 0] = np.inf  # robots close every way to goal 0 round here
+        ok = rng.random((P, H)) < 0.9
+        beta = float(rng.uniform(0.5, 20.0))
+        out, defined, cut = est_jit.rational_loglik(d_all, ok, beta)
+        if not ok[0, 0]:
+            assert not defined.any() and not cut.any() and not out.any()
+            continue
+        alt = d_all[1:, 1:][ok[1:, 1:]].reshape(-1, g)
+        for j in range(g):
+            reach = np.isfinite(alt[:, j])
+            if not reach.any():  # no alternative reaches j: no evidence, also where the real pose is cut off
+                assert not defined[j] and not cut[j] and out[j] == 0.0
+                seen["none"] += 1
+            elif not np.isfinite(d_all[0, 0, j]):
+                assert defined[j] and cut[j]
+                seen["cut"] += 1
+            else:
+                ref = np.log(np.exp(-beta * d_all[0, 0, j]) / np.mean(np.where(reach, np.exp(-beta * np.where(reach, alt[:, j], 0.0)), 0.0)))
+                assert defined[j] and not cut[j]
+                assert_allclose(out[j], ref, rtol=1e-9, atol=1e-9)
+                seen["formula"] += 1
+    assert min(seen.values()) > 20  # every case met
+
+
 @pytest.mark.parametrize("viterbi", [True, False])
 def test_hmm_step_equals_the_numpy_steps(viterbi):
     rng = np.random.default_rng(11)

@@ -156,3 +156,28 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     assert np.mean([p["B"] for p in west]) < 0.3  # B no longer stands out: T's way is the same
     past_top = [e for (_, x, y, _), e in out if (x > 14.0 and y > 6.0) or x > 18.0]
     assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
+
+
+def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irrational():
+    """Robots stand in both aisles east of the middle: the bottom goal B is cut off from the
+    whole west half for now (robots move on). A worker walking east along the bottom aisle
+    towards them, away from the top goal T, walks away from every goal that can be reached.
+    While every way to B is closed round the worker, no direction is better than another
+    towards it, so the move says nothing about B: the walk is not irrational, and B, the one
+    goal it does not speak against, is the state by the end (a cut-off goal counted as the
+    worst move at every step made it irrational 0.91 from a metre on)."""
+    from _worlds import walk
+    from aislemind.estimation import Estimator
+
+    _, g, _, _ = ring_setup()
+    est = Estimator(g)
+    est.update_robots([[14.0, 1.0], [14.0, 7.0]])
+    assert not np.isfinite(est._field_distances(np.array([[5.0, 1.0]]), np.zeros(1), np.arange(2))[0][0, 0, 0])
+    out = [e for pose in walk([(2.0, 1.0), (10.0, 1.0)]) if (e := est.update(*pose)) is not None]
+    assert len(out) > 20 and all(e.state != "irrational" for e in out)
+    assert out[-1].state == "B" and out[-1].probabilities["T"] < 0.01
+    # the same walk with the robots gone: B is reached along the bottom aisle, and walking
+    # east is progress towards it
+    est = Estimator(g)
+    out = [e for pose in walk([(2.0, 1.0), (10.0, 1.0)]) if (e := est.update(*pose)) is not None]
+    assert out[-1].state == "B"

@@ -326,8 +326,12 @@ def rational_loglik(d_all, ok, beta):
     (row 0, heading slot 0) is ``exp(−β d_j) / mean_a exp(−β D_aj)``, taken in logs
     (alternatives that cannot reach j count with probability 0). Returned with
     ``defined`` (g,): False where no alternative reaches j or the real pose itself
-    has no distance (no evidence; the caller treats it as a ratio of 1), and with a
-    goal the real pose cannot reach marked ``cut`` (a worst-case ratio).
+    has no distance (no evidence; the caller treats it as a ratio of 1). A real pose
+    that cannot reach j while some alternative can is marked ``cut`` (it stepped where
+    the goal is cut off: a worst-case ratio); where no alternative reaches j either
+    (robots close every way to it round here, for now) the move says nothing about j
+    and it stays undefined: any direction is as good as another for a walker heading
+    there, which is the random walker's ratio of 1.
     """
     n_pos, n_head, n_goals = d_all.shape
     out = np.zeros(n_goals)
@@ -336,10 +340,6 @@ def rational_loglik(d_all, ok, beta):
     if not ok[0, 0]:
         return out, defined, cut
     for j in range(n_goals):
-        if not d_all[0, 0, j] < np.inf:  # the worker itself is cut off from j: worst case
-            defined[j] = True
-            cut[j] = True
-            continue
         lo = np.inf
         count = 0
         for p in range(1, n_pos):
@@ -350,6 +350,10 @@ def rational_loglik(d_all, ok, beta):
                     if v < lo:
                         lo = v
         if count == 0 or not lo < np.inf:
+            continue
+        if not d_all[0, 0, j] < np.inf:  # stepped where j is cut off, where others keep it: worst case
+            defined[j] = True
+            cut[j] = True
             continue
         s = 0.0
         for p in range(1, n_pos):

@@ -60,8 +60,11 @@ class Params:
         step (1 straight at the goal, −1 straight away), follows a von Mises law of
         concentration κ over the possible moves (the alternatives on the circle, so
         walls and cut-off goals are accounted for); a random (irrational) walker picks
-        a direction uniformly. Goal j's emission is the likelihood ratio of the real
-        move, ``x_j = κ p_j − log mean_a exp(κ p_aj)``, made robust to steps that aim
+        a direction uniformly. A goal that robots cut off from the worker and from every
+        alternative move gives no evidence while they do (every direction is as good as
+        another towards it: the ratio is 1); a move into where it is cut off, while other
+        moves keep it, counts as the worst move. Goal j's emission is the likelihood
+        ratio of the real move, ``x_j = κ p_j − log mean_a exp(κ p_aj)``, made robust to steps that aim
         elsewhere for a moment (a colleague, a rack face, the middle of an aisle rather
         than the taut way round its corner) as ``log((1 − ε) e^x_j + ε)`` with ε the
         ``distraction``, and scaled by ``r / evidence_length``:
