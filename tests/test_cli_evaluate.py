@@ -30,6 +30,7 @@ def test_quick_run_writes_table_csv_and_plot(tmp_path):
     assert {
         "acc@50",
         "mind_delay_s",
+        "mind_settled_s",
         "wandering_noticed",
         "false_alarms_per_h",
         "unknown_share",

@@ -20,6 +20,7 @@ from aislemind.evaluation._metrics import (
     convergence_fraction,
     detection_delays,
     false_alarms_per_hour,
+    settle_delays,
     state_share,
     time_to_commit,
     top1_credit,
@@ -106,6 +107,45 @@ def test_detection_delay_after_a_change_of_mind_and_wandering() -> None:
     assert math.isnan(got[0]) and math.isnan(got[1])
     # a repeated state is no change
     assert detection_delays(seq, [(0.0, "A"), (2.0, "A")]) == []
+
+
+def test_settling_waits_until_the_state_stays_on_the_new_truth() -> None:
+    truth = [(0.0, "A"), (4.0, "B"), (10.0, IRRATIONAL)]
+    flicker = [
+        est(1.0, A),
+        est(3.5, B),  # before the change: does not count
+        est(5.0, B),  # noticed 1 s after the change ...
+        est(6.0, A),  # ... but not settled: back to A
+        est(7.5, B),  # settled from here, 3.5 s after the change, to the next change
+        est(9.0, B),
+        est(11.0, B),  # wandering since 10: B is wrong
+        est(12.5, (0.0, 0.0, 0.0), state=IRRATIONAL, pi=1.0),  # settled 2.5 s after 10, to the end
+    ]
+    assert_allclose(detection_delays(flicker, truth), [1.0, 2.5], rtol=1e-12)
+    assert_allclose(settle_delays(flicker, truth), [3.5, 2.5], rtol=1e-12)
+    # the last estimate before the next change is another state: never settled (inf)
+    got = settle_delays(flicker[:4] + flicker[6:], truth)
+    assert got[0] == math.inf and got[1] == 2.5
+    # no estimate in a stretch: never settled; a repeated state is no change
+    assert settle_delays(flicker[:2], truth) == [math.inf, math.inf]
+    assert settle_delays(flicker, [(0.0, "A"), (2.0, "A")]) == []
+    # brute force: the earliest estimate of the stretch from which every one is the new state
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        times = np.sort(rng.uniform(0, 20, 12))
+        states = rng.choice(["A", "B"], 12)
+        seq = [est(float(t), A if s == "A" else B, state=str(s)) for t, s in zip(times, states)]
+        tr = [(0.0, "A"), (float(rng.uniform(2, 9)), "B"), (float(rng.uniform(11, 18)), "A")]
+        got = settle_delays(seq, tr, t_end=20.0)
+        for k, (t_change, new) in enumerate(tr[1:], start=1):
+            stop = tr[k + 1][0] if k + 1 < len(tr) else 20.0
+            stretch = [(e.t, e.state) for e in seq if t_change <= e.t < stop]
+            want = math.inf
+            for i in range(len(stretch)):
+                if all(s == new for _, s in stretch[i:]):
+                    want = stretch[i][0] - t_change
+                    break
+            assert got[k - 1] == want
 
 
 def test_false_alarms_count_entries_into_irrational_during_rational_walking() -> None:

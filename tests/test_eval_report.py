@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -166,3 +167,24 @@ def test_plot_takes_any_number_of_panels_and_no_bands(tmp_path) -> None:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     path = save_accuracy_plot([("p", tabs, None)], tmp_path / "plain.png", band=None)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_summary_shows_when_a_change_of_mind_settles_and_never_when_half_never_do() -> None:
+    # legs with one change of mind each (A, then B from 1 s): noticed after 0.5 s in all, settled
+    # after 1.0 s, 2.0 s and never (a flickering recogniser)
+    poses = np.column_stack([np.arange(6) * 0.5, np.linspace(0.0, 3.0, 6), np.zeros(6), np.zeros(6)])
+    legs = [Leg(poses=poses, start=None, label="B", truth=((0.0, "A"), (1.0, "B")), source=f"leg-{i}") for i in range(3)]
+
+    def table(settled):
+        return EvaluationTable(
+            "ours", FR,
+            tuple(dataclasses.replace(_result(i, [1, 1, 1, 1]), delays=(0.5,), settled=(s,)) for i, s in enumerate(settled)),
+        )  # fmt: skip
+
+    for settled, want in (((1.0, 2.0, np.inf), "2.0"), ((1.0, np.inf, np.inf), "never")):
+        row = summary_row("sim", table(settled), legs)
+        assert row["mind_noticed"] == 1.0 and row["mind_delay_s"] == 0.5
+        md = summary_markdown([row]).splitlines()
+        head = [c.strip() for c in md[0].strip("|").split("|")]
+        cells = [c.strip() for c in md[2].strip("|").split("|")]
+        assert cells[head.index("mind delay s")] == "0.5" and cells[head.index("mind settled s")] == want

@@ -165,7 +165,7 @@ def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irr
     While every way to B is closed round the worker, no direction is better than another
     towards it, so the move says nothing about B: the walk is not irrational, and B, the one
     goal it does not speak against, is the state by the end (a cut-off goal counted as the
-    worst move at every step made it irrational 0.91 from a metre on)."""
+    worst move at every step made it irrational from 1.4 m on, 0.91 from 2.5 m)."""
     from _worlds import walk
     from aislemind.estimation import Estimator
 

@@ -28,6 +28,7 @@ __all__ = [
     "convergence_fraction",
     "detection_delays",
     "false_alarms_per_hour",
+    "settle_delays",
     "state_share",
     "time_to_commit",
     "top1_credit",
@@ -166,6 +167,33 @@ def detection_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: f
             if estimates[i].state == new:
                 delay = float(times[i] - t_change)
                 break
+        out.append(delay)
+    return out
+
+
+def settle_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: float | None = None) -> list[float]:
+    """Seconds from every change of the true state until the state settles on it.
+
+    Aligned with :func:`detection_delays` (one value per change): the first estimate with
+    ``t >= t_change`` from which every estimate before the next change (or ``t_end``) has
+    ``state == new truth``. ``inf`` when none does (the last estimate before the next change
+    is another state, or there is none): a change that is never settled on is infinitely
+    late. A recogniser that flickers among goals is noticed early by
+    :func:`detection_delays` but settles only once it stops.
+    """
+    times = _times(estimates)
+    out = []
+    for k in range(1, len(truth)):
+        t_change, new = truth[k]
+        if new == truth[k - 1][1]:
+            continue
+        stop = truth[k + 1][0] if k + 1 < len(truth) else (np.inf if t_end is None else t_end)
+        idx = np.flatnonzero((times >= t_change) & (times < stop)).tolist()
+        delay = float("inf")
+        for i in reversed(idx):  # back from the last estimate of the stretch while it is the new state
+            if estimates[i].state != new:
+                break
+            delay = float(times[i] - t_change)
         out.append(delay)
     return out
 

@@ -49,11 +49,12 @@ def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:
     return out
 
 
-def delays_by_kind(table: EvaluationTable, legs: Sequence[Leg]) -> dict[str, list[float]]:
-    """Detection delays of a table's legs (in the order of ``legs``) split by :func:`change_kinds`; NaN: missed."""
+def delays_by_kind(table: EvaluationTable, legs: Sequence[Leg], *, settled: bool = False) -> dict[str, list[float]]:
+    """Detection delays of a table's legs (in the order of ``legs``) split by :func:`change_kinds`; NaN: missed.
+    ``settled``: the settling delays instead (``LegResult.settled``; ``inf``: never settled)."""
     out: dict[str, list[float]] = {"mind": [], "wandering": [], "other": []}
     for leg, r in zip(legs, table.legs, strict=True):
-        for kind, d in zip(change_kinds(leg.truth), r.delays, strict=True):
+        for kind, d in zip(change_kinds(leg.truth), r.settled if settled else r.delays, strict=True):
             out[kind].append(float(d))
     return out
 
@@ -77,6 +78,9 @@ def summary_row(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> di
         row[f"{kind}_changes"] = int(a.size)
         row[f"{kind}_noticed"] = float(np.isfinite(a).mean()) if a.size else float("nan")
         row[f"{kind}_delay_s"] = float(np.median(a[np.isfinite(a)])) if np.isfinite(a).any() else float("nan")
+    mind = np.asarray(delays_by_kind(table, legs, settled=True)["mind"], float)
+    # the median with the changes never settled on counted as infinitely late (inf when they are half or more)
+    row["mind_settled_s"] = float(np.median(mind)) if mind.size else float("nan")
     row.update(
         false_alarms_per_h=table.false_alarms_per_hour,
         unknown_share=table.unknown_share,
@@ -108,6 +112,7 @@ def leg_rows(dataset: str, table: EvaluationTable, legs: Sequence[Leg]) -> list[
             unknown_share=r.unknown_share,
             alarms=r.alarms,
             delays_s=" ".join(f"{d:.2f}" for d in r.delays),
+            settled_s=" ".join(f"{d:.2f}" for d in r.settled),
             error=r.error or "",
         )
         if len(r.correct_now) == len(table.fractions):
@@ -148,7 +153,7 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
         return ""
     acc = [k for k in rows[0] if k.startswith("acc@")]
     head = ["method", "legs", *(k[4:] + " %" for k in acc), "converged", "conv. at"]
-    head += ["mind noticed", "mind delay s", "wander noticed", "wander delay s", "false alarms/h", "unknown"]
+    head += ["mind noticed", "mind delay s", "mind settled s", "wander noticed", "wander delay s", "false alarms/h", "unknown"]
     head += ["ms/update", "failed"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for r in rows:
@@ -156,8 +161,11 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
         for kind in ("mind", "wandering"):
             if r.get(f"{kind}_changes", 0):
                 cells += [_fmt(r[f"{kind}_noticed"]), _fmt(r[f"{kind}_delay_s"], 1)]
+                if kind == "mind":
+                    settled = r.get("mind_settled_s", float("nan"))
+                    cells.append("never" if settled == np.inf else _fmt(settled, 1))
             else:
-                cells += ["n/a", "n/a"]
+                cells += ["n/a", "n/a", "n/a"] if kind == "mind" else ["n/a", "n/a"]
         cells += [
             _fmt(r["false_alarms_per_h"], 1) if r.get("irrational_state", True) else "n/a",
             _fmt(r["unknown_share"]),
@@ -393,7 +401,10 @@ def write_evaluation_report(
         "some point on; *conv. at*: median fraction after which the answer stays right. *mind*: changes",
         "of mind (truth goes from one goal to another), *wander*: starts of wandering (truth becomes",
         "irrational); *noticed*: share whose new state the recogniser's state reached before the",
-        "next change, *delay*: median seconds until then (noticed ones only). *false alarms/h*:",
+        "next change, *delay*: median seconds until then (noticed ones only); *mind settled*: median",
+        "seconds until the state is the new goal and stays so until the next change or the end (a",
+        "change never settled on counts as infinitely late: *never* when that is half of them or",
+        "more; a recogniser that flickers among goals notices early and settles late). *false alarms/h*:",
         "entries into 'irrational' while the truth is a goal, per hour of such time (n/a: the method",
         "has no irrational state and cannot raise one). *unknown*: mean share of time in the unknown",
         "state (baselines: top two goals within 0.05). *ms/update*: mean wall time of one warm update",

@@ -33,6 +33,7 @@ from ._metrics import (
     convergence_fraction,
     detection_delays,
     false_alarms_per_hour,
+    settle_delays,
     state_share,
     time_to_commit,
 )
@@ -94,6 +95,10 @@ class LegResult:
         carries one-off work (compilation, caches); NaN when there is no second update.
     n_timed : int
         Updates in ``seconds_per_update``.
+    settled : tuple of float
+        Per change of the truth (aligned with ``delays``, :func:`detection_delays`), seconds
+        until the state settles on the new truth for the rest of that stretch
+        (:func:`settle_delays`); ``inf`` if it never does.
     """
 
     source: str
@@ -116,6 +121,7 @@ class LegResult:
     commit_fraction: float = float("nan")
     has_irrational: bool = True
     n_timed: int = 0
+    settled: tuple[float, ...] = ()
 
 
 @functools.cache
@@ -192,6 +198,7 @@ def replay_leg(
         alarms=alarms,
         rational_hours=hours,
         delays=tuple(detection_delays(estimates, leg.truth, t_end=t1)),
+        settled=tuple(settle_delays(estimates, leg.truth, t_end=t1)),
         seconds_per_update=spent / n_timed if n_timed else float("nan"),
         error=error,
         correct_now=accuracy_now_at_fractions(estimates, leg.truth, t0, t1, fractions),
