@@ -114,11 +114,11 @@ def test_a_robot_on_the_path_lowers_that_goal(fork_graphs, preset):
     free = run(estimator(fork_graphs, preset), poses)
     blocked = run(estimator(fork_graphs, preset), poses, robots=np.array([[11.0, 15.5]]))
     # while the worker walks north into the blocked stretch, N is lower than without the robot;
-    # the walk is not irrational: the robot closes the only way to N, so no step says anything
-    # about N there (every direction is as good as another towards it) while each one speaks
-    # against S and W. Until 18 Dec a cut-off goal counted as the worst move at every step, and
-    # this walk up to a robot standing 2 m ahead read irrational 0.8-0.9 (the old clause here,
-    # "the state is not N", held only by that false alarm)
+    # the walk is not irrational: the robot closes the only way to N, so walking up to it is no
+    # evidence for N (it cannot be reached that way now) and none against it, while each step
+    # speaks against S and W. Until 18 Dec a cut-off goal counted as the worst move at every
+    # step, and this walk up to a robot standing 2 m ahead read irrational 0.8-0.9 (the old
+    # clause here, "the state is not N", held only by that false alarm)
     stretch = [i for i, e in enumerate(free) if e.t > 8.0 / 1.4 + 1.0]
     assert stretch
     for i in stretch:

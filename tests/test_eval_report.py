@@ -188,3 +188,7 @@ def test_the_summary_shows_when_a_change_of_mind_settles_and_never_when_half_nev
         head = [c.strip() for c in md[0].strip("|").split("|")]
         cells = [c.strip() for c in md[2].strip("|").split("|")]
         assert cells[head.index("mind delay s")] == "0.5" and cells[head.index("mind settled s")] == want
+    # results made without the settling delays (older code, other tools): shown as unknown, no error
+    bare = EvaluationTable("ours", FR, tuple(dataclasses.replace(_result(i, [1, 1, 1, 1]), delays=(0.5,)) for i in range(3)))
+    row = summary_row("sim", bare, legs)
+    assert row["mind_delay_s"] == 0.5 and np.isnan(row["mind_settled_s"])

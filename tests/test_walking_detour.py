@@ -158,26 +158,55 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
 
 
-def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irrational():
-    """Robots stand in both aisles east of the middle: the bottom goal B is cut off from the
-    whole west half for now (robots move on). A worker walking east along the bottom aisle
-    towards them, away from the top goal T, walks away from every goal that can be reached.
-    While every way to B is closed round the worker, no direction is better than another
-    towards it, so the move says nothing about B: the walk is not irrational, and B, the one
-    goal it does not speak against, is the state by the end (a cut-off goal counted as the
-    worst move at every step made it irrational from 1.4 m on, 0.91 from 2.5 m)."""
-    from _worlds import walk
+def _closed_ring():
+    """The ring with robots in both aisles east of the middle: the bottom goal B is cut off
+    from the whole west half for now (robots move on)."""
     from aislemind.estimation import Estimator
 
     _, g, _, _ = ring_setup()
     est = Estimator(g)
     est.update_robots([[14.0, 1.0], [14.0, 7.0]])
     assert not np.isfinite(est._field_distances(np.array([[5.0, 1.0]]), np.zeros(1), np.arange(2))[0][0, 0, 0])
+    return g, est
+
+
+def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irrational():
+    """A worker walking east along the bottom aisle, up to the robots that close every way to
+    B, walks away from the top goal T and towards B the usual way. Such a move is no evidence
+    for B (it cannot be reached that way now) and none against it: the walk is not irrational,
+    and B, the one goal it does not speak against, is the state by the end. (A cut-off goal
+    counted as the worst move at every step until 18 Dec: irrational from 1.4 m on, 0.91 from
+    2.5 m.)"""
+    from _worlds import walk
+
+    _, est = _closed_ring()
     out = [e for pose in walk([(2.0, 1.0), (10.0, 1.0)]) if (e := est.update(*pose)) is not None]
     assert len(out) > 20 and all(e.state != "irrational" for e in out)
     assert out[-1].state == "B" and out[-1].probabilities["T"] < 0.01
-    # the same walk with the robots gone: B is reached along the bottom aisle, and walking
-    # east is progress towards it
-    est = Estimator(g)
-    out = [e for pose in walk([(2.0, 1.0), (10.0, 1.0)]) if (e := est.update(*pose)) is not None]
-    assert out[-1].state == "B"
+
+
+def test_a_goal_robots_close_every_way_to_does_not_explain_a_random_walk():
+    """A random walk in the west half (a new direction every 0.6 m) while B is closed: walking
+    away from B on its usual way speaks against it as on open floor, and no move speaks for
+    it, so B is never the state and the walk reads irrational at least as often as with no
+    robots at all. (A ratio of 1 for every move made B the state in about half the updates.)"""
+    from aislemind.estimation import Estimator
+
+    g, est = _closed_ring()
+    rng = np.random.default_rng(5)
+    pos, t, poses = np.array([2.0, 1.0]), 0.0, []
+    for _ in range(120):
+        for _ in range(20):
+            a = rng.uniform(-np.pi, np.pi)
+            step = 0.6 * np.array([np.cos(a), np.sin(a)])
+            if 0.3 < pos[0] + step[0] < 12.0 and bool(g.grid.is_free(pos + step)):
+                break
+        for s in (0.25, 0.5, 0.75, 1.0):
+            t += 0.1
+            poses.append((t, *(pos + s * step), a))
+        pos = pos + step
+    closed = [e.state for pose in poses if (e := est.update(*pose)) is not None]
+    free_est = Estimator(g)
+    free = [e.state for pose in poses if (e := free_est.update(*pose)) is not None]
+    assert len(closed) > 100 and "B" not in closed
+    assert closed.count("irrational") >= free.count("irrational") > 10

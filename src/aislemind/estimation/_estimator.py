@@ -676,8 +676,8 @@ class Estimator:
         metres and not walking away); and how many direction samples the move is worth
         (metres walked / evidence_length)."""
         p = self.params
-        loglik = self._direction_loglik(d_all, ok, r, len(cols))
-        wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, len(cols))
+        loglik = self._direction_loglik(d_all, ok, r, len(cols), xy, l_prev, cols)
+        wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, len(cols), xy, l_prev, cols)
         if p.distance == "field":
             # the bare walking distance at both ends of the move (robots' detours left out:
             # a worker standing at a goal beside a robot is still standing at it)
@@ -696,20 +696,53 @@ class Estimator:
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
         return loglik, wide, arriving, r / p.evidence_length
 
-    def _direction_loglik(self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float, g: int) -> NDArray[np.float64]:
+    def _direction_loglik(
+        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float, g: int,
+        xy: NDArray[np.float64], l_prev: NDArray[np.float64], cols: NDArray[np.intp],
+    ) -> NDArray[np.float64]:  # fmt: skip
         """(g,) log-likelihood ratio of the move's direction under each goal against a random
         direction, per direction sample, from the distances ``d_all`` (P, H, g) of the real pose
-        (position 0) and the alternatives (see ``Params.emission``)."""
+        (position 0, at ``xy``) and the alternatives round ``l_prev`` (see ``Params.emission``).
+
+        A goal that no move round here reaches (robots close every way to it for now) can be
+        walked towards only the usual way, up to the robots, to wait there or for them to move
+        on: a move away from it on that way (the walking distance without robots) speaks
+        against it as on open floor, and a move towards it is no evidence for it (ratio 1: the
+        worker cannot get there that way now), ``min(x, 0)`` of the von Mises walker's ratio
+        without robots. Counting every move as the worst, as before 18 Dec, made a worker
+        walking up to the robot in the only corridor to the goal irrational; a ratio of 1 for
+        every move made the closed goal explain any walk, a random walk included, and the
+        full ratio without robots left the robot no effect on it at all. Where the map itself
+        leaves no way (a passage narrower than the body) the ratio is 1."""
         p = self.params
         if r <= 1e-9:
             return np.zeros(g)
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
         loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
         loglik = np.where(defined, loglik, 0.0)
-        loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off: below any move on open floor
+        loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off here: below any move on open floor
+        closed = ~defined & ~np.isfinite(d_all[0, 0]) & bool(ok[0, 0])
+        if closed.any():  # (distances other than the fields: no way without robots to read, the worst move)
+            loglik[closed] = self._closed_loglik(d_all, ok, r, xy, l_prev, cols[closed]) if p.distance == "field" else -2.0 * p.concentration
         if p.distraction > 0:
             loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
         return loglik
+
+    def _closed_loglik(
+        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float,
+        xy: NDArray[np.float64], l_prev: NDArray[np.float64], cols: NDArray[np.intp],
+    ) -> NDArray[np.float64]:  # fmt: skip
+        """``_direction_loglik`` for goals no move round here reaches: the move's ratio on the
+        walking distance without robots where it speaks against the goal, else 0 (also where
+        that distance reaches none of the moves either)."""
+        positions = np.vstack([xy[None, :], self._alternatives(l_prev, r)])
+        if len(positions) != d_all.shape[0]:  # not the moves the distances were measured on
+            return np.zeros(len(cols))
+        walk = field_sample(self._fields, cols, self.graph.grid.world_to_continuous(positions))  # (P, k)
+        d_free = np.ascontiguousarray(np.broadcast_to(walk[:, None, :], (len(positions), d_all.shape[1], len(cols))))
+        x, defined, cut = _jit.rational_loglik(d_free, ok, self.params.concentration / r)
+        x = np.where(defined, x, 0.0)
+        return np.minimum(np.where(cut, -2.0 * self.params.concentration, x), 0.0)
 
     # -- HMM: emission and the goal / unknown / irrational step ----------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:

@@ -325,13 +325,11 @@ def rational_loglik(d_all, ok, beta):
     ``∝ exp(−β D_j)``; a random walker picks uniformly. The ratio for the real move
     (row 0, heading slot 0) is ``exp(−β d_j) / mean_a exp(−β D_aj)``, taken in logs
     (alternatives that cannot reach j count with probability 0). Returned with
-    ``defined`` (g,): False where no alternative reaches j or the real pose itself
-    has no distance (no evidence; the caller treats it as a ratio of 1). A real pose
-    that cannot reach j while some alternative can is marked ``cut`` (it stepped where
-    the goal is cut off: a worst-case ratio); where no alternative reaches j either
-    (robots close every way to it round here, for now) the move says nothing about j
-    and it stays undefined: any direction is as good as another for a walker heading
-    there, which is the random walker's ratio of 1.
+    ``defined`` (g,): False where no alternative reaches j (also when the real pose
+    cannot either: robots close every way to j round here, or the map leaves none; the
+    caller decides what such a move says, see ``Estimator._direction_loglik``), and
+    ``cut`` where the real pose cannot reach j while some alternative can (it stepped
+    where the goal is cut off: the caller gives it a worst-case ratio).
     """
     n_pos, n_head, n_goals = d_all.shape
     out = np.zeros(n_goals)

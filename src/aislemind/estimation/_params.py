@@ -61,9 +61,10 @@ class Params:
         concentration κ over the possible moves (the alternatives on the circle, so
         walls and cut-off goals are accounted for); a random (irrational) walker picks
         a direction uniformly. A goal that robots cut off from the worker and from every
-        alternative move gives no evidence while they do (every direction is as good as
-        another towards it: the ratio is 1); a move into where it is cut off, while other
-        moves keep it, counts as the worst move. Goal j's emission is the likelihood
+        alternative move can be walked towards only the usual way, up to the robots: a move
+        away from it on that way (the walking distance without robots) counts against it as
+        on open floor, a move towards it is no evidence for it; a move into where it is cut
+        off, while other moves keep it, counts as the worst move. Goal j's emission is the likelihood
         ratio of the real move, ``x_j = κ p_j − log mean_a exp(κ p_aj)``, made robust to steps that aim
         elsewhere for a moment (a colleague, a rack face, the middle of an aisle rather
         than the taut way round its corner) as ``log((1 − ε) e^x_j + ε)`` with ε the
@@ -116,7 +117,8 @@ class Params:
         None (the default): one way, ``worker_width``'s. 1.5 took one of the two false alarms
         of the twin's training legs away and changed nothing on the JuPedSim training walks,
         whose agents squeeze past; held out it changed nothing distinguishable, and it cost
-        the live service 40 % of its workers (``benchmarks/eval/selection.md``, 18 Dec).
+        the live service 40 % of its workers (``benchmarks/eval/selection.md``, 18 Dec; measured
+        before a goal closed all round by robots stopped counting as the worst move).
     use_heading : bool
         Weigh nodes by the paper's triangular heading function Φ.
     node_spacing : float or None

@@ -51,10 +51,14 @@ def change_kinds(truth: Sequence[tuple[float, str]]) -> list[str]:
 
 def delays_by_kind(table: EvaluationTable, legs: Sequence[Leg], *, settled: bool = False) -> dict[str, list[float]]:
     """Detection delays of a table's legs (in the order of ``legs``) split by :func:`change_kinds`; NaN: missed.
-    ``settled``: the settling delays instead (``LegResult.settled``; ``inf``: never settled)."""
+    ``settled``: the settling delays instead (``LegResult.settled``; ``inf``: never settled;
+    NaN for a result made without them)."""
     out: dict[str, list[float]] = {"mind": [], "wandering": [], "other": []}
     for leg, r in zip(legs, table.legs, strict=True):
-        for kind, d in zip(change_kinds(leg.truth), r.settled if settled else r.delays, strict=True):
+        values = r.delays
+        if settled:
+            values = r.settled if len(r.settled) == len(r.delays) else (float("nan"),) * len(r.delays)
+        for kind, d in zip(change_kinds(leg.truth), values, strict=True):
             out[kind].append(float(d))
     return out
 
