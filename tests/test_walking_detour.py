@@ -158,19 +158,22 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
 
 
-def _closed_ring():
+def _closed_ring(fused: bool = True):
     """The ring with robots in both aisles east of the middle: the bottom goal B is cut off
-    from the whole west half for now (robots move on)."""
+    from the whole west half for now (robots move on). ``fused``: the compiled path of the
+    motion (else the step-by-step one)."""
     from aislemind.estimation import Estimator
 
     _, g, _, _ = ring_setup()
     est = Estimator(g)
+    est._fused = fused
     est.update_robots([[14.0, 1.0], [14.0, 7.0]])
     assert not np.isfinite(est._field_distances(np.array([[5.0, 1.0]]), np.zeros(1), np.arange(2))[0][0, 0, 0])
     return g, est
 
 
-def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irrational():
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irrational(fused):
     """A worker walking east along the bottom aisle, up to the robots that close every way to
     B, walks away from the top goal T and towards B the usual way. Such a move is no evidence
     for B (it cannot be reached that way now) and none against it: the walk is not irrational,
@@ -179,20 +182,21 @@ def test_a_worker_heading_for_a_goal_robots_close_every_way_to_is_not_called_irr
     2.5 m.)"""
     from _worlds import walk
 
-    _, est = _closed_ring()
+    _, est = _closed_ring(fused)
     out = [e for pose in walk([(2.0, 1.0), (10.0, 1.0)]) if (e := est.update(*pose)) is not None]
     assert len(out) > 20 and all(e.state != "irrational" for e in out)
     assert out[-1].state == "B" and out[-1].probabilities["T"] < 0.01
 
 
-def test_a_goal_robots_close_every_way_to_does_not_explain_a_random_walk():
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_goal_robots_close_every_way_to_does_not_explain_a_random_walk(fused):
     """A random walk in the west half (a new direction every 0.6 m) while B is closed: walking
     away from B on its usual way speaks against it as on open floor, and no move speaks for
     it, so B is never the state and the walk reads irrational at least as often as with no
-    robots at all. (A ratio of 1 for every move made B the state in about half the updates.)"""
+    robots at all. (A ratio of 1 for every move made B the state in 141 of 239 updates.)"""
     from aislemind.estimation import Estimator
 
-    g, est = _closed_ring()
+    g, est = _closed_ring(fused)
     rng = np.random.default_rng(5)
     pos, t, poses = np.array([2.0, 1.0]), 0.0, []
     for _ in range(120):

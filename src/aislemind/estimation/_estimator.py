@@ -712,8 +712,10 @@ class Estimator:
         without robots. Counting every move as the worst, as before 18 Dec, made a worker
         walking up to the robot in the only corridor to the goal irrational; a ratio of 1 for
         every move made the closed goal explain any walk, a random walk included, and the
-        full ratio without robots left the robot no effect on it at all. Where the map itself
-        leaves no way (a passage narrower than the body) the ratio is 1."""
+        full ratio without robots left the robot no effect on it at all. With the walking
+        distance (``distance='field'``), where the map itself leaves no way either (a passage
+        narrower than the body) the ratio is 1; the other distances have no way without robots
+        to read, and a closed goal keeps the worst move there."""
         p = self.params
         if r <= 1e-9:
             return np.zeros(g)
@@ -734,10 +736,13 @@ class Estimator:
     ) -> NDArray[np.float64]:  # fmt: skip
         """``_direction_loglik`` for goals no move round here reaches: the move's ratio on the
         walking distance without robots where it speaks against the goal, else 0 (also where
-        that distance reaches none of the moves either)."""
+        that distance reaches none of the moves either); the worst move where the real pose
+        cannot reach the goal without robots while an alternative can."""
         positions = np.vstack([xy[None, :], self._alternatives(l_prev, r)])
-        if len(positions) != d_all.shape[0]:  # not the moves the distances were measured on
-            return np.zeros(len(cols))
+        if len(positions) != d_all.shape[0]:
+            # not the moves the distances were measured on (the compiled path builds the same
+            # ones, so this does not happen): the rule before 18 Dec, not a ratio of 1 for all
+            return np.full(len(cols), -2.0 * self.params.concentration)
         walk = field_sample(self._fields, cols, self.graph.grid.world_to_continuous(positions))  # (P, k)
         d_free = np.ascontiguousarray(np.broadcast_to(walk[:, None, :], (len(positions), d_all.shape[1], len(cols))))
         x, defined, cut = _jit.rational_loglik(d_free, ok, self.params.concentration / r)
