@@ -676,8 +676,8 @@ class Estimator:
         metres and not walking away); and how many direction samples the move is worth
         (metres walked / evidence_length)."""
         p = self.params
-        loglik = self._direction_loglik(d_all, ok, r, len(cols), xy, l_prev, cols)
-        wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, len(cols), xy, l_prev, cols)
+        loglik = self._direction_loglik(d_all, ok, r, xy, l_prev, cols)
+        wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, xy, l_prev, cols)
         if p.distance == "field":
             # the bare walking distance at both ends of the move (robots' detours left out:
             # a worker standing at a goal beside a robot is still standing at it)
@@ -697,7 +697,7 @@ class Estimator:
         return loglik, wide, arriving, r / p.evidence_length
 
     def _direction_loglik(
-        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float, g: int,
+        self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float,
         xy: NDArray[np.float64], l_prev: NDArray[np.float64], cols: NDArray[np.intp],
     ) -> NDArray[np.float64]:  # fmt: skip
         """(g,) log-likelihood ratio of the move's direction under each goal against a random
@@ -718,11 +718,8 @@ class Estimator:
         to read, and a closed goal keeps the worst move there."""
         p = self.params
         if r <= 1e-9:
-            return np.zeros(g)
-        # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
-        loglik, defined, cut = _jit.rational_loglik(d_all, ok, p.concentration / r)
-        loglik = np.where(defined, loglik, 0.0)
-        loglik = np.where(cut, -2.0 * p.concentration, loglik)  # cut off here: below any move on open floor
+            return np.zeros(len(cols))
+        loglik, defined = self._von_mises(d_all, ok, r)
         closed = ~defined & ~np.isfinite(d_all[0, 0]) & bool(ok[0, 0])
         if closed.any():  # (distances other than the fields: no way without robots to read, the worst move)
             loglik[closed] = self._closed_loglik(d_all, ok, r, xy, l_prev, cols[closed]) if p.distance == "field" else -2.0 * p.concentration
@@ -745,9 +742,16 @@ class Estimator:
             return np.full(len(cols), -2.0 * self.params.concentration)
         walk = field_sample(self._fields, cols, self.graph.grid.world_to_continuous(positions))  # (P, k)
         d_free = np.ascontiguousarray(np.broadcast_to(walk[:, None, :], (len(positions), d_all.shape[1], len(cols))))
-        x, defined, cut = _jit.rational_loglik(d_free, ok, self.params.concentration / r)
+        return np.minimum(self._von_mises(d_free, ok, r)[0], 0.0)
+
+    def _von_mises(self, d: NDArray[np.float64], ok: NDArray[np.bool_], r: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """The von Mises walker's log-likelihood ratio per goal (:func:`_jit.rational_loglik` on
+        the distances ``d`` (P, H, k) of a move of ``r`` metres), 0 where undefined and the worst
+        move where the real pose is cut off while an alternative is not; and which are defined."""
+        # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
+        x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r)
         x = np.where(defined, x, 0.0)
-        return np.minimum(np.where(cut, -2.0 * self.params.concentration, x), 0.0)
+        return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor
 
     # -- HMM: emission and the goal / unknown / irrational step ----------------------------
     def _observe(self, t: float, dt: float, v: NDArray[np.float64], defined: NDArray[np.bool_], moved: float) -> Estimate:

@@ -157,17 +157,27 @@ def detection_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: f
     """
     times = _times(estimates)
     out = []
+    for t_change, new, idx in _changes(times, truth, t_end):
+        delay = float("nan")
+        for i in idx:
+            if estimates[i].state == new:
+                delay = float(times[i] - t_change)
+                break
+        out.append(delay)
+    return out
+
+
+def _changes(times: NDArray[np.float64], truth: Timeline, t_end: float | None) -> list[tuple[float, str, list[int]]]:
+    """Every change of the true state (an entry whose state differs from the one before): its
+    time, the new state, and the indices of the estimates from then until the next change (or
+    ``t_end``; no end without one)."""
+    out = []
     for k in range(1, len(truth)):
         t_change, new = truth[k]
         if new == truth[k - 1][1]:
             continue
         stop = truth[k + 1][0] if k + 1 < len(truth) else (np.inf if t_end is None else t_end)
-        delay = float("nan")
-        for i in np.flatnonzero((times >= t_change) & (times < stop)).tolist():
-            if estimates[i].state == new:
-                delay = float(times[i] - t_change)
-                break
-        out.append(delay)
+        out.append((t_change, new, np.flatnonzero((times >= t_change) & (times < stop)).tolist()))
     return out
 
 
@@ -183,12 +193,7 @@ def settle_delays(estimates: Sequence[Estimate], truth: Timeline, *, t_end: floa
     """
     times = _times(estimates)
     out = []
-    for k in range(1, len(truth)):
-        t_change, new = truth[k]
-        if new == truth[k - 1][1]:
-            continue
-        stop = truth[k + 1][0] if k + 1 < len(truth) else (np.inf if t_end is None else t_end)
-        idx = np.flatnonzero((times >= t_change) & (times < stop)).tolist()
+    for t_change, new, idx in _changes(times, truth, t_end):
         delay = float("inf")
         for i in reversed(idx):  # back from the last estimate of the stretch while it is the new state
             if estimates[i].state != new:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._errors import GoalError, ParameterError
+from .._warnings import NarrowGapWarning
 from ._messages import (
     RESERVED_GOAL_IDS,
     Rejected,
@@ -550,8 +551,6 @@ def _log_cut_off(caught: list[warnings.WarningMessage]) -> None:
     """Log the warnings that a body closes floor off a point walks to (:class:`NarrowGapWarning`,
     the map's, once per map); the others building an estimator raises
     (a goal moved off a wall, ...) would repeat at every rebuild and stay silenced, as before."""
-    from .._warnings import NarrowGapWarning
-
     for w in caught:
         if issubclass(w.category, NarrowGapWarning):
             log.warning("%s", w.message)
