@@ -202,9 +202,32 @@ def run() -> list[dict]:
             rows[-1]["ratio"] = setup / setup_of["default"]
             rows[-1]["note"] += "; ratio column: this median / the default's (the body's cost), same run"
         if preset == "default":
+            rows.append(_construction_here(g, params, setup))
             rows += _profile(g, params, poses, frames)
             rows += _history()
     return rows
+
+
+def _construction_here(g, params, setup: float) -> dict:
+    """The default's construction with every field marched in this process, one after another
+    (fast marching holds the GIL; by default the fields of a large grid are marched in forked
+    worker processes, a core each): what the processes save, same run and graph."""
+    from aislemind.graph import _field
+
+    saved, _field._PROCESS_CELLS = _field._PROCESS_CELLS, sys.maxsize
+    try:
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            Estimator(g, params)
+            times.append(time.perf_counter() - t0)
+    finally:
+        _field._PROCESS_CELLS = saved
+    return {"section": SECTION, "case": "preset default, fields marched in this process one after another (no worker processes)",
+            "metric": "Estimator construction (once per graph)", "median": float(np.median(times)), "unit": "s",
+            "ratio": float(np.median(times)) / setup,
+            "note": f"median of 3 ({', '.join(f'{x:.3g}' for x in times)} s); ratio column: this median / the default's "
+                    f"(marched side by side in worker processes, {_field._cores()} cores), same run"}
 
 
 if __name__ == "__main__":

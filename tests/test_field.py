@@ -156,16 +156,80 @@ def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cac
     # a point already in the cache (at the same body radius) is not solved again
     from aislemind.graph import _field
 
-    solved = []
-    monkeypatch.setattr(
-        _field, "walking_distance_field", lambda g, p, **kw: solved.append((*p, kw["body_radius"])) or np.zeros(g.shape, np.float32)
-    )
+    solved = []  # the seeds marched from (continuous cells)
+
+    def march(job):
+        solved.append((*job.rc, job.free is grid.free))
+        return np.zeros(job.free.shape, np.float32)
+
+    monkeypatch.setattr(_field, "_run_march", march)
     again = walking_distance_fields(grid, [points[1], (2.0, 7.0)], cache, body_radius=0.25)
-    assert solved == [(2.0, 7.0, 0.25)]
-    assert np.array_equal(again[0], stack[1])
+    assert solved == [(*grid.world_to_continuous(np.array([2.0, 7.0])), False)]  # the new point only, on the roomy cells
+    assert np.array_equal(again[0], stack[1]) and not again[1].any()
     walking_distance_fields(grid, [points[1]], cache, body_radius=0.5)
-    assert solved[-1] == (10.5, 7.0, 0.5)  # another radius is another field
+    assert solved[-1][:2] == tuple(grid.world_to_continuous(np.array(points[1])))  # another radius is another field
     assert walking_distance_fields(grid, []).shape == (0, *grid.shape)
+
+
+def test_fields_marched_in_worker_processes_equal_those_marched_here(monkeypatch):
+    """Fast marching holds the GIL: on a large grid the goals are marched in forked worker
+    processes, and the fields are those marched one after another here, bit for bit."""
+    import concurrent.futures
+    import threading
+
+    from aislemind.graph import _field
+
+    if threading.active_count() > 1:
+        pytest.skip("the test process runs other threads: fields are never marched in forked processes then")
+    grid = _grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
+    points = [(1.0, 1.0), (10.5, 7.0), (11.0, 1.0), (4.1, 1.9)]  # the last at the box's corner: cramped for a body
+    here = {r: walking_distance_fields(grid, points, body_radius=r) for r in (0.0, 0.25)}
+    pools = []
+
+    class Counted(concurrent.futures.ProcessPoolExecutor):
+        def __init__(self, *args, **kwargs):
+            pools.append(kwargs["mp_context"].get_start_method())
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", Counted)
+    monkeypatch.setattr(_field, "_PROCESS_CELLS", 0)  # this small grid too
+    monkeypatch.setattr(_field, "_cores", lambda: 2)
+    for r in (0.0, 0.25):
+        there = walking_distance_fields(grid, points, body_radius=r)
+        assert np.array_equal(there, here[r])
+    assert pools == ["fork", "fork"]
+
+
+def test_fields_are_marched_in_processes_only_where_that_is_safe_and_pays(monkeypatch):
+    import threading
+
+    from aislemind.graph import _field
+
+    if threading.active_count() > 1:
+        pytest.skip("the test process runs other threads")
+    monkeypatch.setattr(_field, "_cores", lambda: 4)
+    big = _field._PROCESS_CELLS
+    assert _field._use_processes(2, big // 2)
+    assert not _field._use_processes(1, big)  # one march: nothing to run beside it
+    assert not _field._use_processes(3, big // 4)  # too few cells to pay for the fork
+    monkeypatch.setattr(_field, "_cores", lambda: 1)
+    assert not _field._use_processes(2, big)  # one core
+    monkeypatch.setattr(_field, "_cores", lambda: 4)
+    # another thread alive (a service's network loop): a fork would copy a lock it may hold
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert not _field._use_processes(2, big)
+    finally:
+        stop.set()
+        other.join()
+    assert _field._use_processes(2, big)
+    # a daemonic worker (an evaluation's pool) may not start processes of its own
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        assert pool.apply(_field._use_processes, (2, big)) is False
 
 
 # -- a walker with a body: the centre keeps body_radius from every wall --------------------

@@ -68,31 +68,69 @@ def walking_distance_field(
     distance exactly; fast marching (second order) fills the rest of the free space
     from that seed. Obstacle cells are masked: no walk passes through them.
     """
+    r = _radius(body_radius)
+    exits = (_exits if _exits is not None else _band_exits(grid, r)) if r > 0 else None
+    job, finish = _plan(grid, xy, exits)
+    return _finish(grid, _run_march(job), exits, finish)
+
+
+class _March(NamedTuple):
+    """One fast march, as plain arrays and numbers: what a worker process is sent."""
+
+    free: NDArray[np.bool_]  # the cells it runs on (the grid's free cells, or its roomy ones)
+    rc: NDArray[np.float64]  # the seed, continuous cells
+    cell: NDArray[np.intp]  # the seed's cell
+    clear: float  # cells of clearance at the seed, less the margin its cells must keep
+    resolution: float  # metres a cell
+
+
+class _Finish(NamedTuple):
+    """What is left to do after the march (see :func:`_finish`)."""
+
+    band: bool  # fill the cramped cells near walls (a body walks it: ``_Exits``)
+    offset: float  # metres added everywhere: the step from the roomy spot to a goal at a wall
+    goal_cell: tuple[int, int]  # the goal's own cell when it is cramped, else (-1, -1)
+
+
+def _plan(grid: OccupancyGrid, xy: ArrayLike, exits: _Exits | None) -> tuple[_March, _Finish]:
+    """The march for the goal ``xy`` and what follows it; ``exits``: the body's (None: a point)."""
     p = np.asarray(xy, dtype=float).reshape(2)
     rc = grid.world_to_continuous(p)
     rows, cols = grid.shape
     cell = np.floor(rc).astype(np.intp)
     if not (0 <= cell[0] < rows and 0 <= cell[1] < cols) or not grid.free[cell[0], cell[1]]:
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
-    r = _radius(body_radius)
-    if r == 0:
-        return _march(grid, grid.free, rc, cell)
-    from ._jit import band_fill
-
-    exits = _exits if _exits is not None else _band_exits(grid, r)
+    point = _Finish(False, 0.0, (-1, -1))
+    if exits is None:
+        return _march_job(grid, grid.free, rc, cell), point
     k = int(exits.src[cell[0], cell[1]])
     if k < 0:  # no room for a person near the goal: walked to as a point
-        return _march(grid, grid.free, rc, cell)
+        return _march_job(grid, grid.free, rc, cell), point
     if exits.roomy[cell[0], cell[1]]:
-        out = _march(grid, exits.roomy, rc, cell, keep=True, margin=exits.margin)
-        goal_cell = (-1, -1)
-    else:  # the goal is too near a wall to stand on: walked to by way of the nearest roomy cell
-        spot = np.array([k // cols, k % cols])
-        out = _march(grid, exits.roomy, spot + 0.5, spot, keep=True, margin=exits.margin)
-        out += np.float32(np.hypot(*(rc - spot - 0.5)) * grid.resolution)
-        goal_cell = (int(cell[0]), int(cell[1]))
-    # the cramped cells: the shortest step through them from a roomy cell (or the goal)
-    band_fill(out, grid.free, exits.roomy, exits.band, exits.dist, exits.depth, grid.resolution, *goal_cell)
+        return _march_job(grid, exits.roomy, rc, cell, exits.margin), _Finish(True, 0.0, (-1, -1))
+    # the goal is too near a wall to stand on: walked to by way of the nearest roomy cell
+    spot = np.array([k // cols, k % cols])
+    step = float(np.hypot(*(rc - spot - 0.5)) * grid.resolution)
+    return _march_job(grid, exits.roomy, spot + 0.5, spot, exits.margin), _Finish(True, step, (int(cell[0]), int(cell[1])))
+
+
+def _march_job(grid: OccupancyGrid, free: NDArray[np.bool_], rc: NDArray[np.float64], cell: NDArray[np.intp], margin: float = 0.0) -> _March:
+    # the seed disc must not reach past a wall: it keeps inside the seed's clearance, less the
+    # ``margin`` (cells) that ``free``'s cells keep from walls
+    return _March(free, rc, cell, float(grid.clearance_cells[cell[0], cell[1]]) - margin, grid.resolution)
+
+
+def _finish(grid: OccupancyGrid, out: NDArray[np.float32], exits: _Exits | None, finish: _Finish) -> NDArray[np.float32]:
+    """The march's field ``out`` (metres, writable) made the walk's: the step to a goal at a
+    wall added, the cramped cells near walls filled (a body's walk); frozen."""
+    if finish.band:
+        from ._jit import band_fill
+
+        assert exits is not None
+        if finish.offset:
+            out += np.float32(finish.offset)
+        # the cramped cells: the shortest step through them from a roomy cell (or the goal)
+        band_fill(out, grid.free, exits.roomy, exits.band, exits.dist, exits.depth, grid.resolution, *finish.goal_cell)
     out.setflags(write=False)
     return out
 
@@ -138,25 +176,14 @@ def _band_exits(grid: OccupancyGrid, body_radius: float) -> _Exits:
     return _Exits(roomy, src, band, dist, margin, depth)
 
 
-def _march(
-    grid: OccupancyGrid,
-    free: NDArray[np.bool_],
-    rc: NDArray[np.float64],
-    cell: NDArray[np.intp],
-    keep: bool = False,
-    margin: float = 0.0,
-) -> NDArray[np.float32]:
-    """Fast marching from the continuous cell ``rc`` (in cell ``cell``) over the cells of
-    ``free`` (the grid's, or its roomy cells: then ``margin``, the cells of clearance they
-    lack, keeps the seed disc inside them). ``keep``: return the array writable (the
-    caller fills more cells and freezes it)."""
+def _run_march(job: _March) -> NDArray[np.float32]:
+    """Fast marching from the seed over the cells of ``job.free``: metres, writable, ``inf``
+    where the march does not reach. A pure function of its arguments (run in worker processes)."""
     import skfmm  # imported here: graphs that never need a field do not pay for it
 
-    rows, cols = grid.shape
-    res = grid.resolution
-    # the seed disc must not reach past a wall: keep it inside the goal's clearance
-    clear = float(grid.clearance_cells[cell[0], cell[1]]) - margin
-    r0 = float(np.clip(clear - 1.0, 0.75, _SEED_CELLS))
+    free, rc, cell, res = job.free, job.rc, job.cell, job.resolution
+    rows, cols = free.shape
+    r0 = float(np.clip(job.clear - 1.0, 0.75, _SEED_CELLS))
     # the straight distance is needed only in a window round the seed disc: fast marching
     # reads the level set's values next to its zero contour, and only the sign elsewhere
     h = int(np.ceil(r0)) + 3
@@ -166,23 +193,85 @@ def _march(
     rr = np.arange(r_lo, r_hi, dtype=float)[:, None] + 0.5 - rc[0]
     cc = np.arange(c_lo, c_hi, dtype=float)[None, :] + 0.5 - rc[1]
     straight = np.hypot(rr, cc)  # cells, in the window
-    level = np.full(grid.shape, float(h), dtype=float)
+    level = np.full(free.shape, float(h), dtype=float)
     level[win] = straight - r0
-    seed = np.zeros(grid.shape, dtype=bool)
+    seed = np.zeros(free.shape, dtype=bool)
     seed[win] = (straight <= r0) & free[win]
-    out = np.full(grid.shape, np.inf, dtype=np.float32)
+    out = np.full(free.shape, np.inf, dtype=np.float32)
     try:
         d = skfmm.distance(np.ma.MaskedArray(level, mask=~free), dx=1.0, order=2)
     except ValueError:  # no zero contour in the free space (the goal's pocket is its seed): only the seed
         out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
-        out.setflags(write=keep)
         return out
     data = np.ma.getdata(d)
     reached = ~np.ma.getmaskarray(d) & free & np.isfinite(data)
     np.multiply(data + r0, res, out=out, where=reached, casting="same_kind")
     out[win][seed[win]] = (straight[seed[win]] * res).astype(np.float32)
-    out.setflags(write=keep)
     return out
+
+
+# Fast marching (scikit-fmm) holds the GIL: threads do not run two marches at once, worker
+# processes do. They are forked (no re-import of the caller's script, whose main guard a
+# library cannot count on), so only from a process that runs no other thread (a fork copies
+# one thread: a lock another holds would stay held) and is not itself a daemonic worker.
+# Below this many cells, marched in all, the fork costs more than it saves.
+_PROCESS_CELLS = 2_000_000
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _use_processes(marches: int, cells: int) -> bool:
+    """Whether ``marches`` marches over ``cells`` cells each are run in forked worker processes."""
+    import multiprocessing
+    import threading
+
+    return (
+        marches > 1
+        and marches * cells >= _PROCESS_CELLS
+        and _cores() > 1
+        and "fork" in multiprocessing.get_all_start_methods()
+        and threading.active_count() == 1
+        and not multiprocessing.current_process().daemon
+    )
+
+
+def _run_marches(grid: OccupancyGrid, exits: _Exits | None, plans: Sequence[tuple[_March, _Finish]]) -> list[NDArray[np.float32]]:
+    """The finished field of each plan (:func:`_run_march`, :func:`_finish`), side by side in
+    worker processes where that pays (:func:`_use_processes`), else one after another; the
+    same fields either way."""
+    if plans and _use_processes(len(plans), grid.free.size):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            # the grid and the body's cells reach the workers by the fork (not pickled); the
+            # plans are small
+            with ProcessPoolExecutor(
+                min(len(plans), _cores()), mp_context=multiprocessing.get_context("fork"), initializer=_adopt, initargs=(grid, exits)
+            ) as pool:
+                return list(pool.map(_run_forked, plans))
+        except (OSError, BrokenProcessPool):  # no fork to be had (memory, process limits): here instead
+            pass
+    return [_finish(grid, _run_march(job), exits, finish) for job, finish in plans]
+
+
+_ADOPTED: tuple[OccupancyGrid, _Exits | None] | None = None  # a worker process's grid and body cells
+
+
+def _adopt(grid: OccupancyGrid, exits: _Exits | None) -> None:
+    global _ADOPTED
+    _ADOPTED = (grid, exits)
+
+
+def _run_forked(plan: tuple[_March, _Finish]) -> NDArray[np.float32]:
+    assert _ADOPTED is not None
+    return _finish(_ADOPTED[0], _run_march(plan[0]), _ADOPTED[1], plan[1])
 
 
 def walking_distance_fields(
@@ -190,7 +279,8 @@ def walking_distance_fields(
 ) -> NDArray[np.float32]:
     """The :func:`walking_distance_field` of each point, stacked, metres.
 
-    Fast marching releases the GIL: the points are solved side by side, a thread per core.
+    On a large grid the points are marched side by side, a worker process per core (fast
+    marching holds the GIL; see ``_use_processes`` for when), else one after another.
 
     Parameters
     ----------
@@ -215,16 +305,8 @@ def walking_distance_fields(
     todo = list(dict.fromkeys(k for k in keys if k not in cache))
     exits = _band_exits(grid, r) if todo and r > 0 else None
 
-    def solve(key: tuple[float, float, float]) -> NDArray[np.float32]:
-        return walking_distance_field(grid, key[:2], body_radius=r, _exits=exits)
-
-    if len(todo) > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(min(len(todo), os.cpu_count() or 1)) as pool:
-            cache.update(zip(todo, pool.map(solve, todo)))
-    else:
-        cache.update((key, solve(key)) for key in todo)
+    plans = [_plan(grid, key[:2], exits) for key in todo]
+    cache.update(zip(todo, _run_marches(grid, exits, plans)))
     if exits is not None:
         _warn_cut_off(grid, {k: cache[k] for k in todo}, exits, r)
     if not keys:
