@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
@@ -171,65 +173,72 @@ def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cac
     assert walking_distance_fields(grid, []).shape == (0, *grid.shape)
 
 
-def test_fields_marched_in_worker_processes_equal_those_marched_here(monkeypatch):
+# run in a fresh interpreter: fields are marched in forked processes only from a process that
+# runs no other thread, and a test session may hold some (dask's offload thread, for one)
+_IN_PROCESSES = """
+import concurrent.futures, multiprocessing, threading
+import numpy as np
+from aislemind.graph import _field
+from aislemind.graph._field import walking_distance_fields
+from aislemind.maps import OccupancyGrid
+
+def grid(width, height, boxes, res=0.05):
+    cols, rows = round(width / res), round(height / res)
+    yc, xc = (np.arange(rows) + 0.5) * res, (np.arange(cols) + 0.5) * res
+    free = np.ones((rows, cols), bool)
+    for x0, y0, x1, y1 in boxes:
+        free[np.ix_((yc > y0) & (yc < y1), (xc > x0) & (xc < x1))] = False
+    return OccupancyGrid(free, res)
+
+# when: more than one march, enough cells, more than one core, no other thread, not a daemon
+_field._cores = lambda: 4
+big = _field._PROCESS_CELLS
+assert _field._use_processes(2, big // 2)
+assert not _field._use_processes(1, big)  # one march: nothing to run beside it
+assert not _field._use_processes(3, big // 4)  # too few cells to pay for the fork
+_field._cores = lambda: 1
+assert not _field._use_processes(2, big)  # one core
+_field._cores = lambda: 4
+stop = threading.Event()
+other = threading.Thread(target=stop.wait)
+other.start()  # another thread alive (a service's network loop): a fork would copy a lock it may hold
+assert not _field._use_processes(2, big)
+stop.set()
+other.join()
+assert _field._use_processes(2, big)
+with multiprocessing.get_context("fork").Pool(1) as pool:  # a daemonic worker (an evaluation's pool)
+    assert pool.apply(_field._use_processes, (2, big)) is False
+
+# the fields marched in worker processes are those marched here, bit for bit
+g = grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
+points = [(1.0, 1.0), (10.5, 7.0), (11.0, 1.0), (4.1, 1.9)]  # the last at the box's corner: cramped for a body
+here = {r: walking_distance_fields(g, points, body_radius=r) for r in (0.0, 0.25)}
+pools = []
+
+class Counted(concurrent.futures.ProcessPoolExecutor):
+    def __init__(self, *args, **kwargs):
+        pools.append(kwargs["mp_context"].get_start_method())
+        super().__init__(*args, **kwargs)
+
+concurrent.futures.ProcessPoolExecutor = Counted
+_field._PROCESS_CELLS = 0  # this small grid too
+_field._cores = lambda: 2
+for r in (0.0, 0.25):
+    assert np.array_equal(walking_distance_fields(g, points, body_radius=r), here[r])
+assert pools == ["fork", "fork"], pools
+print("ok")
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fields are marched in forked processes only on Linux")
+def test_fields_are_marched_in_worker_processes_where_safe_and_equal_those_marched_in_process():
     """Fast marching holds the GIL: on a large grid the goals are marched in forked worker
-    processes, and the fields are those marched one after another here, bit for bit."""
-    import concurrent.futures
-    import threading
+    processes (only where a fork is safe and pays), and the fields are those marched one
+    after another in the process, bit for bit."""
+    import subprocess
 
-    from aislemind.graph import _field
-
-    if threading.active_count() > 1:
-        pytest.skip("the test process runs other threads: fields are never marched in forked processes then")
-    grid = _grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
-    points = [(1.0, 1.0), (10.5, 7.0), (11.0, 1.0), (4.1, 1.9)]  # the last at the box's corner: cramped for a body
-    here = {r: walking_distance_fields(grid, points, body_radius=r) for r in (0.0, 0.25)}
-    pools = []
-
-    class Counted(concurrent.futures.ProcessPoolExecutor):
-        def __init__(self, *args, **kwargs):
-            pools.append(kwargs["mp_context"].get_start_method())
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", Counted)
-    monkeypatch.setattr(_field, "_PROCESS_CELLS", 0)  # this small grid too
-    monkeypatch.setattr(_field, "_cores", lambda: 2)
-    for r in (0.0, 0.25):
-        there = walking_distance_fields(grid, points, body_radius=r)
-        assert np.array_equal(there, here[r])
-    assert pools == ["fork", "fork"]
-
-
-def test_fields_are_marched_in_processes_only_where_that_is_safe_and_pays(monkeypatch):
-    import threading
-
-    from aislemind.graph import _field
-
-    if threading.active_count() > 1:
-        pytest.skip("the test process runs other threads")
-    monkeypatch.setattr(_field, "_cores", lambda: 4)
-    big = _field._PROCESS_CELLS
-    assert _field._use_processes(2, big // 2)
-    assert not _field._use_processes(1, big)  # one march: nothing to run beside it
-    assert not _field._use_processes(3, big // 4)  # too few cells to pay for the fork
-    monkeypatch.setattr(_field, "_cores", lambda: 1)
-    assert not _field._use_processes(2, big)  # one core
-    monkeypatch.setattr(_field, "_cores", lambda: 4)
-    # another thread alive (a service's network loop): a fork would copy a lock it may hold
-    stop = threading.Event()
-    other = threading.Thread(target=stop.wait)
-    other.start()
-    try:
-        assert not _field._use_processes(2, big)
-    finally:
-        stop.set()
-        other.join()
-    assert _field._use_processes(2, big)
-    # a daemonic worker (an evaluation's pool) may not start processes of its own
-    import multiprocessing
-
-    with multiprocessing.get_context("fork").Pool(1) as pool:
-        assert pool.apply(_field._use_processes, (2, big)) is False
+    done = subprocess.run([sys.executable, "-c", _IN_PROCESSES], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
 
 
 # -- a walker with a body: the centre keeps body_radius from every wall --------------------

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import warnings
 import weakref
 from collections.abc import Sequence
@@ -212,8 +213,9 @@ def _run_march(job: _March) -> NDArray[np.float32]:
 
 # Fast marching (scikit-fmm) holds the GIL: threads do not run two marches at once, worker
 # processes do. They are forked (no re-import of the caller's script, whose main guard a
-# library cannot count on), so only from a process that runs no other thread (a fork copies
-# one thread: a lock another holds would stay held) and is not itself a daemonic worker.
+# library cannot count on), so only on Linux, from a process that runs no other thread (a
+# fork copies one thread: a lock another holds would stay held) and is not itself a daemonic
+# worker.
 # Below this many cells, marched in all, the fork costs more than it saves.
 _PROCESS_CELLS = 2_000_000
 
@@ -234,7 +236,7 @@ def _use_processes(marches: int, cells: int) -> bool:
         marches > 1
         and marches * cells >= _PROCESS_CELLS
         and _cores() > 1
-        and "fork" in multiprocessing.get_all_start_methods()
+        and sys.platform.startswith("linux")  # a fork is unsafe on macOS, unavailable on Windows
         and threading.active_count() == 1
         and not multiprocessing.current_process().daemon
     )
