@@ -131,3 +131,24 @@ def test_plot_and_render_errors(tmp_path):
         run("plot", bad, "-o", tmp_path / "p.png", cwd=tmp_path), r"est\.csv: the estimates CSV lacks column"
     )
     assert_one_line_error(run("render", tmp_path, "-o", tmp_path / "a.gif", cwd=tmp_path), r"no poses\.csv here")
+
+
+def test_pictures_that_cannot_be_written_are_refused_before_any_work(tmp_path):
+    """A picture of a type nobody can write, or in a place nobody can write to, is a one-line
+    error before the work (a render took 26 s before it failed at the end)."""
+    import sys
+
+    est = tmp_path / "est.csv"
+    est.write_text("t,state,p_A,p_unknown,p_irrational\n0,A,0.8,0.1,0.1\n")
+    assert_one_line_error(run("plot", est, "-o", tmp_path / "p.foo", cwd=tmp_path), r"p\.foo: the plot cannot be written as '\.foo' \(use .*\.png")
+    assert_one_line_error(run("plot", est, "-o", tmp_path / "p", cwd=tmp_path), r"the plot needs a file extension naming its format")
+    # the simulation folder does not exist: the output is checked first
+    assert_one_line_error(run("render", tmp_path / "nosim", "-o", tmp_path / "a.png", cwd=tmp_path), r"a\.png: the animation cannot be written as '\.png' \(use \.gif\)")
+    assert_one_line_error(run("graph", "--map", "lab", "-o", tmp_path / "g.json", "--png", tmp_path / "g.bmp", cwd=tmp_path), r"g\.bmp: the picture cannot")
+    assert not (tmp_path / "g.json").exists()
+    if sys.platform.startswith("linux"):  # /proc takes no new files, not even from root
+        assert_one_line_error(run("plot", est, "-o", "/proc/aislemind-p.png", cwd=tmp_path), r"/proc/aislemind-p\.png: cannot write the plot \(")
+        assert_one_line_error(run("render", tmp_path / "nosim", "-o", "/proc/aislemind-a.gif", cwd=tmp_path), r"cannot write the animation")
+        assert_one_line_error(run("graph", "--map", "lab", "-o", tmp_path / "g.json", "--png", "/proc/aislemind-g.png", cwd=tmp_path), r"cannot write the picture")
+    # a file that was not there before the check is not left behind by it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["est.csv"]

@@ -7,6 +7,7 @@ message; the command line prints it and exits 2.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -394,6 +395,42 @@ def prepare_output(path: str | Path, *inputs: str | Path | None, what: str = "ou
     except OSError as exc:
         raise InputError(f"{path}: cannot create the folder {parent} ({exc.strerror or exc})") from None
     return path
+
+
+def prepare_picture(path: str | Path, *inputs: str | Path | None, what: str = "picture", animated: bool = False) -> Path:
+    """:func:`prepare_output` for a picture, and before any work: a file type it can be
+    written as (matplotlib's formats; an animation: GIF) and a place it can be written to
+    (a file is created there and removed again). Raises :class:`InputError`."""
+    path = prepare_output(path, *inputs, what=what)
+    kind = path.suffix.lower().lstrip(".")
+    if animated:
+        formats = ["gif"]
+    else:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    if kind not in formats:
+        problem = f"cannot be written as '.{kind}'" if kind else "needs a file extension naming its format"
+        raise InputError(f"{path}: the {what} {problem} (use {', '.join('.' + f for f in formats)})")
+    existed = path.exists()
+    try:
+        with path.open("ab"):
+            pass
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write the {what} ({exc.strerror or exc})") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+    return path
+
+
+@contextlib.contextmanager
+def saving(path: str | Path, what: str = "picture") -> Iterator[None]:
+    """A context in which an OS error (disk full, permission) writing ``path`` becomes
+    :class:`InputError` naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write the {what} ({exc.strerror or exc})") from None
 
 
 def write_text(path: str | Path, text: str, what: str = "output") -> None:

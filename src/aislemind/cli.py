@@ -142,7 +142,9 @@ def graph(
             check_number(name, v, lo=0, lo_open=True, error=ParameterError)
         prepare_output(output, robots, what="graph")
         if png is not None:
-            prepare_output(png, robots, what="picture")
+            from ._validation import prepare_picture
+
+            prepare_picture(png, robots, what="picture")
         fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
@@ -164,9 +166,11 @@ def graph(
             markup=False,
         )
         if png is not None:
+            from ._validation import saving
             from .viz import save_graph_png
 
-            save_graph_png(g, png, robots=robot_xy, robot_radius=robot_radius, blocked=dist.blocked)
+            with saving(png):
+                save_graph_png(g, png, robots=robot_xy, robot_radius=robot_radius, blocked=dist.blocked)
             out.print(f"picture -> {png}", markup=False)
 
 
@@ -334,12 +338,14 @@ def plot(
 ) -> None:
     """Plot estimated probabilities over time, one line per goal (paper style)."""
     with _user_errors():
+        from ._validation import prepare_picture, saving
         from .viz import read_estimates_csv, read_truth_csv, save_timeline_png
 
+        prepare_picture(output, estimates, truth, what="plot")
         series = read_estimates_csv(estimates)
         tr = read_truth_csv(truth) if truth is not None else None
-        output.parent.mkdir(parents=True, exist_ok=True)
-        save_timeline_png(series, output, truth=tr, title=title)
+        with saving(output, "plot"):
+            save_timeline_png(series, output, truth=tr, title=title)
         out.print(f"plot: {len(series)} estimates, {len(series.goal_ids)} goals -> {output}", markup=False)
 
 
@@ -354,17 +360,19 @@ def render(
 ) -> None:
     """Animate a simulated run: map, Voronoi graph, goals, robots, the worker's trail, live probabilities."""
     with _user_errors():
+        from ._validation import prepare_picture, saving
         from .viz import load_simulation_dir, read_estimates_csv, save_animation
 
+        prepare_picture(output, estimates, what="animation", animated=True)
         run = load_simulation_dir(simdir, map_source=map)
         series = read_estimates_csv(estimates) if estimates is not None else None
-        output.parent.mkdir(parents=True, exist_ok=True)
         graph_ = run.pop("graph")
         title_ = run.pop("title")
-        save_animation(
-            graph_, output, estimates=series, title=title_, fps=fps, speedup=speedup,
-            progress=lambda frames: _progress(frames, len(frames), "rendering", min_total=1, every=1), **run,
-        )
+        with saving(output, "animation"):
+            save_animation(
+                graph_, output, estimates=series, title=title_, fps=fps, speedup=speedup,
+                progress=lambda frames: _progress(frames, len(frames), "rendering", min_total=1, every=1), **run,
+            )
         out.print(f"render: {len(run['t'])} poses -> {output}", markup=False)
 
 
