@@ -466,3 +466,37 @@ def test_the_service_logs_a_gap_the_body_cannot_pass(caplog):
         eng.build_template((*goals, Goal("N", 3.0, 7.5)))
     said = [r.getMessage() for r in caplog.records if "a gap narrower than 0.40 m" in r.getMessage()]
     assert len(said) == 1 and said[0].startswith("slit.yaml:")
+
+
+def test_service_counts_poses_off_the_floor_and_makes_no_worker_of_them(lab1):
+    """A pose outside the map, or deep inside an obstacle, is skipped by the estimator: the
+    service counts it as rejected (it is not silently taken in), makes no worker of a first
+    such pose, and a worker's estimate carries on from its last good pose."""
+    from scipy import ndimage as ndi
+
+    grid = lab1.scenario.floorplan.grid
+    eng = Engine(grid, lab1.goals, config=EngineConfig())
+    topic = "aislemind/v1/default/workers/w1/pose"
+    assert eng.handle(topic, pose(DAY0, 500.0, 500.0)) is None
+    assert dict(eng.stats.rejected) == {"pose_off_map": 1} and "w1" not in eng.workers
+    # an obstacle cell farther from free floor than the pose tolerance
+    depth = ndi.distance_transform_edt(~grid.free) * grid.resolution
+    r, c = np.unravel_index(int(np.argmax(depth)), depth.shape)
+    assert depth[r, c] > eng.params.pose_tolerance
+    deep = grid.cell_to_world(np.array([r + 0.5, c + 0.5]))
+    ts = DAY0 + 1_000_000
+    good = []
+    for i, (x, y) in enumerate(lab1.xy[:40]):
+        ts += 100_000
+        eng.handle(topic, pose(ts, float(x), float(y)))
+        good.append((ts, x, y))
+        if i == 20:
+            ts += 100_000
+            assert eng.handle(topic, pose(ts, 500.0, 500.0)) is None
+            ts += 100_000
+            assert eng.handle(topic, pose(ts, float(deep[0]), float(deep[1]))) is None
+    assert dict(eng.stats.rejected) == {"pose_off_map": 2, "pose_in_obstacle": 1}
+    assert set(eng.stats.rejected) <= set(REASONS)
+    w = eng.workers["w1"]
+    assert w.last_us == good[-1][0]
+    np.testing.assert_allclose(w.est.position, good[-1][1:], atol=grid.resolution)

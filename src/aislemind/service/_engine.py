@@ -44,6 +44,7 @@ log = logging.getLogger("aislemind.service")
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
     from ..graph import Goal
+    from ..io import SkipReport
     from ..maps import OccupancyGrid
 
 __all__ = ["Engine", "EngineConfig", "Outgoing", "parse_shard", "shard_of"]
@@ -150,6 +151,19 @@ class _Worker:
     last_us: int  # timestamp of the last accepted pose
     header_id: int = 0
     memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
+
+
+# the estimator's skip reasons for a pose off the floor -> the stats' rejected reasons
+_OFF_FLOOR = {"pose outside the map": "pose_off_map", "pose deep inside an obstacle": "pose_in_obstacle"}
+
+
+def _off_floor(report: SkipReport, before: dict[str, int]) -> str | None:
+    """The rejected reason of a pose the estimator just skipped as off the floor (its
+    ``report`` counts one more than ``before``), else None."""
+    for reason, key in _OFF_FLOOR.items():
+        if report.counts[reason] > before.get(reason, 0):
+            return key
+    return None
 
 
 @dataclass
@@ -399,13 +413,22 @@ class Engine:
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:
-            w = _Worker(self.template.spawn(), now, msg.t_us)
+            est = self.template.spawn()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                e = w.est.update(t, msg.x, msg.y, msg.theta)
+                e = est.update(t, msg.x, msg.y, msg.theta)
+            off = _off_floor(est.report, {})
+            if off is not None:  # no worker is made of a pose nobody can stand at
+                raise Rejected(off)
+            w = _Worker(est, now, msg.t_us)
             self.workers[wid] = w
         else:
+            before = {r: w.est.report.counts[r] for r in _OFF_FLOOR}
             e = w.est.update(t, msg.x, msg.y, msg.theta)
+            off = _off_floor(w.est.report, before)
+            if off is not None:  # skipped by the estimator, which keeps its last pose
+                w.seen = now
+                raise Rejected(off)
         w.seen, w.last_us = now, msg.t_us
         if e is None:
             self.stats.engine_time.append(time.perf_counter() - t0)

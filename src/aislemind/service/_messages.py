@@ -47,6 +47,8 @@ REASONS = {
     "bad_timestamp": "timestamp not ISO 8601 UTC",
     "unknown_map_id": "mapId differs from the service's --map-id",
     "time_going_back": "pose timestamp not after the worker's previous pose",
+    "pose_off_map": "pose outside the map",
+    "pose_in_obstacle": "pose deep inside an obstacle (farther from free floor than the pose tolerance)",
     "reserved_goal_id": "goal id 'unknown' or 'irrational'",
     "goal_not_on_floor": "goal off the map or inside an obstacle",
     "too_many_goals": "more live goals than the model holds",
