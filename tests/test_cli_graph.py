@@ -14,7 +14,7 @@ from _cli import assert_one_line_error, run
 
 def ros_map(tmp_path, pixels=None, **fields):
     Image.fromarray(np.full((20, 30), 254, dtype=np.uint8) if pixels is None else pixels).save(tmp_path / "bad.pgm")
-    doc = {"image": "bad.pgm", "resolution": 0.1, **fields}
+    doc = {"image": "bad.pgm", "resolution": 0.1, "origin": [0.0, 0.0, 0.0], **fields}
     doc = {k: v for k, v in doc.items() if v is not None}
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(doc))
     return tmp_path / "bad.yaml"
@@ -25,6 +25,7 @@ def ros_map(tmp_path, pixels=None, **fields):
     [
         ({"resolution": None}, r"bad\.yaml: missing field 'resolution'"),
         ({"resolution": -1}, r"bad\.yaml: field 'resolution' must be positive"),
+        ({"origin": None}, r"bad\.yaml: missing field 'origin' \(the world pose \[x, y, yaw\] of the lower-left pixel"),
         ({"mode": "fancy"}, r"bad\.yaml: field 'mode' must be one of"),
         ({"image": "gone.pgm"}, r"bad\.yaml: field 'image': file .*gone\.pgm not found"),
     ],

@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 from _reference import association, modulated_distance, validation, wrap_angle
 from _worlds import FORK_GOALS, fork_layout, graph_for
+from aislemind import InputError
 from aislemind.estimation import Estimator, Params
 
 GRAPHS = {name: graph_for(fork_layout(), FORK_GOALS, Params.preset(name)) for name in ("default", "paper")}
@@ -235,6 +236,8 @@ def test_goal_geodesic_in_an_open_room_is_the_straight_line():
         ("sigma: null\n", "'sigma' must be a number"),
         ("sigma: wide\n", "'sigma' must be a number"),
         ("bogus: 1\n", "unknown parameter 'bogus'"),
+        ("body_radius: 100\n", "'body_radius' must be 0 to 1 metre, a person's half-width \\(got 100.0\\)"),
+        ("sigma: 5e-1e\n", "'sigma' must be a number \\(got '5e-1e'\\)"),
     ],
 )
 def test_bad_parameter_files_name_the_problem(tmp_path, text, message):
@@ -251,6 +254,13 @@ def test_parameter_file_overrides_a_preset(tmp_path):
     f.write_text("preset: paper\nsigma: 0.3\nn_headings: 4\n")
     p = Params.from_yaml(f)
     assert (p.name, p.sigma, p.n_headings, p.alpha) == ("paper", 0.3, 4, 0.5)
+    # numbers with an exponent and no dot, which YAML 1.1 reads as text
+    f.write_text("sigma: 5e-1\nconcentration: 2E0\narrival_rate: -3e+0\n")
+    with pytest.raises(InputError, match="'arrival_rate' must be"):
+        Params.from_yaml(f)
+    f.write_text("sigma: 5e-1\nconcentration: 2E0\n")
+    p = Params.from_yaml(f)
+    assert (p.sigma, p.concentration) == (0.5, 2.0)
 
 
 def test_sight_shortcut_equals_tracing_every_line():

@@ -144,7 +144,7 @@ class TestYamlBombs:
             load_goals(tmp_path / "goals.yaml")
 
     def test_a_huge_bad_value_is_cut_in_the_message(self, tmp_path):
-        m = ros_map(tmp_path, "resolution: 0.1\nmode: " + "x" * 1_000_000 + "\n")
+        m = ros_map(tmp_path, "resolution: 0.1\norigin: [0, 0, 0]\nmode: " + "x" * 1_000_000 + "\n")
         r = run("graph", "--map", m, "-o", tmp_path / "g.json")
         assert_one_line_error(r, r"field 'mode' must be one of trinary, scale, raw \(got 'xxx+…\)")
         assert len(r.stderr) < 300
@@ -509,12 +509,12 @@ class TestRealRosMaps:
         px = np.full((40, 60), 254, np.uint8)
         px[0, :] = px[-1, :] = px[:, 0] = px[:, -1] = 0
         px[10:20, 10:30] = 205  # map_server's unknown grey
-        m = ros_map(tmp_path, "resolution: 0.1\nfree_thresh: 0.25\noccupied_thresh: 0.65\n", px)
+        m = ros_map(tmp_path, "resolution: 0.1\norigin: [0, 0, 0]\nfree_thresh: 0.25\noccupied_thresh: 0.65\n", px)
         r = run("graph", "--map", m, "-o", tmp_path / "g.json")
         assert r.returncode == 0, r.stderr
         warn = [ln for ln in r.stderr.splitlines() if "grey pixels free" in ln]
         assert len(warn) == 1 and "200 grey pixels" in warn[0]
-        m2 = ros_map(tmp_path, "resolution: 0.1\n", px, name="default")
+        m2 = ros_map(tmp_path, "resolution: 0.1\norigin: [0, 0, 0]\n", px, name="default")
         r2 = run("graph", "--map", m2, "-o", tmp_path / "g2.json")
         assert r2.returncode == 0 and "grey" not in r2.stderr
 

@@ -159,7 +159,7 @@ def test_raw_mode(tmp_path):
 
 def test_missing_image_file(tmp_path):
     path = tmp_path / "m.yaml"
-    path.write_text(yaml.safe_dump({"image": "nothere.pgm", "resolution": 0.1}))
+    path.write_text(yaml.safe_dump({"image": "nothere.pgm", "resolution": 0.1, "origin": [0, 0, 0]}))
     with pytest.raises(MapError, match=r"m\.yaml: field 'image': file .*nothere\.pgm not found"):
         load_map(path)
 
@@ -167,7 +167,7 @@ def test_missing_image_file(tmp_path):
 def test_unreadable_image(tmp_path):
     (tmp_path / "junk.pgm").write_bytes(b"this is not an image")
     path = tmp_path / "m.yaml"
-    path.write_text(yaml.safe_dump({"image": "junk.pgm", "resolution": 0.1}))
+    path.write_text(yaml.safe_dump({"image": "junk.pgm", "resolution": 0.1, "origin": [0, 0, 0]}))
     with pytest.raises(MapError, match=r"m\.yaml: field 'image': cannot read .*junk\.pgm"):
         load_map(path)
 

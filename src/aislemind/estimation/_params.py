@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from .._errors import InputError, ParameterError
-from .._validation import read_yaml
+from .._validation import parse_decimal, read_yaml
 
 __all__ = ["Params", "PRESETS"]
 
@@ -242,7 +242,7 @@ class Params:
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
         need(self.arrival_rate >= 0, f"'arrival_rate' must be >= 0 nats per second (got {self.arrival_rate})")
         need(self.max_interval is None or self.max_interval > 0, f"'max_interval' must be positive seconds or null (got {self.max_interval})")
-        need(self.body_radius >= 0, f"'body_radius' must be >= 0 metres (got {self.body_radius})")
+        need(0 <= self.body_radius <= 1, f"'body_radius' must be 0 to 1 metre, a person's half-width (got {self.body_radius})")
         need(self.worker_width is None or self.worker_width >= 0, f"'worker_width' must be >= 0 metres or null (got {self.worker_width})")
         need(self.wide_berth is None or self.wide_berth >= 0, f"'wide_berth' must be >= 0 metres or null (got {self.wide_berth})")
         need(self.node_spacing is None or self.node_spacing > 0, f"'node_spacing' must be positive or null (got {self.node_spacing})")
@@ -345,6 +345,8 @@ class Params:
                     continue
                 if isinstance(v, int) and not isinstance(v, bool):
                     doc[k] = float(v)  # YAML reads 2 as an int
+                elif isinstance(v, str) and _number_text(v) is not None:
+                    doc[k] = _number_text(v)  # YAML 1.1 reads 5e-1 (no dot) as text
                 elif not (isinstance(v, float) or (v is None and numbers[k])):
                     raise ParameterError(f"parameter '{k}' must be a number (got {v!r})")
             return p.replace(**doc)
@@ -352,6 +354,14 @@ class Params:
             raise InputError(f"{path}: {exc}") from None
         except TypeError as exc:
             raise InputError(f"{path}: {exc}") from None
+
+
+def _number_text(text: str) -> float | None:
+    """A number written as YAML 1.1 does not read one (``5e-1``, ``1E3``): its value; else None."""
+    try:
+        return parse_decimal(text)
+    except ValueError:
+        return None
 
 
 def _float_fields() -> dict[str, bool]:

@@ -146,7 +146,9 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     resolution = _number(doc, "resolution", path)
     if resolution <= 0:
         raise MapError(f"{path}: field 'resolution' must be positive (got {resolution})")
-    origin = _field(doc, "origin", path, [0.0, 0.0, 0.0])
+    if "origin" not in doc:  # map_server refuses such a map; a guessed [0, 0, 0] would shift every pose
+        raise MapError(f"{path}: missing field 'origin' (the world pose [x, y, yaw] of the lower-left pixel, metres and radians)")
+    origin = doc["origin"]
     if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
         raise MapError(f"{path}: field 'origin' must be [x, y, yaw] (got {cut(origin)})")
     values = [_as_number(v) for v in origin]
