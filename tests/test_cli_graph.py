@@ -126,3 +126,27 @@ def test_no_arguments_print_the_help():
     proc = run()
     assert proc.returncode == 2
     assert "estimate" in proc.stdout + proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("goals_text", "pattern"),
+    [
+        ("", r"g\.yaml: expected a mapping of names to values, got nothing \(an empty document\)$"),
+        ("just text\n", r"g\.yaml: expected a mapping of names to values, got a string$"),
+        ("goals:\n - {id: A, x: 1, y: 1}\n - {id: A, x: 2, y: 2}\n", r"g\.yaml: duplicate goal id 'A'$"),
+    ],
+)
+def test_goal_files_wrong_as_a_whole_say_so_in_plain_words(tmp_path, goals_text, pattern):
+    """No validator internals ('(top level)', 'Value error', a model's class name) in the message."""
+    (tmp_path / "g.yaml").write_text(goals_text)
+    assert_one_line_error(run("graph", "--map", "lab", "--goals", tmp_path / "g.yaml", "-o", "x.json", cwd=tmp_path), pattern)
+
+
+def test_a_bad_prune_mode_and_a_bad_pose_file_are_refused_before_the_map_is_read(tmp_path):
+    missing = ros_map(tmp_path, image="gone.pgm")  # reading this map would fail
+    for cmd in (["graph", "--map", missing, "-o", "x.json"], ["estimate", "--map", missing, "--poses", "p.csv", "-o", "e.csv"]):
+        assert_one_line_error(run(*cmd, "--prune", "bogus", cwd=tmp_path), r"--prune must be spurs, dead-ends or none \(got 'bogus'\)")
+    (tmp_path / "p.csv").write_text("1,2,3\n4,5,6\n")
+    assert_one_line_error(
+        run("estimate", "--map", missing, "--poses", "p.csv", "-o", "e.csv", cwd=tmp_path), r"p\.csv: missing column 't', 'x', 'y'"
+    )

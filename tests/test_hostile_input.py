@@ -788,8 +788,8 @@ class TestPictures:
 @pytest.mark.parametrize(
     ("extra", "field"),
     [
-        ("racks: [{x: .nan, y: 1, width: 1, depth: 1}]", "racks.0.x': Value error, must be a finite number"),
-        ("walls: [{points: [[1, 1], [1.0e+308, 2]]}]", "walls.0.points.1.0': Value error, must be within 1e\\+09 m"),
+        ("racks: [{x: .nan, y: 1, width: 1, depth: 1}]", "racks.0.x': must be a finite number"),
+        ("walls: [{points: [[1, 1], [1.0e+308, 2]]}]", "walls.0.points.1.0': must be within 1e\\+09 m"),
         ("racks: [{x: 1, y: 1, width: .inf, depth: 1}]", "racks.0.width'"),
         ("racks: [{x: true, y: 1, width: 1, depth: 1}]", "racks.0.x'"),
     ],

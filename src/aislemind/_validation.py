@@ -205,13 +205,27 @@ def validate(model: type[M], data: Any, where: str, error: type[AislemindError])
     except ValidationError as exc:
         errors = exc.errors(include_url=False, include_input=False)
         first = errors[0]
-        loc = ".".join(cut(p, 40) if not isinstance(p, (str, int)) else str(p)[:40] for p in first["loc"]) or "(top level)"
+        loc = ".".join(cut(p, 40) if not isinstance(p, (str, int)) else str(p)[:40] for p in first["loc"])
         msg = _one_line(first["msg"], 200)
+        if first["type"] == "value_error":  # our own validators' words, without pydantic's prefix
+            msg = msg.removeprefix("Value error, ")
         more = len(errors) - 1
         tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
+        if not loc:  # the document itself
+            if first["type"] in ("model_type", "dict_type"):
+                msg = f"expected a mapping of names to values, got {_kind(data)}"
+            raise error(f"{where}: {msg}{tail}") from None
         raise error(f"{where}: field '{loc}': {msg}{tail}") from None
     except RecursionError:
         raise error(f"{where}: data nested too deeply") from None
+
+
+def _kind(value: object) -> str:
+    """What a parsed document is, in words: 'nothing (an empty document)', 'a list', ..."""
+    if value is None:
+        return "nothing (an empty document)"
+    names = {bool: "true or false", int: "a number", float: "a number", str: "a string", list: "a list"}
+    return names.get(type(value), type(value).__name__)
 
 
 def _no_bool(v: object) -> object:

@@ -93,6 +93,14 @@ MaxCellsOpt = Annotated[
 MinWidthOpt = Annotated[float, typer.Option(help="Drop free regions narrower than this everywhere, metres (0: keep all).")]
 MinAreaOpt = Annotated[float, typer.Option(help="Drop free regions smaller than this, square metres (0: keep all); a goal's region is kept.")]
 PruneOpt = Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")]
+_PRUNE_MODES = ("spurs", "dead-ends", "none")
+
+
+def _check_prune(prune: str) -> None:
+    from ._errors import ParameterError
+
+    if prune not in _PRUNE_MODES:
+        raise ParameterError(f"--prune must be {', '.join(_PRUNE_MODES[:-1])} or {_PRUNE_MODES[-1]} (got {prune!r})")
 GoalTolOpt = Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")]
 
 
@@ -135,6 +143,7 @@ def graph(
         from .maps import load_map
 
         check_number("--at", at, error=ParameterError)
+        _check_prune(prune)
         v: float | None
         for name, v in (("--goal-tolerance", goal_tolerance), ("--robot-radius", robot_radius), ("--worker-width", worker_width)):
             check_number(name, v, lo=0, error=ParameterError)
@@ -209,6 +218,7 @@ def estimate(
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
+        _check_prune(prune)
         prepare_output(output, poses, robots, bag, graph_file, what="estimates")
         track: RobotTrack | RobotStream | None
         sets, reports, track, grid = {}, [], None, None
@@ -226,6 +236,12 @@ def estimate(
             raise ParameterError("give --poses POSES.csv or --bag BAG --pose-topic TOPIC")
         if map is None and grid is None:
             raise MapError("no floorplan: give --map (or --map-topic with --bag)")
+        if poses is not None:  # read before the graph is built: a bad file is refused at once
+            pose_data, pose_report = read_poses(poses)
+            sets, reports = {poses.name: pose_data}, [pose_report]
+            if robots is not None:
+                track = RobotStream(robots)  # read in step with the poses: bounded memory
+                reports.append(track.report)  # complete once the poses are done: printed after them
         fp = load_map(map, resolution=resolution, max_cells=max_cells) if map is not None else None
         if graph_file is not None:
             from .io import graph_from_json, graph_goals, read_graph_doc
@@ -243,12 +259,6 @@ def estimate(
             goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
             floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
             g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
-        if poses is not None:
-            pose_data, pose_report = read_poses(poses)
-            sets, reports = {poses.name: pose_data}, [pose_report]
-            if robots is not None:
-                track = RobotStream(robots)  # read in step with the poses: bounded memory
-                reports.append(track.report)  # complete once the poses are done: printed after them
         per_person = bag is not None and data.people
         for name, pose_data in sets.items():
             dest = output.with_name(f"{output.stem}-{_file_safe(name)}{output.suffix}") if per_person else output

@@ -113,7 +113,7 @@ class EngineConfig:
         for name in ("robot_stale", "worker_timeout", "corridor_width"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name.replace('_', '-')} must be a positive number (got {v})")
+                raise ParameterError(f"--{name.replace('_', '-')} must be a positive number (got {v})")
         for p in self.vda_prefixes:
             if not p or any(ch in p for ch in "+#") or p.startswith(TOPIC_ROOT):
                 raise ParameterError(f"bad VDA 5050 prefix {p!r}")
