@@ -283,6 +283,20 @@ def test_goal_outside_the_map(hall3x3):
         build_graph(grid, [Goal("far", -5.0, 2.0)])
 
 
+def test_goal_outside_a_turned_map_is_told_where_the_map_is():
+    """On a map turned by its yaw, a box of x and y would hold the goal it calls outside."""
+    import math
+
+    from aislemind.maps import OccupancyGrid
+
+    free = np.ones((40, 60), bool)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+    grid = OccupancyGrid(free, 0.1, origin=(0.0, 0.0, math.pi / 2))  # x -4..0, y 0..6
+    with pytest.raises(GoalError, match=r"goal 'G' at \(1\.000, 1\.000\) lies outside the map \(6\.00 m x 4\.00 m from its origin \(0\.00, 0\.00\), turned 1\.571 rad\)"):
+        build_graph(grid, [Goal("G", 1.0, 1.0)])
+    build_graph(grid, [Goal("G", -2.0, 3.0)])  # inside the turned map
+
+
 def test_goal_sees_no_voronoi_point():
     # with dead ends pruned, the bent corridor's far end sees no GVD cell around the bend
     grid = room_with_dead_end()

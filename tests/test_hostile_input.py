@@ -538,6 +538,28 @@ class TestDegrees:
             read_poses(p)
 
 
+class TestMilliseconds:
+    def test_times_in_milliseconds_are_warned(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y\n" + "".join(f"{100 * k},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(20)))
+        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+        assert r.returncode == 0, r.stderr
+        warn = [ln for ln in r.stderr.splitlines() if "looks like milliseconds" in ln]
+        assert len(warn) == 1 and "median 0.0014 m/s, 100 time units between rows" in warn[0]
+
+    def test_a_slow_walk_in_seconds_and_standing_are_not_warned(self, tmp_path):
+        import warnings
+
+        p = tmp_path / "p.csv"
+        # 0.3 m/s at 10 Hz, then standing for a minute with 1 cm of jitter
+        rows = [f"{0.1 * k:.1f},1.5,{1.5 + 0.03 * k:.3f}" for k in range(30)]
+        rows += [f"{3 + 5 * k},1.5,{2.4 + 0.01 * (k % 2):.3f}" for k in range(12)]
+        p.write_text("t,x,y\n" + "\n".join(rows) + "\n")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            read_poses(p)
+
+
 class TestUnknownSpace:
     def _map(self, tmp_path):
         px = np.full((40, 60), 254, np.uint8)

@@ -248,6 +248,13 @@ class _Builder:
         p = np.array([goal.x, goal.y])
         where = f"goal {goal.id!r} at ({goal.x:.3f}, {goal.y:.3f})"
         if not grid.contains(p):
+            ox, oy, yaw = grid.origin
+            if yaw:  # the box of x and y would not say where the map is
+                rows, cols = grid.shape
+                raise GoalError(
+                    f"{where} lies outside the map ({cols * grid.resolution:.2f} m x {rows * grid.resolution:.2f} m from its "
+                    f"origin ({ox:.2f}, {oy:.2f}), turned {yaw:.4g} rad)"
+                )
             xmin, xmax, ymin, ymax = grid.extent
             raise GoalError(f"{where} lies outside the map (x {xmin:.2f}..{xmax:.2f}, y {ymin:.2f}..{ymax:.2f} m)")
         if not grid.is_free(p):

@@ -124,6 +124,7 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
     arr = [np.frombuffer(c, dtype=float).copy() for c in cols]
     if ith is not None:
         _warn_if_degrees(path, arr[3])
+    _warn_if_milliseconds(path, arr[0], arr[1], arr[2])
     return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.frombuffer(blanks, dtype=np.int8).astype(bool)), report
 
 
@@ -134,6 +135,25 @@ def _warn_if_degrees(path: Path, theta: NDArray[np.float64]) -> None:
         warnings.warn(
             f"{path}: theta goes up to {th.max():.4g} in {np.count_nonzero(th > 2 * math.pi + 0.01)} of {len(th)} rows: "
             "that looks like degrees, but theta is read in radians",
+            AislemindWarning,
+            stacklevel=3,
+        )
+
+
+def _warn_if_milliseconds(path: Path, t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+    """Say so when the walk is implausibly slow with long time steps: times in milliseconds
+    (or finer) where aislemind reads seconds."""
+    with np.errstate(invalid="ignore"):
+        dt, step = np.diff(t), np.hypot(np.diff(x), np.diff(y))
+        moving = np.isfinite(dt) & np.isfinite(step) & (dt > 0) & (step > 0.02)
+    if np.count_nonzero(moving) < 10:
+        return
+    speed = float(np.median(step[moving] / dt[moving]))
+    gap = float(np.median(dt[moving]))
+    if speed < 0.02 and gap >= 1.0:
+        warnings.warn(
+            f"{path}: the walker moves at a median {speed:.2g} m/s, {gap:.4g} time units between rows: that looks like "
+            "milliseconds (or finer), but t is read in seconds",
             AislemindWarning,
             stacklevel=3,
         )
