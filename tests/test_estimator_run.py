@@ -70,6 +70,15 @@ def test_run_refuses_poses_of_the_wrong_shape(graph, poses):
         Estimator(graph, PARAMS).run(poses)
 
 
+def test_run_on_no_poses_gives_no_estimates_and_keeps_the_belief(graph):
+    rows = np.array(walk([(3, 10), (11, 10), (11, 18.5)]))
+    est = Estimator(graph, PARAMS)
+    first = est.run(rows[:20])
+    for nothing in ([], np.zeros((0, 3)), np.zeros((0, 4))):
+        assert est.run(nothing) == []
+    _same(first + est.run(rows[20:]), Estimator(graph, PARAMS).run(rows))
+
+
 def test_run_refuses_a_frame_count_that_does_not_match(graph):
     rows = np.array(walk([(3, 10), (11, 10)]))
     with pytest.raises(InputError, match="robot frames for"):

@@ -887,6 +887,8 @@ class Estimator:
         list of Estimate
         """
         rows = np.asarray(poses, dtype=float)
+        if rows.size == 0 and rows.ndim == 1:  # an empty list: no poses, no estimates
+            rows = rows.reshape(0, 3)
         if rows.ndim != 2 or rows.shape[1] not in (3, 4):
             raise InputError(f"poses must be an (n, 3) or (n, 4) array of t, x, y[, theta] (got shape {rows.shape})")
         per_pose = robots is not None and not _is_points(robots)
