@@ -141,6 +141,22 @@ def test_scale_mode():
     assert_array_equal(got, [[mid, -1, 100, 0]])  # a transparent intermediate pixel is unknown
 
 
+@pytest.mark.parametrize("mode", ["trinary", "scale", "raw"])
+@pytest.mark.parametrize("channels", [1, 3, 4])
+def test_a_large_image_converted_a_block_of_rows_at_a_time_equals_one_pass(monkeypatch, mode, channels):
+    """The conversion runs over blocks of rows (bounded memory on a large map): the blocks
+    are stitched in order and flipped as a whole, pixel for pixel as in one pass."""
+    from aislemind.maps import _ros
+
+    rng = np.random.default_rng(5)
+    px = rng.integers(0, 256, size=(23, 7, channels) if channels > 1 else (23, 7), dtype=np.uint8)
+    kw = dict(mode=mode, has_alpha=channels == 4, negate=bool(channels == 3))
+    whole = occupancy_from_image(px, **kw)  # 23 rows: one block
+    monkeypatch.setattr(_ros, "_ROWS_AT_ONCE", 4)
+    assert_array_equal(occupancy_from_image(px, **kw), whole)
+    assert_array_equal(whole, _ros._occupancy(px, kw["negate"], 0.65, 0.196, mode, kw["has_alpha"])[::-1])
+
+
 def test_scale_mode_intermediate_not_walkable(tmp_path):
     px = np.array([[128, 254]], dtype=np.uint8)
     grid = load_map(write_map(tmp_path, px, mode="scale")).grid

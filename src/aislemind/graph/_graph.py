@@ -186,7 +186,7 @@ def build_graph(
         raise ParameterError(f"prune_mode must be 'spurs', 'dead-ends' or 'none' (got {prune_mode!r})")
     res = grid.resolution
     skel = gvd_mask(grid.free)
-    clearance_cells = grid.clearance / res
+    clearance_cells = grid.clearance_cells  # cached on the grid: the estimator reads it too
     pg = prune(trace_skeleton(skel, clearance_cells), clearance_cells, prune_mode)
     b = _Builder(grid)
     for px, kind in zip(pg.node_pixel, pg.node_kind):

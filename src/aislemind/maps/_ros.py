@@ -50,6 +50,21 @@ def occupancy_from_image(
     """
     if mode not in _MODES:
         raise MapError(f"unknown mode {mode!r} (expected one of {', '.join(_MODES)})")
+    pixels = np.asarray(pixels)
+    out = np.empty(pixels.shape[:2], dtype=np.int16)
+    # a block of rows at a time: the float arithmetic on a whole 16 M pixel image held
+    # 600 MB at once; per pixel, so the blocks give the same values
+    for r0 in range(0, pixels.shape[0], _ROWS_AT_ONCE):
+        block = slice(r0, r0 + _ROWS_AT_ONCE)
+        out[block] = _occupancy(pixels[block], negate, occupied_thresh, free_thresh, mode, has_alpha)
+    return out[::-1].copy()
+
+
+_ROWS_AT_ONCE = 256
+
+
+def _occupancy(pixels: np.ndarray, negate: bool, occupied_thresh: float, free_thresh: float, mode: str, has_alpha: bool) -> np.ndarray:
+    """:func:`occupancy_from_image` of some rows, as stored (row 0 at the top)."""
     px = np.asarray(pixels, dtype=np.float64)
     if px.ndim == 2:
         px = px[..., None]
@@ -57,12 +72,10 @@ def occupancy_from_image(
     avg_channels = n if (mode == "trinary" or not has_alpha) else n - 1
     color_avg = px[..., :avg_channels].sum(axis=-1) / avg_channels
     # map_server stores color_avg in an int in ROS 1's raw branch; keep the float elsewhere
-    alpha = px[..., -1] if n > 1 else np.full(color_avg.shape, 1.0)
     if negate:
         color_avg = 255.0 - color_avg
     if mode == "raw":
-        value = np.floor(color_avg).astype(np.int16)
-        return value[::-1].copy()
+        return np.floor(color_avg).astype(np.int16)
     occ = (255.0 - color_avg) / 255.0
     value = np.full(occ.shape, -1, dtype=np.int16)
     occupied = occ > occupied_thresh
@@ -70,10 +83,11 @@ def occupancy_from_image(
     value[occupied] = 100
     value[free] = 0
     if mode == "scale":
+        alpha = px[..., -1] if n > 1 else np.full(color_avg.shape, 1.0)
         mid = ~occupied & ~free & (alpha >= 1.0)
         ratio = (occ[mid] - free_thresh) / (occupied_thresh - free_thresh)
         value[mid] = (1 + 98 * ratio).astype(np.int16)
-    return value[::-1].copy()
+    return value
 
 
 def _field(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> Any:
