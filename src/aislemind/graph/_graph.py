@@ -184,7 +184,6 @@ def build_graph(
         raise ParameterError(f"node_spacing must be a positive number of metres (got {node_spacing})")
     if prune_mode not in ("spurs", "dead-ends", "none"):
         raise ParameterError(f"prune_mode must be 'spurs', 'dead-ends' or 'none' (got {prune_mode!r})")
-    res = grid.resolution
     skel = gvd_mask(grid.free)
     clearance_cells = grid.clearance_cells  # cached on the grid: the estimator reads it too
     pg = prune(trace_skeleton(skel, clearance_cells), clearance_cells, prune_mode)
