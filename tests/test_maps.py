@@ -234,3 +234,25 @@ def test_builtin_example_loads():
     fp = load_map("example", resolution=0.1)
     assert fp.layout is not None and fp.layout.name == "example"
     assert_allclose(fp.grid.extent, (-0.1, 30.1, -0.1, 20.1), atol=1e-9)
+
+
+def test_clearance_and_nearest_free_cell_equal_scipys_whole_map_transform(monkeypatch):
+    """The clearance is computed a block of rows at a time (bounded memory on large maps) and
+    the nearest free cell from the feature transform alone: both equal scipy's transform of
+    the whole map, bit for bit, the border counting as a wall."""
+    from scipy import ndimage as ndi
+
+    from aislemind.maps import _grid
+
+    monkeypatch.setattr(_grid, "_ROWS_AT_ONCE", 5)  # several blocks, the last one short
+    rng = np.random.default_rng(2)
+    free = rng.random((23, 17)) > 0.35
+    grid = OccupancyGrid(free=free, resolution=0.05)
+    want = ndi.distance_transform_edt(np.pad(free, 1, constant_values=False))[1:-1, 1:-1] * 0.05
+    assert_array_equal(grid.clearance, want)
+    assert grid.clearance[0][free[0]].max() <= 0.05  # next to the border: a wall one cell away
+    _, idx = ndi.distance_transform_edt(~free, return_indices=True)
+    rc = np.argwhere(~free)[:10]
+    pts, moved = grid.nearest_free(grid.cell_to_world(rc))
+    assert_array_equal(grid.world_to_cell(pts), idx[:, rc[:, 0], rc[:, 1]].T)
+    assert np.all(moved > 0)

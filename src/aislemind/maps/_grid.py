@@ -19,6 +19,9 @@ __all__ = ["OccupancyGrid"]
 _FAR = 2.0**53  # cells: any coordinate beyond lies far outside every grid
 
 
+_ROWS_AT_ONCE = 256  # rows of a map whose distances are computed at once (bounded memory)
+
+
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """A walkable/not-walkable raster of the floor in world coordinates.
@@ -196,14 +199,26 @@ class OccupancyGrid:
         """Distance from each free cell centre to the nearest non-free cell centre, metres (0 off the floor)."""
         # Pad with obstacles so that the map border counts as a wall.
         padded = np.pad(self.free, 1, constant_values=False)
-        d = ndi.distance_transform_edt(padded)[1:-1, 1:-1] * self.resolution
+        # the nearest obstacle of every cell (scipy's feature transform), and from it the
+        # distance a block of rows at a time: scipy's own distances hold the offsets as
+        # float64 for the whole map at once (512 MB on 16 M cells); the same arithmetic
+        # (integer offsets, squared, summed, square root) gives the same values
+        ft = ndi.distance_transform_edt(padded, return_distances=False, return_indices=True)
+        rows, cols = self.shape
+        d = np.empty(self.shape)
+        cc = np.arange(1, cols + 1)
+        for r0 in range(0, rows, _ROWS_AT_ONCE):
+            r1 = min(r0 + _ROWS_AT_ONCE, rows)
+            dr = (ft[0, r0 + 1 : r1 + 1, 1:-1] - np.arange(r0 + 1, r1 + 1)[:, None]).astype(np.float64)
+            dc = (ft[1, r0 + 1 : r1 + 1, 1:-1] - cc[None, :]).astype(np.float64)
+            d[r0:r1] = np.sqrt(dr * dr + dc * dc) * self.resolution
         d.setflags(write=False)
         return d
 
     @cached_property
-    def _nearest_free(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-        dist, idx = ndi.distance_transform_edt(~self.free, return_indices=True)
-        return dist * self.resolution, idx
+    def _nearest_free(self) -> NDArray[np.int32]:
+        """(2, rows, cols): the row and column of each cell's nearest free cell."""
+        return ndi.distance_transform_edt(~self.free, return_distances=False, return_indices=True)
 
     def nearest_free(self, xy: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Nearest free cell centre to each world point inside the grid.
@@ -214,7 +229,7 @@ class OccupancyGrid:
         distance : (...) ndarray, metres (0 for a point on a free cell)
         """
         rc = self.world_to_cell(xy)
-        dist, idx = self._nearest_free
+        idx = self._nearest_free
         r, c = rc[..., 0], rc[..., 1]
         nr, nc = idx[0][r, c], idx[1][r, c]
         pts = self.cell_to_world(np.stack([nr, nc], axis=-1))
