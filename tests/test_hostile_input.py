@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from _cli import EXE, assert_one_line_error, run
-from aislemind import GoalError, InputError, MapError
+from aislemind import AislemindWarning, GoalError, InputError, MapError
 from aislemind.estimation import Estimator
 from aislemind.graph import Goal, build_graph, load_goals
 from aislemind.io import RobotStream, read_poses, read_robots
@@ -558,6 +558,23 @@ class TestMilliseconds:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             read_poses(p)
+
+
+class TestColumns:
+    def test_a_column_of_people_ids_is_warned_about(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,track_id,x,y\n0,7,1.5,1.5\n0.1,8,1.5,1.64\n")
+        with pytest.warns(AislemindWarning, match=r"p\.csv: column 'track_id' is not read: a poses file is one person's walk"):
+            poses, _ = read_poses(p)
+        assert len(poses) == 2
+
+    def test_a_key_column_twice_is_refused(self, tmp_path):
+        p = tmp_path / "p.csv"
+        p.write_text("t,x,y,T\n0,1.5,1.5,3\n")
+        assert_one_line_error(
+            run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv"),
+            r"p\.csv: column 't' appears 2 times in the header: which one is meant\?",
+        )
 
 
 class TestUnknownSpace:

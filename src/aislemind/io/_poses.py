@@ -89,8 +89,19 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
             raise InputError(
                 f"{path}: missing column {', '.join(repr(m) for m in missing)} (header is {cut(','.join(header), 120)})"
             )
+        twice = [c for c in ("t", "x", "y", "theta") if names.count(c) > 1]
+        if twice:
+            raise InputError(f"{path}: column {twice[0]!r} appears {names.count(twice[0])} times in the header: which one is meant?")
         it, ix, iy = names.index("t"), names.index("x"), names.index("y")
         ith = names.index("theta") if "theta" in names else None
+        people = [h for h, n in zip(header, names) if n in _PERSON_COLUMNS]
+        if people:
+            warnings.warn(
+                f"{path}: column {people[0].strip()!r} is not read: a poses file is one person's walk, so rows of "
+                f"several people would read as one person jumping between them (split the file by {people[0].strip()!r})",
+                AislemindWarning,
+                stacklevel=2,
+            )
 
         def parsed():
             for lineno, row in enumerate(reader, start=2):
@@ -126,6 +137,12 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
         _warn_if_degrees(path, arr[3])
     _warn_if_milliseconds(path, arr[0], arr[1], arr[2])
     return Poses(arr[0], arr[1], arr[2], arr[3], ith is not None, np.frombuffer(blanks, dtype=np.int8).astype(bool)), report
+
+
+# header names that say a row belongs to one of several people
+_PERSON_COLUMNS = frozenset(
+    {"id", "track", "track_id", "trackid", "person", "person_id", "agent", "agent_id", "worker", "worker_id", "pedestrian", "ped_id"}
+)
 
 
 def _warn_if_degrees(path: Path, theta: NDArray[np.float64]) -> None:
