@@ -143,7 +143,7 @@ def test_pictures_that_cannot_be_written_are_refused_before_any_work(tmp_path):
     assert_one_line_error(run("plot", est, "-o", tmp_path / "p.foo", cwd=tmp_path), r"p\.foo: the plot cannot be written as '\.foo' \(use .*\.png")
     assert_one_line_error(run("plot", est, "-o", tmp_path / "p", cwd=tmp_path), r"the plot needs a file extension naming its format")
     # the simulation folder does not exist: the output is checked first
-    assert_one_line_error(run("render", tmp_path / "nosim", "-o", tmp_path / "a.png", cwd=tmp_path), r"a\.png: the animation cannot be written as '\.png' \(use \.gif\)")
+    assert_one_line_error(run("render", tmp_path / "nosim", "-o", tmp_path / "a.bmp", cwd=tmp_path), r"a\.bmp: the animation cannot be written as '\.bmp' \(use \.gif, ")
     assert_one_line_error(run("graph", "--map", "lab", "-o", tmp_path / "g.json", "--png", tmp_path / "g.bmp", cwd=tmp_path), r"g\.bmp: the picture cannot")
     assert not (tmp_path / "g.json").exists()
     if sys.platform.startswith("linux"):  # /proc takes no new files, not even from root
@@ -152,3 +152,9 @@ def test_pictures_that_cannot_be_written_are_refused_before_any_work(tmp_path):
         assert_one_line_error(run("graph", "--map", "lab", "-o", tmp_path / "g.json", "--png", "/proc/aislemind-g.png", cwd=tmp_path), r"cannot write the picture")
     # a file that was not there before the check is not left behind by it
     assert sorted(p.name for p in tmp_path.iterdir()) == ["est.csv"]
+    # nor is a link to a file not there yet lost (the probe removes the file it made, not the link)
+    from aislemind._validation import prepare_picture
+
+    (tmp_path / "link.png").symlink_to(tmp_path / "target.png")
+    prepare_picture(tmp_path / "link.png")
+    assert (tmp_path / "link.png").is_symlink() and not (tmp_path / "target.png").exists()

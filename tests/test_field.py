@@ -160,13 +160,13 @@ def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cac
 
     solved = []  # the seeds marched from (continuous cells)
 
-    def march(job):
-        solved.append((*job.rc, job.free is grid.free))
-        return np.zeros(job.free.shape, np.float32)
+    def march(job, free):
+        solved.append((*job.rc, job.roomy))
+        return np.zeros(free.shape, np.float32)
 
     monkeypatch.setattr(_field, "_run_march", march)
     again = walking_distance_fields(grid, [points[1], (2.0, 7.0)], cache, body_radius=0.25)
-    assert solved == [(*grid.world_to_continuous(np.array([2.0, 7.0])), False)]  # the new point only, on the roomy cells
+    assert solved == [(*grid.world_to_continuous(np.array([2.0, 7.0])), True)]  # the new point only, on the roomy cells
     assert np.array_equal(again[0], stack[1]) and not again[1].any()
     walking_distance_fields(grid, [points[1]], cache, body_radius=0.5)
     assert solved[-1][:2] == tuple(grid.world_to_continuous(np.array(points[1])))  # another radius is another field
@@ -176,7 +176,7 @@ def test_fields_of_several_goals_side_by_side_equal_one_by_one_and_reuse_the_cac
 # run in a fresh interpreter: fields are marched in forked processes only from a process that
 # runs no other thread, and a test session may hold some (dask's offload thread, for one)
 _IN_PROCESSES = """
-import concurrent.futures, multiprocessing, threading
+import concurrent.futures, multiprocessing, os, sys, threading
 import numpy as np
 from aislemind.graph import _field
 from aislemind.graph._field import walking_distance_fields
@@ -208,6 +208,14 @@ other.join()
 assert _field._use_processes(2, big)
 with multiprocessing.get_context("fork").Pool(1) as pool:  # a daemonic worker (an evaluation's pool)
     assert pool.apply(_field._use_processes, (2, big)) is False
+with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:  # not daemonic
+    assert pool.submit(_field._use_processes, 2, big).result() is False
+_field._available_memory = lambda: 3 * _field._MARCH_BYTES_PER_CELL * big  # room for three marches' arrays
+assert _field._workers(8, big) == 3
+_field._available_memory = lambda: _field._MARCH_BYTES_PER_CELL * big  # room for one: march here
+assert _field._workers(8, big) == 0
+_field._available_memory = lambda: None  # unknown: as many as there are cores
+assert _field._workers(8, big) == 4
 
 # the fields marched in worker processes are those marched here, bit for bit
 g = grid(12.0, 8.0, [(4.0, 2.0, 6.0, 6.0)])
@@ -223,21 +231,32 @@ class Counted(concurrent.futures.ProcessPoolExecutor):
 concurrent.futures.ProcessPoolExecutor = Counted
 _field._PROCESS_CELLS = 0  # this small grid too
 _field._cores = lambda: 2
+marched_in = os.path.join(sys.argv[1], "pids")  # where each march ran (a pool that broke would march here)
+march = _field._run_march
+
+def recorded(job, free):
+    with open(marched_in, "a") as fh:
+        print(os.getpid(), file=fh)
+    return march(job, free)
+
+_field._run_march = recorded  # the forked workers inherit it
 for r in (0.0, 0.25):
     assert np.array_equal(walking_distance_fields(g, points, body_radius=r), here[r])
 assert pools == ["fork", "fork"], pools
+pids = open(marched_in).read().split()
+assert len(pids) == 2 * len(points) and str(os.getpid()) not in pids and 1 < len(set(pids)) <= 4, pids
 print("ok")
 """
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fields are marched in forked processes only on Linux")
-def test_fields_are_marched_in_worker_processes_where_safe_and_equal_those_marched_in_process():
+def test_fields_are_marched_in_worker_processes_where_safe_and_equal_those_marched_in_process(tmp_path):
     """Fast marching holds the GIL: on a large grid the goals are marched in forked worker
     processes (only where a fork is safe and pays), and the fields are those marched one
     after another in the process, bit for bit."""
     import subprocess
 
-    done = subprocess.run([sys.executable, "-c", _IN_PROCESSES], capture_output=True, text=True, timeout=300)
+    done = subprocess.run([sys.executable, "-c", _IN_PROCESSES, str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
 
 

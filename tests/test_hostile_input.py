@@ -545,7 +545,7 @@ class TestMilliseconds:
         r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
         assert r.returncode == 0, r.stderr
         warn = [ln for ln in r.stderr.splitlines() if "looks like milliseconds" in ln]
-        assert len(warn) == 1 and "median 0.0014 m/s, 100 time units between rows" in warn[0]
+        assert len(warn) == 1 and "median 0.0014 m/s, 100 time units between rows: that looks like milliseconds (1.4 m/s)" in warn[0]
 
     def test_a_slow_walk_in_seconds_and_standing_are_not_warned(self, tmp_path):
         import warnings
@@ -554,10 +554,18 @@ class TestMilliseconds:
         # 0.3 m/s at 10 Hz, then standing for a minute with 1 cm of jitter
         rows = [f"{0.1 * k:.1f},1.5,{1.5 + 0.03 * k:.3f}" for k in range(30)]
         rows += [f"{3 + 5 * k},1.5,{2.4 + 0.01 * (k % 2):.3f}" for k in range(12)]
+        # and standing, logged every 2 s and every 20 s, with 3 cm of jitter (slow, long steps)
+        rows += [f"{63 + 2 * k},1.5,{2.4 + 0.03 * (k % 2):.3f}" for k in range(30)]
+        rows += [f"{123 + 20 * k},1.5,{2.4 + 0.03 * (k % 2):.3f}" for k in range(30)]
         p.write_text("t,x,y\n" + "\n".join(rows) + "\n")
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             read_poses(p)
+        for every in (2, 20):  # each alone
+            p.write_text("t,x,y\n" + "".join(f"{every * k},1.5,{2.4 + 0.03 * (k % 2):.3f}\n" for k in range(40)))
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                read_poses(p)
 
 
 class TestColumns:

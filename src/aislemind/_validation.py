@@ -417,24 +417,43 @@ def prepare_picture(path: str | Path, *inputs: str | Path | None, what: str = "p
     (a file is created there and removed again). Raises :class:`InputError`."""
     path = prepare_output(path, *inputs, what=what)
     kind = path.suffix.lower().lstrip(".")
-    if animated:
-        formats = ["gif"]
-    else:
-        from matplotlib.backend_bases import FigureCanvasBase
-
-        formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    formats = _animation_formats() if animated else _picture_formats()
     if kind not in formats:
         problem = f"cannot be written as '.{kind}'" if kind else "needs a file extension naming its format"
         raise InputError(f"{path}: the {what} {problem} (use {', '.join('.' + f for f in formats)})")
-    existed = path.exists()
+    target = Path(os.path.realpath(path))  # a link's file: the probe removes what it made, not the link
+    existed = target.exists()
     try:
         with path.open("ab"):
             pass
     except OSError as exc:
         raise InputError(f"{path}: cannot write the {what} ({exc.strerror or exc})") from None
     if not existed:
-        path.unlink(missing_ok=True)
+        target.unlink(missing_ok=True)
     return path
+
+
+def _picture_formats() -> list[str]:
+    """matplotlib's file types, less PGF where its TeX system is not installed (it fails only
+    after the drawing)."""
+    import shutil
+
+    import matplotlib
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    if shutil.which(str(matplotlib.rcParams["pgf.texsystem"])) is None:
+        formats.remove("pgf")
+    return formats
+
+
+def _animation_formats() -> list[str]:
+    """The animated file types Pillow (matplotlib's PillowWriter) can write here."""
+    from PIL import Image
+
+    Image.init()
+    known = {e.lstrip("."): f for e, f in Image.registered_extensions().items()}
+    return [e for e in ("gif", "png", "apng", "webp", "tif", "tiff", "avif") if known.get(e) in Image.SAVE_ALL]
 
 
 @contextlib.contextmanager

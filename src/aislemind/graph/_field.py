@@ -72,13 +72,13 @@ def walking_distance_field(
     r = _radius(body_radius)
     exits = (_exits if _exits is not None else _band_exits(grid, r)) if r > 0 else None
     job, finish = _plan(grid, xy, exits)
-    return _finish(grid, _run_march(job), exits, finish)
+    return _finish(grid, _run_march(job, _mask(grid, exits, job)), exits, finish)
 
 
 class _March(NamedTuple):
-    """One fast march, as plain arrays and numbers: what a worker process is sent."""
+    """One fast march, as a few numbers: what a worker process is sent."""
 
-    free: NDArray[np.bool_]  # the cells it runs on (the grid's free cells, or its roomy ones)
+    roomy: bool  # it runs on the body's roomy cells (``_Exits.roomy``), else the grid's free cells
     rc: NDArray[np.float64]  # the seed, continuous cells
     cell: NDArray[np.intp]  # the seed's cell
     clear: float  # cells of clearance at the seed, less the margin its cells must keep
@@ -103,22 +103,22 @@ def _plan(grid: OccupancyGrid, xy: ArrayLike, exits: _Exits | None) -> tuple[_Ma
         raise GoalError(f"the point ({p[0]:.3f}, {p[1]:.3f}) is not on a free cell: no walking distance to it")
     point = _Finish(False, 0.0, (-1, -1))
     if exits is None:
-        return _march_job(grid, grid.free, rc, cell), point
+        return _march_job(grid, False, rc, cell), point
     k = int(exits.src[cell[0], cell[1]])
     if k < 0:  # no room for a person near the goal: walked to as a point
-        return _march_job(grid, grid.free, rc, cell), point
+        return _march_job(grid, False, rc, cell), point
     if exits.roomy[cell[0], cell[1]]:
-        return _march_job(grid, exits.roomy, rc, cell, exits.margin), _Finish(True, 0.0, (-1, -1))
+        return _march_job(grid, True, rc, cell, exits.margin), _Finish(True, 0.0, (-1, -1))
     # the goal is too near a wall to stand on: walked to by way of the nearest roomy cell
     spot = np.array([k // cols, k % cols])
     step = float(np.hypot(*(rc - spot - 0.5)) * grid.resolution)
-    return _march_job(grid, exits.roomy, spot + 0.5, spot, exits.margin), _Finish(True, step, (int(cell[0]), int(cell[1])))
+    return _march_job(grid, True, spot + 0.5, spot, exits.margin), _Finish(True, step, (int(cell[0]), int(cell[1])))
 
 
-def _march_job(grid: OccupancyGrid, free: NDArray[np.bool_], rc: NDArray[np.float64], cell: NDArray[np.intp], margin: float = 0.0) -> _March:
+def _march_job(grid: OccupancyGrid, roomy: bool, rc: NDArray[np.float64], cell: NDArray[np.intp], margin: float = 0.0) -> _March:
     # the seed disc must not reach past a wall: it keeps inside the seed's clearance, less the
-    # ``margin`` (cells) that ``free``'s cells keep from walls
-    return _March(free, rc, cell, float(grid.clearance_cells[cell[0], cell[1]]) - margin, grid.resolution)
+    # ``margin`` (cells) that the roomy cells keep from walls
+    return _March(roomy, rc, cell, float(grid.clearance_cells[cell[0], cell[1]]) - margin, grid.resolution)
 
 
 def _finish(grid: OccupancyGrid, out: NDArray[np.float32], exits: _Exits | None, finish: _Finish) -> NDArray[np.float32]:
@@ -177,12 +177,12 @@ def _band_exits(grid: OccupancyGrid, body_radius: float) -> _Exits:
     return _Exits(roomy, src, band, dist, margin, depth)
 
 
-def _run_march(job: _March) -> NDArray[np.float32]:
-    """Fast marching from the seed over the cells of ``job.free``: metres, writable, ``inf``
-    where the march does not reach. A pure function of its arguments (run in worker processes)."""
+def _run_march(job: _March, free: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """Fast marching from the seed over the cells of ``free`` (the mask ``job.roomy`` names):
+    metres, writable, ``inf`` where the march does not reach. A pure function of its arguments."""
     import skfmm  # imported here: graphs that never need a field do not pay for it
 
-    free, rc, cell, res = job.free, job.rc, job.cell, job.resolution
+    rc, cell, res = job.rc, job.cell, job.resolution
     rows, cols = free.shape
     r0 = float(np.clip(job.clear - 1.0, 0.75, _SEED_CELLS))
     # the straight distance is needed only in a window round the seed disc: fast marching
@@ -211,13 +211,23 @@ def _run_march(job: _March) -> NDArray[np.float32]:
     return out
 
 
+def _mask(grid: OccupancyGrid, exits: _Exits | None, job: _March) -> NDArray[np.bool_]:
+    if job.roomy:
+        assert exits is not None
+        return exits.roomy
+    return grid.free
+
+
 # Fast marching (scikit-fmm) holds the GIL: threads do not run two marches at once, worker
 # processes do. They are forked (no re-import of the caller's script, whose main guard a
 # library cannot count on), so only on Linux, from a process that runs no other thread (a
-# fork copies one thread: a lock another holds would stay held) and is not itself a daemonic
-# worker.
-# Below this many cells, marched in all, the fork costs more than it saves.
+# fork copies one thread: a lock another holds would stay held) and is not itself a worker
+# of a process pool (an evaluation's: its cores are taken). Below this many cells, marched
+# in all, the fork costs more than it saves.
 _PROCESS_CELLS = 2_000_000
+# bytes a march holds per cell (the level set, skfmm's own arrays, the field: about 50
+# measured on 2.4 M cells), for as many workers as the available memory takes
+_MARCH_BYTES_PER_CELL = 64
 
 
 def _cores() -> int:
@@ -227,53 +237,91 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def _use_processes(marches: int, cells: int) -> bool:
-    """Whether ``marches`` marches over ``cells`` cells each are run in forked worker processes."""
+def _available_memory() -> int | None:
+    """Bytes of memory available for new work (Linux's MemAvailable), None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _workers(marches: int, cells: int) -> int:
+    """How many forked worker processes march ``marches`` marches over ``cells`` cells each:
+    0 (march them here) unless that is safe and pays (see the notes above)."""
     import multiprocessing
     import threading
 
-    return (
+    if not (
         marches > 1
         and marches * cells >= _PROCESS_CELLS
-        and _cores() > 1
         and sys.platform.startswith("linux")  # a fork is unsafe on macOS, unavailable on Windows
         and threading.active_count() == 1
+        and multiprocessing.parent_process() is None
         and not multiprocessing.current_process().daemon
-    )
+    ):
+        return 0
+    n = min(marches, _cores())
+    free = _available_memory()
+    if free is not None:  # each worker holds one march's arrays (and the parent its results)
+        n = min(n, int(free // (_MARCH_BYTES_PER_CELL * cells)))
+    return n if n > 1 else 0
+
+
+def _use_processes(marches: int, cells: int) -> bool:
+    """Whether ``marches`` marches over ``cells`` cells each are run in forked worker processes."""
+    return _workers(marches, cells) > 1
 
 
 def _run_marches(grid: OccupancyGrid, exits: _Exits | None, plans: Sequence[tuple[_March, _Finish]]) -> list[NDArray[np.float32]]:
     """The finished field of each plan (:func:`_run_march`, :func:`_finish`), side by side in
-    worker processes where that pays (:func:`_use_processes`), else one after another; the
-    same fields either way."""
-    if plans and _use_processes(len(plans), grid.free.size):
+    worker processes where that is safe and pays (:func:`_workers`), else one after another;
+    the same fields either way."""
+    n = _workers(len(plans), grid.free.size) if plans else 0
+    if n:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
         from concurrent.futures.process import BrokenProcessPool
 
         try:
             # the grid and the body's cells reach the workers by the fork (not pickled); the
-            # plans are small
+            # plans are a few numbers each
             with ProcessPoolExecutor(
-                min(len(plans), _cores()), mp_context=multiprocessing.get_context("fork"), initializer=_adopt, initargs=(grid, exits)
+                n, mp_context=multiprocessing.get_context("fork"), initializer=_adopt, initargs=(grid, exits, os.getpid())
             ) as pool:
                 return list(pool.map(_run_forked, plans))
         except (OSError, BrokenProcessPool):  # no fork to be had (memory, process limits): here instead
             pass
-    return [_finish(grid, _run_march(job), exits, finish) for job, finish in plans]
+    return [_finish(grid, _run_march(job, _mask(grid, exits, job)), exits, finish) for job, finish in plans]
 
 
 _ADOPTED: tuple[OccupancyGrid, _Exits | None] | None = None  # a worker process's grid and body cells
 
 
-def _adopt(grid: OccupancyGrid, exits: _Exits | None) -> None:
+def _adopt(grid: OccupancyGrid, exits: _Exits | None, parent: int) -> None:
+    """A worker's start: keep the grid, and die with the parent (killed alone, it would leave
+    the workers blocked on a pipe nobody reads)."""
     global _ADOPTED
     _ADOPTED = (grid, exits)
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG: killed when the parent thread exits
+    except (OSError, AttributeError):  # no prctl: the executor's own checks remain
+        pass
+    if os.getppid() != parent:  # the parent died before the request was made
+        os._exit(1)
 
 
 def _run_forked(plan: tuple[_March, _Finish]) -> NDArray[np.float32]:
     assert _ADOPTED is not None
-    return _finish(_ADOPTED[0], _run_march(plan[0]), _ADOPTED[1], plan[1])
+    grid, exits = _ADOPTED
+    return _finish(grid, _run_march(plan[0], _mask(grid, exits, plan[0])), exits, plan[1])
 
 
 def walking_distance_fields(

@@ -167,13 +167,26 @@ def _warn_if_milliseconds(path: Path, t: NDArray[np.float64], x: NDArray[np.floa
         return
     speed = float(np.median(step[moving] / dt[moving]))
     gap = float(np.median(dt[moving]))
-    if speed < 0.02 and gap >= 1.0:
-        warnings.warn(
-            f"{path}: the walker moves at a median {speed:.2g} m/s, {gap:.4g} time units between rows: that looks like "
-            "milliseconds (or finer), but t is read in seconds",
-            AislemindWarning,
-            stacklevel=3,
-        )
+    # a walk goes somewhere: over ten rows it gets most of the way its steps add up to (a
+    # person standing, logged with jitter, gets about a third)
+    n = len(x) - 10
+    if n < 1:
+        return
+    with np.errstate(invalid="ignore", divide="ignore"):
+        reach = np.hypot(x[10:] - x[:-10], y[10:] - y[:-10]) / np.convolve(np.nan_to_num(step), np.ones(10), "valid")[:n]
+    if not np.nanmedian(reach) > 0.7:
+        return
+    # read in a finer unit the walk would be a walk (0.2-3 m/s) and the rows 1 ms to 10 s apart:
+    # a person standing, logged every few seconds with some jitter, is not
+    for unit, per_s in (("milliseconds", 1e3), ("microseconds", 1e6), ("nanoseconds", 1e9)):
+        if gap >= 10.0 and 0.2 <= speed * per_s <= 3.0 and 1e-3 <= gap / per_s <= 10.0:
+            warnings.warn(
+                f"{path}: the walker moves at a median {speed:.2g} m/s, {gap:.4g} time units between rows: that looks "
+                f"like {unit} ({speed * per_s:.2g} m/s), but t is read in seconds",
+                AislemindWarning,
+                stacklevel=3,
+            )
+            return
 
 
 def write_poses(path: str | Path, t: Sequence[float], x: Sequence[float], y: Sequence[float], theta: Sequence[float]) -> None:
