@@ -101,6 +101,12 @@ def test_robots_cut_edges(tmp_path):
     assert proc.returncode == 0, proc.stderr
     early = json.loads((tmp_path / "early.json").read_text())
     assert not any(e["blocked"] for e in early["edges"])
+    assert "before its first frame" not in proc.stderr
+    # before the file's first frame: no robots, and a warning says why
+    proc = run(*base, "--at", -3, "-o", "before.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "aislemind: warning: robots.jsonl: --at -3 s is before its first frame (t = 0 s): no robots" in proc.stderr
+    assert not any(e["blocked"] for e in json.loads((tmp_path / "before.json").read_text())["edges"])
     # the cut aisle can only make paths longer
     for gid in early["goal_distances"]:
         for nid, d in early["goal_distances"][gid].items():

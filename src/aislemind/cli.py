@@ -164,6 +164,10 @@ def graph(
         if robots is not None:
             with RobotStream(robots) as track:  # read up to --at only
                 robot_xy = track.at(at)
+                if track.frame_index(at) < 0:
+                    first = track.next_time
+                    why = f"before its first frame (t = {first:g} s)" if first is not None else "a file without a frame"
+                    err.print(f"aislemind: warning: {robots.name}: --at {at:g} s is {why}: no robots", markup=False)
             if track.report:
                 err.print(f"aislemind: warning: {track.report.summary()}", markup=False)
             dist.update(robot_xy)

@@ -108,6 +108,12 @@ class RobotStream:
             self._index += 1
         return self._index
 
+    @property
+    def next_time(self) -> float | None:
+        """Time of the next frame not yet in force, seconds (the first one before any query
+        reaches it); None when the file has no more."""
+        return None if self._next is None else float(self._next[0])
+
     def at(self, t: float) -> NDArray[np.float64]:
         """(k, 2) robot positions at time ``t`` seconds, metres (empty before the first frame)."""
         self.frame_index(t)
