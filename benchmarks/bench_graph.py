@@ -26,19 +26,25 @@ def lab():
     return generate_warehouse(3, 2, block_width=6.0, block_depth=2.0, aisle=2.5, cross_aisle=4.0, border=2.5)
 
 
-def _time_build(grid, repeats):
+def _time_build(make_grid, repeats):
+    """Build times and the peak memory of one build, each on a fresh grid from ``make_grid``
+    (made outside the timer): a grid caches its clearance raster, which a build on a grid
+    already used would not pay for (before 18 Dec every build but the first, and the memory
+    measurement, ran on a grid that had it)."""
     times = []
     for _ in range(repeats):
+        grid = make_grid()
         gc.collect()
         t = time.perf_counter()
         g = build_graph(grid)
         times.append(time.perf_counter() - t)
+    grid = make_grid()
     gc.collect()
     tracemalloc.start()
     build_graph(grid)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return np.array(times), peak, g
+    return np.array(times), peak, g, grid
 
 
 def run() -> list[dict]:
@@ -46,16 +52,15 @@ def run() -> list[dict]:
     wh = big_warehouse()
     per_cell = {}
     for res in (0.10, 0.05, 0.02):
-        grid = rasterize(wh, res)
-        t, peak, g = _time_build(grid, 5 if res >= 0.05 else 3)
+        t, peak, g, grid = _time_build(lambda res=res: rasterize(wh, res), 5 if res >= 0.05 else 3)
         cells = grid.free.size
         per_cell[res] = (cells, float(np.median(t)))
         case = f"100 m x 60 m warehouse, {res * 100:.0f} cm ({grid.shape[0]} x {grid.shape[1]} cells)"
-        note = f"{len(t)} runs; {g.n_nodes} nodes, {g.n_edges} edges, cycle rank {g.cycle_rank()}"
+        note = f"{len(t)} runs, each on a fresh grid; {g.n_nodes} nodes, {g.n_edges} edges, cycle rank {g.cycle_rank()}"
         if res == 0.05:
             note += "; target <= 1 s"
         rows.append({"section": SECTION_BUILD, "case": case, "metric": "build time", "median": float(np.median(t)), "p99": float(np.max(t)), "unit": "s", "note": note + " (p99 column: max)"})
-        rows.append({"section": SECTION_BUILD, "case": case, "metric": "peak memory", "median": peak / 2**20, "unit": "MiB", "note": "tracemalloc peak during one build (numpy buffers included)"})
+        rows.append({"section": SECTION_BUILD, "case": case, "metric": "peak memory", "median": peak / 2**20, "unit": "MiB", "note": "tracemalloc peak during one build on a fresh grid (numpy buffers included)"})
     for a, b in ((0.10, 0.05), (0.05, 0.02)):
         (ca, ta), (cb, tb) = per_cell[a], per_cell[b]
         rows.append({
@@ -63,11 +68,10 @@ def run() -> list[dict]:
             "median": tb / ta, "unit": "x", "ratio": cb / ca, "note": "ratio column: cell-count ratio (linear growth: equal)",
         })
     lab_layout = lab()
-    grid = rasterize(lab_layout, 0.005)
-    t, peak, g = _time_build(grid, 3)
+    t, peak, g, grid = _time_build(lambda: rasterize(lab_layout, 0.005), 3)
     case = f"20 m x 15 m lab, 5 mm ({grid.shape[0]} x {grid.shape[1]} cells)"
     rows.append({"section": SECTION_BUILD, "case": case, "metric": "build time", "median": float(np.median(t)), "p99": float(np.max(t)), "unit": "s", "note": f"3 runs; the paper's cell size; {g.n_nodes} nodes, cycle rank {g.cycle_rank()} (p99 column: max)"})
-    rows.append({"section": SECTION_BUILD, "case": case, "metric": "peak memory", "median": peak / 2**20, "unit": "MiB", "note": "tracemalloc peak during one build"})
+    rows.append({"section": SECTION_BUILD, "case": case, "metric": "peak memory", "median": peak / 2**20, "unit": "MiB", "note": "tracemalloc peak during one build on a fresh grid"})
 
     # -- 24 robots random-walking on the graph nodes, 5 goals ---------------------
     grid = rasterize(wh, 0.05)
