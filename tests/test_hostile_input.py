@@ -652,9 +652,23 @@ class TestWalkableFloor:
         m = speckled_map(tmp_path)
         fp = load_map(m)
         goals = [Goal("hall", 2.0, 1.0), Goal("pocket", 4.5, 2.2)]  # the sliver: image rows 74..78 = y 2.1..2.3 m
-        with pytest.warns(UserWarning, match="the goals lie on 2 floor regions not connected to each other"):
+        with pytest.warns(UserWarning) as seen:
             grid, rep = walkable_floor(fp.grid, goals=goals)
         assert rep.kept == 2 and set(map(frozenset, rep.goal_regions)) == {frozenset({"hall"}), frozenset({"pocket"})}
+        said = [str(w.message) for w in seen]
+        assert len(said) == 2 and "the goals lie on 2 floor regions not connected to each other" in said[0]
+        # the pocket is kept for its goal, but no person fits there
+        assert "goal 'pocket' lies on a free region of 0.16 m², about 0.2 m wide at most: under min_area 1 m² or " in said[1]
+
+    def test_a_goal_on_a_map_with_room_for_nobody_is_warned(self, tmp_path):
+        px = np.full((1, 1), 254, np.uint8)  # one free pixel of 5 cm
+        m = ros_map(tmp_path, "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\n", px, name="dot")
+        (tmp_path / "g.yaml").write_text("goals:\n  - {id: A, x: 0.025, y: 0.025}\n")
+        r = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        assert "goal 'A' lies on a free region of 0.0025 m²" in r.stderr and "room for nobody" in r.stderr
+        r0 = run("graph", "--map", m, "--goals", tmp_path / "g.yaml", "-o", tmp_path / "g.json", "--min-width", "0", "--min-area", "0")
+        assert "room for nobody" not in r0.stderr  # the thresholds off: nothing to say
 
     def test_estimate_takes_the_graph_options_of_graph(self, tmp_path):
         grid = load_map("example").grid

@@ -117,7 +117,7 @@ def walkable_floor(
             AislemindWarning,
             stacklevel=2,
         )
-    if n <= 1 or (min_width == 0 and min_area == 0):
+    if n == 0 or (min_width == 0 and min_area == 0):
         return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
     index = np.arange(1, n + 1)
     cell_area = grid.resolution**2
@@ -125,6 +125,19 @@ def walkable_floor(
     widest = np.asarray(ndi.maximum(grid.clearance, labels, index), float)  # metres of clearance, per region
     # clearance runs centre to centre: a region w metres wide has up to about w / 2 at its middle cell
     keep = (area >= min_area) & (widest >= min_width / 2)
+    small = {gid: lab for gid, lab in goal_label.items() if not keep[lab - 1]}
+    if small:  # kept for its goal, but no person fits there: a map or a goal placed wrong?
+        gid, lab = next(iter(small.items()))
+        more = f" (and {len(small) - 1} more goal{'s' if len(small) > 2 else ''})" if len(small) > 1 else ""
+        warnings.warn(
+            f"{grid.source}: goal {gid!r}{more} lies on a free region of {area[lab - 1]:.2g} m², about "
+            f"{2 * widest[lab - 1]:.2g} m wide at most: under min_area {min_area:g} m² or narrower than min_width "
+            f"{min_width:g} m, room for nobody (is the map's resolution or the goal right?)",
+            AislemindWarning,
+            stacklevel=2,
+        )
+    if n == 1:
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
     for lab in goal_label.values():
         keep[lab - 1] = True
     if not keep.any():
