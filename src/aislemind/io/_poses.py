@@ -174,7 +174,8 @@ def _warn_if_milliseconds(path: Path, t: NDArray[np.float64], x: NDArray[np.floa
         return
     with np.errstate(invalid="ignore", divide="ignore"):
         reach = np.hypot(x[10:] - x[:-10], y[10:] - y[:-10]) / np.convolve(np.nan_to_num(step), np.ones(10), "valid")[:n]
-    if not np.nanmedian(reach) > 0.7:
+    reach = reach[np.isfinite(reach)]  # windows with a NaN row or no motion say nothing
+    if not (len(reach) and np.median(reach) > 0.7):
         return
     # read in a finer unit the walk would be a walk (0.2-3 m/s) and the rows 1 ms to 10 s apart:
     # a person standing, logged every few seconds with some jitter, is not
