@@ -158,3 +158,15 @@ def test_pictures_that_cannot_be_written_are_refused_before_any_work(tmp_path):
     (tmp_path / "link.png").symlink_to(tmp_path / "target.png")
     prepare_picture(tmp_path / "link.png")
     assert (tmp_path / "link.png").is_symlink() and not (tmp_path / "target.png").exists()
+
+
+def test_pgf_is_offered_only_where_its_tex_is_installed(monkeypatch):
+    """matplotlib's PGF output needs a TeX system and fails only after the drawing."""
+    import shutil
+
+    from aislemind import _validation
+
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert "pgf" not in _validation._picture_formats() and "png" in _validation._picture_formats()
+    monkeypatch.setattr(shutil, "which", lambda name: f"/usr/bin/{name}")
+    assert "pgf" in _validation._picture_formats()

@@ -500,3 +500,11 @@ def test_service_counts_poses_off_the_floor_and_makes_no_worker_of_them(lab1):
     w = eng.workers["w1"]
     assert w.last_us == good[-1][0]
     np.testing.assert_allclose(w.est.position, good[-1][1:], atol=grid.resolution)
+
+
+@pytest.mark.parametrize("name", ["robot_stale", "worker_timeout", "corridor_width"])
+def test_engine_options_are_named_as_the_command_line_gives_them(name):
+    from aislemind import ParameterError
+
+    with pytest.raises(ParameterError, match=rf"^--{name.replace('_', '-')} must be a positive number \(got -1\.0\)$"):
+        EngineConfig(**{name: -1.0})
