@@ -413,8 +413,9 @@ def prepare_output(path: str | Path, *inputs: str | Path | None, what: str = "ou
 
 def prepare_picture(path: str | Path, *inputs: str | Path | None, what: str = "picture", animated: bool = False) -> Path:
     """:func:`prepare_output` for a picture, and before any work: a file type it can be
-    written as (matplotlib's formats; an animation: GIF) and a place it can be written to
-    (a file is created there and removed again). Raises :class:`InputError`."""
+    written as (matplotlib's formats; an animation: the animated types Pillow writes) and a
+    place it can be written to (a file is created there and removed again). Raises
+    :class:`InputError`."""
     path = prepare_output(path, *inputs, what=what)
     kind = path.suffix.lower().lstrip(".")
     formats = _animation_formats() if animated else _picture_formats()
