@@ -193,23 +193,23 @@ def grid(width, height, boxes, res=0.05):
 # when: more than one march, enough cells, more than one core, no other thread, not a daemon
 _field._cores = lambda: 4
 big = _field._PROCESS_CELLS
-assert _field._use_processes(2, big // 2)
-assert not _field._use_processes(1, big)  # one march: nothing to run beside it
-assert not _field._use_processes(3, big // 4)  # too few cells to pay for the fork
+assert _field._workers(2, big // 2) == 2
+assert not _field._workers(1, big)  # one march: nothing to run beside it
+assert not _field._workers(3, big // 4)  # too few cells to pay for the fork
 _field._cores = lambda: 1
-assert not _field._use_processes(2, big)  # one core
+assert not _field._workers(2, big)  # one core
 _field._cores = lambda: 4
 stop = threading.Event()
 other = threading.Thread(target=stop.wait)
 other.start()  # another thread alive (a service's network loop): a fork would copy a lock it may hold
-assert not _field._use_processes(2, big)
+assert not _field._workers(2, big)
 stop.set()
 other.join()
-assert _field._use_processes(2, big)
+assert _field._workers(2, big) == 2
 with multiprocessing.get_context("fork").Pool(1) as pool:  # a daemonic worker (an evaluation's pool)
-    assert pool.apply(_field._use_processes, (2, big)) is False
+    assert pool.apply(_field._workers, (2, big)) == 0
 with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:  # not daemonic
-    assert pool.submit(_field._use_processes, 2, big).result() is False
+    assert pool.submit(_field._workers, 2, big).result() == 0
 _field._available_memory = lambda: 3 * _field._MARCH_BYTES_PER_CELL * big  # room for three marches' arrays
 assert _field._workers(8, big) == 3
 _field._available_memory = lambda: _field._MARCH_BYTES_PER_CELL * big  # room for one: march here

@@ -519,37 +519,41 @@ class TestRealRosMaps:
         assert r2.returncode == 0 and "grey" not in r2.stderr
 
 
+def _estimate_warnings(tmp_path: Path, csv_text: str, phrase: str) -> list[str]:
+    """``aislemind estimate`` on a poses CSV: its stderr lines that hold ``phrase``."""
+    p = tmp_path / "p.csv"
+    p.write_text(csv_text)
+    r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+    assert r.returncode == 0, r.stderr
+    return [ln for ln in r.stderr.splitlines() if phrase in ln]
+
+
+def _read_without_warning(path: Path, csv_text: str) -> None:
+    import warnings
+
+    path.write_text(csv_text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_poses(path)
+
+
 class TestDegrees:
     def test_theta_in_degrees_is_warned_once(self, tmp_path):
-        p = tmp_path / "p.csv"
-        p.write_text("t,x,y,theta\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f},90\n" for k in range(20)))
-        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
-        assert r.returncode == 0, r.stderr
-        warn = [ln for ln in r.stderr.splitlines() if "looks like degrees" in ln]
+        rows = "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f},90\n" for k in range(20))
+        warn = _estimate_warnings(tmp_path, "t,x,y,theta\n" + rows, "looks like degrees")
         assert len(warn) == 1 and "theta goes up to 90 in 20 of 20 rows" in warn[0]
 
     def test_radians_are_not_warned(self, tmp_path):
-        import warnings
-
-        p = tmp_path / "p.csv"
-        p.write_text("t,x,y,theta\n0,1,1,3.14159\n0.1,1,1,-3.1\n0.2,1,1,6.2\n")
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            read_poses(p)
+        _read_without_warning(tmp_path / "p.csv", "t,x,y,theta\n0,1,1,3.14159\n0.1,1,1,-3.1\n0.2,1,1,6.2\n")
 
 
 class TestMilliseconds:
     def test_times_in_milliseconds_are_warned(self, tmp_path):
-        p = tmp_path / "p.csv"
-        p.write_text("t,x,y\n" + "".join(f"{100 * k},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(20)))
-        r = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
-        assert r.returncode == 0, r.stderr
-        warn = [ln for ln in r.stderr.splitlines() if "looks like milliseconds" in ln]
+        rows = "".join(f"{100 * k},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(20))
+        warn = _estimate_warnings(tmp_path, "t,x,y\n" + rows, "looks like milliseconds")
         assert len(warn) == 1 and "median 0.0014 m/s, 100 time units between rows: that looks like milliseconds (1.4 m/s)" in warn[0]
 
     def test_a_slow_walk_in_seconds_and_standing_are_not_warned(self, tmp_path):
-        import warnings
-
         p = tmp_path / "p.csv"
         # 0.3 m/s at 10 Hz, then standing for a minute with 1 cm of jitter
         rows = [f"{0.1 * k:.1f},1.5,{1.5 + 0.03 * k:.3f}" for k in range(30)]
@@ -557,15 +561,9 @@ class TestMilliseconds:
         # and standing, logged every 2 s and every 20 s, with 3 cm of jitter (slow, long steps)
         rows += [f"{63 + 2 * k},1.5,{2.4 + 0.03 * (k % 2):.3f}" for k in range(30)]
         rows += [f"{123 + 20 * k},1.5,{2.4 + 0.03 * (k % 2):.3f}" for k in range(30)]
-        p.write_text("t,x,y\n" + "\n".join(rows) + "\n")
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            read_poses(p)
+        _read_without_warning(p, "t,x,y\n" + "\n".join(rows) + "\n")
         for every in (2, 20):  # each alone
-            p.write_text("t,x,y\n" + "".join(f"{every * k},1.5,{2.4 + 0.03 * (k % 2):.3f}\n" for k in range(40)))
-            with warnings.catch_warnings():
-                warnings.simplefilter("error")
-                read_poses(p)
+            _read_without_warning(p, "t,x,y\n" + "".join(f"{every * k},1.5,{2.4 + 0.03 * (k % 2):.3f}\n" for k in range(40)))
 
 
 class TestColumns:

@@ -266,6 +266,23 @@ def parse_decimal(text: str) -> float:
     return float(s)
 
 
+def as_number(value: object) -> float | None:
+    """A YAML number as float; also a plain decimal string (YAML 1.1 reads ``1e-2`` as a
+    string; map_server and a parameters file mean a number). None for anything else
+    (``true``, lists, ...)."""
+    if isinstance(value, str):
+        try:
+            return parse_decimal(value)
+        except ValueError:
+            return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
 def real_number(value: object, name: str, error: type[AislemindError] = InputError, *, finite: bool = True) -> float:
     """``value`` as float when it is a real number (int or float, not bool, not str); else ``error``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):

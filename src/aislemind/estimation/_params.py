@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from .._errors import InputError, ParameterError
-from .._validation import parse_decimal, read_yaml
+from .._validation import as_number, read_yaml
 
 __all__ = ["Params", "PRESETS"]
 
@@ -345,8 +345,8 @@ class Params:
                     continue
                 if isinstance(v, int) and not isinstance(v, bool):
                     doc[k] = float(v)  # YAML reads 2 as an int
-                elif isinstance(v, str) and _number_text(v) is not None:
-                    doc[k] = _number_text(v)  # YAML 1.1 reads 5e-1 (no dot) as text
+                elif isinstance(v, str) and as_number(v) is not None:
+                    doc[k] = as_number(v)  # YAML 1.1 reads 5e-1 (no dot) as text
                 elif not (isinstance(v, float) or (v is None and numbers[k])):
                     raise ParameterError(f"parameter '{k}' must be a number (got {v!r})")
             return p.replace(**doc)
@@ -354,14 +354,6 @@ class Params:
             raise InputError(f"{path}: {exc}") from None
         except TypeError as exc:
             raise InputError(f"{path}: {exc}") from None
-
-
-def _number_text(text: str) -> float | None:
-    """A number written as YAML 1.1 does not read one (``5e-1``, ``1E3``): its value; else None."""
-    try:
-        return parse_decimal(text)
-    except ValueError:
-        return None
 
 
 def _float_fields() -> dict[str, bool]:

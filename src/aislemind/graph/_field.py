@@ -271,11 +271,6 @@ def _workers(marches: int, cells: int) -> int:
     return n if n > 1 else 0
 
 
-def _use_processes(marches: int, cells: int) -> bool:
-    """Whether ``marches`` marches over ``cells`` cells each are run in forked worker processes."""
-    return _workers(marches, cells) > 1
-
-
 def _run_marches(grid: OccupancyGrid, exits: _Exits | None, plans: Sequence[tuple[_March, _Finish]]) -> list[NDArray[np.float32]]:
     """The finished field of each plan (:func:`_run_march`, :func:`_finish`), side by side in
     worker processes where that is safe and pays (:func:`_workers`), else one after another;
@@ -330,7 +325,7 @@ def walking_distance_fields(
     """The :func:`walking_distance_field` of each point, stacked, metres.
 
     On a large grid the points are marched side by side, a worker process per core (fast
-    marching holds the GIL; see ``_use_processes`` for when), else one after another.
+    marching holds the GIL; see ``_workers`` for when), else one after another.
 
     Parameters
     ----------

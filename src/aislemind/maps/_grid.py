@@ -19,7 +19,7 @@ __all__ = ["OccupancyGrid"]
 _FAR = 2.0**53  # cells: any coordinate beyond lies far outside every grid
 
 
-_ROWS_AT_ONCE = 256  # rows of a map whose distances are computed at once (bounded memory)
+_ROWS_AT_ONCE = 256  # rows of a map worked on at once (image conversion, distances): bounded memory
 
 
 @dataclass(frozen=True, eq=False)

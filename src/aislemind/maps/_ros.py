@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 import warnings
 from pathlib import Path
@@ -12,9 +11,9 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from .._errors import MapError
-from .._validation import check_map_frame, check_map_size, cut, parse_decimal, read_yaml
+from .._validation import as_number, check_map_frame, check_map_size, cut, read_yaml
 from .._warnings import AislemindWarning
-from ._grid import OccupancyGrid
+from ._grid import _ROWS_AT_ONCE, OccupancyGrid
 
 __all__ = ["load_ros_map", "occupancy_from_image"]
 
@@ -60,8 +59,6 @@ def occupancy_from_image(
     return out[::-1].copy()
 
 
-_ROWS_AT_ONCE = 256
-
 
 def _occupancy(pixels: np.ndarray, negate: bool, occupied_thresh: float, free_thresh: float, mode: str, has_alpha: bool) -> np.ndarray:
     """:func:`occupancy_from_image` of some rows, as stored (row 0 at the top)."""
@@ -100,28 +97,12 @@ def _field(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> An
 
 def _number(doc: dict[str, Any], name: str, path: Path, default: Any = ...) -> float:
     value = _field(doc, name, path, default)
-    out = _as_number(value)
+    out = as_number(value)
     if out is None:
         raise MapError(f"{path}: field '{name}' must be a number (got {cut(value)})")
     if not np.isfinite(out):
         raise MapError(f"{path}: field '{name}' must be finite (got {cut(value)})")
     return out
-
-
-def _as_number(value: object) -> float | None:
-    """A YAML number as float; also a plain decimal string (YAML 1.1 reads ``1e-2`` as a
-    string, and map_server accepts it). None for anything else (``true``, lists, ...)."""
-    if isinstance(value, str):
-        try:
-            return parse_decimal(value)
-        except ValueError:
-            return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf
 
 
 def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cells: int | None = None) -> OccupancyGrid:
@@ -165,7 +146,7 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     origin = doc["origin"]
     if not isinstance(origin, (list, tuple)) or len(origin) not in (2, 3):
         raise MapError(f"{path}: field 'origin' must be [x, y, yaw] (got {cut(origin)})")
-    values = [_as_number(v) for v in origin]
+    values = [as_number(v) for v in origin]
     if any(v is None for v in values):
         raise MapError(f"{path}: field 'origin' must hold numbers (got {cut(origin)})")
     origin_t = cast(tuple[float, ...], tuple(values)) + ((0.0,) if len(origin) == 2 else ())  # no None: checked above
