@@ -858,6 +858,57 @@ def test_layout_coordinates_are_finite_real_numbers(tmp_path, extra, field):
     assert_one_line_error(run("graph", "--map", tmp_path / "lay.yaml", "-o", tmp_path / "g.json"), field)
 
 
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        # a bow tie: the points listed across the floor, not round it
+        ("outline: [[0, 0], [5, 0], [0, 5], [5, 5]]", r"the outline crosses itself near \(2\.5, 2\.5\) \(its edges 2 and 4\)"),
+        ("outline: [[0, 0], [5, 0], [5, 5], [2, 0], [0, 5]]", "the outline crosses itself near \\(2, 0\\)"),
+        ("outline: [[0, 0], [2, 2], [4, 4], [0, 0]]", "the outline encloses no floor"),
+        (
+            "outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\nracks: [{x: 2, y: 2, width: 1, depth: 1}, {id: R7, x: 52, y: 2, width: 1, depth: 1}]",
+            r"rack 'R7' \(centred near \(52, 2\)\) lies wholly outside the outline \(x 0–5, y 0–5 m\)",
+        ),
+        ("outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\nobstacles: [[[6, 6], [7, 6], [7, 7]]]", "obstacle 1 .* lies wholly outside the outline"),
+        ("outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\nwalls: [{points: [[-3, -1], [-3, 6]]}]", "wall 1 .* lies wholly outside the outline"),
+    ],
+)
+def test_layouts_drawn_wrong_are_refused_by_name(tmp_path, body, message):
+    """An outline whose points are not listed in order round the floor, or a rack, obstacle or
+    wall that misses the floor altogether (a coordinate typed wrong), is one line naming it;
+    both built a graph without a word before."""
+    (tmp_path / "lay.yaml").write_text(body + "\n")
+    assert_one_line_error(run("graph", "--map", tmp_path / "lay.yaml", "-o", tmp_path / "g.json"), message)
+
+
+def test_layouts_drawn_right_at_the_edges_are_taken():
+    """What the checks must not refuse: a closed outline that repeats its first point, a wall
+    along the outline's edge, a rack poking out of the floor, a rack smaller than a cell."""
+    from aislemind.maps import Layout, rasterize
+
+    lay = Layout(
+        resolution=0.1,
+        outline=[(0, 0), (5, 0), (5, 5), (0, 5), (0, 0)],
+        walls=[{"points": [(0, 5), (5, 5)], "thickness": 0.1}],
+        racks=[{"x": 5, "y": 2, "width": 1, "depth": 1}, {"x": 2, "y": 2, "width": 0.02, "depth": 0.02}],
+    )
+    grid = rasterize(lay)
+    assert grid.free.any()
+    # brute force: the sweep finds a crossing exactly where testing every pair of edges does
+    from aislemind.maps._layout import _crossing, _meet, _ring
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        pts = _ring(rng.integers(0, 5, (int(rng.integers(3, 9)), 2)).astype(float))
+        if len(pts) < 3:
+            continue
+        n = len(pts)
+        a, b = pts, np.roll(pts, -1, axis=0)
+        pairs = [(i, j) for i in range(n) for j in range(i + 2, n) if not (i == 0 and j == n - 1)]
+        brute = any(_meet(a[i], b[i], a[j], b[j]) for i, j in pairs)
+        assert (_crossing(pts) is not None) == brute, pts
+
+
 class TestGraphReuse:
     def test_estimate_with_a_graph_file_equals_estimate_from_the_map(self, tmp_path):
         p = tmp_path / "p.csv"

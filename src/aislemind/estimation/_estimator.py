@@ -336,7 +336,11 @@ class Estimator:
         _warn_if_many(len(hmm.goal_ids))
 
     def remove_goal(self, goal_id: str) -> None:
-        """Drop an active goal; its probability moves to unknown (goal management, as in the paper)."""
+        """Drop an active goal; its probability moves to unknown (goal management, as in the paper).
+
+        The goal stays in ``graph.goals`` (the graph and its fields are shared with spawned
+        estimators, and ``add_goal(goal_id)`` brings it back without linking it again);
+        ``active_goals`` lists the goals in the model."""
         hmm = self._ensure_hmm(None)
         hmm.remove_goal(goal_id)
         self._vf.pop(goal_id, None)

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from skimage.draw import polygon as draw_polygon
+from skimage.measure import points_in_poly
 
 from .._errors import MapError
 from .._validation import Coordinate, check_map_size, read_yaml, validate
@@ -125,6 +126,21 @@ class Layout(_Model):
                 raise ValueError(f"obstacle {i} needs at least 3 points (got {len(poly)})")
         return v
 
+    @field_validator("outline")
+    @classmethod
+    def _simple_outline(cls, v: list[Point]) -> list[Point]:
+        pts = _ring(np.asarray(v, float))
+        crossing = _crossing(pts) if len(pts) >= 3 else None
+        if crossing is not None:
+            i, j, (x, y) = crossing
+            raise ValueError(
+                f"the outline crosses itself near ({x:.6g}, {y:.6g}) (its edges {i + 1} and {j + 1}); "
+                "list its points in order round the floor"
+            )
+        if len(pts) < 3 or abs(_area(pts)) < 1e-12:
+            raise ValueError("the outline encloses no floor (its points lie on one line or repeat)")
+        return v
+
     def node(self, node_id: str) -> LayoutNode:
         """The network node with this id (KeyError if absent)."""
         for n in self.network.nodes:
@@ -136,6 +152,78 @@ class Layout(_Model):
         """(xmin, ymin, xmax, ymax) of the outline, metres."""
         o = np.asarray(self.outline, float)
         return float(o[:, 0].min()), float(o[:, 1].min()), float(o[:, 0].max()), float(o[:, 1].max())
+
+
+def _ring(pts: np.ndarray) -> np.ndarray:
+    """A polygon's points without consecutive repeats nor a closing copy of the first."""
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    pts = pts[keep]
+    while len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    return pts
+
+
+def _area(pts: np.ndarray) -> float:
+    """Signed area (shoelace), square metres."""
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _crossing(pts: np.ndarray) -> tuple[int, int, tuple[float, float]] | None:
+    """A pair of edges (i, j) of a closed polygon that meet other than at the vertex adjacent
+    edges share, and a point where they meet; None for a simple polygon. Edge i runs from
+    point i to point i + 1. Only edges whose boxes overlap in x are tested (a sweep over the
+    edges sorted by their left end), a million pairs at a time."""
+    a, b = pts, np.roll(pts, -1, axis=0)
+    n = len(pts)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    order = np.argsort(lo[:, 0], kind="stable")
+    last = np.searchsorted(lo[order, 0], hi[order, 0], side="right")  # sorted edges starting before each ends
+    count = np.maximum(last - np.arange(n) - 1, 0)
+    ends = np.cumsum(count)
+    k0 = 0
+    while k0 < n:
+        k1 = max(int(np.searchsorted(ends, (ends[k0 - 1] if k0 else 0) + 1_000_000, side="right")), k0 + 1)
+        first = np.repeat(np.arange(k0, k1), count[k0:k1])
+        offset = np.arange(len(first)) - np.repeat(np.cumsum(count[k0:k1]) - count[k0:k1], count[k0:k1])
+        i, j = order[first], order[first + 1 + offset]
+        gap = np.abs(i - j)
+        keep = (gap != 1) & (gap != n - 1) & np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+        i, j = i[keep], j[keep]
+        hit = np.flatnonzero(_meet(a[i], b[i], a[j], b[j]))
+        if len(hit):
+            u, w = sorted((int(i[hit[0]]), int(j[hit[0]])))
+            return u, w, _meeting_point(a[u], b[u], a[w], b[w])
+        k0 = k1
+    return None
+
+
+def _orient(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+
+def _within(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """r in the box of p–q (for r on the line through them: on the segment)."""
+    return np.all((r >= np.minimum(p, q)) & (r <= np.maximum(p, q)), axis=-1)
+
+
+def _meet(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Whether segments p–q and c–d (rows) cross or touch."""
+    o1, o2, o3, o4 = _orient(p, q, c), _orient(p, q, d), _orient(c, d, p), _orient(c, d, q)
+    meet = ((o1 * o2 < 0) & (o3 * o4 < 0)) | ((o1 == 0) & _within(p, q, c)) | ((o2 == 0) & _within(p, q, d))
+    return meet | ((o3 == 0) & _within(c, d, p)) | ((o4 == 0) & _within(c, d, q))
+
+
+def _meeting_point(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Where segments p–q and c–d that meet do: their lines' crossing, or a shared point when parallel."""
+    den = (q[0] - p[0]) * (d[1] - c[1]) - (q[1] - p[1]) * (d[0] - c[0])
+    if den != 0:
+        t = ((c[0] - p[0]) * (d[1] - c[1]) - (c[1] - p[1]) * (d[0] - c[0])) / den
+        at = p + t * (q - p)
+    else:
+        at = next((e for e in (c, d, p, q) if _within(p, q, e) and _within(c, d, e)), p)
+    return float(at[0]), float(at[1])
 
 
 def _segment_quad(a: np.ndarray, b: np.ndarray, half: float) -> np.ndarray:
@@ -180,17 +268,40 @@ def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int
     free = np.zeros((rows, cols), dtype=bool)
     rr, cc = draw_polygon(*to_rc(np.asarray(layout.outline, float)), shape=free.shape)
     free[rr, cc] = True
-    blocked: list[np.ndarray] = [r.corners() for r in layout.racks]
-    blocked += [np.asarray(p, float) for p in layout.obstacles]
-    for wall in layout.walls:
+    inside = free.copy()
+    # (what it is, its polygons): a wall is one quadrilateral per segment
+    blocked: list[tuple[str, list[np.ndarray]]] = [
+        (f"rack {r.id!r}" if r.id is not None else f"rack {i + 1}", [r.corners()]) for i, r in enumerate(layout.racks)
+    ]
+    blocked += [(f"obstacle {i + 1}", [np.asarray(p, float)]) for i, p in enumerate(layout.obstacles)]
+    for w, wall in enumerate(layout.walls):
         pts = np.asarray(wall.points, float)
-        blocked += [_segment_quad(pts[i], pts[i + 1], wall.thickness / 2) for i in range(len(pts) - 1)]
-    for poly in blocked:
-        rr, cc = draw_polygon(*to_rc(poly), shape=free.shape)
-        free[rr, cc] = False
+        blocked.append((f"wall {w + 1}", [_segment_quad(pts[i], pts[i + 1], wall.thickness / 2) for i in range(len(pts) - 1)]))
+    for what, polys in blocked:
+        drawn = False
+        for poly in polys:
+            rr, cc = draw_polygon(*to_rc(poly), shape=free.shape)
+            drawn |= bool(inside[rr, cc].any())
+            free[rr, cc] = False
+        if not drawn and _outside(np.vstack(polys), np.asarray(layout.outline, float)):
+            x, y = np.vstack(polys).mean(axis=0)
+            raise MapError(
+                f"{layout.name}: {what} (centred near ({x:.6g}, {y:.6g})) lies wholly outside the outline "
+                f"(x {xmin:g}–{xmax:g}, y {ymin:g}–{ymax:g} m)"
+            )
     if not free.any():
         raise MapError(f"{layout.name}: the layout has no free cell at {res} m resolution")
     return OccupancyGrid(free=free, resolution=res, origin=origin, source=layout.name)
+
+
+def _outside(corners: np.ndarray, outline: np.ndarray) -> bool:
+    """True when a shape (its corners) lies outside the outline's polygon: none of its corners
+    inside, and none of the outline's points inside the shape's box (a shape smaller than a
+    cell draws no cell even inside)."""
+    if points_in_poly(corners, outline).any():
+        return False
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    return not bool(np.all((outline >= lo) & (outline <= hi), axis=1).any())
 
 
 def load_layout(path: str | Path, doc: object | None = None) -> Layout:
