@@ -20,8 +20,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/aislemind demo -o $(OUT)/demo
 
+# The suite runs in JOBS processes (pytest-xdist, a file to a process so that module fixtures
+# are built once); the tests marked serial measure rates or latency and run alone after it.
+JOBS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile -m "not serial"
+	$(BIN)/python -m pytest -q -m serial
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --output benchmarks/results.md

@@ -365,6 +365,7 @@ def test_api_workers_robots_goals_metrics(broker, lab1):
     assert dt.error is None, dt.error
 
 
+@pytest.mark.serial  # measures rates and latency: run alone (see Makefile)
 def test_slow_websocket_client_gets_dropped_frames_not_a_queue(broker, lab1):
     """200 workers at 2 Hz, 20 frames/s; one page reads every frame, one never reads. Once the
     kernel's socket buffers of the stalled one are full (a few MB), its frames are dropped: it
@@ -502,6 +503,7 @@ def save_screenshot(page, tmp_path: Path, name: str) -> Path:
     return shot
 
 
+@pytest.mark.serial  # a browser beside the broker and the service: run alone (see Makefile)
 @needs_browser
 def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click(broker, lab1, tmp_path):
     from playwright.sync_api import sync_playwright
@@ -615,6 +617,7 @@ def test_page_shows_the_published_intentions_and_robots_and_adds_a_goal_by_click
                        + [f"uagv/v2/{site}/{r}/connection" for r in ("parked", "mobile")])
 
 
+@pytest.mark.serial  # measures rates and latency: run alone (see Makefile)
 @needs_browser
 def test_page_with_200_workers(broker, lab1, tmp_path):
     from playwright.sync_api import sync_playwright
