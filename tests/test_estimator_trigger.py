@@ -65,3 +65,57 @@ def test_the_first_heading_seen_in_motion_is_no_turn(graph):
     headed = [k for k, (t, x, y) in enumerate(walk) if est_head.update(t, x, y, 0.0) is not None]
     assert bare == headed
     assert bare[0] == 2  # 0.28 m after the first pose
+
+
+def _standing(est, hz=20.0, seconds=10.0, noise=0.03, seed=1, theta=None):
+    """A worker walking east for 2 s, then standing at (6, 10) for ``seconds`` while the
+    tracker jitters by ``noise`` metres a coordinate: the updates while standing, and the
+    estimates."""
+    rng = np.random.default_rng(seed)
+    for k in range(int(2 * hz)):
+        est.update(k / hz, 3.6 + 1.2 * k / hz, 10.0, theta)
+    est.updates = 0
+    out = []
+    for k in range(int(seconds * hz)):
+        jx, jy = rng.normal(0.0, noise, 2)
+        e = est.update(2.0 + k / hz, 6.0 + jx, 10.0 + jy, theta)
+        if e is not None:
+            out.append(e)
+    return est.updates, out
+
+
+def test_tracker_noise_of_a_worker_standing_is_not_a_turn(graph):
+    """Without a heading, the direction of motion is measured over min_step: a worker standing
+    with 3 cm of tracker noise at 20 Hz updated at every pose (each jitter read as a new
+    direction, a turn), about 20 updates a second for nothing; now at max_interval and on the
+    jitter's rare longer strays. The paper's trigger (min_step None) is as it was."""
+    n, est = _standing(Estimator(graph, Params.preset("default")))
+    assert n <= 40, n  # 10 s: 20 at max_interval, a few for strays; it was 199 of 200 poses
+    # standing in the corridor between goals: not irrational, not committed to a goal
+    assert all(e.state != "irrational" for e in est)
+    assert est[-1].state == "unknown"
+    n_paper, _ = _standing(Estimator(graph, Params.preset("paper")))
+    assert n_paper > 100  # the paper's heading since the last pose: its turns trigger as before
+
+
+def test_headings_from_motion_equal_the_given_ones_at_walking_rates(graph):
+    """At 5 Hz a walking worker moves more than min_step a pose, so the direction of motion is
+    the step's own, as before: estimates without theta equal those with the step's heading."""
+    rng = np.random.default_rng(3)
+    xy = np.array([3.0, 10.0])
+    walk = []
+    for k in range(40):  # east, then north up the corridor, 0.24 m a pose, some sway
+        step = np.array([0.24, 0.0]) if xy[0] < 11.0 else np.array([0.0, 0.24])
+        xy = xy + step + rng.normal(0.0, 0.01, 2)
+        walk.append((0.2 * k, *xy))
+    p = Params.preset("default")
+    bare, headed = Estimator(graph, p), Estimator(graph, p)
+    prev = None
+    for t, x, y in walk:
+        a = bare.update(t, x, y)
+        th = None if prev is None else float(np.arctan2(y - prev[1], x - prev[0]))
+        b = headed.update(t, x, y, th)
+        prev = (x, y)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert a.probabilities == b.probabilities

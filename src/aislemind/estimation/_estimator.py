@@ -211,6 +211,7 @@ class Estimator:
         self.report = SkipReport("poses")
         self._hmm: IntentionHMM | None = None
         self._last_xy: NDArray[np.float64] | None = None  # last accepted pose (for headings from motion)
+        self._heading_from: NDArray[np.float64] | None = None  # where the heading was last given or measured
         self._last_t: float | None = None
         self._heading = 0.0
         self._heading_known = False  # whether _heading was given or seen in motion
@@ -424,12 +425,22 @@ class Estimator:
             cell = grid.cell_of(float(xy[0]), float(xy[1]))
         known = theta_f is not None
         if theta_f is None:
-            last = self._last_xy
-            if last is not None and math.hypot(xy[0] - last[0], xy[1] - last[1]) > 1e-6:
-                theta_f = math.atan2(xy[1] - last[1], xy[0] - last[0])
+            # the direction of motion: since the last pose for the paper's trigger; with
+            # ``min_step``, over at least that far (a few cm of tracker noise while the worker
+            # stands carry no direction, and read as turns that triggered an update at every
+            # pose; the worker's turns while walking are seen at each min_step anyway)
+            if p.min_step is None:
+                since, far = self._last_xy, 1e-6
+            else:
+                since, far = self._heading_from, p.min_step
+            if since is not None and math.hypot(xy[0] - since[0], xy[1] - since[1]) > far:
+                theta_f = math.atan2(xy[1] - since[1], xy[0] - since[0])
                 known = True
+                self._heading_from = xy
             else:
                 theta_f, known = self._heading, self._heading_known
+        if theta is not None or self._heading_from is None:
+            self._heading_from = xy  # a heading given here, or the first pose: motion is measured from here
         theta_f = _wrap(theta_f)
         t_prev = self._last_t
         self._last_t, self._last_xy, self._heading, self._heading_known = t, xy, theta_f, known

@@ -129,8 +129,11 @@ class Params:
         Update when the worker has moved at least this far since the last update, metres
         (or turned, see ``trigger_turn``, or ``max_interval`` passed). A step shorter than
         a tracker's noise carries no direction, and the rational emission weighs evidence
-        by metres walked, so fewer, longer steps say the same. None: the paper's trigger,
-        update whenever the worker's grid cell changed.
+        by metres walked, so fewer, longer steps say the same. Where no heading is given,
+        the direction of motion is measured over at least this far too (a worker standing
+        with a few cm of tracker noise would otherwise turn at every pose). None: the
+        paper's trigger, update whenever the worker's grid cell changed (and the direction
+        of motion since the last pose).
     trigger_turn : float
         Update when the heading turned more than this since the last update, radians
         (or when the worker's grid cell changed).
