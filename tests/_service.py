@@ -71,15 +71,25 @@ def discover_broker() -> tuple[BrokerInfo, _EmbeddedThread | None]:
     url = os.environ.get(ENV)
     if url == "embedded":  # force the fallback (to test it on a machine with Mosquitto)
         emb = _EmbeddedThread()
-        return BrokerInfo("127.0.0.1", emb.port, "embedded", f"{ENV}=embedded: the service tests ran on the embedded amqtt broker"), emb
+        return BrokerInfo("127.0.0.1", emb.port, "embedded", embedded_note() or ""), emb
     if url:
         p = urlsplit(url)
         return BrokerInfo(p.hostname or "127.0.0.1", p.port or 1883, "mosquitto", f"{ENV}={url}"), None
     if port_in_use("127.0.0.1", 1883):
         return BrokerInfo("127.0.0.1", 1883, "mosquitto", "the MQTT broker at 127.0.0.1:1883"), None
     emb = _EmbeddedThread()
-    note = f"no Mosquitto ({ENV} unset, nothing on 127.0.0.1:1883): the service tests ran on the embedded amqtt broker"
-    return BrokerInfo("127.0.0.1", emb.port, "embedded", note), emb
+    return BrokerInfo("127.0.0.1", emb.port, "embedded", embedded_note() or ""), emb
+
+
+def embedded_note() -> str | None:
+    """What the test summary says when the service tests run on the embedded broker (None when
+    :func:`discover_broker` finds a real one); nothing is started."""
+    url = os.environ.get(ENV)
+    if url == "embedded":
+        return f"{ENV}=embedded: the service tests ran on the embedded amqtt broker"
+    if url or port_in_use("127.0.0.1", 1883):
+        return None
+    return f"no Mosquitto ({ENV} unset, nothing on 127.0.0.1:1883): the service tests ran on the embedded amqtt broker"
 
 
 def unique(prefix: str = "t") -> str:

@@ -36,3 +36,17 @@ def broker():
     yield info
     if emb is not None:
         emb.stop()
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Say in the summary when the service tests ran on the embedded broker, not a Mosquitto.
+    A hook here, not a plugin a fixture registers: under pytest-xdist the fixtures run in the
+    workers, and only the controller writes the summary."""
+    from _service import embedded_note
+
+    ran = any(
+        "test_service_mqtt.py" in getattr(r, "nodeid", "") for key in ("passed", "failed", "error") for r in terminalreporter.stats.get(key, [])
+    )
+    note = embedded_note()
+    if ran and note:
+        terminalreporter.write_line(f"aislemind service tests: {note}")

@@ -98,15 +98,17 @@ def test_tracker_noise_of_a_worker_standing_is_not_a_turn(graph):
     assert n_paper > 100  # the paper's heading since the last pose: its turns trigger as before
 
 
-def test_headings_from_motion_equal_the_given_ones_at_walking_rates(graph):
-    """At 5 Hz a walking worker moves more than min_step a pose, so the direction of motion is
-    the step's own, as before: estimates without theta equal those with the step's heading."""
+@pytest.mark.parametrize(("step", "sway"), [(0.24, 0.01), (0.2, 0.0)])
+def test_headings_from_motion_equal_the_given_ones_at_walking_rates(graph, step, sway):
+    """At 5 Hz a walking worker moves min_step or more a pose (also exactly min_step, less
+    round-off), so the direction of motion is the step's own, as before: estimates without
+    theta equal those with the step's heading."""
     rng = np.random.default_rng(3)
     xy = np.array([3.0, 10.0])
     walk = []
-    for k in range(40):  # east, then north up the corridor, 0.24 m a pose, some sway
-        step = np.array([0.24, 0.0]) if xy[0] < 11.0 else np.array([0.0, 0.24])
-        xy = xy + step + rng.normal(0.0, 0.01, 2)
+    for k in range(50):  # east, then north up the corridor
+        move = np.array([step, 0.0]) if xy[0] < 11.0 else np.array([0.0, step])
+        xy = xy + move + rng.normal(0.0, sway, 2)
         walk.append((0.2 * k, *xy))
     p = Params.preset("default")
     bare, headed = Estimator(graph, p), Estimator(graph, p)

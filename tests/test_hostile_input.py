@@ -862,8 +862,9 @@ def test_layout_coordinates_are_finite_real_numbers(tmp_path, extra, field):
     ("body", "message"),
     [
         # a bow tie: the points listed across the floor, not round it
-        ("outline: [[0, 0], [5, 0], [0, 5], [5, 5]]", r"the outline crosses itself near \(2\.5, 2\.5\) \(its edges 2 and 4\)"),
-        ("outline: [[0, 0], [5, 0], [5, 5], [2, 0], [0, 5]]", "the outline crosses itself near \\(2, 0\\)"),
+        ("outline: [[0, 0], [5, 0], [0, 5], [5, 5]]", r"the outline crosses itself near \(2\.5, 2\.5\) \(its edges 2 and 4, counting"),
+        # edges numbered as the user listed the points, repeats included
+        ("outline: [[0, 0], [0, 0], [5, 0], [5, 0], [0, 5], [5, 5]]", r"crosses itself near \(2\.5, 2\.5\) \(its edges 4 and 6,"),
         ("outline: [[0, 0], [2, 2], [4, 4], [0, 0]]", "the outline encloses no floor"),
         (
             "outline: [[0, 0], [5, 0], [5, 5], [0, 5]]\nracks: [{x: 2, y: 2, width: 1, depth: 1}, {id: R7, x: 52, y: 2, width: 1, depth: 1}]",
@@ -882,31 +883,65 @@ def test_layouts_drawn_wrong_are_refused_by_name(tmp_path, body, message):
 
 
 def test_layouts_drawn_right_at_the_edges_are_taken():
-    """What the checks must not refuse: a closed outline that repeats its first point, a wall
-    along the outline's edge, a rack poking out of the floor, a rack smaller than a cell."""
+    """What the checks must not refuse, each drawn with the floor it has: a closed outline that
+    repeats its first point, outlines that touch themselves without crossing (two rooms meeting
+    at a corner, a slit into a courtyard as CAD exports draw holes, a point on another edge),
+    a wall along the outline's edge, a rack poking out of the floor, a rack smaller than a cell,
+    and a wall thinner than a cell across the floor at a coarse resolution (it draws no cell)."""
     from aislemind.maps import Layout, rasterize
 
-    lay = Layout(
-        resolution=0.1,
-        outline=[(0, 0), (5, 0), (5, 5), (0, 5), (0, 0)],
-        walls=[{"points": [(0, 5), (5, 5)], "thickness": 0.1}],
-        racks=[{"x": 5, "y": 2, "width": 1, "depth": 1}, {"x": 2, "y": 2, "width": 0.02, "depth": 0.02}],
-    )
-    grid = rasterize(lay)
-    assert grid.free.any()
-    # brute force: the sweep finds a crossing exactly where testing every pair of edges does
-    from aislemind.maps._layout import _crossing, _meet, _ring
+    def floor(res=0.1, **kw):
+        return int(rasterize(Layout(resolution=res, **kw)).free.sum())
 
-    rng = np.random.default_rng(0)
-    for _ in range(500):
-        pts = _ring(rng.integers(0, 5, (int(rng.integers(3, 9)), 2)).astype(float))
-        if len(pts) < 3:
-            continue
+    square = [(0, 0), (5, 0), (5, 5), (0, 5)]
+    assert floor(outline=[*square, (0, 0)], walls=[{"points": [(0, 5), (5, 5)], "thickness": 0.1}],
+                 racks=[{"x": 5, "y": 2, "width": 1, "depth": 1}, {"x": 2, "y": 2, "width": 0.02, "depth": 0.02}]) > 0  # fmt: skip
+    assert floor(outline=[(0, 0), (2, 0), (2, 2), (4, 2), (4, 4), (2, 4), (2, 2), (0, 2)]) == 800  # 2 x 4 m2
+    keyhole = [(0, 0), (10, 0), (10, 10), (0, 10), (0, 0), (3, 3), (3, 7), (7, 7), (7, 3), (3, 3)]
+    assert floor(outline=keyhole) == 8400  # 100 - 16 m2
+    assert floor(outline=[(0, 0), (4, 0), (4, 4), (2, 0), (0, 4)]) > 0  # a point on the first edge
+    wall = [{"points": [(10, -0.5), (10, 10.5)], "thickness": 0.2}]
+    assert floor(0.25, outline=[(0, 0), (20, 0), (20, 10), (0, 10)], walls=wall) == 3200
+
+
+def test_the_crossing_sweep_agrees_with_every_pair():
+    """Brute force: the sweep finds a crossing exactly where testing every pair of edges does,
+    on small random polygons (many touching and collinear), and on combs of long edges side by
+    side whose candidate pairs span several batches."""
+    from aislemind.maps import _layout
+
+    def brute(pts):
         n = len(pts)
         a, b = pts, np.roll(pts, -1, axis=0)
         pairs = [(i, j) for i in range(n) for j in range(i + 2, n) if not (i == 0 and j == n - 1)]
-        brute = any(_meet(a[i], b[i], a[j], b[j]) for i, j in pairs)
-        assert (_crossing(pts) is not None) == brute, pts
+        return any(_layout._cross(a[i], b[i], a[j], b[j]) for i, j in pairs)
+
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        raw = rng.integers(0, 5, (int(rng.integers(3, 9)), 2)).astype(float)
+        pts = raw[_layout._ring(raw)]
+        if len(pts) >= 3:
+            assert (_layout._crossing(pts) is not None) == brute(pts), pts
+    teeth = [p for k in range(60) for p in ((0, 2 * k), (50, 2 * k), (50, 2 * k + 1), (0, 2 * k + 1))]
+    comb = np.array([*teeth, (-1, 120), (-1, 0)], float)
+    bent = comb.copy()
+    bent[100] = (60, 0.5 + bent[100][1])  # a tooth's end pulled across the next tooth
+    old = _layout._PAIRS_AT_ONCE
+    try:
+        _layout._PAIRS_AT_ONCE = 50  # batches of 50 candidate pairs
+        assert _layout._crossing(comb) is None and not brute(comb)
+        assert (_layout._crossing(bent) is not None) and brute(bent)
+    finally:
+        _layout._PAIRS_AT_ONCE = old
+
+
+def test_an_outline_too_long_to_check_is_said_so(monkeypatch):
+    from aislemind import AislemindWarning
+    from aislemind.maps import Layout, _layout
+
+    monkeypatch.setattr(_layout, "_MAX_PAIRS", 3)
+    with pytest.warns(AislemindWarning, match=r"the outline's 8 points were not checked for edges that cross"):
+        Layout(outline=[(0, 0), (4, 0), (4, 1), (1, 1), (1, 2), (4, 2), (4, 3), (0, 3)])
 
 
 class TestGraphReuse:

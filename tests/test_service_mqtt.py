@@ -34,14 +34,8 @@ EXE = Path(sys.executable).with_name("aislemind")
 
 
 @pytest.fixture(scope="session")
-def broker(request):
-    info, emb = discover_broker()
-    if info.kind == "embedded":
-        class _Note:
-            def pytest_terminal_summary(self, terminalreporter):
-                terminalreporter.write_line(f"aislemind service tests: {info.note}")
-
-        request.config.pluginmanager.register(_Note(), "aislemind-mqtt-note")
+def broker():
+    info, emb = discover_broker()  # conftest.py's summary says when it is the embedded one
     yield info
     if emb is not None:
         emb.stop()

@@ -431,8 +431,8 @@ class Estimator:
             # pose; the worker's turns while walking are seen at each min_step anyway)
             if p.min_step is None:
                 since, far = self._last_xy, 1e-6
-            else:
-                since, far = self._heading_from, p.min_step
+            else:  # (steps of exactly min_step, less round-off, are measured)
+                since, far = self._heading_from, p.min_step - 1e-9
             if since is not None and math.hypot(xy[0] - since[0], xy[1] - since[1]) > far:
                 theta_f = math.atan2(xy[1] - since[1], xy[0] - since[0])
                 known = True

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Literal
 
@@ -12,6 +13,7 @@ from skimage.measure import points_in_poly
 
 from .._errors import MapError
 from .._validation import Coordinate, check_map_size, read_yaml, validate
+from .._warnings import AislemindWarning
 from ._grid import OccupancyGrid
 
 __all__ = ["Layout", "LayoutNode", "Rack", "Wall", "load_layout", "rasterize"]
@@ -129,13 +131,15 @@ class Layout(_Model):
     @field_validator("outline")
     @classmethod
     def _simple_outline(cls, v: list[Point]) -> list[Point]:
-        pts = _ring(np.asarray(v, float))
+        kept = _ring(np.asarray(v, float))
+        pts = np.asarray(v, float)[kept]
         crossing = _crossing(pts) if len(pts) >= 3 else None
         if crossing is not None:
             i, j, (x, y) = crossing
+            # edge k of the ring runs from its point k, the user's point kept[k]
             raise ValueError(
-                f"the outline crosses itself near ({x:.6g}, {y:.6g}) (its edges {i + 1} and {j + 1}); "
-                "list its points in order round the floor"
+                f"the outline crosses itself near ({x:.6g}, {y:.6g}) (its edges {kept[i] + 1} and {kept[j] + 1}, "
+                "counting edge 1 from the first point to the second); list its points in order round the floor"
             )
         if len(pts) < 3 or abs(_area(pts)) < 1e-12:
             raise ValueError("the outline encloses no floor (its points lie on one line or repeat)")
@@ -155,13 +159,14 @@ class Layout(_Model):
 
 
 def _ring(pts: np.ndarray) -> np.ndarray:
-    """A polygon's points without consecutive repeats nor a closing copy of the first."""
+    """Indices of a polygon's points without consecutive repeats (the last of each run is kept:
+    the edge from it is the next one drawn) nor closing copies of the first."""
     keep = np.ones(len(pts), dtype=bool)
-    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
-    pts = pts[keep]
-    while len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
-        pts = pts[:-1]
-    return pts
+    keep[:-1] = np.any(pts[:-1] != pts[1:], axis=1)
+    idx = np.flatnonzero(keep)
+    while len(idx) > 1 and np.array_equal(pts[idx[0]], pts[idx[-1]]):
+        idx = idx[:-1]
+    return idx
 
 
 def _area(pts: np.ndarray) -> float:
@@ -170,31 +175,50 @@ def _area(pts: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+_PAIRS_AT_ONCE = 1_000_000  # candidate edge pairs tested in one go
+_MAX_PAIRS = 50_000_000  # beyond this many candidates (a few seconds) the outline is not checked
+
+
 def _crossing(pts: np.ndarray) -> tuple[int, int, tuple[float, float]] | None:
-    """A pair of edges (i, j) of a closed polygon that meet other than at the vertex adjacent
-    edges share, and a point where they meet; None for a simple polygon. Edge i runs from
-    point i to point i + 1. Only edges whose boxes overlap in x are tested (a sweep over the
-    edges sorted by their left end), a million pairs at a time."""
+    """A pair of edges (i, j) of a closed polygon that cross each other, and where; None when
+    none does. Edge i runs from point i to point i + 1. Only proper crossings count: edges that
+    touch (a vertex on another edge, two rooms meeting at a corner, the two sides of a slit
+    into a courtyard) leave the inside well defined, and are drawn as such.
+
+    Only edges whose boxes overlap along the sweep's axis (x or y, whichever gives fewer pairs)
+    are tested, ``_PAIRS_AT_ONCE`` at a time; an outline with more than ``_MAX_PAIRS`` such pairs
+    (tens of thousands of points with long edges side by side) is not checked, with a warning."""
     a, b = pts, np.roll(pts, -1, axis=0)
     n = len(pts)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    order = np.argsort(lo[:, 0], kind="stable")
-    last = np.searchsorted(lo[order, 0], hi[order, 0], side="right")  # sorted edges starting before each ends
-    count = np.maximum(last - np.arange(n) - 1, 0)
+    plans = []
+    for axis in (0, 1):
+        order = np.argsort(lo[:, axis], kind="stable")
+        last = np.searchsorted(lo[order, axis], hi[order, axis], side="right")  # sorted edges starting before each ends
+        count = np.maximum(last - np.arange(n) - 1, 0)
+        plans.append((int(count.sum()), order, count))
+    total, order, count = min(plans, key=lambda plan: plan[0])
+    if total > _MAX_PAIRS:
+        warnings.warn(
+            f"the outline's {n} points were not checked for edges that cross ({total} pairs of edges side by side)",
+            AislemindWarning,
+            stacklevel=2,
+        )
+        return None
     ends = np.cumsum(count)
     k0 = 0
     while k0 < n:
-        k1 = max(int(np.searchsorted(ends, (ends[k0 - 1] if k0 else 0) + 1_000_000, side="right")), k0 + 1)
+        k1 = max(int(np.searchsorted(ends, (ends[k0 - 1] if k0 else 0) + _PAIRS_AT_ONCE, side="right")), k0 + 1)
         first = np.repeat(np.arange(k0, k1), count[k0:k1])
         offset = np.arange(len(first)) - np.repeat(np.cumsum(count[k0:k1]) - count[k0:k1], count[k0:k1])
         i, j = order[first], order[first + 1 + offset]
         gap = np.abs(i - j)
         keep = (gap != 1) & (gap != n - 1) & np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
         i, j = i[keep], j[keep]
-        hit = np.flatnonzero(_meet(a[i], b[i], a[j], b[j]))
+        hit = np.flatnonzero(_cross(a[i], b[i], a[j], b[j]))
         if len(hit):
             u, w = sorted((int(i[hit[0]]), int(j[hit[0]])))
-            return u, w, _meeting_point(a[u], b[u], a[w], b[w])
+            return u, w, _crossing_point(a[u], b[u], a[w], b[w])
         k0 = k1
     return None
 
@@ -208,6 +232,11 @@ def _within(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.all((r >= np.minimum(p, q)) & (r <= np.maximum(p, q)), axis=-1)
 
 
+def _cross(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Whether segments p–q and c–d (rows) cross: each has its ends strictly on both sides of the other."""
+    return (_orient(p, q, c) * _orient(p, q, d) < 0) & (_orient(c, d, p) * _orient(c, d, q) < 0)
+
+
 def _meet(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Whether segments p–q and c–d (rows) cross or touch."""
     o1, o2, o3, o4 = _orient(p, q, c), _orient(p, q, d), _orient(c, d, p), _orient(c, d, q)
@@ -215,14 +244,11 @@ def _meet(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndar
     return meet | ((o3 == 0) & _within(c, d, p)) | ((o4 == 0) & _within(c, d, q))
 
 
-def _meeting_point(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> tuple[float, float]:
-    """Where segments p–q and c–d that meet do: their lines' crossing, or a shared point when parallel."""
+def _crossing_point(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Where segments p–q and c–d that cross do (their lines are not parallel)."""
     den = (q[0] - p[0]) * (d[1] - c[1]) - (q[1] - p[1]) * (d[0] - c[0])
-    if den != 0:
-        t = ((c[0] - p[0]) * (d[1] - c[1]) - (c[1] - p[1]) * (d[0] - c[0])) / den
-        at = p + t * (q - p)
-    else:
-        at = next((e for e in (c, d, p, q) if _within(p, q, e) and _within(c, d, e)), p)
+    t = ((c[0] - p[0]) * (d[1] - c[1]) - (c[1] - p[1]) * (d[0] - c[0])) / den
+    at = p + t * (q - p)
     return float(at[0]), float(at[1])
 
 
@@ -283,7 +309,7 @@ def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int
             rr, cc = draw_polygon(*to_rc(poly), shape=free.shape)
             drawn |= bool(inside[rr, cc].any())
             free[rr, cc] = False
-        if not drawn and _outside(np.vstack(polys), np.asarray(layout.outline, float)):
+        if not drawn and _outside(polys, np.asarray(layout.outline, float)):
             x, y = np.vstack(polys).mean(axis=0)
             raise MapError(
                 f"{layout.name}: {what} (centred near ({x:.6g}, {y:.6g})) lies wholly outside the outline "
@@ -294,14 +320,22 @@ def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int
     return OccupancyGrid(free=free, resolution=res, origin=origin, source=layout.name)
 
 
-def _outside(corners: np.ndarray, outline: np.ndarray) -> bool:
-    """True when a shape (its corners) lies outside the outline's polygon: none of its corners
-    inside, and none of the outline's points inside the shape's box (a shape smaller than a
-    cell draws no cell even inside)."""
+def _outside(polys: list[np.ndarray], outline: np.ndarray) -> bool:
+    """True when a shape (its polygons) lies outside the outline's polygon: no corner of either
+    inside the other, and no edge of the shape meeting one of the outline's (a shape smaller
+    than a cell, or thinner than one, draws no cell even where it crosses the floor)."""
+    corners = np.vstack(polys)
     if points_in_poly(corners, outline).any():
         return False
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    return not bool(np.all((outline >= lo) & (outline <= hi), axis=1).any())
+    if any(points_in_poly(outline, poly).any() for poly in polys):
+        return False
+    oa, ob = outline, np.roll(outline, -1, axis=0)
+    for poly in polys:
+        pa, pb = poly, np.roll(poly, -1, axis=0)
+        i, j = np.repeat(np.arange(len(pa)), len(oa)), np.tile(np.arange(len(oa)), len(pa))
+        if _meet(pa[i], pb[i], oa[j], ob[j]).any():
+            return False
+    return True
 
 
 def load_layout(path: str | Path, doc: object | None = None) -> Layout:
