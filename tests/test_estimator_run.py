@@ -133,3 +133,48 @@ def test_a_goal_added_before_the_first_update_is_active_once(graph):
     out = est.run([(0.1 * k, 2.0 + 0.12 * k, 10.0, 0.0) for k in range(20)])
     assert out and all(e.goal_ids == (*graph.goal_ids, "new") for e in out)
     assert all(abs(sum(e.p_goals) + e.p_unknown + e.p_irrational - 1.0) < 1e-9 for e in out)
+
+
+def test_run_reads_a_generator_of_rows_as_the_rows(graph):
+    rows = [(0.1 * k, 3.0 + 0.14 * k, 10.0) for k in range(30)]
+    p = Params.preset("default")
+    got = Estimator(graph, p).run(r for r in rows)
+    want = Estimator(graph, p).run(rows)
+    assert len(got) == len(want) > 0
+    assert all(a.probabilities == b.probabilities for a, b in zip(got, want, strict=True))
+
+
+@pytest.mark.parametrize(
+    ("poses", "message"),
+    [
+        ([(0.0, 1.0, 2.0), (1.0, 2.0)], r"array of numbers t, x, y\[, theta\] \(rows of unequal length\)"),
+        ([("a", "b", "c")], r"array of numbers .*could not convert string to float"),
+    ],
+)
+def test_run_names_poses_it_cannot_read(graph, poses, message):
+    with pytest.raises(InputError, match=message):
+        Estimator(graph).run(poses)
+
+
+def test_goals_that_are_not_goals_are_named(graph):
+    """A tuple or a dict where a Goal belongs (build_graph, with_goals) is a GoalError naming
+    which, not an AttributeError from inside the graph builder."""
+    est = Estimator(graph)
+    with pytest.raises(am.GoalError, match=r"goal 2 is a tuple \(\('B', 11.0, 1.0\)\), not a Goal: make it with Goal\(id, x, y\)"):
+        est.with_goals([am.Goal("A", 11.0, 19.0), ("B", 11.0, 1.0)])
+    with pytest.raises(am.GoalError, match="goals must be a sequence of Goal, not str"):
+        am.build_graph(graph.grid, "AB")
+
+
+def test_a_belief_from_another_floorplan_is_not_carried(graph):
+    """spawn(carry=...) takes over a worker's poses and belief: from an estimator of another
+    floorplan (another grid) that is refused; a spawned sibling is taken."""
+    other = Estimator(am.build_graph(am.rasterize(am.Layout(outline=[(0, 0), (6, 0), (6, 4), (0, 4)], resolution=0.1))))
+    est = Estimator(graph)
+    with pytest.raises(InputError, match="carry was built on another floorplan"):
+        est.spawn(carry=other)
+    with pytest.raises(InputError, match="carry must be an Estimator, not str"):
+        est.spawn(carry="w1")
+    sibling = est.spawn()
+    sibling.update(0.0, 3.0, 10.0)
+    assert est.spawn(carry=sibling).position is not None

@@ -6,14 +6,14 @@ import copy
 import math
 import warnings
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._buckets import bucket_points
 from .._errors import GoalError, InputError, ParameterError
-from .._validation import as_goal_arg, as_robots, check_estimator_args
+from .._validation import as_goal_arg, as_robots, check_estimator_args, cut
 from .._warnings import AislemindWarning
 from ..graph import Goal, PathDistances, VoronoiGraph, field_sample, sample_field, walking_distance_fields
 from ..io import SkipReport
@@ -143,6 +143,15 @@ class Estimator:
         --------
         with_goals : the same floorplan with another goal set, carrying a copy of the belief.
         """
+        if carry is not None:
+            if not isinstance(carry, Estimator):
+                raise InputError(f"carry must be an Estimator, not {type(carry).__name__}")
+            a, b = carry.graph.grid, self.graph.grid
+            if a is not b and (a.shape != b.shape or a.resolution != b.resolution or a.origin != b.origin):
+                raise InputError(
+                    "carry was built on another floorplan (its grid differs in size, resolution or origin): "
+                    "its worker's poses mean nothing here"
+                )
         new = Estimator.__new__(Estimator)
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _SHARED})
         new._fresh_belief()
@@ -901,7 +910,13 @@ class Estimator:
         -------
         list of Estimate
         """
-        rows = np.asarray(poses, dtype=float)
+        if isinstance(poses, Iterator):  # a generator of rows: read it once
+            poses = list(poses)
+        try:
+            rows = np.asarray(poses, dtype=float)
+        except (TypeError, ValueError) as exc:  # ragged rows, text
+            why = "rows of unequal length" if "inhomogeneous" in str(exc) else cut(str(exc))
+            raise InputError(f"poses must be an (n, 3) or (n, 4) array of numbers t, x, y[, theta] ({why})") from None
         if rows.size == 0 and rows.ndim == 1:  # an empty list: no poses, no estimates
             rows = rows.reshape(0, 3)
         if rows.ndim != 2 or rows.shape[1] not in (3, 4):

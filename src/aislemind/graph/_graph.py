@@ -15,6 +15,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from .._errors import GoalError, ParameterError
+from .._validation import cut
 from .._warnings import AislemindWarning
 from ..maps import OccupancyGrid
 from ._goals import Goal
@@ -368,6 +369,12 @@ class _Builder:
         self.edges = [e for i, e in enumerate(self.edges) if i not in set(drop)]
 
     def finish(self, goals: Sequence[Goal], *, tolerance: float, spacing: float | None) -> VoronoiGraph:
+        if isinstance(goals, (str, bytes, Goal)) or not hasattr(goals, "__iter__"):
+            raise GoalError(f"goals must be a sequence of Goal, not {type(goals).__name__}")
+        goals = list(goals)
+        for i, g in enumerate(goals):
+            if not isinstance(g, Goal):
+                raise GoalError(f"goal {i + 1} is a {type(g).__name__} ({cut(g)}), not a Goal: make it with Goal(id, x, y)")
         self.link_goals(goals, tolerance)
         if spacing is not None:
             self.insert_waypoints(spacing)

@@ -203,6 +203,19 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     if not free.any():
         raise MapError(f"{path}: the map has no free cell (check 'negate', 'free_thresh' and the image)")
     _warn_grey_free(path, pixels, bool(negate), free_th, mode)
+    if mode == "trinary" and has_alpha:
+        # map_server averages the alpha in as a colour: at full opacity the unknown grey 205
+        # averages to 217.5, free by the default threshold (GIMP saves maps with alpha)
+        by_colour = occupancy_from_image(pixels[..., :-1], negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th)
+        n = int(np.count_nonzero(free & (by_colour != 0)))
+        if n:
+            warnings.warn(
+                f"{path}: the image's alpha channel, which map_server averages in with the colours in trinary "
+                f"mode, makes {n} pixels free that their colours leave unknown or occupied (e.g. the unknown grey 205): "
+                "unmapped space counts as floor; save the image without alpha, or use mode: scale",
+                AislemindWarning,
+                stacklevel=2,
+            )
     return OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
 
 
