@@ -112,19 +112,22 @@ def test_rgba_png_map_transparent_white_is_unknown(tmp_path):
 def test_rgba_png_map_whose_alpha_frees_unknown_grey_is_warned(tmp_path):
     """map_server averages the alpha in with the colours in trinary mode: at full opacity the
     unknown grey 205 averages to 217.5, occ 0.15, free. The grid keeps map_server's reading,
-    and says once how many pixels the alpha made free; the same image without alpha, or a
-    transparent white, says nothing."""
+    and says once how many pixels the alpha made free, where they make a square metre or more;
+    the same image without alpha says nothing."""
     from aislemind import AislemindWarning
 
     px = np.full((3, 4, 4), 255, dtype=np.uint8)
     px[0, :, :3] = 205  # the top row: unmapped grey, fully opaque
     px[2, 0, :3] = 0  # a wall pixel
-    with pytest.warns(AislemindWarning, match=r"alpha channel.* makes 4 pixels free that their colours leave unknown"):
-        grid = load_map(write_map(tmp_path, px, image_mode="RGBA", suffix=".png")).grid
+    with pytest.warns(AislemindWarning, match=r"alpha channel.* makes 4 pixels \(4 m²\) free that their colours leave unknown"):
+        grid = load_map(write_map(tmp_path, px, image_mode="RGBA", suffix=".png", resolution=1.0)).grid
     assert grid.free[2].all()  # image row 0 is grid row 2: free, as map_server reads it
-    rgb = load_map(write_map(tmp_path, px[..., :3], image_mode="RGB", suffix=".png", name="rgb")).grid
+    rgb = load_map(write_map(tmp_path, px[..., :3], image_mode="RGB", suffix=".png", name="rgb", resolution=1.0)).grid
     assert not rgb.free[2].any() and rgb.unknown[2].all()
     assert rgb.free.sum() == grid.free.sum() - 4
+    # under a square metre freed (at 10 cm: the anti-aliased rim of a drawn wall), nothing said
+    fine = load_map(write_map(tmp_path, px, image_mode="RGBA", suffix=".png", name="fine", resolution=0.1)).grid
+    assert fine.free.sum() == grid.free.sum()
 
 
 def test_grey_pgm_origin_and_resolution(tmp_path):

@@ -206,13 +206,15 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     if mode == "trinary" and has_alpha:
         # map_server averages the alpha in as a colour: at full opacity the unknown grey 205
         # averages to 217.5, free by the default threshold (GIMP saves maps with alpha)
+        # (said where it frees at least a square metre, the floor filter's least region: the
+        # anti-aliased grey of drawn walls, a few pixels wide, is freed as map_server frees it)
         by_colour = occupancy_from_image(pixels[..., :-1], negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th)
-        n = int(np.count_nonzero(free & (by_colour != 0)))
-        if n:
+        n = int(np.count_nonzero(free & (by_colour == -1)))
+        if n * resolution**2 >= 1.0:
             warnings.warn(
                 f"{path}: the image's alpha channel, which map_server averages in with the colours in trinary "
-                f"mode, makes {n} pixels free that their colours leave unknown or occupied (e.g. the unknown grey 205): "
-                "unmapped space counts as floor; save the image without alpha, or use mode: scale",
+                f"mode, makes {n} pixels ({n * resolution**2:.3g} m²) free that their colours leave unknown (e.g. the "
+                "unknown grey 205): unmapped space counts as floor; save the image without alpha, or use mode: scale",
                 AislemindWarning,
                 stacklevel=2,
             )
