@@ -214,3 +214,55 @@ def test_a_goal_robots_close_every_way_to_does_not_explain_a_random_walk(fused):
     free = [e.state for pose in poses if (e := free_est.update(*pose)) is not None]
     assert len(closed) > 100 and "B" not in closed
     assert closed.count("irrational") >= free.count("irrational") > 10
+
+
+def test_a_hole_a_cell_wide_in_a_wall_is_no_way_round_a_robot():
+    """A Voronoi edge runs through a hole one cell wide in a drawn wall (a SLAM speckle); the
+    walker's body does not fit it, and its walking distance goes round the wall's end. The
+    estimator's path distances close that edge (the walking distance at its ends differs by
+    far more than its length): a robot in the 2 m way round the wall's end cuts the goal off
+    instead of leaving the hole as the way (5 m, as the graph alone reads it)."""
+    from aislemind.estimation import Estimator
+
+    free = np.ones((160, 240), bool)
+    free[80, :200] = False  # a wall one cell thick along y = 4 m, x 0-10 m; the way round its east end 2 m wide
+    free[80, 100] = True  # the hole, at x = 5 m
+    grid = OccupancyGrid(free=np.pad(free, 1), resolution=0.05, origin=(-0.05, -0.05, 0.0), source="holed")
+    g = am.build_graph(grid, [am.Goal("N", 5.0, 7.0)], node_spacing=1.0)
+    est = Estimator(g)
+    closed = np.flatnonzero(est.distances.closed)
+    assert len(closed) == 1
+    ends = g.node_xy[g.edge_nodes[closed[0]]]
+    assert ends[:, 1].min() < 4.0 < ends[:, 1].max() and np.abs(ends[:, 0] - 5.0).max() < 0.6  # the edge through the hole
+    south = int(np.argmin(np.hypot(*(g.node_xy - [5.0, 2.0]).T)))
+    walk = float(est.walking_distance("N", g.node_xy[south]))
+    assert 11.0 < walk < 12.5  # round the wall's end: 5.6 m to it, 6 m back
+    # without robots the paths go round as the walker does (along the graph, a little longer)
+    assert walk <= est.distances.free_matrix[south, 0] < 1.5 * walk
+    graph_only = am.PathDistances(g)
+    assert graph_only.matrix[south, 0] < 6.0  # through the hole
+    robot = [[11.0, 4.0]]  # centred in the way round: it cuts
+    graph_only.update(robot)
+    est.update_robots(robot)
+    assert graph_only.matrix[south, 0] < 6.0
+    assert np.isinf(est.distances.matrix[south, 0])
+
+
+def test_nothing_is_closed_where_the_walker_walks_every_edge():
+    """On a rack hall (2 m aisles, goals on random free cells) no edge or sight line is closed: the
+    closure is not a second, stricter robot rule."""
+    from aislemind.estimation import Estimator
+    from aislemind.twin import generate_warehouse
+
+    layout = generate_warehouse(3, 4, resolution=0.05)
+    grid = am.rasterize(layout)
+    free_xy = np.argwhere(grid.free)
+    rng = np.random.default_rng(0)
+    goals = []
+    for k, (r, c) in enumerate(free_xy[rng.choice(len(free_xy), 4, replace=False)]):
+        x, y = grid.origin[0] + (c + 0.5) * grid.resolution, grid.origin[1] + (r + 0.5) * grid.resolution
+        goals.append(am.Goal(f"g{k}", float(x), float(y)))
+    est = Estimator(am.build_graph(grid, goals, node_spacing=1.0))
+    assert not est.distances.closed.any()
+    est.update_robots([[1.0, 1.0]])
+    assert not est.distances._walk_graph()["closed"].any()

@@ -119,11 +119,14 @@ def test_where_the_two_ways_agree_nothing_changes(graph):
             np.testing.assert_array_equal(x.p_goals, y.p_goals)
             assert (x.p_unknown, x.p_irrational) == (y.p_unknown, y.p_irrational)
     # and as the code before the second way (abcf53d) gave them on the hall (equal to the last
-    # bit on the machine they were taken on; 1e-12 leaves room for another numpy's rounding)
-    assert len(b) == 121
-    np.testing.assert_allclose(b[-1].p_goals, [0.9471102098385489, 0.00019688974039130803], rtol=1e-12)
-    assert b[-1].p_unknown == pytest.approx(0.05251072871917401, rel=1e-12)
-    assert sum(e.p_goals[0] for e in b) == pytest.approx(80.8648404321869, rel=1e-12)
+    # bit on the machine they were taken on; 1e-12 leaves room for another numpy's rounding),
+    # taken again on 18 Dec when headings from motion came to be measured over min_step: this
+    # walk has no theta and moves 0.14 m a pose, so its heading is now taken over two poses,
+    # and the turns at its corners give one update fewer (121 before)
+    assert len(b) == 120
+    np.testing.assert_allclose(b[-1].p_goals, [0.9464924332854877, 0.00021692645950056172], rtol=1e-12)
+    assert b[-1].p_unknown == pytest.approx(0.05309156474768459, rel=1e-12)
+    assert sum(e.p_goals[0] for e in b) == pytest.approx(80.5901330364612, rel=1e-12)
 
 
 def test_the_step_by_step_path_gives_the_same_estimates(graph, monkeypatch):
