@@ -235,6 +235,16 @@ class Estimator:
     # -- goals -----------------------------------------------------------------------
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
+        self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
+        # a cautious worker's way round the robots (Params.wide_berth): cut where less than the
+        # wide berth is left beside a robot; None: one way only (also where the berth would not
+        # be wider than the usual way's, or the paper's rule already cuts every edge a disc meets)
+        self._dist_wide = PathDistances(graph, self.params.robot_radius, worker_width=self.params.wide_berth) if self._cautious() else None
+        # the robots the distances were cut for: one box, shared with spawned estimators as the
+        # distances are (a new graph, for a goal added live, takes the positions along)
+        self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
+        if len(self._robot_box[0]):
+            self._cut(self._robot_box[0])  # the new graph's distances cut by the robots known
         self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         # goals that join or leave at set times: checked on every pose only when there are any
         self._scheduled = any(g.added_at is not None or g.removed_at is not None for g in graph.goals)
@@ -256,21 +266,6 @@ class Estimator:
                 views[gid] = view = self._fields[j]
                 view.flags.writeable = False
             self._field_views = views  # goal_field's arrays: the same objects while the graph stays
-        # the walker's own distances at the nodes: the graph's ways it does not walk (a Voronoi
-        # edge through a hole a cell wide in a wall, which the body does not fit) stay closed
-        walk = self._node_field if self.params.distance == "field" else None
-        self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width, walk=walk)
-        # a cautious worker's way round the robots (Params.wide_berth): cut where less than the
-        # wide berth is left beside a robot; None: one way only (also where the berth would not
-        # be wider than the usual way's, or the paper's rule already cuts every edge a disc meets)
-        self._dist_wide = (
-            PathDistances(graph, self.params.robot_radius, worker_width=self.params.wide_berth, walk=walk) if self._cautious() else None
-        )
-        # the robots the distances were cut for: one box, shared with spawned estimators as the
-        # distances are (a new graph, for a goal added live, takes the positions along)
-        self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
-        if len(self._robot_box[0]):
-            self._cut(self._robot_box[0])  # the new graph's distances cut by the robots known
 
     def _goal_fields(self, graph: VoronoiGraph) -> NDArray[np.float32]:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal

@@ -84,15 +84,6 @@ class PathDistances:
     worker_width : float or None
         The narrowest gap a worker can pass through, metres (0.6 m by default);
         None: the paper's rule, every edge the disc meets is cut.
-    walk : (n_nodes, n_goals) array_like, optional
-        The walker's own distance from each node to each goal without robots, metres (the
-        estimator's walking distance fields, which a body of ``body_radius`` walks, read at
-        the nodes). Where it shows that no walker passes along an edge or a sight line of
-        :meth:`walking_detour` (a Voronoi edge through a hole a cell wide in a drawn wall:
-        the walking distance at its two ends differs by more than its length and a metre
-        for some goal, or is finite at one end only), that way is closed whatever the
-        robots (:attr:`closed`): the paths, :attr:`free_matrix` included, go round as the
-        walker does. None: every edge is open to the walker.
 
     Raises
     ------
@@ -100,9 +91,7 @@ class PathDistances:
         If ``robot_radius`` or ``worker_width`` is negative or not finite.
     """
 
-    def __init__(
-        self, graph: VoronoiGraph, robot_radius: float = 1.0, worker_width: float | None = 0.6, *, walk: ArrayLike | None = None
-    ) -> None:
+    def __init__(self, graph: VoronoiGraph, robot_radius: float = 1.0, worker_width: float | None = 0.6) -> None:
         if not (np.isfinite(robot_radius) and robot_radius >= 0):
             raise ParameterError(f"robot_radius must be a non-negative number of metres (got {robot_radius})")
         if worker_width is not None and not (np.isfinite(worker_width) and worker_width >= 0):
@@ -141,17 +130,7 @@ class PathDistances:
         self._contract()
         self._blocked = np.zeros(graph.n_edges, dtype=bool)
         self._blocked.setflags(write=False)
-        self._walk_given = None if walk is None else np.asarray(walk, dtype=float)
-        if self._walk_given is not None and self._walk_given.shape != (graph.n_nodes, len(graph.goal_nodes)):
-            raise ParameterError(
-                f"walk must be (nodes, goals) = ({graph.n_nodes}, {len(graph.goal_nodes)}) metres (got shape {self._walk_given.shape})"
-            )
-        closed = np.zeros(graph.n_edges, dtype=bool)
-        if self._walk_given is not None:
-            closed = _not_walked(self._walk_given, graph.edge_nodes, graph.edge_length)
-        closed.setflags(write=False)
-        self._closed = closed
-        self._matrix = self._solve(self._closed)
+        self._matrix = self._solve(self._blocked)
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         self.recomputations = 0
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
@@ -261,16 +240,11 @@ class PathDistances:
         np.cumsum(np.bincount(a, minlength=g.n_nodes), out=indptr[1:])
         a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
         half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
-        closed = (
-            _not_walked(self._walk_given, pairs, length[len(g.edge_nodes) :])
-            if self._walk_given is not None
-            else np.zeros(len(pairs), dtype=bool)
-        )
         reach = self.robot_radius + (self.worker_width or 0.0)
         self._walk = {
             "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half,
             # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
-            "buckets": bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20), "closed": closed,
+            "buckets": bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20),
             "indptr": indptr, "nbr": b[order].astype(np.intp), "length": length[src[order]], "src": src[order],
         }  # fmt: skip
         return self._walk
@@ -290,20 +264,12 @@ class PathDistances:
             )  # fmt: skip
         else:
             keep = np.ones(n_pairs, dtype=bool)
-        if self._walk_given is not None and n_pairs:
-            keep = keep & ~w["closed"]
-        return np.concatenate([~(self._blocked | self._closed), keep])[w["src"]], keep
+        return np.concatenate([~self._blocked, keep])[w["src"]], keep
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
         """(n_edges,) which edges robots currently cut (see the class notes for the rule)."""
         return self._blocked
-
-    @property
-    def closed(self) -> NDArray[np.bool_]:
-        """(n_edges,) edges no walker passes along whatever the robots (from ``walk``; all
-        False without it), left out of every path."""
-        return self._closed
 
     def blocked_by(self, robots: ArrayLike | None) -> NDArray[np.bool_]:
         """(n_edges,) which edges discs at these robot positions ((k, 2), metres) would cut."""
@@ -346,7 +312,7 @@ class PathDistances:
         blocked.setflags(write=False)
         self._blocked = blocked
         if stale.any():
-            self._matrix = self._solve(blocked | self._closed, np.flatnonzero(stale))
+            self._matrix = self._solve(blocked, np.flatnonzero(stale))
             self.recomputations += 1
         return True
 
@@ -494,20 +460,6 @@ def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float
     with np.errstate(invalid="ignore"):
         tol = 1e-9 * (1.0 + np.minimum(du, dv))
         return ((du + w > dv + tol) & (dv + w > du + tol)) | (np.isinf(du) & np.isinf(dv))
-
-
-def _not_walked(walk: NDArray[np.float64], ends: NDArray[np.intp], length: NDArray[np.float64], slack: float = 1.0) -> NDArray[np.bool_]:
-    """Which of the ways between nodes ``ends`` (k, 2) of ``length`` (k,) metres the walker
-    does not take: for some goal the walking distance ``walk`` (n_nodes, n_goals) at one end
-    exceeds the other's by more than the way's length and ``slack`` metres (a walker could
-    otherwise walk it and be that much nearer), or is finite at one end only."""
-    if len(ends) == 0 or walk.shape[1] == 0:
-        return np.zeros(len(ends), dtype=bool)
-    a, b = walk[ends[:, 0]], walk[ends[:, 1]]
-    fa, fb = np.isfinite(a), np.isfinite(b)
-    with np.errstate(invalid="ignore"):
-        far = np.where(fa & fb, np.abs(a - b) > length[:, None] + slack, fa != fb)
-    return np.asarray(far.any(axis=1))
 
 
 def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.float64]:
