@@ -208,8 +208,12 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
         # averages to 217.5, free by the default threshold (GIMP saves maps with alpha)
         # (said where it frees at least a square metre, the floor filter's least region: the
         # anti-aliased grey of drawn walls, a few pixels wide, is freed as map_server frees it)
-        by_colour = occupancy_from_image(pixels[..., :-1], negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th)
-        n = int(np.count_nonzero(free & (by_colour == -1)))
+        stored = free[::-1]  # as the image stores its rows (a view)
+        n = 0
+        for r0 in range(0, pixels.shape[0], _ROWS_AT_ONCE):  # a block of rows at a time, as the conversion
+            block = slice(r0, r0 + _ROWS_AT_ONCE)
+            by_colour = _occupancy(pixels[block][..., :-1], bool(negate), occ_th, free_th, "trinary", False)
+            n += int(np.count_nonzero(stored[block] & (by_colour == -1)))
         if n * resolution**2 >= 1.0:
             warnings.warn(
                 f"{path}: the image's alpha channel, which map_server averages in with the colours in trinary "
