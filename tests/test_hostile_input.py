@@ -992,3 +992,15 @@ class TestGraphReuse:
         else:
             args += ["--goals", "example"]
         assert_one_line_error(run(*args), message)
+
+
+@pytest.mark.parametrize("command", ["graph", "estimate"])
+def test_a_goal_the_map_refuses_names_its_goals_file(tmp_path, command):
+    """A goal outside the map (or deep in an obstacle) is refused while the graph is built; the
+    message names the goals file it came from, as the file's own errors do."""
+    goals = tmp_path / "goals.yaml"
+    goals.write_text("goals:\n  - {id: a, x: 500, y: 7}\n")
+    (tmp_path / "p.csv").write_text("t,x,y\n0,1.5,2\n0.5,1.5,2.5\n")
+    extra = ["-o", tmp_path / "g.json"] if command == "graph" else ["--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv"]
+    r = run(command, "--map", "example", "--goals", goals, *extra)
+    assert_one_line_error(r, re.escape(f"{goals}: goal 'a' at (500.000, 7.000) lies outside the map"))

@@ -6,6 +6,7 @@ warnings print ``aislemind: warning: ...`` and the command goes on.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import sys
@@ -85,6 +86,18 @@ def resolve_goals(goals: str | None, map_source: str) -> Path | None:
     return b
 
 
+@contextlib.contextmanager
+def _goals_named(goals: str | None) -> Iterator[None]:
+    """A goal refused while linking it (outside the map, deep in an obstacle) names the goals
+    file it came from, as the file's own errors do."""
+    try:
+        yield
+    except GoalError as exc:
+        if goals is None or str(exc).startswith(str(goals)):
+            raise
+        raise GoalError(f"{goals}: {exc}") from None
+
+
 MapOpt = Annotated[str, typer.Option("--map", "-m", help="ROS map YAML, layout YAML, or a built-in layout name.")]
 MaxCellsOpt = Annotated[
     int | None,
@@ -157,8 +170,9 @@ def graph(
         fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
-        grid = _walkable(fp.grid, goal_list, min_width, min_area)
-        g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
+        with _goals_named(goals):
+            grid = _walkable(fp.grid, goal_list, min_width, min_area)
+            g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
         if robots is not None:
@@ -261,8 +275,9 @@ def estimate(
             if goals_path is None:
                 raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
             goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
-            floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
-            g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
+            with _goals_named(goals):
+                floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
+                g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         per_person = bag is not None and data.people
         for name, pose_data in sets.items():
             dest = output.with_name(f"{output.stem}-{_file_safe(name)}{output.suffix}") if per_person else output
