@@ -130,6 +130,23 @@ def test_rgba_png_map_whose_alpha_frees_unknown_grey_is_warned(tmp_path):
     assert fine.free.sum() == grid.free.sum()
 
 
+def test_a_jpeg_map_is_read_and_warned_about(tmp_path):
+    """A JPEG (or a JPEG renamed .png): read as map_server reads it, with a warning that its
+    lossy compression puts noise in the map; the same pixels as a PNG say nothing."""
+    from aislemind import AislemindWarning
+
+    px = np.full((40, 40), 254, dtype=np.uint8)
+    px[:20] = 205
+    px[30:, :] = 0
+    Image.fromarray(px).save(tmp_path / "m.jpg", quality=75)
+    (tmp_path / "m.jpg").rename(tmp_path / "m.png")
+    (tmp_path / "m.yaml").write_text("image: m.png\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    with pytest.warns(AislemindWarning, match=r"m\.png is a JPEG image, whose lossy compression moves grey values"):
+        grid = load_map(tmp_path / "m.yaml").grid
+    assert grid.free.any()
+    load_map(write_map(tmp_path, px, suffix=".png", name="clean"))  # a PNG: quiet (warnings are errors here)
+
+
 def test_grey_pgm_origin_and_resolution(tmp_path):
     px = np.full((5, 8), 254, dtype=np.uint8)
     px[:, 0] = 0

@@ -178,6 +178,7 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
                 check_map_frame(str(path), resolution, origin_t, rows, cols)
                 img.load()
                 pixels, has_alpha = _pixels(img)
+                lossy = img.format in ("JPEG", "MPO")
     except MapError:
         raise
     except FileNotFoundError:
@@ -191,6 +192,13 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     except (UnidentifiedImageError, OSError, ValueError, MemoryError) as exc:
         raise MapError(f"{path}: field 'image': cannot read {image_path} ({cut(str(exc), 120)})") from None
 
+    if lossy:  # map_server reads it; its noise is in the map
+        warnings.warn(
+            f"{path}: {image_path.name} is a JPEG image, whose lossy compression moves grey values across the "
+            "thresholds (the unknown grey 205 read as floor here and there, speckles along walls); save maps as PNG or PGM",
+            AislemindWarning,
+            stacklevel=2,
+        )
     value = occupancy_from_image(
         pixels, negate=bool(negate), occupied_thresh=occ_th, free_thresh=free_th, mode=mode, has_alpha=has_alpha
     )
