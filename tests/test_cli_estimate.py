@@ -4,7 +4,7 @@ import csv
 
 import pytest
 
-from _cli import run
+from _cli import assert_one_line_error, run
 
 
 @pytest.fixture()
@@ -92,3 +92,21 @@ def test_poses_without_theta_take_the_heading_from_motion(tmp_path):
         outs.append(out.read_text().splitlines())
     assert len(outs[0]) > 25  # a header and an update every 0.2 m walked
     assert outs[0] == outs[1]
+
+
+def test_node_spacing_option_is_the_parameters_node_spacing(tmp_path):
+    """``--node-spacing`` sets the graph's node spacing as ``node_spacing`` in ``--params``
+    does (the paper preset has none, and skips poses where no node is in sight), and is
+    refused beside ``--graph``, whose nodes are fixed."""
+    poses = tmp_path / "p.csv"
+    poses.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{2 + 0.14 * k:.3f}\n" for k in range(80)))
+    (tmp_path / "prm.yaml").write_text("preset: paper\nnode_spacing: 0.5\n")
+    a = run("estimate", "--map", "example", "--poses", poses, "--preset", "paper", "--node-spacing", "0.5", "-o", tmp_path / "a.csv")
+    b = run("estimate", "--map", "example", "--poses", poses, "--params", tmp_path / "prm.yaml", "-o", tmp_path / "b.csv")
+    c = run("estimate", "--map", "example", "--poses", poses, "--preset", "paper", "-o", tmp_path / "c.csv")
+    assert a.returncode == b.returncode == c.returncode == 0, a.stderr + b.stderr + c.stderr
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    assert (tmp_path / "a.csv").read_text() != (tmp_path / "c.csv").read_text()
+    assert run("graph", "--map", "example", "-o", tmp_path / "g.json").returncode == 0
+    r = run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", poses, "--node-spacing", "1", "-o", tmp_path / "d.csv")
+    assert_one_line_error(r, "--graph holds its nodes: give --node-spacing or --graph, not both")

@@ -221,6 +221,10 @@ def estimate(
     goal_tolerance: GoalTolOpt = 0.5,
     min_width: MinWidthOpt = 0.4,
     min_area: MinAreaOpt = 1.0,
+    node_spacing: Annotated[
+        float | None,
+        typer.Option(help="Insert a graph node at least every this many metres (default: the parameters' node_spacing, 1 m; the paper's none)."),
+    ] = None,
 ) -> None:
     """Estimate the worker's intention at every update of a pose file or a ROS bag."""
     with _user_errors():
@@ -236,6 +240,11 @@ def estimate(
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
+        check_number("--node-spacing", node_spacing, lo=0, lo_open=True, error=ParameterError)
+        if node_spacing is not None:
+            if graph_file is not None:
+                raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
+            prm = prm.replace(node_spacing=node_spacing)
         _check_prune(prune)
         prepare_output(output, poses, robots, bag, graph_file, what="estimates")
         track: RobotTrack | RobotStream | None
