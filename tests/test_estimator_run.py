@@ -178,3 +178,12 @@ def test_a_belief_from_another_floorplan_is_not_carried(graph):
     sibling = est.spawn()
     sibling.update(0.0, 3.0, 10.0)
     assert est.spawn(carry=sibling).position is not None
+
+
+@pytest.mark.parametrize("robots", [[{"id": "r1", "x": 10.5, "y": 9.0}], ["r1", "r2"]])
+def test_run_names_robots_that_are_neither_a_frame_nor_frames(graph, robots):
+    """Robots as records (a list of dicts) or names: an InputError naming one, not "1 robot
+    frames for 30 poses"."""
+    rows = [(0.1 * k, 3.0 + 0.14 * k, 10.0) for k in range(30)]
+    with pytest.raises(InputError, match=r"robots must be \(k, 2\) positions x, y in metres, or one such frame per pose \(got "):
+        Estimator(graph).run(rows, robots=robots)

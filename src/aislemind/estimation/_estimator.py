@@ -6,7 +6,7 @@ import copy
 import math
 import warnings
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -924,6 +924,9 @@ class Estimator:
         per_pose = robots is not None and not _is_points(robots)
         if per_pose:
             frames = list(robots)  # type: ignore[arg-type]
+            odd = next((f for f in frames if isinstance(f, (Mapping, str, bytes))), None)
+            if odd is not None:  # e.g. [{"id": ..., "x": ..., "y": ...}]: neither a frame nor frames
+                raise InputError(f"robots must be (k, 2) positions x, y in metres, or one such frame per pose (got {cut(odd)})")
             if len(frames) != len(rows):
                 raise InputError(f"{len(frames)} robot frames for {len(rows)} poses: give one per pose, or one for all")
         elif robots is not None:
