@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+import aislemind as am
 from _reference import association, modulated_distance, validation, wrap_angle
 from _worlds import FORK_GOALS, fork_layout, graph_for
 from aislemind import InputError
@@ -294,3 +295,23 @@ def test_parameter_file_takes_null_where_a_parameter_allows_it(tmp_path):
     p = Params.from_yaml(f)
     assert (p.evidence_step, p.node_spacing, p.sigma) == (None, None, 1.0)
     assert isinstance(p.sigma, float)
+
+
+def test_a_pose_in_unmapped_space_is_said_to_be_there():
+    """A ROS map's unknown grey is not an obstacle: a pose deep in it is skipped as 'deep inside
+    unmapped space' (the service's rejected reason pose_in_unknown), one a few cm in is moved
+    onto the floor and said so; an obstacle is still called one."""
+    free = np.zeros((60, 100), bool)
+    free[10:50, 10:60] = True  # the mapped room; x 6-10 m unmapped, the rest walls
+    unknown = np.zeros_like(free)
+    unknown[10:50, 60:100] = True
+    grid = am.OccupancyGrid(free=free, resolution=0.1, origin=(0.0, 0.0, 0.0), unknown=unknown, source="slam")
+    est = Estimator(am.build_graph(grid, [am.Goal("a", 2.0, 2.5)], node_spacing=1.0))
+    est.update(0.0, 3.0, 3.0)
+    assert est.update(0.5, 8.0, 3.0) is None  # 2 m into the unmapped grey
+    est.update(1.0, 6.02, 3.0)  # 2 cm in
+    est.update(1.5, 3.0, 0.5)  # 0.5 m into the wall below the room
+    c = est.report.counts
+    assert c["pose deep inside unmapped space"] == 1
+    assert c["pose inside unmapped space (moved to the nearest free cell)"] == 1
+    assert c["pose deep inside an obstacle"] == 1

@@ -508,3 +508,22 @@ def test_engine_options_are_named_as_the_command_line_gives_them(name):
 
     with pytest.raises(ParameterError, match=rf"^--{name.replace('_', '-')} must be a positive number \(got -1\.0\)$"):
         EngineConfig(**{name: -1.0})
+
+
+def test_service_counts_poses_in_unmapped_space_as_their_own_reason():
+    """A pose deep in a ROS map's unknown grey is rejected as pose_in_unknown (not as inside an
+    obstacle), a reason the stats schema lists; no worker is made of it."""
+    from aislemind.maps import OccupancyGrid
+
+    free = np.zeros((60, 100), bool)
+    free[10:50, 10:60] = True
+    unknown = np.zeros_like(free)
+    unknown[10:50, 60:100] = True
+    grid = OccupancyGrid(free=free, resolution=0.1, origin=(0.0, 0.0, 0.0), unknown=unknown, source="slam")
+    eng = Engine(grid, [Goal("a", 2.0, 2.5)], config=EngineConfig())
+    topic = "aislemind/v1/default/workers/w1/pose"
+    assert eng.handle(topic, pose(DAY0, 8.0, 3.0)) is None
+    assert eng.handle(topic, pose(DAY0 + 100_000, 3.0, 0.5)) is None
+    assert dict(eng.stats.rejected) == {"pose_in_unknown": 1, "pose_in_obstacle": 1} and "w1" not in eng.workers
+    assert "pose_in_unknown" in REASONS
+    assert "pose_in_unknown" in load_schema("stats")["properties"]["rejected"]["description"]

@@ -426,10 +426,12 @@ class Estimator:
             return None
         if not grid.free[cell]:
             q, moved = grid.nearest_free(xy)
+            # unmapped (a ROS map's unknown grey) is not an obstacle: said as what it is
+            where = "unmapped space" if grid.unknown is not None and grid.unknown[cell] else "an obstacle"
             if moved > p.pose_tolerance:
-                self.report.add("pose deep inside an obstacle")
+                self.report.add(f"pose deep inside {where}")
                 return None
-            self.report.add("pose inside an obstacle (moved to the nearest free cell)")
+            self.report.add(f"pose inside {where} (moved to the nearest free cell)")
             xy = np.asarray(q, float)
             cell = grid.cell_of(float(xy[0]), float(xy[1]))
         known = theta_f is not None

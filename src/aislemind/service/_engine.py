@@ -154,7 +154,11 @@ class _Worker:
 
 
 # the estimator's skip reasons for a pose off the floor -> the stats' rejected reasons
-_OFF_FLOOR = {"pose outside the map": "pose_off_map", "pose deep inside an obstacle": "pose_in_obstacle"}
+_OFF_FLOOR = {
+    "pose outside the map": "pose_off_map",
+    "pose deep inside an obstacle": "pose_in_obstacle",
+    "pose deep inside unmapped space": "pose_in_unknown",
+}
 
 
 def _off_floor(report: SkipReport, before: dict[str, int]) -> str | None:

@@ -49,6 +49,7 @@ REASONS = {
     "time_going_back": "pose timestamp not after the worker's previous pose",
     "pose_off_map": "pose outside the map",
     "pose_in_obstacle": "pose deep inside an obstacle (farther from free floor than the pose tolerance)",
+    "pose_in_unknown": "pose deep inside the map's unmapped (unknown) space (farther from free floor than the pose tolerance)",
     "reserved_goal_id": "goal id 'unknown' or 'irrational'",
     "goal_not_on_floor": "goal off the map or inside an obstacle",
     "too_many_goals": "more live goals than the model holds",
