@@ -131,8 +131,9 @@ class Layout(_Model):
     @field_validator("outline")
     @classmethod
     def _simple_outline(cls, v: list[Point]) -> list[Point]:
-        kept = _ring(np.asarray(v, float))
-        pts = np.asarray(v, float)[kept]
+        given = np.asarray(v, float)
+        kept = _ring(given)
+        pts = given[kept]
         crossing = _crossing(pts) if len(pts) >= 3 else None
         if crossing is not None:
             i, j, (x, y) = crossing
@@ -232,16 +233,15 @@ def _within(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.all((r >= np.minimum(p, q)) & (r <= np.maximum(p, q)), axis=-1)
 
 
-def _cross(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Whether segments p–q and c–d (rows) cross: each has its ends strictly on both sides of the other."""
-    return (_orient(p, q, c) * _orient(p, q, d) < 0) & (_orient(c, d, p) * _orient(c, d, q) < 0)
-
-
-def _meet(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Whether segments p–q and c–d (rows) cross or touch."""
+def _cross(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray, *, touch: bool = False) -> np.ndarray:
+    """Whether segments p–q and c–d (rows) cross: each has its ends strictly on both sides of
+    the other; with ``touch``, also where an end of one lies on the other."""
     o1, o2, o3, o4 = _orient(p, q, c), _orient(p, q, d), _orient(c, d, p), _orient(c, d, q)
-    meet = ((o1 * o2 < 0) & (o3 * o4 < 0)) | ((o1 == 0) & _within(p, q, c)) | ((o2 == 0) & _within(p, q, d))
-    return meet | ((o3 == 0) & _within(c, d, p)) | ((o4 == 0) & _within(c, d, q))
+    out = (o1 * o2 < 0) & (o3 * o4 < 0)
+    if touch:
+        out |= ((o1 == 0) & _within(p, q, c)) | ((o2 == 0) & _within(p, q, d))
+        out |= ((o3 == 0) & _within(c, d, p)) | ((o4 == 0) & _within(c, d, q))
+    return out
 
 
 def _crossing_point(p: np.ndarray, q: np.ndarray, c: np.ndarray, d: np.ndarray) -> tuple[float, float]:
@@ -292,7 +292,8 @@ def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int
         return r, c
 
     free = np.zeros((rows, cols), dtype=bool)
-    rr, cc = draw_polygon(*to_rc(np.asarray(layout.outline, float)), shape=free.shape)
+    outline = np.asarray(layout.outline, float)
+    rr, cc = draw_polygon(*to_rc(outline), shape=free.shape)
     free[rr, cc] = True
     inside = free.copy()
     # (what it is, its polygons): a wall is one quadrilateral per segment
@@ -309,7 +310,7 @@ def rasterize(layout: Layout, resolution: float | None = None, *, max_cells: int
             rr, cc = draw_polygon(*to_rc(poly), shape=free.shape)
             drawn |= bool(inside[rr, cc].any())
             free[rr, cc] = False
-        if not drawn and _outside(polys, np.asarray(layout.outline, float)):
+        if not drawn and _outside(polys, outline):
             x, y = np.vstack(polys).mean(axis=0)
             raise MapError(
                 f"{layout.name}: {what} (centred near ({x:.6g}, {y:.6g})) lies wholly outside the outline "
@@ -333,7 +334,7 @@ def _outside(polys: list[np.ndarray], outline: np.ndarray) -> bool:
     for poly in polys:
         pa, pb = poly, np.roll(poly, -1, axis=0)
         i, j = np.repeat(np.arange(len(pa)), len(oa)), np.tile(np.arange(len(oa)), len(pa))
-        if _meet(pa[i], pb[i], oa[j], ob[j]).any():
+        if _cross(pa[i], pb[i], oa[j], ob[j], touch=True).any():
             return False
     return True
 

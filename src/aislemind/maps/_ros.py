@@ -59,7 +59,6 @@ def occupancy_from_image(
     return out[::-1].copy()
 
 
-
 def _occupancy(pixels: np.ndarray, negate: bool, occupied_thresh: float, free_thresh: float, mode: str, has_alpha: bool) -> np.ndarray:
     """:func:`occupancy_from_image` of some rows, as stored (row 0 at the top)."""
     px = np.asarray(pixels, dtype=np.float64)
@@ -212,24 +211,7 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
         raise MapError(f"{path}: the map has no free cell (check 'negate', 'free_thresh' and the image)")
     _warn_grey_free(path, pixels, bool(negate), free_th, mode)
     if mode == "trinary" and has_alpha:
-        # map_server averages the alpha in as a colour: at full opacity the unknown grey 205
-        # averages to 217.5, free by the default threshold (GIMP saves maps with alpha)
-        # (said where it frees at least a square metre, the floor filter's least region: the
-        # anti-aliased grey of drawn walls, a few pixels wide, is freed as map_server frees it)
-        stored = free[::-1]  # as the image stores its rows (a view)
-        n = 0
-        for r0 in range(0, pixels.shape[0], _ROWS_AT_ONCE):  # a block of rows at a time, as the conversion
-            block = slice(r0, r0 + _ROWS_AT_ONCE)
-            by_colour = _occupancy(pixels[block][..., :-1], bool(negate), occ_th, free_th, "trinary", False)
-            n += int(np.count_nonzero(stored[block] & (by_colour == -1)))
-        if n * resolution**2 >= 1.0:
-            warnings.warn(
-                f"{path}: the image's alpha channel, which map_server averages in with the colours in trinary "
-                f"mode, makes {n} pixels ({n * resolution**2:.3g} m²) free that their colours leave unknown (e.g. the "
-                "unknown grey 205): unmapped space counts as floor; save the image without alpha, or use mode: scale",
-                AislemindWarning,
-                stacklevel=2,
-            )
+        _warn_alpha_free(path, pixels, free, bool(negate), occ_th, free_th, resolution)
     return OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
 
 
@@ -247,6 +229,31 @@ def _warn_grey_free(path: Path, pixels: np.ndarray, negate: bool, free_th: float
         warnings.warn(
             f"{path}: free_thresh {free_th:g} makes {n} grey pixels free that map_server's default "
             f"{default} leaves unknown (e.g. the unknown grey 205): unmapped space counts as floor",
+            AislemindWarning,
+            stacklevel=3,
+        )
+
+
+def _warn_alpha_free(
+    path: Path, pixels: np.ndarray, free: np.ndarray, negate: bool, occ_th: float, free_th: float, resolution: float
+) -> None:
+    """Say once when, in trinary mode, the alpha channel frees pixels that their colours leave
+    unknown: map_server averages the alpha in as a colour, so at full opacity the unknown grey
+    205 averages to 217.5, free by the default threshold (GIMP saves maps with alpha). Said
+    where it frees a square metre or more, the floor filter's least region: the anti-aliased
+    grey of drawn walls, a few pixels wide, is freed as map_server frees it. ``free`` is the
+    map's (row 0 at the bottom); counted a block of rows at a time, as the conversion runs."""
+    stored = free[::-1]  # as the image stores its rows (a view)
+    n = 0
+    for r0 in range(0, pixels.shape[0], _ROWS_AT_ONCE):
+        block = slice(r0, r0 + _ROWS_AT_ONCE)
+        by_colour = _occupancy(pixels[block][..., :-1], negate, occ_th, free_th, "trinary", False)
+        n += int(np.count_nonzero(stored[block] & (by_colour == -1)))
+    if n * resolution**2 >= 1.0:
+        warnings.warn(
+            f"{path}: the image's alpha channel, which map_server averages in with the colours in trinary "
+            f"mode, makes {n} pixels ({n * resolution**2:.3g} m²) free that their colours leave unknown (e.g. the "
+            "unknown grey 205): unmapped space counts as floor; save the image without alpha, or use mode: scale",
             AislemindWarning,
             stacklevel=3,
         )
