@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy import ndimage as ndi
@@ -17,8 +17,17 @@ from conftest import RES, corridor_grid
 EIGHT = np.ones((3, 3), dtype=bool)
 
 
-def no_2x2(mask):
-    return not (mask[:-1, :-1] & mask[1:, :-1] & mask[:-1, 1:] & mask[1:, 1:]).any()
+def squares_left_are_junctions(mask):
+    """Every 2x2 block the thinning leaves is one it cannot break: no pixel of it can go without
+    changing the topology (four branches meeting there, each held by one of its pixels), as
+    ``gvd_mask`` promises; anywhere else the skeleton is one cell thin."""
+    from aislemind.graph._gvd import _is_simple
+
+    pad = np.pad(mask, 1)
+    for r, c in np.argwhere(pad[:-1, :-1] & pad[1:, :-1] & pad[:-1, 1:] & pad[1:, 1:]):
+        if any(_is_simple(pad[i - 1 : i + 2, j - 1 : j + 2]) for i, j in ((r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1))):
+            return False
+    return True
 
 
 def degrees(g):
@@ -114,8 +123,11 @@ racks_strategy = st.lists(
 )
 
 
+# (the example: five branches meet in a 2x2 block that no single removal breaks; it was drawn
+# only when the modules imported before this test gave Hypothesis the constants it holds)
 @settings(derandomize=True, max_examples=25, deadline=None)
 @given(racks=racks_strategy)
+@example(racks=[(8.0, 4.8125, 1.0, 1.0), (9.0, 1.875, 1.0, 1.75), (7.5, 2.0, 1.5, 2.0), (10.875, 2.0, 2.25, 2.0)])
 def test_gvd_properties(racks):
     lay = Layout(
         name="random",
@@ -126,7 +138,7 @@ def test_gvd_properties(racks):
     grid = rasterize(lay)
     skel = gvd_mask(grid.free)
     assert not (skel & ~grid.free).any()
-    assert no_2x2(skel)
+    assert squares_left_are_junctions(skel)
     # connected (8-neighbours) within each connected free region
     free_lab, n_free = ndi.label(grid.free, structure=EIGHT)
     skel_lab, _ = ndi.label(skel, structure=EIGHT)
