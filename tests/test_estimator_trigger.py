@@ -90,7 +90,7 @@ def test_tracker_noise_of_a_worker_standing_is_not_a_turn(graph):
     direction, a turn), about 20 updates a second for nothing; now at max_interval and on the
     jitter's rare longer strays. The paper's trigger (min_step None) is as it was."""
     n, est = _standing(Estimator(graph, Params.preset("default")))
-    assert n <= 40, n  # 10 s: 20 at max_interval, a few for strays; it was 199 of 200 poses
+    assert n <= 25, n  # 10 s: 20 at max_interval, a few for strays; it was 191 of 200 poses
     # standing in the corridor between goals: not irrational, not committed to a goal
     assert all(e.state != "irrational" for e in est)
     assert est[-1].state == "unknown"
