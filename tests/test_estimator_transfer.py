@@ -181,7 +181,9 @@ def test_spawned_estimators_see_the_robots_any_of_them_was_given():
 def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_sight():
     """Where robots lengthen the way through the nodes in sight, the position walks that way
     (its distance becomes it: the detour added is ``cut - walk``); where they do not, nothing
-    is added. Brute force over random cases."""
+    is added. A node whose way is shorter than the position's own walking distance by more
+    than a metre and 1 % is no way to the goal (the walker cannot walk straight to it: it is
+    seen through a hole a body does not pass). Brute force over random cases."""
     from aislemind.estimation import _jit
 
     rng = np.random.default_rng(3)
@@ -195,10 +197,11 @@ def test_visible_detour_makes_the_distance_the_shortest_way_through_a_node_in_si
         got = _jit.visible_detour(approach, visible, base, detour, walk)
         for p in range(P):
             for j in range(g):
+                short = 0.99 * walk[p, j] - 1.0 if np.isfinite(walk[p, j]) else -np.inf
                 ways = [
                     (approach[p, k] + base[k, j], approach[p, k] + base[k, j] + detour[k, j])
                     for k in range(K)
-                    if visible[p, k]
+                    if visible[p, k] and approach[p, k] + base[k, j] >= short
                 ]
                 free = min(f for f, _ in ways) if ways else np.inf
                 cut = min(c for _, c in ways) if ways else np.inf

@@ -214,3 +214,93 @@ def test_a_goal_robots_close_every_way_to_does_not_explain_a_random_walk(fused):
     free = [e.state for pose in poses if (e := free_est.update(*pose)) is not None]
     assert len(closed) > 100 and "B" not in closed
     assert closed.count("irrational") >= free.count("irrational") > 10
+
+
+def _hole_corridors():
+    """Two 2 m corridors, 20 m long, side by side, joined only at the west end (x < 2 m): the
+    wall between them (y 2.0-2.1 m) has a hole one cell wide at x = 12 m, a SLAM speckle that
+    a point passes and the default walker's body (0.2 m) does not. N is at the north
+    corridor's east end, S at the south one's."""
+    free = np.ones((82, 400), bool)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+    free[40:42, 40:] = False
+    free[40:42, 240] = True  # the hole
+    grid = OccupancyGrid(free=free, resolution=RES, origin=(0.0, 0.0, 0.0))
+    return am.build_graph(grid, [am.Goal("N", 18.5, 3.1), am.Goal("S", 18.5, 1.0)])
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_hole_the_body_does_not_pass_is_no_way_round_a_robot(fused):
+    """A robot centred in the north corridor (x = 6 m) cuts the only way from the south
+    corridor to N. The Voronoi graph has an edge through the hole, and the way round the
+    robot took it: N read 30 m from (15, 1), its distance without the robot, and a worker
+    there could be walking to it. The walker's own distances close that edge (and the sight
+    lines through the hole) for both goals, so N is cut off from the whole south corridor,
+    next to the hole included, while the north corridor east of the robot still reaches N and
+    every node still reaches both goals without robots (the node in the hole is not stranded)."""
+    from aislemind.estimation import Estimator
+
+    g = _hole_corridors()
+    through = [e for e, p in enumerate(g.edge_polylines) if np.any((np.abs(p[:, 1] - 2.05) < 0.06) & (p[:, 0] > 3.0))]
+    assert through  # the graph does run through the hole
+    est = Estimator(g)  # (no warning: the hole cuts no floor off, both sides meet at the west end)
+    est._fused = fused
+    d = est.distances
+    assert d.closed[through].all() and d.closed.sum() == 2 * len(through)  # that edge, for both goals, nothing else
+    assert np.isfinite(d.free_matrix).all()
+    # without the walker's distances the graph's path from the south corridor to N is through the hole
+    point = am.PathDistances(g, robot_radius=1.0)
+    south = g.node_xy[:, 1] < 2.0
+    assert not point.closed.any() and np.all(point.free_matrix[south & (g.node_xy[:, 0] > 10.0), 0] < 17.0)
+    assert np.all(d.free_matrix[south & (g.node_xy[:, 0] > 10.0), 0] > 25.0)  # round by the west end
+    est.update_robots([[6.0, 3.1]])
+    assert d.blocked.any()
+
+    def dist(xy):
+        xy = np.asarray(xy, float)
+        if fused:
+            return est._field_motion(xy, 0.0, xy - [0.2, 0.0], 0.2, np.arange(2))[0][0, 0]
+        return est._field_distances(xy[None, :], np.zeros(1), np.arange(2))[0][0, 0]
+
+    for xy in ([15.0, 1.0], [12.0, 1.8], [12.0, 1.0], [3.0, 1.0]):
+        got = dist(xy)
+        assert np.isinf(got[0]) and np.isfinite(got[1]), (xy, got)
+    got = dist([12.0, 2.4])  # just north of the hole, east of the robot: N is near, S cut off
+    assert got[0] < 8.0 and np.isinf(got[1])
+
+
+def test_a_goal_in_a_niche_the_body_does_not_enter_keeps_its_ways():
+    """A goal in a niche 0.3 m wide in a wall (narrower than the body: walked to as by a
+    point) where the other goal's walker cannot go (its distance reads inf in the niche). A
+    robot closing an aisle elsewhere must not cut the niche goal off: closing the niche's
+    ways for every goal (a first version, 18 Dec) made it read cut off everywhere once any
+    robot cut any edge (P 0.88 -> 0.14 on a reviewer's map)."""
+    from aislemind.estimation import Estimator
+
+    grid = ring()
+    free = grid.free.copy()
+    free[:, -40:] = False  # a wall 2 m thick in the east (x > 18.05 m)...
+    free[95:101, -40:-10] = True  # ...with a niche 0.3 m wide and 1.5 m deep at y = 4.85 m
+    grid = dataclasses.replace(grid, free=free)
+    g = am.build_graph(grid, [am.Goal("K", 19.4, 4.85), am.Goal("T", 10.0, 7.0)], node_spacing=1.0)
+    est = Estimator(g)
+    d = est.distances
+    k_node = g.goal_nodes[0]
+    assert np.isinf(est._node_field[k_node, 1])  # T's walker does not reach the niche
+    assert np.isfinite(est._node_field[:, 0]).all() and np.isfinite(d.free_matrix[:, 0]).all()
+    est.update_robots([[10.0, 1.0]])  # closes the bottom aisle: K is still reached by the top one
+    assert d.blocked.any()
+    for xy in ([17.5, 7.0], [17.5, 4.0], [2.0, 7.0]):
+        got = est._field_motion(np.array(xy), 0.0, np.array(xy) - [0.2, 0.0], 0.2, np.arange(2))[0][0, 0]
+        assert np.isfinite(got[0]), (xy, got)
+    free_est = Estimator(g)
+    top = np.array([17.5, 7.0])
+    assert est._field_motion(top, 0.0, top - [0.2, 0.0], 0.2, np.arange(2))[0][0, 0, 0] == pytest.approx(
+        free_est._field_motion(top, 0.0, top - [0.2, 0.0], 0.2, np.arange(2))[0][0, 0, 0]
+    )
+
+
+def test_path_distances_refuse_walking_distances_of_another_shape(setup):
+    _, g, walk, _ = setup
+    with pytest.raises(am.ParameterError, match=r"walk must be \(nodes, goals\)"):
+        am.PathDistances(g, walk=walk[:, :1])

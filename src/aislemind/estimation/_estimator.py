@@ -235,21 +235,36 @@ class Estimator:
     # -- goals -----------------------------------------------------------------------
     def _set_graph(self, graph: VoronoiGraph) -> None:
         self.graph = graph
-        self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width)
+        self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
+        self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
+        walk = None
+        if self.params.distance == "field":
+            # one-off rasters (about a second on a large hall): here, not in the first update,
+            # so that every update costs the same
+            self._fields = self._goal_fields(graph)
+            # each node's walking distance to every goal (n, g): the robots' detour goes through
+            # nodes, and the ways between them that the walker does not walk are closed
+            self._node_field = walk = field_sample(self._fields, np.arange(len(self._fields)), self._node_rc)
+            views = {}
+            for gid, j in self._goal_col.items():
+                views[gid] = view = self._fields[j]
+                view.flags.writeable = False
+            self._field_views = views  # goal_field's arrays: the same objects while the graph stays
+        self._dist = PathDistances(graph, self.params.robot_radius, worker_width=self.params.worker_width, walk=walk)
         # a cautious worker's way round the robots (Params.wide_berth): cut where less than the
         # wide berth is left beside a robot; None: one way only (also where the berth would not
         # be wider than the usual way's, or the paper's rule already cuts every edge a disc meets)
-        self._dist_wide = PathDistances(graph, self.params.robot_radius, worker_width=self.params.wide_berth) if self._cautious() else None
+        self._dist_wide = (
+            PathDistances(graph, self.params.robot_radius, worker_width=self.params.wide_berth, walk=walk) if self._cautious() else None
+        )
         # the robots the distances were cut for: one box, shared with spawned estimators as the
         # distances are (a new graph, for a goal added live, takes the positions along)
         self._robot_box = [getattr(self, "_robot_box", [np.zeros((0, 2))])[0]]
         if len(self._robot_box[0]):
             self._cut(self._robot_box[0])  # the new graph's distances cut by the robots known
-        self._goal_col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         # goals that join or leave at set times: checked on every pose only when there are any
         self._scheduled = any(g.added_at is not None or g.removed_at is not None for g in graph.goals)
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals]).reshape(-1, 2)
-        self._node_rc = graph.grid.world_to_continuous(graph.node_xy)  # (n, 2) continuous cells, for sight lines
         self._node_buckets = bucket_points(graph.node_xy, 2.0 * max(self.params.node_spacing or 1.0, graph.grid.resolution))
         # one-off rasters and distances (about a second on a large hall): computed here,
         # not in the first update, so that every update costs the same
@@ -257,15 +272,6 @@ class Estimator:
             graph.goal_sight  # noqa: B018
         if self.params.distance == "geodesic":
             graph.goal_geodesic  # noqa: B018
-        if self.params.distance == "field":
-            self._fields = self._goal_fields(graph)
-            # each node's walking distance to every goal (n, g): the robots' detour goes through nodes
-            self._node_field = field_sample(self._fields, np.arange(len(self._fields)), self._node_rc)
-            views = {}
-            for gid, j in self._goal_col.items():
-                views[gid] = view = self._fields[j]
-                view.flags.writeable = False
-            self._field_views = views  # goal_field's arrays: the same objects while the graph stays
 
     def _goal_fields(self, graph: VoronoiGraph) -> NDArray[np.float32]:
         """(g, rows, cols) walking distance fields of the graph's goals, metres. A goal

@@ -171,7 +171,12 @@ def visible_detour(approach, visible, base, detour, walk):
     way the robot closed (it under-counted progress round a robot by up to 0.4 m per metre).
     Where the robots' effect begins the distance steps up by the nodes' own excess,
     ``free - walk`` (a few decimetres in aisles). 0 where no node is in sight; ``inf`` where
-    every way in sight is cut off. It does not depend on the heading."""
+    every way in sight is cut off. It does not depend on the heading.
+
+    A node in sight that the walker cannot walk straight to on its way to goal j is no way
+    there: one whose way, ``a_pk + B_kj``, is shorter than the position's own walking distance
+    by more than a metre (and 1 %), as through a hole a cell wide in a wall, which a point sees
+    through and a body's field goes round (the triangle inequality of the walking distance)."""
     n_pos, n_nodes = approach.shape
     n_goals = base.shape[1]
     out = np.zeros((n_pos, n_goals))
@@ -179,9 +184,12 @@ def visible_detour(approach, visible, base, detour, walk):
         for j in range(n_goals):
             free = np.inf
             cut = np.inf
+            short = 0.99 * walk[p, j] - 1.0 if walk[p, j] < np.inf else -np.inf  # (no walk reaches: none left out)
             for k in range(n_nodes):
                 if visible[p, k]:
                     w = approach[p, k] + base[k, j]
+                    if w < short:
+                        continue
                     free = min(free, w)
                     cut = min(cut, w + detour[k, j])
             if free < np.inf and cut > free + 1e-9 * (1.0 + free):

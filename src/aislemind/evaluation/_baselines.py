@@ -207,6 +207,8 @@ class CostDifference:
             # each node's walking distance: the robots' detour is walked from the nodes as the
             # estimator's is (PathDistances.walking_detour)
             self._node_walk = field_sample(self._fields, self._cols, graph.grid.world_to_continuous(graph.node_xy))
+            # and the ways between nodes that the walker does not walk are closed, as the estimator's are
+            self._dist = PathDistances(graph, robot_radius, walk=self._node_walk)
         if self._dist is not None:
             self._samples = _edge_samples(graph, spacing)
             self._tree = cKDTree(self._samples[0]) if len(self._samples[0]) else None

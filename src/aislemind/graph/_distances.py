@@ -84,6 +84,18 @@ class PathDistances:
     worker_width : float or None
         The narrowest gap a worker can pass through, metres (0.6 m by default);
         None: the paper's rule, every edge the disc meets is cut.
+    walk : (n_nodes, n_goals) array_like, optional
+        The walker's own distance from each node to each goal without robots, metres (the
+        estimator's walking distance fields, which a body of ``body_radius`` walks, read at
+        the nodes). Where it shows that the walker does not pass along an edge or a sight
+        line of :meth:`walking_detour` on its way to a goal (a Voronoi edge through a hole a
+        cell wide in a drawn wall, which the body's field goes round: the walking distances
+        at the way's two ends differ by more than its length and a metre), that way is
+        closed for that goal whatever the robots (:attr:`closed`), and its paths,
+        :attr:`free_matrix` included, go round as the walker does. Closed per goal, and only
+        where both ends are finite: a node inside the hole reads each goal's distance from
+        that goal's nearer side, so it keeps one way out for each; a goal in a niche that
+        other goals' walkers cannot enter keeps its ways. None: every edge is open.
 
     Raises
     ------
@@ -91,7 +103,9 @@ class PathDistances:
         If ``robot_radius`` or ``worker_width`` is negative or not finite.
     """
 
-    def __init__(self, graph: VoronoiGraph, robot_radius: float = 1.0, worker_width: float | None = 0.6) -> None:
+    def __init__(
+        self, graph: VoronoiGraph, robot_radius: float = 1.0, worker_width: float | None = 0.6, *, walk: ArrayLike | None = None
+    ) -> None:
         if not (np.isfinite(robot_radius) and robot_radius >= 0):
             raise ParameterError(f"robot_radius must be a non-negative number of metres (got {robot_radius})")
         if worker_width is not None and not (np.isfinite(worker_width) and worker_width >= 0):
@@ -130,6 +144,19 @@ class PathDistances:
         self._contract()
         self._blocked = np.zeros(graph.n_edges, dtype=bool)
         self._blocked.setflags(write=False)
+        n_goals = len(graph.goal_nodes)
+        self._walk_given: NDArray[np.float64] | None = None
+        closed = np.zeros((graph.n_edges, n_goals), dtype=bool)
+        if walk is not None:
+            given = np.asarray(walk, dtype=float)
+            if given.shape != (graph.n_nodes, n_goals):
+                raise ParameterError(
+                    f"walk must be (nodes, goals) = ({graph.n_nodes}, {n_goals}) metres (got shape {given.shape})"
+                )
+            closed = _not_walked(given, graph.edge_nodes, graph.edge_length)
+            self._walk_given = given
+        closed.setflags(write=False)
+        self._closed = closed
         self._matrix = self._solve(self._blocked)
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         self.recomputations = 0
@@ -241,8 +268,15 @@ class PathDistances:
         a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
         half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
         reach = self.robot_radius + (self.worker_width or 0.0)
+        # per adjacency entry and goal, whether the walker walks it at all (edges, then pairs)
+        walked = None
+        if self._walk_given is not None:
+            pairs_closed = _not_walked(self._walk_given, pairs, length[len(g.edge_nodes) :])
+            shut = np.concatenate([self._closed, pairs_closed])
+            if shut.any():
+                walked = np.ascontiguousarray(~shut[src[order]])
         self._walk = {
-            "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half,
+            "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half, "walked": walked,
             # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
             "buckets": bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20),
             "indptr": indptr, "nbr": b[order].astype(np.intp), "length": length[src[order]], "src": src[order],
@@ -250,8 +284,10 @@ class PathDistances:
         return self._walk
 
     def _open_entries(self, w: dict[str, Any]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-        """Which adjacency entries of the walk's graph ``w`` are open now (uncut edges, sight
-        pairs no robot comes within ``robot_radius + worker_width`` of), and which pairs."""
+        """Which adjacency entries of the walk's graph ``w`` are open now, per goal (entries,
+        goals): uncut edges and sight pairs no robot comes within ``robot_radius +
+        worker_width`` of, that the walker to that goal walks (:attr:`closed`); and which pairs
+        the robots leave open."""
         n_pairs = len(w["pairs"])
         if n_pairs and len(self._robots):
             from . import _jit
@@ -264,7 +300,17 @@ class PathDistances:
             )  # fmt: skip
         else:
             keep = np.ones(n_pairs, dtype=bool)
-        return np.concatenate([~self._blocked, keep])[w["src"]], keep
+        open_now = np.concatenate([~self._blocked, keep])[w["src"]]
+        walked = w["walked"]
+        if walked is None:
+            return np.ascontiguousarray(np.broadcast_to(open_now[:, None], (len(open_now), self._closed.shape[1]))), keep
+        return open_now[:, None] & walked, keep
+
+    @property
+    def closed(self) -> NDArray[np.bool_]:
+        """(n_edges, n_goals) which edges the walker does not walk on its way to each goal,
+        whatever the robots (from ``walk``: see the class notes; all False without it)."""
+        return self._closed
 
     @property
     def blocked(self) -> NDArray[np.bool_]:
@@ -416,15 +462,32 @@ class PathDistances:
         return graph
 
     def _solve(self, blocked: NDArray[np.bool_], goals: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
-        """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns) redone."""
-        from . import _jit
-
+        """Distances to all goals, or a copy of the current matrix with only ``goals`` (columns)
+        redone, the edges ``blocked`` cut; each goal's :attr:`closed` edges too (goals with the
+        same closed edges share one search)."""
         g = self.graph
         if goals is None:
             m = np.empty((g.n_nodes, len(g.goal_nodes)))
             goals = np.arange(len(g.goal_nodes))
         else:
             m = self._matrix.copy()
+        goals = np.asarray(goals, dtype=np.intp)
+        shut = self._closed[:, goals]
+        if len(goals) and shut.any():
+            _, group = np.unique(shut.T, axis=0, return_inverse=True)
+            for k in np.unique(group):
+                cols = goals[group.ravel() == k]
+                self._solve_into(m, blocked | self._closed[:, cols[0]], cols)
+        else:
+            self._solve_into(m, blocked, goals)
+        m.setflags(write=False)
+        return m
+
+    def _solve_into(self, m: NDArray[np.float64], blocked: NDArray[np.bool_], goals: NDArray[np.intp]) -> None:
+        """Fill the columns ``goals`` of ``m`` with the distances along the graph, ``blocked`` cut."""
+        from . import _jit
+
+        g = self.graph
         if len(goals):
             k = len(self._chain_len)
             cut_edges = np.flatnonzero(blocked)
@@ -444,8 +507,6 @@ class PathDistances:
                 m, cols, d_core, self._inner_node, self._inner_chain, self._inner_pos, self._inner_s,
                 self._chain_a, self._chain_b, self._chain_len, first_cut, last_cut,
             )  # fmt: skip
-        m.setflags(write=False)
-        return m
 
 
 def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -460,6 +521,20 @@ def _slack(du: NDArray[np.float64], dv: NDArray[np.float64], w: NDArray[np.float
     with np.errstate(invalid="ignore"):
         tol = 1e-9 * (1.0 + np.minimum(du, dv))
         return ((du + w > dv + tol) & (dv + w > du + tol)) | (np.isinf(du) & np.isinf(dv))
+
+
+def _not_walked(
+    walk: NDArray[np.float64], ends: NDArray[np.intp], length: NDArray[np.float64], slack: float = 1.0
+) -> NDArray[np.bool_]:
+    """(k, n_goals): which of the ways between the nodes ``ends`` (k, 2), ``length`` (k,)
+    metres long, the walker to each goal does not take: both ends' walking distances ``walk``
+    (n_nodes, n_goals) are finite and differ by more than the way's length and ``slack``
+    metres (a walker could otherwise walk it and be that much nearer)."""
+    if len(ends) == 0 or walk.shape[1] == 0:
+        return np.zeros((len(ends), walk.shape[1]), dtype=bool)
+    a, b = walk[ends[:, 0]], walk[ends[:, 1]]
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) > length[:, None] + slack)
 
 
 def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.float64]:

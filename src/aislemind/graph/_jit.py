@@ -233,7 +233,8 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
     ``k`` (``length + walk[k, j]``), stepping only between dirty nodes; ``out[i, j]`` becomes
     the distance found minus ``walk[i, j]`` (at least 0), ``inf`` where no clean node is
     reached. ``indptr``, ``nbr``, ``length`` are the CSR adjacency (both directions),
-    ``allowed`` which entries are open now; clean nodes' ``out`` is left as it is.
+    ``allowed`` (entries, goals) which entries are open now on the way to each goal; clean
+    nodes' ``out`` is left as it is.
     """
     n, g = walk.shape
     dist = np.empty(n)
@@ -256,7 +257,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
             best = np.inf
             for e in range(indptr[i], indptr[i + 1]):
                 k = nbr[e]
-                if allowed[e] and not dirty[k, j]:
+                if allowed[e, j] and not dirty[k, j]:
                     best = min(best, length[e] + walk[k, j])
             dist[i] = best
             if best < np.inf:
@@ -267,7 +268,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
                 continue
             for e in range(indptr[i], indptr[i + 1]):
                 k = nbr[e]
-                if allowed[e] and dirty[k, j]:
+                if allowed[e, j] and dirty[k, j]:
                     nd = d + length[e]
                     if nd < dist[k]:
                         dist[k] = nd
