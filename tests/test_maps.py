@@ -239,6 +239,18 @@ def test_non_positive_resolution(tmp_path, res):
         load_map(path)
 
 
+@pytest.mark.parametrize("res", [5.0, 1000])
+def test_a_resolution_coarser_than_a_metre_is_warned_about(tmp_path, res):
+    """A cell of metres cannot show an aisle: a typo, or centimetres given for metres. The map
+    is still read as written (map_server reads it)."""
+    from aislemind import AislemindWarning
+
+    path = write_map(tmp_path, np.full((2, 2), 254), resolution=res)
+    with pytest.warns(AislemindWarning, match=rf"map\.yaml: resolution {res:g} m per pixel: a cell wider than 1 m"):
+        grid = load_ros_map(path)
+    assert grid.resolution == res
+
+
 def test_unknown_mode(tmp_path):
     path = write_map(tmp_path, np.full((2, 2), 254), mode="fancy")
     with pytest.raises(MapError, match=r"map\.yaml: field 'mode' must be one of trinary, scale, raw \(got 'fancy'\)"):

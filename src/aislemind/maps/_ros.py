@@ -15,6 +15,8 @@ from .._validation import as_number, check_map_frame, check_map_size, cut, read_
 from .._warnings import AislemindWarning
 from ._grid import _ROWS_AT_ONCE, OccupancyGrid
 
+_COARSEST = 1.0  # metres per pixel: coarser maps are warned about (a typo, or centimetres for metres)
+
 __all__ = ["load_ros_map", "occupancy_from_image"]
 
 _MODES = ("trinary", "scale", "raw")
@@ -212,7 +214,15 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     _warn_grey_free(path, pixels, bool(negate), free_th, mode)
     if mode == "trinary" and has_alpha:
         _warn_alpha_free(path, pixels, free, bool(negate), occ_th, free_th, resolution)
-    return OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
+    grid = OccupancyGrid(free=free, resolution=resolution, origin=origin_t, unknown=unknown, source=str(path))  # type: ignore[arg-type]
+    if resolution > _COARSEST:  # (after the grid's own checks, which refuse what is beyond float precision)
+        warnings.warn(
+            f"{path}: resolution {resolution:g} m per pixel: a cell wider than {_COARSEST:g} m cannot show the aisles a "
+            "worker walks (ROS maps give metres per pixel, typically 0.01-0.1)",
+            AislemindWarning,
+            stacklevel=2,
+        )
+    return grid
 
 
 def _warn_grey_free(path: Path, pixels: np.ndarray, negate: bool, free_th: float, mode: str) -> None:
