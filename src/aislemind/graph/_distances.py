@@ -302,8 +302,8 @@ class PathDistances:
             keep = np.ones(n_pairs, dtype=bool)
         open_now = np.concatenate([~self._blocked, keep])[w["src"]]
         walked = w["walked"]
-        if walked is None:
-            return np.ascontiguousarray(np.broadcast_to(open_now[:, None], (len(open_now), self._closed.shape[1]))), keep
+        if walked is None:  # the same for every goal: a view, not a copy (the search reads it as it is)
+            return np.broadcast_to(open_now[:, None], (len(open_now), self._closed.shape[1])), keep
         return open_now[:, None] & walked, keep
 
     @property
