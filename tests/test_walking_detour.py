@@ -304,3 +304,26 @@ def test_path_distances_refuse_walking_distances_of_another_shape(setup):
     _, g, walk, _ = setup
     with pytest.raises(am.ParameterError, match=r"walk must be \(nodes, goals\)"):
         am.PathDistances(g, walk=walk[:, :1])
+
+
+def test_kept_distances_equal_a_fresh_search_where_ways_are_closed_per_goal():
+    """With ways closed per goal (the hole), the distances kept across robot moves (each goal
+    searched again only when a changed cut may lie on its shortest paths) are bit for bit a
+    fresh search's, and the walk round the robots is a fresh one's too."""
+    from aislemind.estimation import Estimator
+
+    g = _hole_corridors()
+    walk = Estimator(g)._node_field
+    d = am.PathDistances(g, robot_radius=1.0, walk=walk)
+    assert d.closed.any()
+    rng = np.random.default_rng(11)
+    searched = 0
+    for _ in range(60):
+        robots = np.column_stack([rng.uniform(0.5, 19.5, 2), rng.choice([1.0, 3.1], 2)])
+        d.update(robots)
+        fresh = am.PathDistances(g, robot_radius=1.0, walk=walk)
+        assert np.array_equal(d.matrix, fresh._solve(d.blocked))
+        fresh.update(robots)
+        assert np.array_equal(d.walking_detour(walk), fresh.walking_detour(walk))
+        searched += bool(d.blocked.any())
+    assert searched > 20
