@@ -637,6 +637,39 @@ class TestWalkableFloor:
         assert "floor:" not in r0.stdout
         assert int(re.search(r"graph: (\d+) nodes", r0.stdout).group(1)) > nodes
 
+    def test_obstacle_specks_in_the_floor_are_cleared_and_reported(self, tmp_path):
+        """A SLAM map's noise in the floor: lone black pixels, a 2 x 2 cluster and an unknown
+        grey pixel are cleared; a 0.15 m pole (9 pixels, 0.0225 m²), a pixel touching the
+        wall and the wall itself are kept. The graph is the clean hall's again."""
+        from aislemind.maps import walkable_floor
+
+        px = np.full((120, 200), 254, np.uint8)
+        px[0, :] = px[-1, :] = px[:, 0] = px[:, -1] = 0
+        clean = ros_map(tmp_path, "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\n", px.copy(), name="clean")
+        px[40:43, 150:153] = 0  # the pole
+        px[1, 100] = 0  # a pixel on the wall (part of it)
+        lone = [(20, 30), (60, 40), (90, 120), (30, 170)]
+        for r, c in lone:
+            px[r, c] = 0
+        px[70:72, 60:62] = 0  # a 2 x 2 cluster, 0.01 m²: not under 0.01 m², kept
+        px[80, 80] = 205  # unknown grey
+        m = ros_map(tmp_path, "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\n", px, name="noisy")
+        fp = load_map(m)
+        grid, rep = walkable_floor(fp.grid)
+        assert (rep.specks, rep.dropped) == (5, 0)
+        assert rep.speck_area == pytest.approx(5 * 0.05**2)
+        assert grid.free.sum() == fp.grid.free.sum() + 5
+        assert fp.grid.unknown is not None and fp.grid.unknown.sum() == 1 and not grid.unknown.any()
+        assert not grid.free[77:80, 150:153].any() and not grid.free[48:50, 60:62].any()  # pole and cluster (image rows flip)
+        r = run("graph", "--map", m, "-o", tmp_path / "g.json")
+        assert r.returncode == 0, r.stderr
+        assert "floor: cleared 5 obstacle specks under 0.01 m² (0.0125 m²)" in r.stdout
+        r_clean = run("graph", "--map", clean, "-o", tmp_path / "c.json")
+        r_all = run("graph", "--map", m, "-o", tmp_path / "a.json", "--min-obstacle", "0")
+        nodes = [int(re.search(r"graph: (\d+) nodes", x.stdout).group(1)) for x in (r, r_clean, r_all)]
+        assert nodes[2] > nodes[0] >= nodes[1]  # each speck kept is a loop of graph
+        assert_one_line_error(run("graph", "--map", m, "-o", tmp_path / "g.json", "--min-obstacle", "-1"), "--min-obstacle")
+
     def test_a_clean_map_is_returned_unchanged(self):
         from aislemind.maps import walkable_floor
 

@@ -105,6 +105,9 @@ MaxCellsOpt = Annotated[
 ]
 MinWidthOpt = Annotated[float, typer.Option(help="Drop free regions narrower than this everywhere, metres (0: keep all).")]
 MinAreaOpt = Annotated[float, typer.Option(help="Drop free regions smaller than this, square metres (0: keep all); a goal's region is kept.")]
+MinObstacleOpt = Annotated[
+    float, typer.Option(help="Clear obstacle (and unknown) specks smaller than this from the floor, square metres (0: keep all).")
+]
 PruneOpt = Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends or none.")]
 _PRUNE_MODES = ("spurs", "dead-ends", "none")
 
@@ -117,15 +120,17 @@ def _check_prune(prune: str) -> None:
 GoalTolOpt = Annotated[float, typer.Option(help="How far a goal inside an obstacle may be moved, metres.")]
 
 
-def _walkable(grid: Any, goal_list: Any, min_width: float, min_area: float) -> Any:
-    """The map's walkable floor (specks and slivers dropped), said on stdout when something was."""
+def _walkable(grid: Any, goal_list: Any, min_width: float, min_area: float, min_obstacle: float) -> Any:
+    """The map's walkable floor (specks and slivers dropped, obstacle specks cleared), said on
+    stdout when something was."""
     from ._validation import check_number
     from .maps import walkable_floor
 
     check_number("--min-width", min_width, lo=0, error=ParameterError)
     check_number("--min-area", min_area, lo=0, error=ParameterError)
-    floor_grid, floor = walkable_floor(grid, min_width=min_width, min_area=min_area, goals=goal_list)
-    if floor.dropped:
+    check_number("--min-obstacle", min_obstacle, lo=0, error=ParameterError)
+    floor_grid, floor = walkable_floor(grid, min_width=min_width, min_area=min_area, goals=goal_list, min_obstacle=min_obstacle)
+    if floor.dropped or floor.specks:
         out.print(floor.summary(), markup=False)
     return floor_grid
 
@@ -147,6 +152,7 @@ def graph(
     max_cells: MaxCellsOpt = None,
     min_width: MinWidthOpt = 0.4,
     min_area: MinAreaOpt = 1.0,
+    min_obstacle: MinObstacleOpt = 0.01,
 ) -> None:
     """Build the Voronoi graph of a floorplan with path distances to the goals."""
     with _user_errors():
@@ -171,7 +177,7 @@ def graph(
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         with _goals_named(goals):
-            grid = _walkable(fp.grid, goal_list, min_width, min_area)
+            grid = _walkable(fp.grid, goal_list, min_width, min_area, min_obstacle)
             g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
@@ -221,6 +227,7 @@ def estimate(
     goal_tolerance: GoalTolOpt = 0.5,
     min_width: MinWidthOpt = 0.4,
     min_area: MinAreaOpt = 1.0,
+    min_obstacle: MinObstacleOpt = 0.01,
     node_spacing: Annotated[
         float | None,
         typer.Option(help="Insert a graph node at least every this many metres (default: the parameters' node_spacing, 1 m; the paper's none)."),
@@ -277,7 +284,7 @@ def estimate(
                 raise ParameterError("--graph holds its goals: give --goals or --graph, not both")
             graph_doc = read_graph_doc(graph_file)
             goal_list = graph_goals(graph_doc, str(graph_file))
-            floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph built it
+            floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area, min_obstacle)  # as graph built it
             g = graph_from_json(graph_doc, floor, str(graph_file))
         else:
             goals_path = resolve_goals(goals, map if map is not None else "")
@@ -285,7 +292,7 @@ def estimate(
                 raise GoalError(f"{map or map_topic}: no goals given (use --goals GOALS.yaml)")
             goal_list = load_goals(goals_path, fp.layout if fp is not None else None)
             with _goals_named(goals):
-                floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area)  # as graph builds it
+                floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area, min_obstacle)  # as graph builds it
                 g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         per_person = bag is not None and data.people
         for name, pose_data in sets.items():

@@ -1,7 +1,9 @@
-"""The walkable floor of a real map: free specks and slivers that no person can use dropped."""
+"""The walkable floor of a real map: free specks and slivers that no person can use dropped, and
+obstacle specks in the floor (a SLAM map's noise) cleared."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,6 +21,10 @@ MIN_WIDTH = 0.4
 """Metres: a free region narrower than this everywhere holds no person (shoulder width)."""
 MIN_AREA = 1.0
 """Square metres: a free region smaller than this is a speck of a map, not floor to walk to."""
+MIN_OBSTACLE = 0.01
+"""Square metres: an obstacle (or unknown) speck smaller than this (a 10 cm square) inside the
+floor is a SLAM map's noise or a thin pole, which nobody walks round as round an obstacle that
+splits a way: it is cleared, so that it makes no loop of Voronoi graph."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,12 @@ class FloorReport:
     goal_regions : tuple of tuple of str
         The goals grouped by the region they lie in, when they lie in more than one
         (then some goal cannot be walked to from another); empty otherwise.
+    specks : int
+        Obstacle (or unknown) specks smaller than ``min_obstacle`` cleared from the floor.
+    speck_area : float
+        Their square metres.
+    min_obstacle : float
+        The threshold used, square metres.
     """
 
     regions: int
@@ -46,6 +58,9 @@ class FloorReport:
     min_width: float
     min_area: float
     goal_regions: tuple[tuple[str, ...], ...] = ()
+    specks: int = 0
+    speck_area: float = 0.0
+    min_obstacle: float = 0.0
 
     @property
     def dropped(self) -> int:
@@ -53,10 +68,18 @@ class FloorReport:
 
     def summary(self) -> str:
         """One line for the command line's output."""
-        return (
-            f"floor: kept {self.kept} of {self.regions} free regions ({self.dropped} narrower than "
-            f"{self.min_width:g} m or under {self.min_area:g} m² dropped, {self.dropped_area:.2f} m²)"
-        )
+        parts = []
+        if self.dropped:
+            parts.append(
+                f"kept {self.kept} of {self.regions} free regions ({self.dropped} narrower than "
+                f"{self.min_width:g} m or under {self.min_area:g} m² dropped, {self.dropped_area:.2f} m²)"
+            )
+        if self.specks:
+            parts.append(
+                f"cleared {self.specks} obstacle speck{'s' if self.specks > 1 else ''} under {self.min_obstacle:g} m² "
+                f"({self.speck_area:.3g} m²)"
+            )
+        return "floor: " + ("; ".join(parts) if parts else f"kept all {self.regions} free regions")
 
 
 def walkable_floor(
@@ -65,8 +88,9 @@ def walkable_floor(
     min_width: float = MIN_WIDTH,
     min_area: float = MIN_AREA,
     goals: Sequence[object] = (),
+    min_obstacle: float = MIN_OBSTACLE,
 ) -> tuple[OccupancyGrid, FloorReport]:
-    """Drop the free regions of a map that no person can walk in.
+    """Drop the free regions of a map that no person can walk in, and clear obstacle specks.
 
     Real maps (a SLAM scan, a hand-cleaned PGM) hold free specks and slivers inside
     racks and walls; each would become an isolated bit of Voronoi graph. A connected
@@ -76,11 +100,20 @@ def walkable_floor(
     are (no smoothing of walls or corners), so a clean map is returned unchanged (the
     same object). At least the largest region is always kept.
 
+    They also hold obstacle specks in the floor (noise, a person walking by while the
+    map was made): each would split the Voronoi graph into a loop round it, and with a
+    speck in 500 cells a 60 x 40 m hall's graph grew from 30 nodes to 5 000. A non-free
+    region (8-connected, obstacle and unknown cells alike) smaller than ``min_obstacle``
+    square metres that touches neither the map's edge nor a larger one is made free.
+
     Parameters
     ----------
     grid : OccupancyGrid
     min_width, min_area : float
         Metres and square metres; 0 keeps every region on that count.
+    min_obstacle : float
+        Square metres (0.01 by default, a 10 cm square: a pixel or four at 5 cm); 0
+        clears nothing.
     goals : sequence of Goal
         Objects with ``id``, ``x``, ``y`` (metres): the regions they lie in are kept,
         and :attr:`FloorReport.goal_regions` says when they lie in different ones (with
@@ -92,6 +125,8 @@ def walkable_floor(
     """
     min_width = float(check_number("min_width", min_width, lo=0))  # type: ignore[arg-type]
     min_area = float(check_number("min_area", min_area, lo=0))  # type: ignore[arg-type]
+    min_obstacle = float(check_number("min_obstacle", min_obstacle, lo=0))  # type: ignore[arg-type]
+    grid, specks, speck_area = _clear_specks(grid, min_obstacle)
     labels, n = ndi.label(grid.free, structure=np.ones((3, 3), bool))
     rows, cols = grid.shape
     goal_label: dict[str, int] = {}
@@ -118,7 +153,7 @@ def walkable_floor(
             stacklevel=2,
         )
     if n == 0 or (min_width == 0 and min_area == 0):
-        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split, specks, speck_area, min_obstacle)
     index = np.arange(1, n + 1)
     cell_area = grid.resolution**2
     area = np.bincount(labels.ravel(), minlength=n + 1)[1:] * cell_area
@@ -137,15 +172,36 @@ def walkable_floor(
             stacklevel=2,
         )
     if n == 1:
-        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split, specks, speck_area, min_obstacle)
     for lab in goal_label.values():
         keep[lab - 1] = True
     if not keep.any():
         keep[int(np.argmax(area))] = True
     if keep.all():
-        return grid, FloorReport(n, n, 0.0, min_width, min_area, split)
+        return grid, FloorReport(n, n, 0.0, min_width, min_area, split, specks, speck_area, min_obstacle)
     lut = np.concatenate([[False], keep])
     free = lut[labels]
     dropped_area = float(area[~keep].sum())
     out = OccupancyGrid(free=free, resolution=grid.resolution, origin=grid.origin, unknown=grid.unknown, source=grid.source)
-    return out, FloorReport(n, int(keep.sum()), dropped_area, min_width, min_area, split)
+    return out, FloorReport(n, int(keep.sum()), dropped_area, min_width, min_area, split, specks, speck_area, min_obstacle)
+
+
+def _clear_specks(grid: OccupancyGrid, min_obstacle: float) -> tuple[OccupancyGrid, int, float]:
+    """``grid`` with its non-free specks under ``min_obstacle`` m² made free (see
+    :func:`walkable_floor`), how many and their area; the same object when there are none."""
+    if min_obstacle <= 0:
+        return grid, 0, 0.0
+    labels, n = ndi.label(~grid.free, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return grid, 0, 0.0
+    size = np.bincount(labels.ravel(), minlength=n + 1)
+    small = size * grid.resolution**2 < min_obstacle
+    small[0] = False
+    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    small[edge] = False  # the outside, or what reaches it
+    if not small.any():
+        return grid, 0, 0.0
+    speck = small[labels]
+    unknown = None if grid.unknown is None else grid.unknown & ~speck
+    out = dataclasses.replace(grid, free=grid.free | speck, unknown=unknown)
+    return out, int(small.sum()), float(speck.sum() * grid.resolution**2)
