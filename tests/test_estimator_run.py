@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 import aislemind as am
-from _worlds import FORK_GOALS, fork_layout, graph_for, walk
+from _worlds import FORK_GOALS, assert_same_estimates, fork_layout, graph_for, run, walk
 from aislemind import InputError
 from aislemind.estimation import Estimator, Params
 
@@ -187,3 +187,17 @@ def test_run_names_robots_that_are_neither_a_frame_nor_frames(graph, robots):
     rows = [(0.1 * k, 3.0 + 0.14 * k, 10.0) for k in range(30)]
     with pytest.raises(InputError, match=r"robots must be \(k, 2\) positions x, y in metres, or one such frame per pose \(got "):
         Estimator(graph).run(rows, robots=robots)
+
+
+def test_a_pose_given_as_arrays_is_counted_as_such_and_changes_nothing(graph):
+    """x and y as one-element arrays (a row sliced as ``row[1:2]``) are not numbers: the pose
+    is skipped and counted by what it is, and the next good pose is taken as if it had not
+    come."""
+    est, ref = Estimator(graph), Estimator(graph)
+    assert est.update(0.0, np.array([3.0]), np.array([10.0])) is None
+    assert est.update(0.1, "three", 10.0) is None
+    assert est.report.counts == {"pose with an array where one number belongs": 1, "pose with a non-numeric value": 1}
+    poses = [(0.2 + 0.1 * k, 3.0 + 0.14 * k, 10.0) for k in range(20)]
+    out = run(est, poses)
+    assert len(out) > 5
+    assert_same_estimates(out, run(ref, poses))

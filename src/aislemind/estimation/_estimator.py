@@ -413,7 +413,9 @@ class Estimator:
             t, x, y = float(t), float(x), float(y)
             theta_f = None if theta is None else float(theta)
         except (TypeError, ValueError, OverflowError):
-            self.report.add("pose with a non-numeric value")
+            shaped = any(np.ndim(v) > 0 for v in (t, x, y, theta) if isinstance(v, (np.ndarray, list, tuple)))
+            # (an array of one element is not taken for its number: numpy no longer converts it)
+            self.report.add("pose with an array where one number belongs" if shaped else "pose with a non-numeric value")
             return None
         if not (math.isfinite(t) and math.isfinite(x) and math.isfinite(y)) or (theta_f is not None and not math.isfinite(theta_f)):
             self.report.add("pose with a NaN or infinite value")
