@@ -413,7 +413,7 @@ class Estimator:
             t, x, y = float(t), float(x), float(y)
             theta_f = None if theta is None else float(theta)
         except (TypeError, ValueError, OverflowError):
-            shaped = any(np.ndim(v) > 0 for v in (t, x, y, theta) if isinstance(v, (np.ndarray, list, tuple)))
+            shaped = any(isinstance(v, (list, tuple)) or (isinstance(v, np.ndarray) and v.ndim > 0) for v in (t, x, y, theta))
             # (an array of one element is not taken for its number: numpy no longer converts it)
             self.report.add("pose with an array where one number belongs" if shaped else "pose with a non-numeric value")
             return None
