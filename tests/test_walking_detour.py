@@ -327,3 +327,32 @@ def test_kept_distances_equal_a_fresh_search_where_ways_are_closed_per_goal():
         assert np.array_equal(d.walking_detour(walk), fresh.walking_detour(walk))
         searched += bool(d.blocked.any())
     assert searched > 20
+
+
+@pytest.mark.parametrize(("wall", "gap", "spacing"), [(1.0, 0.05, 1.0), (2.4, 0.3, 1.0), (1.0, 0.05, 0.5), (3.0, 0.3, 0.5)])
+def test_a_gap_through_a_thick_wall_is_no_way_round_a_robot(wall, gap, spacing):
+    """The holed corridors with a thicker wall (back-to-back racks 1-3 m deep) and a gap
+    through it a point passes and the body does not: a slot 0.3 m wide, or a hole a cell
+    wide. Nodes now lie inside the gap, where the body's walk to N is ``inf``: a way between
+    such a node and one the walker reaches (only one end finite) is no way to N either.
+    Closing only ways with both ends finite left N 31-33 m from the south corridor, as
+    without the robot (found in review)."""
+    from aislemind.estimation import Estimator
+
+    t, w = round(wall / RES), max(1, round(gap / RES))
+    free = np.ones((82 + t, 400), bool)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+    free[41 : 41 + t, 40:] = False
+    free[41 : 41 + t, 240 : 240 + w] = True
+    top = (41 + t) * RES
+    grid = OccupancyGrid(free=free, resolution=RES, origin=(0.0, 0.0, 0.0))
+    g = am.build_graph(grid, [am.Goal("N", 18.5, top + 1.0), am.Goal("S", 18.5, 1.0)], node_spacing=spacing)
+    est = Estimator(g)
+    inside = (np.abs(g.node_xy[:, 0] - 12.0) < 1.0) & (g.node_xy[:, 1] > 2.1) & (g.node_xy[:, 1] < top)
+    assert inside.any()  # the graph runs through the gap, with nodes in it
+    south = np.array([[15.0, 1.0], [12.0, 1.0]])
+    free_d = est._field_distances(south, np.zeros(2), np.arange(2))[0][:, 0, 0]
+    assert np.all(free_d > 25.0)  # round by the west end without the robot
+    est.update_robots([[6.0, top + 1.0]])
+    with_robot = est._field_distances(south, np.zeros(2), np.arange(2))[0][:, 0, :]
+    assert np.isinf(with_robot[:, 0]).all() and np.isfinite(with_robot[:, 1]).all()

@@ -196,7 +196,7 @@ class CostDifference:
         self.k_nodes = int(k_nodes)
         self.goal_ids = graph.goal_ids
         self._goal_xy = np.array([[g.x, g.y] for g in graph.goals], dtype=float).reshape(-1, 2)
-        self._dist = PathDistances(graph, robot_radius) if distance != "euclidean" else None
+        self._dist = PathDistances(graph, robot_radius) if distance == "graph" else None
         self._fields = None
         if distance == "field":
             from ..graph import field_sample, walking_distance_fields

@@ -17,6 +17,7 @@ __all__ = ["PathDistances", "segment_point_distance"]
 
 _MAX_SEGMENT = 0.5  # metres; long segments are cut so the KD-tree query radius stays small
 _SIGHT_REACH = 5.0  # metres: the walking detour's straight moves join nodes in sight up to this far apart
+_CLOSE_BLOCK = 1 << 16  # ways tested at once for the walker's closure (_not_walked)
 
 
 def segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -90,12 +91,15 @@ class PathDistances:
         the nodes). Where it shows that the walker does not pass along an edge or a sight
         line of :meth:`walking_detour` on its way to a goal (a Voronoi edge through a hole a
         cell wide in a drawn wall, which the body's field goes round: the walking distances
-        at the way's two ends differ by more than its length and a metre), that way is
-        closed for that goal whatever the robots (:attr:`closed`), and its paths,
-        :attr:`free_matrix` included, go round as the walker does. Closed per goal, and only
-        where both ends are finite: a node inside the hole reads each goal's distance from
-        that goal's nearer side, so it keeps one way out for each; a goal in a niche that
-        other goals' walkers cannot enter keeps its ways. None: every edge is open.
+        at the way's two ends differ by more than its length and a metre, or only one of them
+        is finite: a node inside a gap the body does not pass), that way is closed for that
+        goal whatever the robots (:attr:`closed`), and its paths, :attr:`free_matrix`
+        included, go round as the walker does. Closed per goal: a node inside a hole a cell
+        wide reads each goal's distance from that goal's nearer side, so it keeps one way out
+        for each; a goal in a niche that other goals' walkers cannot enter keeps its own ways.
+        A node that the walker reaches but the graph's open ways do not is given no detour
+        (:attr:`detour` 0 there: the graph cannot say what the robots do to its way).
+        None: every edge is open.
 
     Raises
     ------
@@ -182,6 +186,8 @@ class PathDistances:
             with np.errstate(invalid="ignore"):
                 d = self._matrix - self.free_matrix
             d = np.where(np.isnan(d), np.inf, d)
+            if self._walk_given is not None:  # the walker reaches it, the open ways do not: no verdict
+                d[np.isinf(self.free_matrix) & np.isfinite(self._walk_given)] = 0.0
             d.setflags(write=False)
             self._detour = (self._matrix, d)
         return self._detour[1]
@@ -235,7 +241,10 @@ class PathDistances:
             if c is not None and same_cuts and c["keep"] is not None and np.array_equal(keep[used], c["keep"][used]):
                 c["robots"] = self._robots  # the same sight lines open where it searches: the same search
                 return c["out"]
-            _jit.walk_round(w["indptr"], w["nbr"], w["length"], allowed, np.ascontiguousarray(walk, dtype=float), dirty, out)
+            _jit.walk_round(
+                w["indptr"], w["nbr"], w["length"], allowed, w["src"], w["walked"], w["pattern"], np.ascontiguousarray(walk, dtype=float),
+                dirty, out,
+            )  # fmt: skip
             out[np.isinf(det)] = np.inf  # cut off on the graph (the rule's verdict): cut off here too
         out.setflags(write=False)
         self._walk_detour = {"matrix": self._matrix, "blocked": self._blocked, "walk": walk, "robots": self._robots, "keep": keep, "out": out}
@@ -268,15 +277,20 @@ class PathDistances:
         a_xy, b_xy = xy[pairs[:, 0]], xy[pairs[:, 1]]
         half = float(np.max(length[len(g.edge_nodes) :], initial=0.0)) / 2
         reach = self.robot_radius + (self.worker_width or 0.0)
-        # per adjacency entry and goal, whether the walker walks it at all (edges, then pairs)
-        walked = None
+        # whether the walker walks each way (edges, then pairs) at all: one column per set of
+        # closed ways, shared by the goals with that set (``pattern``)
+        n_goals = self._closed.shape[1]
+        walked = np.ones((len(ends), 1), dtype=bool)
+        pattern = np.zeros(n_goals, dtype=np.intp)
         if self._walk_given is not None:
-            pairs_closed = _not_walked(self._walk_given, pairs, length[len(g.edge_nodes) :])
-            shut = np.concatenate([self._closed, pairs_closed])
+            shut = np.concatenate([self._closed, _not_walked(self._walk_given, pairs, length[len(g.edge_nodes) :])])
             if shut.any():
-                walked = np.ascontiguousarray(~shut[src[order]])
+                sets, inverse = np.unique(shut.T, axis=0, return_inverse=True)
+                walked = np.ascontiguousarray(~sets.T)
+                pattern = np.ascontiguousarray(inverse.ravel(), dtype=np.intp)
+            del shut
         self._walk = {
-            "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half, "walked": walked,
+            "pairs": pairs, "a_xy": a_xy, "b_xy": b_xy, "reach": reach, "half": half, "walked": walked, "pattern": pattern,
             # the pairs bucketed by midpoint, as the edges' segments are for discs_cut
             "buckets": bucket_points((a_xy + b_xy) / 2, reach + half, max_cells=1 << 20),
             "indptr": indptr, "nbr": b[order].astype(np.intp), "length": length[src[order]], "src": src[order],
@@ -284,10 +298,9 @@ class PathDistances:
         return self._walk
 
     def _open_entries(self, w: dict[str, Any]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-        """Which adjacency entries of the walk's graph ``w`` are open now, per goal (entries,
-        goals): uncut edges and sight pairs no robot comes within ``robot_radius +
-        worker_width`` of, that the walker to that goal walks (:attr:`closed`); and which pairs
-        the robots leave open."""
+        """Which adjacency entries of the walk's graph ``w`` are open now (uncut edges, sight
+        pairs no robot comes within ``robot_radius + worker_width`` of), and which pairs (the
+        ways the walker does not walk are ``w['walked']``'s)."""
         n_pairs = len(w["pairs"])
         if n_pairs and len(self._robots):
             from . import _jit
@@ -300,11 +313,7 @@ class PathDistances:
             )  # fmt: skip
         else:
             keep = np.ones(n_pairs, dtype=bool)
-        open_now = np.concatenate([~self._blocked, keep])[w["src"]]
-        walked = w["walked"]
-        if walked is None:  # the same for every goal: a view, not a copy (the search reads it as it is)
-            return np.broadcast_to(open_now[:, None], (len(open_now), self._closed.shape[1])), keep
-        return open_now[:, None] & walked, keep
+        return np.concatenate([~self._blocked, keep])[w["src"]], keep
 
     @property
     def closed(self) -> NDArray[np.bool_]:
@@ -527,14 +536,21 @@ def _not_walked(
     walk: NDArray[np.float64], ends: NDArray[np.intp], length: NDArray[np.float64], slack: float = 1.0
 ) -> NDArray[np.bool_]:
     """(k, n_goals): which of the ways between the nodes ``ends`` (k, 2), ``length`` (k,)
-    metres long, the walker to each goal does not take: both ends' walking distances ``walk``
-    (n_nodes, n_goals) are finite and differ by more than the way's length and ``slack``
-    metres (a walker could otherwise walk it and be that much nearer)."""
+    metres long, the walker to each goal does not take: the walking distances ``walk``
+    (n_nodes, n_goals) at its two ends differ by more than the way's length and ``slack``
+    metres (a walker could otherwise walk it and be that much nearer), or only one end's is
+    finite (a node inside a gap the walker does not pass: it is no way to that goal). In
+    blocks of ways, so that the temporaries stay small on a graph of a million sight lines."""
+    out = np.zeros((len(ends), walk.shape[1]), dtype=bool)
     if len(ends) == 0 or walk.shape[1] == 0:
-        return np.zeros((len(ends), walk.shape[1]), dtype=bool)
-    a, b = walk[ends[:, 0]], walk[ends[:, 1]]
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) > length[:, None] + slack)
+        return out
+    for s in range(0, len(ends), _CLOSE_BLOCK):
+        e = ends[s : s + _CLOSE_BLOCK]
+        a, b = walk[e[:, 0]], walk[e[:, 1]]
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        with np.errstate(invalid="ignore"):
+            out[s : s + _CLOSE_BLOCK] = (fa != fb) | (fa & fb & (np.abs(a - b) > length[s : s + _CLOSE_BLOCK, None] + slack))
+    return out
 
 
 def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -225,7 +225,7 @@ def _heap_pop(hd, hi, size):
 
 
 @njit(cache=True, nogil=True)
-def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
+def walk_round(indptr, nbr, length, allowed, way, walked, pattern, walk, dirty, out):
     """The walk round robots from the dirty nodes, in place (``PathDistances.walking_detour``).
 
     For each goal j: a Dijkstra search over the nodes with ``dirty[:, j]`` (their way to the
@@ -233,8 +233,9 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
     ``k`` (``length + walk[k, j]``), stepping only between dirty nodes; ``out[i, j]`` becomes
     the distance found minus ``walk[i, j]`` (at least 0), ``inf`` where no clean node is
     reached. ``indptr``, ``nbr``, ``length`` are the CSR adjacency (both directions),
-    ``allowed`` (entries, goals) which entries are open now on the way to each goal; clean
-    nodes' ``out`` is left as it is.
+    ``allowed`` which entries are open now, ``walked[way[e], pattern[j]]`` whether the walker
+    to goal j walks entry e's way at all (goals with the same closed ways share a column);
+    clean nodes' ``out`` is left as it is.
     """
     n, g = walk.shape
     dist = np.empty(n)
@@ -257,7 +258,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
             best = np.inf
             for e in range(indptr[i], indptr[i + 1]):
                 k = nbr[e]
-                if allowed[e, j] and not dirty[k, j]:
+                if allowed[e] and walked[way[e], pattern[j]] and not dirty[k, j]:
                     best = min(best, length[e] + walk[k, j])
             dist[i] = best
             if best < np.inf:
@@ -268,7 +269,7 @@ def walk_round(indptr, nbr, length, allowed, walk, dirty, out):
                 continue
             for e in range(indptr[i], indptr[i + 1]):
                 k = nbr[e]
-                if allowed[e, j] and dirty[k, j]:
+                if allowed[e] and walked[way[e], pattern[j]] and dirty[k, j]:
                     nd = d + length[e]
                     if nd < dist[k]:
                         dist[k] = nd
