@@ -670,6 +670,30 @@ class TestWalkableFloor:
         assert nodes[2] > nodes[0] >= nodes[1]  # each speck kept is a loop of graph
         assert_one_line_error(run("graph", "--map", m, "-o", tmp_path / "g.json", "--min-obstacle", "-1"), "--min-obstacle")
 
+    @pytest.mark.parametrize("diagonal", [False, True])
+    def test_a_wall_drawn_as_a_broken_line_is_not_cleared(self, tmp_path, diagonal):
+        """A room split by a wall a cell thick with a door at its north end, drawn as a SLAM
+        map draws glass or a fence: dashes of 3 cells (0.0075 m² each) with gaps of a cell,
+        upright or diagonal. Each dash is smaller than min_obstacle, but they are less than a
+        person's width apart: one barrier, kept. Clearing them one by one (a first version)
+        let the body walk straight through, 4.0 m where the way round by the door is 9.6 m
+        (found in review)."""
+        from aislemind.graph import walking_distance_fields
+        from aislemind.maps import OccupancyGrid, walkable_floor
+
+        free = np.ones((120, 200), bool)
+        free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+        for k in range(0, 100, 4):  # grid rows 1..100 (y 0.05..5 m): the door is y > 5 m
+            for i in range(3):
+                r = 1 + k + i
+                free[r, 100 + (r // 2 if diagonal else 0) - (25 if diagonal else 0)] = False
+        grid = OccupancyGrid(free=free, resolution=0.05, origin=(0.0, 0.0, 0.0))
+        floor, rep = walkable_floor(grid)
+        assert rep.specks == 0 and floor is grid
+        f = walking_distance_fields(floor, [(9.0, 1.0)], {}, body_radius=0.2)[0]
+        r, c = floor.cell_of(1.0, 1.0)
+        assert f[r, c] > 9.0  # round by the door
+
     def test_a_clean_map_is_returned_unchanged(self):
         from aislemind.maps import walkable_floor
 

@@ -23,8 +23,9 @@ MIN_AREA = 1.0
 """Square metres: a free region smaller than this is a speck of a map, not floor to walk to."""
 MIN_OBSTACLE = 0.01
 """Square metres: an obstacle (or unknown) speck smaller than this (a 10 cm square) inside the
-floor is a SLAM map's noise or a thin pole, which nobody walks round as round an obstacle that
-splits a way: it is cleared, so that it makes no loop of Voronoi graph."""
+floor, with no other obstacle within a person's width, is a SLAM map's noise or a thin pole,
+which nobody walks round as round an obstacle that splits a way: it is cleared, so that it
+makes no loop of Voronoi graph."""
 
 
 @dataclass(frozen=True)
@@ -102,9 +103,11 @@ def walkable_floor(
 
     They also hold obstacle specks in the floor (noise, a person walking by while the
     map was made): each would split the Voronoi graph into a loop round it, and with a
-    speck in 500 cells a 60 x 40 m hall's graph grew from 30 nodes to 5 000. A non-free
-    region (8-connected, obstacle and unknown cells alike) smaller than ``min_obstacle``
-    square metres that touches neither the map's edge nor a larger one is made free.
+    speck in 500 cells a 60 x 40 m hall's graph grew from 30 nodes to 5 000. Non-free
+    cells (obstacle and unknown alike) are grouped with every other within ``MIN_WIDTH``
+    (0.4 m, a person's width) of them, so that a wall drawn as a broken line, a fence or a
+    row of posts is one barrier; a group of less than ``min_obstacle`` square metres of
+    such cells that reaches neither the map's edge nor a larger group is made free.
 
     Parameters
     ----------
@@ -191,17 +194,21 @@ def _clear_specks(grid: OccupancyGrid, min_obstacle: float) -> tuple[OccupancyGr
     :func:`walkable_floor`), how many and their area; the same object when there are none."""
     if min_obstacle <= 0:
         return grid, 0, 0.0
-    labels, n = ndi.label(~grid.free, structure=np.ones((3, 3), bool))
+    solid = ~grid.free
+    # obstacles less than a person's width apart (MIN_WIDTH) are one group: a wall drawn as a
+    # broken line, a fence, rack uprights are a barrier together, not specks one by one
+    near = grid.clearance <= MIN_WIDTH / 2 + 0.5 * grid.resolution
+    labels, n = ndi.label(near | solid, structure=np.ones((3, 3), bool))
     if n == 0:
         return grid, 0, 0.0
-    size = np.bincount(labels.ravel(), minlength=n + 1)
-    small = size * grid.resolution**2 < min_obstacle
+    size = np.bincount(labels[solid], minlength=n + 1)  # obstacle cells per group
+    small = (size > 0) & (size * grid.resolution**2 < min_obstacle)
     small[0] = False
     edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     small[edge] = False  # the outside, or what reaches it
     if not small.any():
         return grid, 0, 0.0
-    speck = small[labels]
+    speck = small[labels] & solid
     unknown = None if grid.unknown is None else grid.unknown & ~speck
     out = dataclasses.replace(grid, free=grid.free | speck, unknown=unknown)
     return out, int(small.sum()), float(speck.sum() * grid.resolution**2)
