@@ -46,7 +46,8 @@ class FloorReport:
         The goals grouped by the region they lie in, when they lie in more than one
         (then some goal cannot be walked to from another); empty otherwise.
     specks : int
-        Obstacle (or unknown) specks smaller than ``min_obstacle`` cleared from the floor.
+        Obstacle (or unknown) specks smaller than ``min_obstacle`` cleared from the floor
+        (specks less than a person's width apart count as one).
     speck_area : float
         Their square metres.
     min_obstacle : float
