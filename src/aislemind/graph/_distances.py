@@ -161,8 +161,14 @@ class PathDistances:
             self._walk_given = given
         closed.setflags(write=False)
         self._closed = closed
+        self._any_closed = bool(closed.any())
         self._matrix = self._solve(self._blocked)
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
+        # nodes the walker reaches and the open ways do not: no detour (see :attr:`detour`)
+        self._no_verdict: NDArray[np.bool_] | None = None
+        if self._walk_given is not None:
+            none = np.isinf(self.free_matrix) & np.isfinite(self._walk_given)
+            self._no_verdict = none if none.any() else None
         self.recomputations = 0
         self._detour: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # (for matrix, detour)
         self._robots = np.zeros((0, 2))  # the positions the cuts were last set for
@@ -186,8 +192,8 @@ class PathDistances:
             with np.errstate(invalid="ignore"):
                 d = self._matrix - self.free_matrix
             d = np.where(np.isnan(d), np.inf, d)
-            if self._walk_given is not None:  # the walker reaches it, the open ways do not: no verdict
-                d[np.isinf(self.free_matrix) & np.isfinite(self._walk_given)] = 0.0
+            if self._no_verdict is not None:  # the walker reaches it, the open ways do not: no verdict
+                d[self._no_verdict] = 0.0
             d.setflags(write=False)
             self._detour = (self._matrix, d)
         return self._detour[1]
@@ -481,8 +487,8 @@ class PathDistances:
         else:
             m = self._matrix.copy()
         goals = np.asarray(goals, dtype=np.intp)
-        shut = self._closed[:, goals]
-        if len(goals) and shut.any():
+        shut = self._closed[:, goals] if self._any_closed else None
+        if len(goals) and shut is not None and shut.any():
             _, group = np.unique(shut.T, axis=0, return_inverse=True)
             for k in np.unique(group):
                 cols = goals[group.ravel() == k]
