@@ -794,6 +794,9 @@ def serve(
     tls_insecure: InsecureOpt = False,
     duration: Annotated[float | None, typer.Option(help="Stop cleanly after this many seconds (default: run until SIGINT/SIGTERM).")] = None,
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
+    min_width: MinWidthOpt = 0.4,
+    min_area: MinAreaOpt = 1.0,
+    min_obstacle: MinObstacleOpt = 0.01,
     quiet: Annotated[bool, typer.Option(help="No log lines on stderr.")] = False,
     record: Annotated[Path | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
     record_max_bytes: Annotated[int, typer.Option(help="Start the next recording file before one passes this size, bytes.")] = 256 * 1024 * 1024,
@@ -823,7 +826,9 @@ def serve(
         fp = load_map(map, resolution=resolution)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
-        engine = Engine(fp.grid, goal_list, prm, cfg)
+        # the floor as graph and estimate take it (specks and slivers dropped, obstacle specks cleared)
+        floor = _walkable(fp.grid, goal_list, min_width, min_area, min_obstacle)
+        engine = Engine(floor, goal_list, prm, cfg)
         settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         http_settings = _http_settings(http, http_token, http_fps)
 
