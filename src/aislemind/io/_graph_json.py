@@ -163,7 +163,7 @@ def graph_from_json(doc: Any, grid: Any, where: str = "graph") -> VoronoiGraph:
     if doc.get("map") != grid_fingerprint(grid):
         raise InputError(
             f"{where}: the graph was built on another floor than {grid.source} (shape, resolution, origin or "
-            "walkable cells differ: build it again with the same map, --min-width and --min-area)"
+            "walkable cells differ: build it again with the same map, --min-width, --min-area and --min-obstacle)"
         )
     try:
         nodes, edges, exact = doc["nodes"], doc["edges"], doc["exact"]
