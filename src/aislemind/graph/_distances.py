@@ -161,7 +161,13 @@ class PathDistances:
             self._walk_given = given
         closed.setflags(write=False)
         self._closed = closed
-        self._any_closed = bool(closed.any())
+        # the goals by the set of edges closed to them, found once: (those edges, the goals), or
+        # None where nothing is closed (every goal one search)
+        self._edge_groups: list[tuple[NDArray[np.bool_], NDArray[np.intp]]] | None = None
+        if closed.any():
+            sets, inverse = np.unique(closed.T, axis=0, return_inverse=True)
+            inverse = inverse.ravel()
+            self._edge_groups = [(sets[k], np.flatnonzero(inverse == k)) for k in range(len(sets))]
         self._matrix = self._solve(self._blocked)
         self.free_matrix = self._matrix  # distances with no robot: the reference for detours
         # nodes the walker reaches and the open ways do not: no detour (see :attr:`detour`)
@@ -487,14 +493,13 @@ class PathDistances:
         else:
             m = self._matrix.copy()
         goals = np.asarray(goals, dtype=np.intp)
-        shut = self._closed[:, goals] if self._any_closed else None
-        if len(goals) and shut is not None and shut.any():
-            _, group = np.unique(shut.T, axis=0, return_inverse=True)
-            for k in np.unique(group):
-                cols = goals[group.ravel() == k]
-                self._solve_into(m, blocked | self._closed[:, cols[0]], cols)
-        else:
+        if self._edge_groups is None:
             self._solve_into(m, blocked, goals)
+        else:
+            for shut, members in self._edge_groups:
+                cols = np.intersect1d(goals, members)
+                if len(cols):
+                    self._solve_into(m, blocked | shut, cols)
         m.setflags(write=False)
         return m
 
