@@ -270,10 +270,13 @@ def test_graph_command_blocked_flags_follow_the_rule(tmp_path):
     assert_one_line_error(proc, r"worker.width must be (a non-negative number of metres|>= 0)")
 
 
-@pytest.mark.parametrize("bad", [[{"x": 1.0, "y": 2.0}], [[1.0, 2.0], [3.0]], "r1", [1.0, 2.0, 3.0]])
+@pytest.mark.parametrize(
+    "bad", [[{"x": 1.0, "y": 2.0}], [[1.0, 2.0], [3.0]], "r1", [1.0, 2.0, 3.0], [1.0, 2.0, 3.0, 4.0], np.zeros((2, 3))]
+)
 def test_robots_that_are_not_positions_are_named(bad):
     """PathDistances.update (and blocked_by) with robots that are not (k, 2) positions: an
-    InputError naming them, as the estimator's update_robots gives, not numpy's TypeError."""
+    InputError naming them, as the estimator's update_robots gives, not numpy's TypeError;
+    a flat list of four numbers or (k, 3) rows are not read two numbers at a time."""
     g = am.build_graph(am.rasterize(am.Layout(outline=[(0, 0), (6, 0), (6, 3), (0, 3)], resolution=0.1)))
     with pytest.raises(am.InputError, match=r"robots must be a \(k, 2\) array of x, y metres \(got "):
         am.PathDistances(g).update(bad)

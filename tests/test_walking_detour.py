@@ -306,6 +306,24 @@ def test_path_distances_refuse_walking_distances_of_another_shape(setup):
         am.PathDistances(g, walk=walk[:, :1])
 
 
+def test_the_walk_round_robots_reads_the_walk_the_distances_were_built_with(setup):
+    _, g, walk, _ = setup
+    built = am.PathDistances(g, robot_radius=1.0, worker_width=0.6, walk=walk)
+    built.update([ROBOT])
+    plain = am.PathDistances(g, robot_radius=1.0, worker_width=0.6)
+    plain.update([ROBOT])
+    got = built.walking_detour()
+    assert built.walking_detour(walk) is got  # the same walk: the kept result
+    assert np.array_equal(built.walking_detour(walk.copy()), got)  # an equal copy is the same walk
+    assert np.array_equal(got[np.isfinite(got)], plain.walking_detour(walk)[np.isfinite(got)])
+    with pytest.raises(am.ParameterError, match="differs from the walk="):
+        built.walking_detour(walk + 1.0)
+    with pytest.raises(am.ParameterError, match="built without one"):
+        plain.walking_detour()
+    with pytest.raises(am.ParameterError, match=r"walk must be \(nodes, goals\)"):
+        plain.walking_detour(walk[:, :1])
+
+
 def test_kept_distances_equal_a_fresh_search_where_ways_are_closed_per_goal():
     """With ways closed per goal (the hole), the distances kept across robot moves (each goal
     searched again only when a changed cut may lie on its shortest paths) are bit for bit a

@@ -328,8 +328,8 @@ def as_robots(robots: object, report: Any = None) -> NDArray[np.float64]:
             raise InputError(f"robots must be a (k, 2) array of x, y metres (got a {type(robots).__name__}: {cut(robots)})")
     try:
         pts = np.asarray(robots, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise InputError(f"robots must be a (k, 2) array of x, y numbers ({_one_line(str(exc), 80)})") from None
+    except (TypeError, ValueError, OverflowError):  # dicts, text, ragged rows
+        raise InputError(f"robots must be a (k, 2) array of x, y metres (got {cut(robots)})") from None
     if pts.size == 0:
         return np.zeros((0, 2))
     if pts.ndim == 1 and pts.shape[0] == 2:

@@ -589,7 +589,7 @@ class Estimator:
         dist, idx = self._nearest(centre, p.max_candidates)
         keep = dist <= dist[0] + 2 * spread + 4.0 * p.sigma
         idx, dist = idx[keep], dist[keep]
-        detour = cut.walking_detour(self._node_field)[idx[:, None], cols]
+        detour = cut.walking_detour()[idx[:, None], cols]
         if not detour.any():  # no way from any node near here is longer for the robots: nothing to add
             return None
         visible = self._sight(rc, spread, idx)
@@ -689,7 +689,7 @@ class Estimator:
         return _jit.field_motion(
             xy, theta, l_prev, r, self._circle, self._headings, float(oy), float(ox), grid.resolution, grid.free,
             grid.clearance_cells, self._fields, cols, self._goal_xy, self._robots, p.robot_radius, cut.blocked,
-            cut.walking_detour(self._node_field), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
+            cut.walking_detour(), self.graph.node_xy, self._node_rc, self._node_field, b.origin, b.cell, b.shape, b.start,
             b.order, p.max_candidates, p.sigma,
         )  # fmt: skip
 

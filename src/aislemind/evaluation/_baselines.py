@@ -242,7 +242,7 @@ class CostDifference:
         walk = field_sample(self._fields, self._cols, self.graph.grid.world_to_continuous(p[None, :]))[0]
         if not self._dist.blocked.any():
             return walk
-        with_robots = self._graph_cost(p, idx, self._node_walk + self._dist.walking_detour(self._node_walk), self._dist.blocked)
+        with_robots = self._graph_cost(p, idx, self._node_walk + self._dist.walking_detour(), self._dist.blocked)
         free = self._graph_cost(p, idx, self._node_walk, np.zeros_like(self._dist.blocked))
         with np.errstate(invalid="ignore"):
             detour = np.where(np.isfinite(with_robots), np.maximum(with_robots - free, 0.0), np.inf)

@@ -9,8 +9,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 
-from .._errors import InputError, ParameterError
-from .._validation import cut
+from .._errors import ParameterError
+from .._validation import as_robots
 from ._graph import VoronoiGraph
 
 __all__ = ["PathDistances", "segment_point_distance"]
@@ -204,7 +204,7 @@ class PathDistances:
             self._detour = (self._matrix, d)
         return self._detour[1]
 
-    def walking_detour(self, walk: NDArray[np.float64]) -> NDArray[np.float64]:
+    def walking_detour(self, walk: ArrayLike | None = None) -> NDArray[np.float64]:
         """(n_nodes, n_goals) extra walking distance the robots force from each node, metres.
 
         :attr:`detour` measures the way round a robot along the Voronoi graph, which
@@ -219,9 +219,10 @@ class PathDistances:
 
         Parameters
         ----------
-        walk : (n_nodes, n_goals) ndarray
+        walk : (n_nodes, n_goals) array_like, optional
             Walking distance from each node to each goal without robots, metres (the goals'
-            distance fields read at the nodes).
+            distance fields read at the nodes). Default: the ``walk`` these distances were
+            built with (a ``ParameterError`` without one); given as well, it must equal it.
 
         Returns
         -------
@@ -231,6 +232,7 @@ class PathDistances:
             shares these distances, and searched again only when the cuts change or robots
             that moved open or close a sight line the search may use.
         """
+        walk = self._detour_walk(walk)
         c = self._walk_detour
         same_cuts = c is not None and c["matrix"] is self._matrix and c["blocked"] is self._blocked and c["walk"] is walk
         # no node's way is longer for the robots: where they stand does not matter; otherwise
@@ -261,6 +263,27 @@ class PathDistances:
         out.setflags(write=False)
         self._walk_detour = {"matrix": self._matrix, "blocked": self._blocked, "walk": walk, "robots": self._robots, "keep": keep, "out": out}
         return out
+
+    def _detour_walk(self, walk: ArrayLike | None) -> NDArray[np.float64]:
+        """The node walking distances :meth:`walking_detour` reads: ``walk``, or the ones given
+        at construction (the same array object, so that its result is kept between calls)."""
+        own = self._walk_given
+        if walk is None:
+            if own is None:
+                raise ParameterError("walking_detour needs walk= (these PathDistances were built without one)")
+            return own
+        if own is not None and walk is not own:
+            given = np.asarray(walk, dtype=float)
+            if given.shape != own.shape or not np.array_equal(given, own):
+                raise ParameterError("walking_detour: walk differs from the walk= these PathDistances were built with")
+            return own
+        given = np.asarray(walk, dtype=float)
+        n_goals = self.free_matrix.shape[1]
+        if given.shape != (self.graph.n_nodes, n_goals):
+            raise ParameterError(
+                f"walk must be (nodes, goals) = ({self.graph.n_nodes}, {n_goals}) metres (got shape {given.shape})"
+            )
+        return walk if isinstance(walk, np.ndarray) and walk.dtype == np.float64 else given
 
     def _walk_graph(self) -> dict[str, Any]:
         """The walk's graph, built on first use: the sight pairs (nodes in sight up to 5 m
@@ -577,11 +600,9 @@ def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.fl
 
 
 def robot_points(robots: ArrayLike | None) -> NDArray[np.float64]:
-    """Robot positions as (k, 2) metres, rows with a NaN or infinite value dropped (None: none)."""
-    if robots is None:
-        return np.zeros((0, 2))
-    try:
-        pts = np.asarray(robots, dtype=float).reshape(-1, 2)
-    except (TypeError, ValueError, OverflowError):  # dicts, text, ragged rows, an odd count
-        raise InputError(f"robots must be a (k, 2) array of x, y metres (got {cut(robots)})") from None
-    return pts[np.isfinite(pts).all(axis=1)]
+    """Robot positions as (k, 2) metres, rows with a NaN or infinite value dropped (None: none).
+
+    The estimator's rule (:func:`aislemind._validation.as_robots`): a flat list of four numbers
+    or a (k, 3) array is an ``InputError``, not robots read two numbers at a time.
+    """
+    return as_robots(robots)
