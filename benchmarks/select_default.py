@@ -9,8 +9,12 @@ values each, two rounds), every candidate scored on the same legs.
 
 Objective (higher is better), per data set then averaged: mean top-1 at 25, 50, 75 and
 90 % observed + share of the second half of each walk in the true goal's state
-− 3 x share in a wrong goal's state − min(false alarms per hour, 40) / 40 (an alarm an
-hour costs 0.025; 40 and more cost 1).
+− 3 x share in a wrong goal's state + share of the starts of wandering noticed (the state
+reaches 'irrational' before the wandering ends; data sets without wandering, THÖR, have no
+such term) − min(false alarms per hour, 20) / 20 (an alarm an hour costs 0.05; 20 and more
+cost 1). Before 18 Dec (third session) the objective had no wandering term and charged
+alarms min(fa, 40) / 40: it rewarded a model that rarely says 'irrational' at all (the
+default chosen with it noticed 8 % of the training worlds' test-seed wanders).
 
 The baselines get the same treatment (``--what baselines``): each family's parameters
 on a grid, scored with the same objective on the same legs, the best kept.
@@ -40,6 +44,7 @@ from _overrides import overrides
 
 from aislemind.estimation import PRESETS, Estimator
 from aislemind.evaluation import evaluate_legs, evaluate_suite, suite_legs, thor_setup
+from aislemind.evaluation._report import change_kinds
 
 SEARCH = {
     "concentration": [2.0, 4.0, 8.0],
@@ -67,15 +72,33 @@ BASELINE_GRID = {
 }
 
 
-def leg_scores(tab) -> dict[str, np.ndarray]:
-    """Per-leg arrays of what the objective needs."""
+def leg_scores(tab, legs) -> dict[str, np.ndarray]:
+    """Per-leg arrays of what the objective needs (``legs``: the legs ``tab`` scored, in its order)."""
     idx = [tab.fractions.index(f) for f in FR]
+    wander = [
+        [d for kind, d in zip(change_kinds(leg.truth), r.delays, strict=True) if kind == "wandering"]
+        for leg, r in zip(legs, tab.legs, strict=True)
+    ]
     acc = np.array([np.asarray(r.correct)[idx] for r in tab.legs])
     true_late = np.array([r.commitment_late.true_goal for r in tab.legs])
     wrong_late = np.array([r.commitment_late.wrong_goal for r in tab.legs])
     alarms = np.array([r.alarms for r in tab.legs], float)
     hours = np.array([r.rational_hours for r in tab.legs], float)
-    return {"acc": acc, "true_late": true_late, "wrong_late": wrong_late, "alarms": alarms, "hours": hours}
+    return {
+        "acc": acc,
+        "true_late": true_late,
+        "wrong_late": wrong_late,
+        "alarms": alarms,
+        "hours": hours,
+        "wander_n": np.array([len(w) for w in wander], float),
+        "wander_hit": np.array([np.isfinite(w).sum() for w in wander], float),
+    }
+
+
+def wander_share(s: dict[str, np.ndarray], rows=slice(None)) -> float:
+    """Share of the starts of wandering noticed; NaN where the legs have none."""
+    n = float(np.sum(s["wander_n"][rows]))
+    return float(np.sum(s["wander_hit"][rows]) / n) if n > 0 else float("nan")
 
 
 def objective(s: dict[str, np.ndarray], rows: np.ndarray | None = None) -> float:
@@ -85,7 +108,8 @@ def objective(s: dict[str, np.ndarray], rows: np.ndarray | None = None) -> float
     wrong_late = float(np.nanmean(s["wrong_late"][sel]))
     hours = float(np.sum(s["hours"][sel]))
     fa = float(np.sum(s["alarms"][sel]) / hours) if hours > 0 else 0.0
-    return acc + true_late - 3.0 * wrong_late - min(fa, 40.0) / 40.0
+    wander = wander_share(s, sel)
+    return acc + true_late - 3.0 * wrong_late + (0.0 if np.isnan(wander) else wander) - min(fa, 20.0) / 20.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
 
     def run(over: dict[str, float]) -> dict[str, dict[str, np.ndarray]]:
+        # a value the preset has already is no override: the same candidate, run once
+        over = {k: v for k, v in over.items() if v != getattr(PRESETS["default"], k)}
         key = json.dumps(over, sort_keys=True)
         if key in cache:
             return {k: {n: np.array(v) for n, v in d.items()} for k, d in cache[key].items()}
@@ -133,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         thor = evaluate_legs(fac, t_legs, graph_for(p.node_spacing), workers=args.workers)
         sim = evaluate_suite(fac, s_legs, node_spacing=p.node_spacing, workers=args.workers)
-        out = {"thor": leg_scores(thor), "sim": leg_scores(sim)}
+        out = {"thor": leg_scores(thor, t_legs), "sim": leg_scores(sim, s_legs)}
         cache[key] = {k: {n: v.tolist() for n, v in d.items()} for k, d in out.items()}
         cache_path.parent.mkdir(parents=True, exist_ok=True)
         cache_path.write_text(json.dumps(cache))
@@ -177,8 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         "Candidates: the `default` preset with the overrides listed. Objective: see the script's docstring.",
         "THÖR: 43 walks of exp-1; sim: the training worlds' train split.",
         "",
-        "| overrides | objective | THÖR top-1 @25/50/75/90 | THÖR true/wrong late | sim top-1 @25/50/75/90 | sim true/wrong late | sim false alarms/h |",
-        "|---|---:|---|---|---|---|---:|",
+        "| overrides | objective | THÖR top-1 @25/50/75/90 | THÖR true/wrong late | sim top-1 @25/50/75/90 | sim true/wrong late | sim false alarms/h | sim wanders noticed |",
+        "|---|---:|---|---|---|---|---:|---:|",
     ]
     seen = set()
     for over, res in rows:
@@ -192,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {key} | {score(res):.3f} | {' / '.join(f'{x:.2f}' for x in np.nanmean(th['acc'], axis=0))} | "
             f"{np.nanmean(th['true_late']):.2f} / {np.nanmean(th['wrong_late']):.2f} | "
             f"{' / '.join(f'{x:.2f}' for x in np.nanmean(sm['acc'], axis=0))} | "
-            f"{np.nanmean(sm['true_late']):.2f} / {np.nanmean(sm['wrong_late']):.2f} | {fa:.1f} |"
+            f"{np.nanmean(sm['true_late']):.2f} / {np.nanmean(sm['wrong_late']):.2f} | {fa:.1f} | {wander_share(sm):.2f} |"
         )
     lines += [
         "",
@@ -217,8 +243,9 @@ def score_current(args) -> int:
     p = PRESETS["default"].replace(**over)
     fac = functools.partial(Estimator, params=p)
     t_legs, graph_for, _, _ = thor_setup(args.thor)
-    thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(p.node_spacing), workers=args.workers))
-    sim = leg_scores(evaluate_suite(fac, suite_legs(split="train"), node_spacing=p.node_spacing, workers=args.workers))
+    s_legs = suite_legs(split="train")
+    thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(p.node_spacing), workers=args.workers), t_legs)
+    sim = leg_scores(evaluate_suite(fac, s_legs, node_spacing=p.node_spacing, workers=args.workers), s_legs)
     fa = float(np.sum(sim["alarms"]) / max(np.sum(sim["hours"]), 1e-9))
     name = "current default" + "".join(f", {k}={v}" for k, v in over.items())
     print(
@@ -226,7 +253,7 @@ def score_current(args) -> int:
         f"{' / '.join(f'{x:.2f}' for x in np.nanmean(thor['acc'], axis=0))} | "
         f"{np.nanmean(thor['true_late']):.2f} / {np.nanmean(thor['wrong_late']):.2f} | "
         f"{' / '.join(f'{x:.2f}' for x in np.nanmean(sim['acc'], axis=0))} | "
-        f"{np.nanmean(sim['true_late']):.2f} / {np.nanmean(sim['wrong_late']):.2f} | {fa:.1f} |"
+        f"{np.nanmean(sim['true_late']):.2f} / {np.nanmean(sim['wrong_late']):.2f} | {fa:.1f} | {wander_share(sim):.2f} |"
     )
     print(f"objective per data set: THÖR {objective(thor):.3f}, sim {objective(sim):.3f}")
     return 0
@@ -273,8 +300,8 @@ def select_baselines(args, argv) -> int:
             kw = {**fixed, **dict(zip(grid, values))}
             fac = functools.partial(getattr(_baselines, cls), **kw)
             t0 = time.perf_counter()
-            thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(1.0), workers=args.workers))
-            sim = leg_scores(evaluate_suite(fac, s_legs, node_spacing=1.0, workers=args.workers))
+            thor = leg_scores(evaluate_legs(fac, t_legs, graph_for(1.0), workers=args.workers), t_legs)
+            sim = leg_scores(evaluate_suite(fac, s_legs, node_spacing=1.0, workers=args.workers), s_legs)
             sc = 0.5 * (objective(thor) + objective(sim))
             print(f"{name} {kw}: {sc:.3f} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
             lines.append(

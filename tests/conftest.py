@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import os
+
 import numpy as np
 import pytest
 
@@ -9,6 +13,33 @@ from aislemind.maps import OccupancyGrid, rasterize
 from aislemind.twin import generate_warehouse
 
 RES = 0.1
+
+
+def _override_the_default() -> str | None:
+    """``AISLEMIND_TEST_DEFAULT='{"evidence_length": 0.5}'`` runs the tests with the default
+    preset changed so (``Params()`` and ``PRESETS['default']``; the other presets keep their
+    values): ``benchmarks/behaviour_gate.py`` puts a selection candidate through the hand-built
+    behaviour tests this way. Returns the overrides as given, for the summary line."""
+    raw = os.environ.get("AISLEMIND_TEST_DEFAULT")
+    if not raw:
+        return None
+    from aislemind.estimation import PRESETS, Params
+
+    over = json.loads(raw)
+    new = PRESETS["default"].replace(**over)
+    names = [f.name for f in dataclasses.fields(Params) if f.init and not f.kw_only]
+    defaults = list(Params.__init__.__defaults__ or ())
+    offset = len(names) - len(defaults)
+    for name in over:
+        defaults[names.index(name) - offset] = getattr(new, name)
+    Params.__init__.__defaults__ = tuple(defaults)
+    PRESETS["default"] = new
+    if Params() != new:
+        raise RuntimeError(f"AISLEMIND_TEST_DEFAULT={raw}: Params() did not take the overrides")
+    return raw
+
+
+DEFAULT_OVERRIDES = _override_the_default()
 
 
 def corridor_grid(length: float = 10.0, width: float = 2.0, res: float = RES) -> OccupancyGrid:
@@ -50,3 +81,5 @@ def pytest_terminal_summary(terminalreporter):
     note = embedded_note()
     if ran and note:
         terminalreporter.write_line(f"aislemind service tests: {note}")
+    if DEFAULT_OVERRIDES:
+        terminalreporter.write_line(f"aislemind: the default preset was overridden for this run: {DEFAULT_OVERRIDES}")
