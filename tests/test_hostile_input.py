@@ -1036,6 +1036,8 @@ class TestGraphReuse:
             ("not-json", "not a graph JSON file"),
             ("old-format", "not a graph written by 'aislemind graph -o'"),
             ("with-goals", "give --goals or --graph, not both"),
+            ("goal-twice", r"damaged graph file \(goal '\w+' twice\)"),
+            ("goal-node", r"damaged graph file \(goal '\w+' names node 99999, of \d+\)"),
         ],
     )
     def test_a_wrong_graph_file_is_one_line(self, tmp_path, setup, message):
@@ -1050,9 +1052,74 @@ class TestGraphReuse:
             g.write_text("{nope")
         elif setup == "old-format":
             g.write_text('{"nodes": [], "edges": []}')
+        elif setup in ("goal-twice", "goal-node"):
+            import json
+
+            doc = json.loads(g.read_text())
+            if setup == "goal-twice":  # its probability would be split over two columns
+                doc["goals"].append(doc["goals"][0])
+            else:
+                doc["goals"][0]["node"] = 99999
+            g.write_text(json.dumps(doc))
         else:
             args += ["--goals", "example"]
         assert_one_line_error(run(*args), message)
+
+
+class TestOutputsNeverOverwriteInputs:
+    """An output path that is one of the files the command reads (the map YAML, the image it
+    names, the goals, the parameters) is refused before any work, and the input is intact."""
+
+    @pytest.fixture
+    def files(self, tmp_path):
+        from aislemind.maps import load_map as load
+
+        fp = load("example")
+        pgm = tmp_path / "m.pgm"
+        rows, cols = fp.grid.shape
+        img = np.where(fp.grid.free[::-1], 254, 0).astype(np.uint8)
+        pgm.write_bytes(f"P5 {cols} {rows} 255\n".encode() + img.tobytes())
+        (tmp_path / "m.yaml").write_text(
+            f"image: m.pgm\nresolution: {fp.grid.resolution}\norigin: [{fp.grid.origin[0]}, {fp.grid.origin[1]}, 0.0]\n"
+            "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+        )
+        (tmp_path / "goals.yaml").write_text("goals:\n  - {id: a, x: 15.0, y: 16.5}\n  - {id: b, x: 28.0, y: 10.0}\n")
+        (tmp_path / "params.yaml").write_text("concentration: 2.0\n")
+        (tmp_path / "p.csv").write_text("t,x,y\n0,15.0,12.0\n0.5,15.0,12.5\n")
+        return tmp_path
+
+    @pytest.mark.parametrize(
+        ("command", "victim"),
+        [("graph", "m.yaml"), ("graph", "goals.yaml"), ("graph-png", "m.pgm"), ("estimate", "m.yaml"), ("estimate", "params.yaml"),
+         ("estimate", "goals.yaml")],
+    )
+    def test_refused_and_the_input_kept(self, files, command, victim):
+        before = (files / victim).read_bytes()
+        common = ["--map", files / "m.yaml", "--goals", files / "goals.yaml"]
+        if command == "graph":
+            args = ["graph", *common, "-o", files / victim]
+        elif command == "graph-png":
+            args = ["graph", *common, "-o", files / "g.json", "--png", files / victim]
+        else:
+            args = ["estimate", *common, "--params", files / "params.yaml", "--poses", files / "p.csv", "-o", files / victim]
+        assert_one_line_error(run(*args), rf"{victim}: the \w+ would overwrite the input")
+        assert (files / victim).read_bytes() == before
+
+
+def test_a_node_spacing_below_the_cell_size_is_refused_before_any_work():
+    """1e-9 m asked for 63 GB of waypoints (a MemoryError traceback); below the cell size the
+    edges, traced cell by cell, have nothing to space."""
+    from aislemind import ParameterError
+
+    grid = load_map("example").grid
+    with pytest.raises(ParameterError, match=r"node_spacing must be at least the map's cell size, 0\.05 m \(got 1e-09\)"):
+        build_graph(grid, [], node_spacing=1e-9)
+    assert_one_line_error(run("graph", "--map", "example", "-o", "/tmp/never.json", "--node-spacing", "1e-9"), "at least the map's cell size")
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "65536", "100000"])
+def test_a_keepalive_mqtt_cannot_carry_is_refused_before_any_work(value):
+    assert_one_line_error(run("serve", "--map", "lab", "--keepalive", value), r"--keepalive must be 1 to 65535 seconds")
 
 
 @pytest.mark.parametrize("command", ["graph", "estimate"])
@@ -1065,3 +1132,9 @@ def test_a_goal_the_map_refuses_names_its_goals_file(tmp_path, command):
     extra = ["-o", tmp_path / "g.json"] if command == "graph" else ["--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv"]
     r = run(command, "--map", "example", "--goals", goals, *extra)
     assert_one_line_error(r, re.escape(f"{goals}: goal 'a' at (500.000, 7.000) lies outside the map"))
+
+
+def test_plot_of_a_binary_file_is_one_line(tmp_path):
+    bad = tmp_path / "e.csv"
+    bad.write_bytes(b"t,state\n\xff\xfe\x00binary")
+    assert_one_line_error(run("plot", bad, "-o", tmp_path / "p.png"), r"e\.csv: not a text file \(byte \d+ is not UTF-8\)")

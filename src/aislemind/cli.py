@@ -112,6 +112,28 @@ PruneOpt = Annotated[str, typer.Option(help="Dead-end pruning: spurs, dead-ends 
 _PRUNE_MODES = ("spurs", "dead-ends", "none")
 
 
+def _input_files(map_source: str | None, *others: object) -> list[Path]:
+    """Every file a command reads that exists: the map, the image a ROS map YAML names, and
+    ``others`` (goals, parameters, poses, robots, ...), for :func:`prepare_output` to refuse an
+    output that would overwrite one of them."""
+    out: list[Path] = []
+    if map_source is not None and Path(map_source).is_file():
+        m = Path(map_source)
+        out.append(m)
+        if m.suffix.lower() in (".yaml", ".yml"):
+            try:
+                import yaml
+
+                doc = yaml.safe_load(m.read_text(encoding="utf-8", errors="replace"))
+                image = doc.get("image") if isinstance(doc, dict) else None
+                if isinstance(image, str) and image:
+                    out.append(m.parent / image)
+            except Exception:  # a map YAML that does not parse: load_map names what is wrong
+                pass
+    out += [Path(str(o)) for o in others if o is not None and Path(str(o)).is_file()]
+    return out
+
+
 def _check_prune(prune: str) -> None:
     from ._errors import ParameterError
 
@@ -168,11 +190,12 @@ def graph(
             check_number(name, v, lo=0, error=ParameterError)
         for name, v in (("--node-spacing", node_spacing), ("--resolution", resolution)):
             check_number(name, v, lo=0, lo_open=True, error=ParameterError)
-        prepare_output(output, robots, what="graph")
+        reads = _input_files(map, resolve_goals(goals, map), robots)
+        prepare_output(output, *reads, what="graph")
         if png is not None:
             from ._validation import prepare_picture
 
-            prepare_picture(png, robots, what="picture")
+            prepare_picture(png, *reads, what="picture")
         fp = load_map(map, resolution=resolution, max_cells=max_cells)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
@@ -253,7 +276,7 @@ def estimate(
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
             prm = prm.replace(node_spacing=node_spacing)
         _check_prune(prune)
-        prepare_output(output, poses, robots, bag, graph_file, what="estimates")
+        prepare_output(output, *_input_files(map, resolve_goals(goals, map) if map else None, params, poses, robots, bag, graph_file), what="estimates")
         track: RobotTrack | RobotStream | None
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
@@ -741,9 +764,13 @@ async def _broker_or_embedded(stack: Any, settings: Any, client_id: str | None, 
     return BrokerSettings(port=port, client_id=client_id, keepalive=keepalive)
 
 
-def _broker_settings(url: str, username, client_id, keepalive, ca_file, insecure):
+def _broker_settings(url: str | None, username, client_id, keepalive, ca_file, insecure):
+    """The broker to connect to, or None for the embedded one (its settings checked all the same)."""
     from .service import BrokerSettings
 
+    if url is None:
+        BrokerSettings(keepalive=keepalive)  # refuses a keepalive MQTT cannot carry
+        return None
     return BrokerSettings.from_url(
         url, username=username, client_id=client_id, keepalive=keepalive,
         ca_file=None if ca_file is None else str(ca_file), insecure=insecure,
@@ -829,7 +856,7 @@ def serve(
         # the floor as graph and estimate take it (specks and slivers dropped, obstacle specks cleared)
         floor = _walkable(fp.grid, goal_list, min_width, min_area, min_obstacle)
         engine = Engine(floor, goal_list, prm, cfg)
-        settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         http_settings = _http_settings(http, http_token, http_fps)
 
         async def main_(stop) -> None:
@@ -900,7 +927,7 @@ def publish(
         result = run_sim(sc, rng=None if seed is None else np.random.default_rng(seed))
         plan = plan_messages(result, site=site, worker_id=worker_id, manufacturer=manufacturer, map_id=map_id,
                              start_us=start_time(start))
-        settings = None if broker is None else _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
 
         async def main_(stop) -> None:
             import asyncio

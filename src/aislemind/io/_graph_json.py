@@ -143,9 +143,15 @@ def graph_goals(doc: dict[str, Any], where: str = "graph") -> tuple[Goal, ...]:
         A damaged document (a goal without its fields).
     """
     try:
-        return tuple(Goal(g["id"], g["x"], g["y"], g["added_at"], g["removed_at"]) for g in doc["goals"])
+        goals = tuple(Goal(g["id"], g["x"], g["y"], g["added_at"], g["removed_at"]) for g in doc["goals"])
     except (KeyError, TypeError) as exc:
         raise InputError(f"{where}: damaged graph file ({type(exc).__name__}: {str(exc)[:80]})") from None
+    seen: set[str] = set()
+    for g in goals:
+        if g.id in seen:  # two columns of one goal would split its probability
+            raise InputError(f"{where}: damaged graph file (goal {g.id!r} twice)")
+        seen.add(g.id)
+    return goals
 
 
 def graph_from_json(doc: Any, grid: Any, where: str = "graph") -> VoronoiGraph:
@@ -194,6 +200,12 @@ def graph_from_json(doc: Any, grid: Any, where: str = "graph") -> VoronoiGraph:
         raise InputError(f"{where}: damaged graph file ({type(exc).__name__}: {str(exc)[:80]})") from None
     if len(node_xy) != len(ids) or len(graph.edge_length) != len(edges) or len(graph.goal_nodes) != len(goals):
         raise InputError(f"{where}: damaged graph file (array lengths disagree)")
+    if len(set(ids)) != len(ids):
+        raise InputError(f"{where}: damaged graph file (a node id twice)")
+    bad = (graph.goal_nodes < 0) | (graph.goal_nodes >= len(ids))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{where}: damaged graph file (goal {goals[k].id!r} names node {int(graph.goal_nodes[k])}, of {len(ids)})")
     return graph
 
 

@@ -65,6 +65,11 @@ class BrokerSettings:
     ca_file: str | None = None
     insecure: bool = False
 
+    def __post_init__(self) -> None:
+        # MQTT carries the keepalive in 16 bits: 65535 s (about 18 h) at most
+        if isinstance(self.keepalive, bool) or not isinstance(self.keepalive, int) or not 1 <= self.keepalive <= 65535:
+            raise ParameterError(f"--keepalive must be 1 to 65535 seconds (got {self.keepalive})")
+
     @classmethod
     def from_url(cls, url: str, **kw) -> BrokerSettings:
         """``mqtt://HOST[:PORT]`` or ``mqtts://HOST[:PORT]``; the password is read from the environment."""
@@ -76,8 +81,6 @@ class BrokerSettings:
             port = parts.port or (8883 if tls else 1883)
         except ValueError:
             raise ParameterError(f"--broker: bad port in {url!r}") from None
-        if kw.get("keepalive", 30) < 1:
-            raise ParameterError(f"--keepalive must be at least 1 second (got {kw['keepalive']})")
         if kw.get("username") and kw.get("password") is None:
             kw["password"] = os.environ.get(PASSWORD_ENV)
         return cls(host=parts.hostname, port=port, tls=tls, **kw)

@@ -104,9 +104,11 @@ def read_estimates_csv(path: str | Path) -> EstimateSeries:
     if path.suffix.lower() in (".jsonl", ".json", ".ndjson"):
         return _read_estimates_jsonl(path)
     try:
-        rows = list(csv.reader(path.read_text().splitlines()))
+        rows = list(csv.reader(path.read_text(encoding="utf-8").splitlines()))
     except OSError as exc:
         raise InputError(f"{path}: cannot read estimates file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
     if not rows:
         raise InputError(f"{path}: the estimates file is empty")
     head = [h.strip() for h in rows[0]]
@@ -151,7 +153,7 @@ def _read_estimates_jsonl(path: Path) -> EstimateSeries:
     import json
 
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read estimates file ({getattr(exc, 'strerror', None) or exc})") from None
     recs = []
@@ -190,9 +192,11 @@ def read_truth_csv(path: str | Path) -> tuple[NDArray[np.float64], tuple[str, ..
     """Read a truth CSV (``t,truth``, as written by ``aislemind simulate``): times (s) and labels."""
     path = Path(path)
     try:
-        rows = list(csv.reader(path.read_text().splitlines()))
+        rows = list(csv.reader(path.read_text(encoding="utf-8").splitlines()))
     except OSError as exc:
         raise InputError(f"{path}: cannot read truth file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from None
     if not rows or [h.strip() for h in rows[0]][:2] != ["t", "truth"]:
         raise InputError(f"{path}: a truth CSV needs the header t,truth")
     t, lab = [], []
