@@ -1138,3 +1138,17 @@ def test_plot_of_a_binary_file_is_one_line(tmp_path):
     bad = tmp_path / "e.csv"
     bad.write_bytes(b"t,state\n\xff\xfe\x00binary")
     assert_one_line_error(run("plot", bad, "-o", tmp_path / "p.png"), r"e\.csv: not a text file \(byte \d+ is not UTF-8\)")
+
+
+def test_robots_on_another_clock_are_warned_about(tmp_path):
+    """A robots file in Unix time beside poses from 0 s gave the estimate without robots, unsaid."""
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n" + "".join(f"{0.2 * k:.1f},15.0,{12.0 + 0.2 * k:.2f}\n" for k in range(20)))
+    r = tmp_path / "r.jsonl"
+    r.write_text('{"t": 1700000000.0, "robots": [[15.0, 16.0]]}\n')
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "r.jsonl: 20 of 20 poses come before its first frame (t = 1.7e+09 s): estimated without robots" in proc.stderr
+    r.write_text('{"t": 0.0, "robots": [[15.0, 16.0]]}\n')
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "before its first frame" not in proc.stderr

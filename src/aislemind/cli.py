@@ -318,16 +318,24 @@ def estimate(
                 floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area, min_obstacle)  # as graph builds it
                 g = build_graph(floor, goal_list, node_spacing=prm.node_spacing, prune_mode=prune, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         per_person = bag is not None and data.people
+        # the robots' first frame (a file that starts later than the poses, another clock: warned)
+        robots_from = None
+        if isinstance(track, RobotStream):
+            robots_from = track.next_time
+        elif track is not None and len(track):
+            robots_from = float(track.times[0])
         for name, pose_data in sets.items():
             dest = output.with_name(f"{output.stem}-{_file_safe(name)}{output.suffix}") if per_person else output
             est = Estimator(g, prm)
             frame = -2
             quiet = 0  # poses taken that did not trigger an update
+            early = 0  # poses before the robots' first frame (estimated without robots)
             with EstimateWriter(dest, [gl.id for gl in g.goals]) as writer:
                 for t, x, y, th in _progress(pose_data.rows(), len(pose_data), "estimating"):
                     rob = None
                     if track is not None:
                         k = track.frame_index(t) if np.isfinite(t) else frame
+                        early += k < 0
                         if k != frame:
                             frame, rob = k, track.at(t)
                     before = est.report.total
@@ -337,6 +345,15 @@ def estimate(
                     elif est.report.total == before:
                         quiet += 1
             est.report.source = name
+            if early and track is not None:
+                first = robots_from
+                when = f"its first frame (t = {first:g} s)" if first is not None else "any frame (it has none)"
+                source = robots.name if robots is not None else f"{bag.name if bag else ''} robots"
+                err.print(
+                    f"aislemind: warning: {source}: {early} of {len(pose_data)} poses come before {when}: "
+                    "estimated without robots (do the two files share a clock?)",
+                    markup=False,
+                )
             for rep in (*reports, est.report):
                 if rep:
                     err.print(f"aislemind: warning: {rep.summary()}", markup=False)
