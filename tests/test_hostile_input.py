@@ -1152,3 +1152,15 @@ def test_robots_on_another_clock_are_warned_about(tmp_path):
     r.write_text('{"t": 0.0, "robots": [[15.0, 16.0]]}\n')
     proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
     assert proc.returncode == 0 and "before its first frame" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "key"),
+    [("goals:\n  - {id: a, x: 15.0, y: 16.5}\ngoals:\n  - {id: b, x: 28.0, y: 10.0}\n", 3, "goals"),
+     ("goals:\n  - {id: a, x: 15.0, x: 16.0, y: 16.5}\n", 2, "x")],
+)
+def test_a_key_given_twice_in_yaml_is_refused(tmp_path, text, line, key):
+    """YAML keeps the last of two equal keys silently: a second goals list replaced the first."""
+    g = tmp_path / "g.yaml"
+    g.write_text(text)
+    assert_one_line_error(run("graph", "--map", "example", "--goals", g, "-o", tmp_path / "x.json"), rf"g\.yaml: line {line}: key '{key}' given twice")

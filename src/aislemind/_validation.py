@@ -158,6 +158,19 @@ def load_yaml_text(text: str, where: str, error: type[AislemindError]) -> Any:
         loader.dispose()
 
 
+def _no_key_twice(node: yaml.MappingNode, where: str, error: type[AislemindError]) -> None:
+    """Refuse a mapping that gives a key twice (YAML keeps the last silently: a second
+    ``goals:`` list would replace the first)."""
+    seen: set[tuple[str, str]] = set()
+    for k, _ in node.value:
+        if not isinstance(k, yaml.ScalarNode) or k.tag == "tag:yaml.org,2002:merge":
+            continue
+        key = (k.tag, str(k.value))
+        if key in seen:
+            raise error(f"{where}: line {k.start_mark.line + 1}: key {cut(k.value)} given twice")
+        seen.add(key)
+
+
 def _check_expansion(root: yaml.Node, where: str, error: type[AislemindError]) -> None:
     """Refuse documents that expand (aliases counted at every use) beyond the limits."""
     memo: dict[int, tuple[int, int]] = {}  # node -> (expanded size, height)
@@ -176,6 +189,7 @@ def _check_expansion(root: yaml.Node, where: str, error: type[AislemindError]) -
                 children: list[yaml.Node] = list(node.value)
             elif isinstance(node, yaml.MappingNode):
                 children = [n for pair in node.value for n in pair]
+                _no_key_twice(node, where, error)
             else:
                 children = []
             active.add(key)
