@@ -223,7 +223,7 @@ class TestHugeCoordinates:
         r = run("estimate", "--map", "example", "--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv")
         assert r.returncode == 0, r.stderr
         assert "Traceback" not in r.stderr
-        assert "2 pose outside the map" in r.stderr
+        assert "pose outside the map: 2" in r.stderr
 
     @pytest.mark.parametrize(("x", "y"), [(1e308, 3.5), (3.5, -1e308), (10**400, 3.5), (1.5, 1e300)])
     def test_estimator_update_counts_them(self, example_graph, x, y):

@@ -362,9 +362,11 @@ def estimate(
             skipped = len(pose_data) - writer.count - quiet
             ms = est.params.min_step
             trigger = "same cell, no turn" if ms is None else f"moved under {ms:g} m, no turn"
+            unread = pose_report.total if poses is not None else 0  # rows the reader already dropped
+            not_read = f", {unread} row{'s' if unread != 1 else ''} of the file not read" if unread else ""
             out.print(
                 f"estimate: {who}{len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
-                f"({trigger}), {skipped} skipped or re-referenced (see the warnings) -> {dest}",
+                f"({trigger}), {skipped} skipped or re-referenced{not_read} (see the warnings) -> {dest}",
                 markup=False,
             )
 

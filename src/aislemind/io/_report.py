@@ -39,12 +39,13 @@ class SkipReport:
         return self.total > 0
 
     def summary(self) -> str:
-        """One line: ``poses.csv: skipped 3 rows (2 NaN value at lines 4, 9; 1 ...)``."""
+        """One line: ``poses.csv: 3 records skipped or repaired (pose with a NaN or infinite value: 2
+        at lines 4, 9; ...)``: each reason with its count (the reasons are singular phrases)."""
         if not self:
             return f"{self.source}: no problems"
         parts = []
         for reason, n in self.counts.most_common():
             ex = self.examples.get(reason)
             where = f" at line{'s' if len(ex) > 1 else ''} {', '.join(map(str, ex))}{', ...' if n > len(ex) else ''}" if ex else ""
-            parts.append(f"{n} {reason}{where}")
+            parts.append(f"{reason}: {n}{where}")
         return f"{self.source}: {self.total} record{'s' if self.total > 1 else ''} skipped or repaired ({'; '.join(parts)})"
