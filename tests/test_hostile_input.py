@@ -1164,3 +1164,28 @@ def test_a_key_given_twice_in_yaml_is_refused(tmp_path, text, line, key):
     g = tmp_path / "g.yaml"
     g.write_text(text)
     assert_one_line_error(run("graph", "--map", "example", "--goals", g, "-o", tmp_path / "x.json"), rf"g\.yaml: line {line}: key '{key}' given twice")
+
+
+def test_options_a_graph_file_cannot_honour_are_refused(tmp_path):
+    g = tmp_path / "g.json"
+    assert run("graph", "--map", "example", "-o", g).returncode == 0
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n0,1.5,1.5\n")
+    base = ["estimate", "--map", "example", "--graph", g, "--poses", p, "-o", tmp_path / "e.csv"]
+    for extra in (["--prune", "none"], ["--goal-tolerance", "2"]):
+        assert_one_line_error(run(*base, *extra), "--graph holds its nodes and goals as built")
+
+
+def test_a_preset_named_twice_differently_is_refused(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("preset: paper\n")
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n0,1.5,1.5\n")
+    base = ["estimate", "--map", "example", "--poses", p, "--params", f, "-o", tmp_path / "e.csv"]
+    assert_one_line_error(run(*base, "--preset", "geodesic"), r"p\.yaml: preset: paper there and --preset geodesic here: give one")
+    assert run(*base, "--preset", "paper").returncode == 0  # the same preset twice
+    assert run(*base).returncode == 0  # the file's preset over the default
+
+
+def test_replay_refuses_an_output_it_would_not_write_as_named(tmp_path):
+    assert_one_line_error(run("replay", tmp_path / "r.mcap", "-o", tmp_path / "out.csv"), r"out\.csv: replay writes JSON Lines")

@@ -266,11 +266,15 @@ def estimate(
 
         base = Params.preset(preset)
         prm = Params.from_yaml(params, base) if params is not None else base
+        if preset != "default" and prm.name != base.name:
+            raise ParameterError(f"{params}: preset: {prm.name} there and --preset {preset} here: give one")
         from ._validation import check_number, prepare_output
 
         check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         check_number("--goal-tolerance", goal_tolerance, lo=0, error=ParameterError)
         check_number("--node-spacing", node_spacing, lo=0, lo_open=True, error=ParameterError)
+        if graph_file is not None and (prune != "spurs" or goal_tolerance != 0.5):
+            raise ParameterError("--graph holds its nodes and goals as built: give --prune / --goal-tolerance or --graph, not both")
         if node_spacing is not None:
             if graph_file is not None:
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
@@ -1064,6 +1068,8 @@ def replay(
         from .service import compare_intentions, open_recording, recording_size
         from .service import replay as run_replay
 
+        if output is not None and output.suffix.lower() not in (".jsonl", ".json", ".ndjson"):
+            raise ParameterError(f"{output}: replay writes JSON Lines: name the file .jsonl (or .json, .ndjson)")
         rec = open_recording(recording)
         if output is not None:
             prepare_output(output, *rec.paths, what="intentions")
@@ -1071,7 +1077,6 @@ def replay(
         total = recording_size(rec.paths)
         bridges = []
         if foxglove is not None:
-            from ._errors import ParameterError
             from .service import FoxgloveBridge, parse_host_port
 
             if not (np.isfinite(speed) and speed >= 0):
