@@ -1187,5 +1187,3 @@ def test_a_preset_named_twice_differently_is_refused(tmp_path):
     assert run(*base).returncode == 0  # the file's preset over the default
 
 
-def test_replay_refuses_an_output_it_would_not_write_as_named(tmp_path):
-    assert_one_line_error(run("replay", tmp_path / "r.mcap", "-o", tmp_path / "out.csv"), r"out\.csv: replay writes JSON Lines")

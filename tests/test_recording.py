@@ -274,6 +274,9 @@ def test_recording_settings_and_max_bytes_checked(lab1, tmp_path):
         Recorder(tmp_path / "x.mcap", eng, max_bytes=1000)
     with pytest.raises(ParameterError, match="keep"):
         Recorder(tmp_path / "x.mcap", eng, keep=0)
+    for folder in (tmp_path, f"{tmp_path / 'new'}/"):  # not 'new-0001.mcap' beside the folder
+        with pytest.raises(ParameterError, match=r"is a folder \(give a file name in it, such as .*shift\.mcap\)"):
+            Recorder(folder, eng)
     with Recorder(tmp_path / "s.mcap", eng):
         pass
     r = open_recording(tmp_path / "s.mcap")
@@ -335,7 +338,11 @@ def test_recording_unwritable_paths_one_line(lab1, tmp_path):
         Recorder(tmp_path / "afile" / "x.mcap", eng)
     rec = _write_small_recording(lab1, tmp_path / "ok.mcap")
     (tmp_path / "adir").mkdir()
-    for out, text in ((tmp_path / "adir", "is a directory"), (rec.files[0], "would overwrite the input")):
+    for out, text in (
+        (tmp_path / "adir", "is a directory"),
+        (rec.files[0], "would overwrite the input"),
+        (tmp_path / "out.csv", "out.csv: replay writes JSON Lines"),  # it wrote JSON Lines into a .csv
+    ):
         r = subprocess.run([str(EXE), "replay", str(rec.files[0]), "-o", str(out)], capture_output=True, text=True, timeout=60)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr

@@ -1068,11 +1068,11 @@ def replay(
         from .service import compare_intentions, open_recording, recording_size
         from .service import replay as run_replay
 
-        if output is not None and output.suffix.lower() not in (".jsonl", ".json", ".ndjson"):
-            raise ParameterError(f"{output}: replay writes JSON Lines: name the file .jsonl (or .json, .ndjson)")
         rec = open_recording(recording)
         if output is not None:
             prepare_output(output, *rec.paths, what="intentions")
+            if output.suffix.lower() not in (".jsonl", ".json", ".ndjson"):
+                raise ParameterError(f"{output}: replay writes JSON Lines: name the file .jsonl (or .json, .ndjson)")
         prm = Params.from_yaml(params, rec.params()) if params is not None else None
         total = recording_size(rec.paths)
         bridges = []

@@ -260,6 +260,8 @@ class Recorder:
             raise ParameterError(f"--record-max-bytes must be at least {MIN_MAX_BYTES} (got {max_bytes})")
         if keep is not None and keep < 1:
             raise ParameterError(f"--record-keep must be at least 1 (got {keep})")
+        if Path(path).is_dir() or str(path).endswith(("/", "\\")):
+            raise ParameterError(f"--record {path}: is a folder (give a file name in it, such as {Path(path) / 'shift.mcap'})")
         self.path = Path(path)
         self.engine = engine
         self.max_bytes = int(max_bytes)
