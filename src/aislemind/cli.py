@@ -121,15 +121,15 @@ def _input_files(map_source: str | None, *others: object) -> list[Path]:
         m = Path(map_source)
         out.append(m)
         if m.suffix.lower() in (".yaml", ".yml"):
-            try:
-                import yaml
+            from ._validation import read_yaml
 
-                doc = yaml.safe_load(m.read_text(encoding="utf-8", errors="replace"))
-                image = doc.get("image") if isinstance(doc, dict) else None
-                if isinstance(image, str) and image:
-                    out.append(m.parent / image)
-            except Exception:  # a map YAML that does not parse: load_map names what is wrong
-                pass
+            try:  # with read_yaml's limits: a hostile file is refused by load_map, not expanded here
+                doc = read_yaml(m, AislemindError)
+            except AislemindError:  # a map YAML that does not parse: load_map names what is wrong
+                doc = None
+            image = doc.get("image") if isinstance(doc, dict) else None
+            if isinstance(image, str) and image:
+                out.append(m.parent / image)
     out += [Path(str(o)) for o in others if o is not None and Path(str(o)).is_file()]
     return out
 
