@@ -1106,20 +1106,37 @@ class TestOutputsNeverOverwriteInputs:
         assert (files / victim).read_bytes() == before
 
 
-def test_a_node_spacing_below_the_cell_size_is_refused_before_any_work():
-    """1e-9 m asked for 63 GB of waypoints (a MemoryError traceback); below the cell size the
-    edges, traced cell by cell, have nothing to space."""
-    from aislemind import ParameterError
-
+def test_a_node_spacing_below_the_cell_size_counts_as_the_cell_size():
+    """1e-9 m asked for 63 GB of waypoints (a MemoryError traceback); the edges, traced cell by
+    cell, have nothing finer to space. And the default's 1 m on a map coarser than that works."""
     grid = load_map("example").grid
-    with pytest.raises(ParameterError, match=r"node_spacing must be at least the map's cell size, 0\.05 m \(got 1e-09\)"):
-        build_graph(grid, [], node_spacing=1e-9)
-    assert_one_line_error(run("graph", "--map", "example", "-o", "/tmp/never.json", "--node-spacing", "1e-9"), "at least the map's cell size")
+    tiny = build_graph(grid, [], node_spacing=1e-9)
+    cell = build_graph(grid, [], node_spacing=grid.resolution)
+    assert tiny.n_nodes == cell.n_nodes and np.array_equal(tiny.node_xy, cell.node_xy)
+    coarse = load_map("example", resolution=1.5).grid
+    assert build_graph(coarse, [], node_spacing=1.0).n_nodes == build_graph(coarse, [], node_spacing=1.5).n_nodes
 
 
+@pytest.mark.parametrize("command", ["serve", "publish"])
 @pytest.mark.parametrize("value", ["0", "-1", "65536", "100000"])
-def test_a_keepalive_mqtt_cannot_carry_is_refused_before_any_work(value):
-    assert_one_line_error(run("serve", "--map", "lab", "--keepalive", value), r"--keepalive must be 1 to 65535 seconds")
+def test_a_keepalive_mqtt_cannot_carry_is_refused_before_any_work(command, value, tmp_path):
+    # before the map (serve) or the scenario (publish) is read: a missing one is not what is said
+    where = ["--map", tmp_path / "missing.yaml"] if command == "serve" else [tmp_path / "missing.yaml"]
+    assert_one_line_error(run(command, *where, "--keepalive", value), r"--keepalive must be 1 to 65535 seconds")
+
+
+@pytest.mark.parametrize("folder", ["recs/", "."])
+def test_serve_refuses_a_folder_to_record_to_before_any_work(folder, tmp_path):
+    """Typer's Path drops a trailing slash: 'recs/' was recorded as recs-0001.mcap beside it."""
+    proc = run("serve", "--map", tmp_path / "missing.yaml", "--record", folder, cwd=tmp_path)
+    assert_one_line_error(proc, r"--record .*: is a folder \(give a file name in it, such as .*shift\.mcap\)")
+    assert not list(tmp_path.glob("*.mcap"))
+
+
+def test_replay_refuses_an_output_it_would_not_write_as_named_and_makes_no_folder(tmp_path):
+    out = tmp_path / "newdir" / "out.csv"
+    assert_one_line_error(run("replay", tmp_path / "r.mcap", "-o", out), r"out\.csv: replay writes JSON Lines")
+    assert not out.parent.exists()
 
 
 @pytest.mark.parametrize("command", ["graph", "estimate"])
@@ -1152,12 +1169,16 @@ def test_robots_on_another_clock_are_warned_about(tmp_path):
     r.write_text('{"t": 0.0, "robots": [[15.0, 16.0]]}\n')
     proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
     assert proc.returncode == 0 and "before its first frame" not in proc.stderr
+    r.write_text('{"t": 0.6, "robots": [[15.0, 16.0]]}\n')  # a moment after the first pose: normal
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "before its first frame" not in proc.stderr
 
 
 @pytest.mark.parametrize(
     ("text", "line", "key"),
     [("goals:\n  - {id: a, x: 15.0, y: 16.5}\ngoals:\n  - {id: b, x: 28.0, y: 10.0}\n", 3, "goals"),
-     ("goals:\n  - {id: a, x: 15.0, x: 16.0, y: 16.5}\n", 2, "x")],
+     ("goals:\n  - {id: a, x: 15.0, x: 16.0, y: 16.5}\n", 2, "x"),
+     ("base: &b {x: 15.0}\nmore: &m {y: 16.5}\ngoals:\n  - {id: a, <<: *b, <<: *m}\n", 4, "<<")],
 )
 def test_a_key_given_twice_in_yaml_is_refused(tmp_path, text, line, key):
     """YAML keeps the last of two equal keys silently: a second goals list replaced the first."""

@@ -340,7 +340,7 @@ def test_recording_unwritable_paths_one_line(lab1, tmp_path):
     (tmp_path / "adir").mkdir()
     for out, text in (
         (tmp_path / "adir", "is a directory"),
-        (rec.files[0], "would overwrite the input"),
+        (rec.files[0], "replay writes JSON Lines"),  # not overwritten: no recording is named .jsonl
         (tmp_path / "out.csv", "out.csv: replay writes JSON Lines"),  # it wrote JSON Lines into a .csv
     ):
         r = subprocess.run([str(EXE), "replay", str(rec.files[0]), "-o", str(out)], capture_output=True, text=True, timeout=60)

@@ -163,9 +163,9 @@ def _no_key_twice(node: yaml.MappingNode, where: str, error: type[AislemindError
     ``goals:`` list would replace the first)."""
     seen: set[tuple[str, str]] = set()
     for k, _ in node.value:
-        if not isinstance(k, yaml.ScalarNode) or k.tag == "tag:yaml.org,2002:merge":
+        if not isinstance(k, yaml.ScalarNode):
             continue
-        key = (k.tag, str(k.value))
+        key = (k.tag, str(k.value))  # a second merge key '<<' too: PyYAML keeps only the last
         if key in seen:
             raise error(f"{where}: line {k.start_mark.line + 1}: key {cut(k.value)} given twice")
         seen.add(key)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import sys
 import warnings
 from collections.abc import Iterator
@@ -280,7 +281,7 @@ def estimate(
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
             prm = prm.replace(node_spacing=node_spacing)
         _check_prune(prune)
-        prepare_output(output, *_input_files(map, resolve_goals(goals, map) if map else None, params, poses, robots, bag, graph_file), what="estimates")
+        prepare_output(output, *_input_files(map, resolve_goals(goals, map or ""), params, poses, robots, bag, graph_file), what="estimates")
         track: RobotTrack | RobotStream | None
         sets, reports, track, grid = {}, [], None, None
         if bag is not None:
@@ -349,13 +350,16 @@ def estimate(
                     elif est.report.total == before:
                         quiet += 1
             est.report.source = name
-            if early and track is not None:
-                first = robots_from
-                when = f"its first frame (t = {first:g} s)" if first is not None else "any frame (it has none)"
-                source = robots.name if robots is not None else f"{bag.name if bag else ''} robots"
+            # a robots file that starts a moment after the poses is normal; one that starts more
+            # than a second after them (or has no frame) leaves those poses without robots
+            late = robots_from is None or (len(pose_data) and robots_from > float(np.nanmin(pose_data.t)) + 1.0)
+            if early and track is not None and late:
+                when = f"its first frame (t = {robots_from:g} s)" if robots_from is not None else "any frame (it has none)"
+                source = robots.name if robots is not None else "the robots topic"
+                clock = " (do the two files share a clock?)" if robots is not None else ""
                 err.print(
                     f"aislemind: warning: {source}: {early} of {len(pose_data)} poses come before {when}: "
-                    "estimated without robots (do the two files share a clock?)",
+                    f"estimated without robots{clock}",
                     markup=False,
                 )
             for rep in (*reports, est.report):
@@ -524,8 +528,6 @@ def evaluate(
     seeds (``--split``); THÖR real walks.
     """
     with _user_errors():
-        import os
-
         from ._errors import InputError, ParameterError
         from .evaluation import (
             evaluate_methods,
@@ -848,7 +850,7 @@ def serve(
     min_area: MinAreaOpt = 1.0,
     min_obstacle: MinObstacleOpt = 0.01,
     quiet: Annotated[bool, typer.Option(help="No log lines on stderr.")] = False,
-    record: Annotated[Path | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
+    record: Annotated[str | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
     record_max_bytes: Annotated[int, typer.Option(help="Start the next recording file before one passes this size, bytes.")] = 256 * 1024 * 1024,
     record_keep: Annotated[int | None, typer.Option(help="Keep only the newest N recording files (default: all).")] = None,
     foxglove: Annotated[str | None, typer.Option(help="Serve a live Foxglove WebSocket on HOST:PORT (alone: 127.0.0.1:8765): map, graph, robots, workers, intentions.")] = None,
@@ -873,14 +875,17 @@ def serve(
         )
         base = Params.preset(preset)
         prm = Params.from_yaml(params, base) if params is not None else base
+        # the connection settings and the recording's name before the floor and its graph are built
+        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
+        http_settings = _http_settings(http, http_token, http_fps)
+        if record is not None and (record.endswith(("/", os.sep)) or Path(record).is_dir()):
+            raise ParameterError(f"--record {record}: is a folder (give a file name in it, such as {Path(record) / 'shift.mcap'})")
         fp = load_map(map, resolution=resolution)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         # the floor as graph and estimate take it (specks and slivers dropped, obstacle specks cleared)
         floor = _walkable(fp.grid, goal_list, min_width, min_area, min_obstacle)
         engine = Engine(floor, goal_list, prm, cfg)
-        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
-        http_settings = _http_settings(http, http_token, http_fps)
 
         async def main_(stop) -> None:
             import asyncio
@@ -946,11 +951,11 @@ def publish(
             raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
         if not worker_id or any(ch in worker_id for ch in "/+#"):
             raise ParameterError(f"--worker-id must be one topic level without / + # (got {worker_id!r})")
+        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         sc = load_scenario(scenario)
         result = run_sim(sc, rng=None if seed is None else np.random.default_rng(seed))
         plan = plan_messages(result, site=site, worker_id=worker_id, manufacturer=manufacturer, map_id=map_id,
                              start_us=start_time(start))
-        settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
 
         async def main_(stop) -> None:
             import asyncio
@@ -1068,11 +1073,11 @@ def replay(
         from .service import compare_intentions, open_recording, recording_size
         from .service import replay as run_replay
 
+        if output is not None and not output.is_dir() and output.suffix.lower() not in (".jsonl", ".json", ".ndjson"):
+            raise ParameterError(f"{output}: replay writes JSON Lines: name the file .jsonl (or .json, .ndjson)")
         rec = open_recording(recording)
         if output is not None:
             prepare_output(output, *rec.paths, what="intentions")
-            if output.suffix.lower() not in (".jsonl", ".json", ".ndjson"):
-                raise ParameterError(f"{output}: replay writes JSON Lines: name the file .jsonl (or .json, .ndjson)")
         prm = Params.from_yaml(params, rec.params()) if params is not None else None
         total = recording_size(rec.paths)
         bridges = []

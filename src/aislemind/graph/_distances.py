@@ -274,7 +274,7 @@ class PathDistances:
             return own
         if own is not None and walk is not own:
             given = np.asarray(walk, dtype=float)
-            if given.shape != own.shape or not np.array_equal(given, own):
+            if given.shape != own.shape or not np.array_equal(given, own, equal_nan=True):
                 raise ParameterError("walking_detour: walk differs from the walk= these PathDistances were built with")
             return own
         given = np.asarray(walk, dtype=float)

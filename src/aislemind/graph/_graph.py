@@ -171,8 +171,9 @@ def build_graph(
         'spurs' (default) removes short branches that run into corners; 'dead-ends'
         removes every dead-end branch as the paper does; 'none' keeps the raw GVD.
     node_spacing : float, optional
-        Insert waypoint nodes along edges so that no edge is longer than this, metres; at
-        least the map's cell size (the Voronoi edges are traced cell by cell).
+        Insert waypoint nodes along edges so that no edge is longer than this, metres; a
+        value below the map's cell size counts as the cell size (the Voronoi edges are
+        traced cell by cell).
     goal_tolerance : float
         A goal inside an obstacle is moved to the nearest free cell when that is at
         most this far, metres (with a warning); farther is an error.
@@ -184,11 +185,10 @@ def build_graph(
     """
     if node_spacing is not None and not (np.isfinite(node_spacing) and node_spacing > 0):
         raise ParameterError(f"node_spacing must be a positive number of metres (got {node_spacing})")
-    if node_spacing is not None and node_spacing < grid.resolution:
-        raise ParameterError(
-            f"node_spacing must be at least the map's cell size, {grid.resolution:g} m (got {node_spacing:g}): "
-            "the edges are traced cell by cell"
-        )
+    if node_spacing is not None:
+        # the edges are traced cell by cell: a finer spacing has nothing to space (and 1e-9 m
+        # asked for 63 GB of waypoints); the default's 1 m on a map coarser than that is one a cell
+        node_spacing = max(float(node_spacing), grid.resolution)
     if prune_mode not in ("spurs", "dead-ends", "none"):
         raise ParameterError(f"prune_mode must be 'spurs', 'dead-ends' or 'none' (got {prune_mode!r})")
     skel = gvd_mask(grid.free)
