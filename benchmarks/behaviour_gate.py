@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from select_default import objective, wander_share
+from select_default import objective, wander_share, write_report
 
 TESTS = ("tests/test_estimator_behaviour.py", "tests/test_walking_detour.py", "tests/test_estimator_properties.py")
 
@@ -92,10 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             chosen = key
             break
     lines += ["", f"**Best candidate that passes:** {chosen if chosen is not None else 'none of those tried'}.", ""]
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(args.output, lines)
     return 0
 
 

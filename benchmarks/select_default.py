@@ -112,6 +112,14 @@ def objective(s: dict[str, np.ndarray], rows: np.ndarray | None = None) -> float
     return acc + true_late - 3.0 * wrong_late + (0.0 if np.isnan(wander) else wander) - min(fa, 20.0) / 20.0
 
 
+def write_report(path: str | Path, lines: list[str]) -> None:
+    """Write a markdown report (its folder made if missing) and print it."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--thor", required=True)
@@ -229,10 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         f"true-goal share late {np.nanmean(cv_true):.2f}, wrong-goal share late {np.nanmean(cv_wrong):.2f}.",
         "",
     ]
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(args.output, lines)
     return 0
 
 
@@ -312,10 +317,7 @@ def select_baselines(args, argv) -> int:
                 best = (sc, kw)
         chosen.append(f"- {name}: {best[1]} (objective {best[0]:.3f})")
     lines += ["", "**Chosen:**", "", *chosen, ""]
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(args.output, lines)
     return 0
 
 
