@@ -1,0 +1,159 @@
+"""Hostile input at the command line, second part (a new user's trial of 18 Dec): outputs that
+would overwrite an input, options that cannot be honoured, files on another clock, YAML keys
+given twice. A file of its own so that the test runner's per-file split keeps both halves of the
+hostile-input tests on separate workers."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from _cli import assert_one_line_error, run
+from aislemind.graph import build_graph
+from aislemind.maps import load_map
+
+
+class TestOutputsNeverOverwriteInputs:
+    """An output path that is one of the files the command reads (the map YAML, the image it
+    names, the goals, the parameters) is refused before any work, and the input is intact."""
+
+    @pytest.fixture
+    def files(self, tmp_path):
+        from aislemind.maps import load_map as load
+
+        fp = load("example")
+        pgm = tmp_path / "m.pgm"
+        rows, cols = fp.grid.shape
+        img = np.where(fp.grid.free[::-1], 254, 0).astype(np.uint8)
+        pgm.write_bytes(f"P5 {cols} {rows} 255\n".encode() + img.tobytes())
+        (tmp_path / "m.yaml").write_text(
+            f"image: m.pgm\nresolution: {fp.grid.resolution}\norigin: [{fp.grid.origin[0]}, {fp.grid.origin[1]}, 0.0]\n"
+            "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+        )
+        (tmp_path / "goals.yaml").write_text("goals:\n  - {id: a, x: 15.0, y: 16.5}\n  - {id: b, x: 28.0, y: 10.0}\n")
+        (tmp_path / "params.yaml").write_text("concentration: 2.0\n")
+        (tmp_path / "p.csv").write_text("t,x,y\n0,15.0,12.0\n0.5,15.0,12.5\n")
+        return tmp_path
+
+    @pytest.mark.parametrize(
+        ("command", "victim"),
+        [("graph", "m.yaml"), ("graph", "goals.yaml"), ("graph-png", "m.pgm"), ("estimate", "m.yaml"), ("estimate", "params.yaml"),
+         ("estimate", "goals.yaml")],
+    )
+    def test_refused_and_the_input_kept(self, files, command, victim):
+        before = (files / victim).read_bytes()
+        common = ["--map", files / "m.yaml", "--goals", files / "goals.yaml"]
+        if command == "graph":
+            args = ["graph", *common, "-o", files / victim]
+        elif command == "graph-png":
+            args = ["graph", *common, "-o", files / "g.json", "--png", files / victim]
+        else:
+            args = ["estimate", *common, "--params", files / "params.yaml", "--poses", files / "p.csv", "-o", files / victim]
+        assert_one_line_error(run(*args), rf"{victim}: the \w+ would overwrite the input")
+        assert (files / victim).read_bytes() == before
+
+
+def test_a_node_spacing_below_the_cell_size_counts_as_the_cell_size():
+    """1e-9 m asked for 63 GB of waypoints (a MemoryError traceback); the edges, traced cell by
+    cell, have nothing finer to space. And the default's 1 m on a map coarser than that works."""
+    grid = load_map("example").grid
+    tiny = build_graph(grid, [], node_spacing=1e-9)
+    cell = build_graph(grid, [], node_spacing=grid.resolution)
+    assert tiny.n_nodes == cell.n_nodes and np.array_equal(tiny.node_xy, cell.node_xy)
+    coarse = load_map("example", resolution=1.5).grid
+    assert build_graph(coarse, [], node_spacing=1.0).n_nodes == build_graph(coarse, [], node_spacing=1.5).n_nodes
+
+
+@pytest.mark.parametrize("command", ["serve", "publish"])
+@pytest.mark.parametrize("value", ["0", "-1", "65536", "100000"])
+def test_a_keepalive_mqtt_cannot_carry_is_refused_before_any_work(command, value, tmp_path):
+    # before the map (serve) or the scenario (publish) is read: a missing one is not what is said
+    where = ["--map", tmp_path / "missing.yaml"] if command == "serve" else [tmp_path / "missing.yaml"]
+    assert_one_line_error(run(command, *where, "--keepalive", value), r"--keepalive must be 1 to 65535 seconds")
+
+
+@pytest.mark.parametrize("folder", ["recs/", "."])
+def test_serve_refuses_a_folder_to_record_to_before_any_work(folder, tmp_path):
+    """Typer's Path drops a trailing slash: 'recs/' was recorded as recs-0001.mcap beside it."""
+    proc = run("serve", "--map", tmp_path / "missing.yaml", "--record", folder, cwd=tmp_path)
+    assert_one_line_error(proc, r"--record .*: is a folder \(give a file name in it, such as .*shift\.mcap\)")
+    assert not list(tmp_path.glob("*.mcap"))
+
+
+def test_replay_refuses_an_output_it_would_not_write_as_named_and_makes_no_folder(tmp_path):
+    out = tmp_path / "newdir" / "out.csv"
+    assert_one_line_error(run("replay", tmp_path / "r.mcap", "-o", out), r"out\.csv: replay writes JSON Lines")
+    assert not out.parent.exists()
+
+
+@pytest.mark.parametrize("command", ["graph", "estimate"])
+def test_a_goal_the_map_refuses_names_its_goals_file(tmp_path, command):
+    """A goal outside the map (or deep in an obstacle) is refused while the graph is built; the
+    message names the goals file it came from, as the file's own errors do."""
+    goals = tmp_path / "goals.yaml"
+    goals.write_text("goals:\n  - {id: a, x: 500, y: 7}\n")
+    (tmp_path / "p.csv").write_text("t,x,y\n0,1.5,2\n0.5,1.5,2.5\n")
+    extra = ["-o", tmp_path / "g.json"] if command == "graph" else ["--poses", tmp_path / "p.csv", "-o", tmp_path / "e.csv"]
+    r = run(command, "--map", "example", "--goals", goals, *extra)
+    assert_one_line_error(r, re.escape(f"{goals}: goal 'a' at (500.000, 7.000) lies outside the map"))
+
+
+def test_plot_of_a_binary_file_is_one_line(tmp_path):
+    bad = tmp_path / "e.csv"
+    bad.write_bytes(b"t,state\n\xff\xfe\x00binary")
+    assert_one_line_error(run("plot", bad, "-o", tmp_path / "p.png"), r"e\.csv: not a text file \(byte \d+ is not UTF-8\)")
+
+
+def test_robots_on_another_clock_are_warned_about(tmp_path):
+    """A robots file in Unix time beside poses from 0 s gave the estimate without robots, unsaid."""
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n" + "".join(f"{0.2 * k:.1f},15.0,{12.0 + 0.2 * k:.2f}\n" for k in range(20)))
+    r = tmp_path / "r.jsonl"
+    r.write_text('{"t": 1700000000.0, "robots": [[15.0, 16.0]]}\n')
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "r.jsonl: 20 of 20 poses come before its first frame (t = 1.7e+09 s): estimated without robots" in proc.stderr
+    r.write_text('{"t": 0.0, "robots": [[15.0, 16.0]]}\n')
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "before its first frame" not in proc.stderr
+    r.write_text('{"t": 0.6, "robots": [[15.0, 16.0]]}\n')  # a moment after the first pose: normal
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "before its first frame" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "key"),
+    [("goals:\n  - {id: a, x: 15.0, y: 16.5}\ngoals:\n  - {id: b, x: 28.0, y: 10.0}\n", 3, "goals"),
+     ("goals:\n  - {id: a, x: 15.0, x: 16.0, y: 16.5}\n", 2, "x"),
+     ("base: &b {x: 15.0}\nmore: &m {y: 16.5}\ngoals:\n  - {id: a, <<: *b, <<: *m}\n", 4, "<<")],
+)
+def test_a_key_given_twice_in_yaml_is_refused(tmp_path, text, line, key):
+    """YAML keeps the last of two equal keys silently: a second goals list replaced the first."""
+    g = tmp_path / "g.yaml"
+    g.write_text(text)
+    assert_one_line_error(run("graph", "--map", "example", "--goals", g, "-o", tmp_path / "x.json"), rf"g\.yaml: line {line}: key '{key}' given twice")
+
+
+def test_options_a_graph_file_cannot_honour_are_refused(tmp_path):
+    g = tmp_path / "g.json"
+    assert run("graph", "--map", "example", "-o", g).returncode == 0
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n0,1.5,1.5\n")
+    base = ["estimate", "--map", "example", "--graph", g, "--poses", p, "-o", tmp_path / "e.csv"]
+    for extra in (["--prune", "none"], ["--goal-tolerance", "2"]):
+        assert_one_line_error(run(*base, *extra), "--graph holds its nodes and goals as built")
+
+
+def test_a_preset_named_twice_differently_is_refused(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("preset: paper\n")
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n0,1.5,1.5\n")
+    base = ["estimate", "--map", "example", "--poses", p, "--params", f, "-o", tmp_path / "e.csv"]
+    assert_one_line_error(run(*base, "--preset", "geodesic"), r"p\.yaml: preset: paper there and --preset geodesic here: give one")
+    assert run(*base, "--preset", "paper").returncode == 0  # the same preset twice
+    assert run(*base).returncode == 0  # the file's preset over the default
+
+
