@@ -878,8 +878,10 @@ def serve(
         # the connection settings and the recording's name before the floor and its graph are built
         settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         http_settings = _http_settings(http, http_token, http_fps)
-        if record is not None and (record.endswith(("/", os.sep)) or Path(record).is_dir()):
-            raise ParameterError(f"--record {record}: is a folder (give a file name in it, such as {Path(record) / 'shift.mcap'})")
+        if record is not None:
+            from .service import Recorder
+
+            Recorder.check_path(record)
         fp = load_map(map, resolution=resolution)
         goals_path = resolve_goals(goals, map)
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()

@@ -152,11 +152,7 @@ class PathDistances:
         self._walk_given: NDArray[np.float64] | None = None
         closed = np.zeros((graph.n_edges, n_goals), dtype=bool)
         if walk is not None:
-            given = np.asarray(walk, dtype=float)
-            if given.shape != (graph.n_nodes, n_goals):
-                raise ParameterError(
-                    f"walk must be (nodes, goals) = ({graph.n_nodes}, {n_goals}) metres (got shape {given.shape})"
-                )
+            given = _node_walk(walk, graph.n_nodes, n_goals)
             closed = _not_walked(given, graph.edge_nodes, graph.edge_length)
             self._walk_given = given
         closed.setflags(write=False)
@@ -277,13 +273,7 @@ class PathDistances:
             if given.shape != own.shape or not np.array_equal(given, own, equal_nan=True):
                 raise ParameterError("walking_detour: walk differs from the walk= these PathDistances were built with")
             return own
-        given = np.asarray(walk, dtype=float)
-        n_goals = self.free_matrix.shape[1]
-        if given.shape != (self.graph.n_nodes, n_goals):
-            raise ParameterError(
-                f"walk must be (nodes, goals) = ({self.graph.n_nodes}, {n_goals}) metres (got shape {given.shape})"
-            )
-        return walk if isinstance(walk, np.ndarray) and walk.dtype == np.float64 else given
+        return _node_walk(walk, self.graph.n_nodes, self.free_matrix.shape[1])
 
     def _walk_graph(self) -> dict[str, Any]:
         """The walk's graph, built on first use: the sight pairs (nodes in sight up to 5 m
@@ -365,7 +355,7 @@ class PathDistances:
         """(n_edges,) which edges discs at these robot positions ((k, 2), metres) would cut."""
         from . import _jit
 
-        pts = robot_points(robots)
+        pts = as_robots(robots)
         if pts.size == 0 or len(self._a) == 0:
             return np.zeros(self.graph.n_edges, dtype=bool)
         b = self._buckets
@@ -388,8 +378,8 @@ class PathDistances:
 
         Returns whether the cut edges, and so possibly the distances, changed.
         """
-        blocked = self.blocked_by(robots)
-        self._robots = robot_points(robots)
+        self._robots = pts = as_robots(robots)
+        blocked = self.blocked_by(pts)
         changed = blocked != self._blocked
         if not changed.any():
             return False
@@ -599,10 +589,11 @@ def _clearance_at(graph: VoronoiGraph, xy: NDArray[np.float64]) -> NDArray[np.fl
     return map_coordinates(grid.clearance, rc.T, order=1, mode="nearest")
 
 
-def robot_points(robots: ArrayLike | None) -> NDArray[np.float64]:
-    """Robot positions as (k, 2) metres, rows with a NaN or infinite value dropped (None: none).
-
-    The estimator's rule (:func:`aislemind._validation.as_robots`): a flat list of four numbers
-    or a (k, 3) array is an ``InputError``, not robots read two numbers at a time.
-    """
-    return as_robots(robots)
+def _node_walk(walk: ArrayLike, n_nodes: int, n_goals: int) -> NDArray[np.float64]:
+    """``walk`` as the (nodes, goals) float array of walking distances, or a ParameterError
+    (the same object when it is one already, so that results kept for it stay valid)."""
+    given = np.asarray(walk, dtype=float)
+    if given.shape != (n_nodes, n_goals):
+        raise ParameterError(f"walk must be (nodes, goals) = ({n_nodes}, {n_goals}) metres (got shape {given.shape})")
+    # np.asarray may wrap even a float64 array in a new object: keep the caller's
+    return walk if isinstance(walk, np.ndarray) and walk.dtype == np.float64 else given

@@ -247,6 +247,13 @@ class Recorder:
         settings) leaves no room for messages.
     """
 
+    @staticmethod
+    def check_path(path: str | Path) -> None:
+        """Refuse a folder as the recording's name (``recs/`` would be recorded as
+        ``recs-0001.mcap`` beside it): a :class:`ParameterError` naming a file to give."""
+        if Path(path).is_dir() or str(path).endswith(("/", "\\")):
+            raise ParameterError(f"--record {path}: is a folder (give a file name in it, such as {Path(path) / 'shift.mcap'})")
+
     def __init__(
         self,
         path: str | Path,
@@ -260,8 +267,7 @@ class Recorder:
             raise ParameterError(f"--record-max-bytes must be at least {MIN_MAX_BYTES} (got {max_bytes})")
         if keep is not None and keep < 1:
             raise ParameterError(f"--record-keep must be at least 1 (got {keep})")
-        if Path(path).is_dir() or str(path).endswith(("/", "\\")):
-            raise ParameterError(f"--record {path}: is a folder (give a file name in it, such as {Path(path) / 'shift.mcap'})")
+        self.check_path(path)
         self.path = Path(path)
         self.engine = engine
         self.max_bytes = int(max_bytes)
