@@ -82,7 +82,12 @@ def _estimate(
 # ---------------------------------------------------------------------------
 # cost difference
 # ---------------------------------------------------------------------------
-def _edge_samples(graph: VoronoiGraph, spacing: float) -> tuple[NDArray[np.float64], ...]:
+_Samples = tuple[
+    NDArray[np.float64], NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]
+]
+
+
+def _edge_samples(graph: VoronoiGraph, spacing: float) -> _Samples:
     """Points along every edge every ``spacing`` metres, plus every node.
 
     Returns (xy (P, 2), u (P,), v (P,), s_u (P,), s_v (P,), edge (P,)): for a point on edge
