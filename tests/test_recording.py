@@ -179,7 +179,7 @@ def test_recording_cli_serve_publish_replay(broker, lab1, tmp_path):
         assert_same(got, ref)
         serve.send_signal(signal.SIGTERM)
         assert serve.wait(30) == 0
-        assert "recording to" in serve.stderr.read()
+        assert serve.stderr.read() == ""  # --quiet: no start lines (test_service_mqtt.py has them without)
     finally:
         if serve.poll() is None:
             serve.kill()

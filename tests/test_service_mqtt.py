@@ -390,6 +390,21 @@ def test_service_live_demo_runs_on_the_embedded_broker():
     assert int(last.split(", ")[1].split()[0]) > 150  # intentions out (~220 on lab-1 since min_step)
 
 
+def test_serve_quiet_prints_only_the_addresses_it_serves_on(tmp_path):
+    """``serve --quiet`` on the embedded broker: no start lines, only the broker's address
+    (a user needs it to connect); without --quiet the start lines are there."""
+    from _cli import run
+
+    rec = tmp_path / "rec.mcap"
+    loud = run("serve", "--map", "lab", "--duration", "0.5", "--record", rec, timeout=120)
+    quiet = run("serve", "--map", "lab", "--duration", "0.5", "--record", rec, "--quiet", timeout=120)
+    assert loud.returncode == quiet.returncode == 0, loud.stderr + quiet.stderr
+    assert "serving site" in loud.stderr and "recording to" in loud.stderr
+    lines = quiet.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("aislemind: embedded MQTT broker on mqtt://127.0.0.1:"), quiet.stderr
+    assert quiet.stdout.startswith("serve: 0 messages in")
+
+
 def test_service_cli_errors():
     from _cli import assert_one_line_error, run
 

@@ -849,7 +849,7 @@ def serve(
     min_width: MinWidthOpt = 0.4,
     min_area: MinAreaOpt = 1.0,
     min_obstacle: MinObstacleOpt = 0.01,
-    quiet: Annotated[bool, typer.Option(help="No log lines on stderr.")] = False,
+    quiet: Annotated[bool, typer.Option(help="No log lines on stderr: only warnings, errors and the addresses served on (dashboard, Foxglove, embedded broker).")] = False,
     record: Annotated[str | None, typer.Option(help="Record every input message and intention to MCAP: FILE-0001.mcap, FILE-0002.mcap, ...")] = None,
     record_max_bytes: Annotated[int, typer.Option(help="Start the next recording file before one passes this size, bytes.")] = 256 * 1024 * 1024,
     record_keep: Annotated[int | None, typer.Option(help="Keep only the newest N recording files (default: all).")] = None,
@@ -900,7 +900,8 @@ def serve(
                     from .service import Recorder
 
                     rec = stack.enter_context(Recorder(record, engine, max_bytes=record_max_bytes, keep=record_keep))
-                    err.print(f"aislemind: recording to {rec.files[0]} (next files every {record_max_bytes} bytes)", markup=False)
+                    if not quiet:
+                        err.print(f"aislemind: recording to {rec.files[0]} (next files every {record_max_bytes} bytes)", markup=False)
                 if foxglove is not None:
                     from .service import FoxgloveBridge, parse_host_port
 
@@ -909,10 +910,11 @@ def serve(
                               else " (no authentication: anyone who reaches this address sees the floor)"), markup=False)
                 b = await _broker_or_embedded(stack, settings, client_id, keepalive)
                 svc = Service(engine, b, stats_interval=stats_interval)
-                err.print(
-                    f"aislemind: serving site {site!r} (shard {shard}) on {b.url}: {len(engine.goals)} goals, "
-                    f"topics under aislemind/v1/{site}/", markup=False,
-                )
+                if not quiet:
+                    err.print(
+                        f"aislemind: serving site {site!r} (shard {shard}) on {b.url}: {len(engine.goals)} goals, "
+                        f"topics under aislemind/v1/{site}/", markup=False,
+                    )
                 if duration is not None:
                     asyncio.get_running_loop().call_later(duration, stop.set)
                 await _run_service(svc, http_settings, stop)

@@ -57,5 +57,12 @@ async def embedded_broker(port: int | None = None, host: str = "127.0.0.1") -> A
     try:
         yield port
     finally:
+        # the last messages (the service's OFFLINE health, a client's will) reach the
+        # subscribers before the broker stops: up to a second for its queue to drain
+        queue = getattr(broker, "_broadcast_queue", None)  # amqtt's, not a public attribute
+        for _ in range(100):
+            if queue is None or queue.empty():
+                break
+            await asyncio.sleep(0.01)
         with contextlib.suppress(Exception):
             await asyncio.wait_for(broker.shutdown(), 5.0)
