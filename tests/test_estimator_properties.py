@@ -315,3 +315,17 @@ def test_a_pose_in_unmapped_space_is_said_to_be_there():
     assert c["pose deep inside unmapped space"] == 1
     assert c["pose inside unmapped space (moved to the nearest free cell)"] == 1
     assert c["pose deep inside an obstacle"] == 1
+
+
+def test_unknown_emits_the_even_mixture_of_the_two_best_goals():
+    """Unknown's ratio is the mean of the two best goals' likelihood ratios (one goal: of it and
+    a random walker's 1; none: 1), by brute force over random evidence."""
+    from aislemind.estimation._estimator import _unknown_loglik
+
+    rng = np.random.default_rng(3)
+    for g in range(0, 7):
+        for _ in range(20):
+            s = rng.normal(0.0, 3.0, g)
+            ratios = sorted(np.exp(s).tolist() + ([1.0] if g == 1 else []))
+            want = 1.0 if g == 0 else (ratios[-1] + ratios[-2]) / 2
+            assert math.exp(_unknown_loglik(s)) == pytest.approx(want, rel=1e-12)

@@ -1064,3 +1064,32 @@ class TestGraphReuse:
         else:
             args += ["--goals", "example"]
         assert_one_line_error(run(*args), message)
+
+
+class TestGoalFiles:
+    """A goals file that says more, or less, than the user meant is said so."""
+
+    def test_a_key_the_file_does_not_read_is_warned_about(self, tmp_path):
+        p = tmp_path / "g.yaml"
+        p.write_text("goals:\n  - {id: a, x: 1.0, y: 2.0}\ntolerance: 0.5\nframe: map\n")
+        with pytest.warns(AislemindWarning, match=r"keys 'tolerance', 'frame' not read \(a goals file holds 'goals' only\)"):
+            goals = load_goals(p)
+        assert [(g.id, g.x, g.y) for g in goals] == [("a", 1.0, 2.0)]
+
+    def test_goals_on_one_spot_are_warned_about_once(self, tmp_path):
+        p = tmp_path / "g.yaml"
+        p.write_text(
+            "goals:\n  - {id: a, x: 1.0, y: 2.0}\n  - {id: b, x: 1.05, y: 2.0}\n"
+            "  - {id: c, x: 5.0, y: 5.0}\n  - {id: d, x: 5.0, y: 5.0}\n  - {id: e, x: 5.2, y: 5.0}\n"
+        )
+        with pytest.warns(AislemindWarning) as got:
+            goals = load_goals(p)
+        assert len(goals) == 5
+        msgs = [str(w.message) for w in got if issubclass(w.category, AislemindWarning)]
+        assert msgs == [f"{p}: goals 'a' and 'b' are 0.05 m apart (and 1 more pair): the estimator cannot tell them apart, "
+                        "their probability splits between them"]
+
+    def test_goals_a_step_apart_and_plain_lists_are_quiet(self, tmp_path):
+        p = tmp_path / "g.yaml"
+        p.write_text("- {id: a, x: 1.0, y: 2.0}\n- {id: b, x: 1.2, y: 2.0}\n")
+        assert [g.id for g in load_goals(p)] == ["a", "b"]  # warnings are errors in this suite

@@ -53,6 +53,24 @@ def _is_points(robots: object) -> bool:
     return a.ndim == 2 or a.size == 0
 
 
+def _unknown_loglik(sample: NDArray[np.float64]) -> float:
+    """The unknown state's log-likelihood ratio per direction sample, from the goals' (g,):
+    the walker heads for one of the two best goals, undecided which (their even mixture;
+    with one goal, it or a random walker; with none, a random walker, 0).
+
+    Measured against two alternatives on the training data (25 Dec,
+    ``benchmarks/unknown_mixture.py``): the even mixture of all goals and the belief-weighted
+    one commit more of the second halves, about as much to a wrong goal as to the true one.
+    """
+    g = len(sample)
+    if g >= 2:
+        top = np.sort(sample)[-2:]
+        return float(np.logaddexp(top[0], top[1]) - math.log(2.0))
+    if g == 1:
+        return float(np.logaddexp(sample[0], 0.0) - math.log(2.0))
+    return 0.0
+
+
 def _warn_if_many(n_goals: int) -> None:
     if n_goals > _WARN_GOALS:
         warnings.warn(
@@ -837,15 +855,7 @@ class Estimator:
             sample = self._mix_routes(t, hmm.goal_ids, sample, wide, scale)
         log_b = np.empty(g + 2)
         log_b[:g] = sample
-        # unknown: the walker heads for one of the two best goals, undecided which (their
-        # mixture, per direction sample; with one goal, it or a random walker)
-        if g >= 2:
-            top = np.sort(sample)[-2:]
-            log_b[g] = np.logaddexp(top[0], top[1]) - math.log(2.0)
-        elif g == 1:
-            log_b[g] = np.logaddexp(sample[0], 0.0) - math.log(2.0)
-        else:
-            log_b[g] = 0.0
+        log_b[g] = _unknown_loglik(sample)
         log_b[g + 1] = 0.0
         log_b *= scale  # direction samples in this move: metres walked / evidence_length
         log_b[:g] += np.where(arriving, p.arrival_rate * dt, 0.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -11,6 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from .._errors import GoalError
 from .._validation import Real, cut, read_yaml, real_number, validate
+from .._warnings import AislemindWarning
 
 if TYPE_CHECKING:
     from ..maps import Layout
@@ -120,11 +122,27 @@ class _GoalsIn(BaseModel):
         return self
 
 
+_SAME_PLACE = 0.1  # metres: goals closer than this are one place to the estimator
+
+
 def goals_from_data(data: object, where: str, layout: Layout | None = None) -> tuple[Goal, ...]:
-    """Validate goal data (the YAML structure) and resolve ``node`` references."""
+    """Validate goal data (the YAML structure) and resolve ``node`` references.
+
+    Warns (:class:`~aislemind.AislemindWarning`) about top-level keys it does not read (a
+    misspelt option has no effect) and about goals less than 0.1 m apart (the estimator
+    cannot tell them apart: their probability splits between them).
+    """
     if isinstance(data, list):
         data = {"goals": data}
     parsed = validate(_GoalsIn, data, where, GoalError)
+    if isinstance(data, dict):
+        extra = [str(k) for k in data if k != "goals"]
+        if extra:
+            warnings.warn(
+                f"{where}: {'keys' if len(extra) > 1 else 'key'} {', '.join(cut(k, 40) for k in extra[:5])}"
+                f"{' ...' if len(extra) > 5 else ''} not read (a goals file holds 'goals' only)",
+                AislemindWarning, stacklevel=2,
+            )
     out = []
     for g in parsed.goals:
         if g.node is not None:
@@ -142,7 +160,26 @@ def goals_from_data(data: object, where: str, layout: Layout | None = None) -> t
             out.append(Goal(g.id, float(x), float(y), g.added_at, g.removed_at))
         except GoalError as exc:
             raise GoalError(f"{where}: {exc}") from None
+    _warn_same_place(out, where)
     return tuple(out)
+
+
+def _warn_same_place(goals: list[Goal], where: str) -> None:
+    """One warning naming the first pair of goals less than ``_SAME_PLACE`` apart (and how many more)."""
+    if len(goals) < 2:
+        return
+    from scipy.spatial import cKDTree
+
+    pairs = sorted(cKDTree([(g.x, g.y) for g in goals]).query_pairs(_SAME_PLACE))
+    if pairs:
+        i, j = pairs[0]
+        a, b = goals[i], goals[j]
+        more = f" (and {len(pairs) - 1} more pair{'s' if len(pairs) > 2 else ''})" if len(pairs) > 1 else ""
+        warnings.warn(
+            f"{where}: goals {cut(a.id)} and {cut(b.id)} are {math.hypot(a.x - b.x, a.y - b.y):.2f} m apart{more}: "
+            "the estimator cannot tell them apart, their probability splits between them",
+            AislemindWarning, stacklevel=3,
+        )
 
 
 def load_goals(path: str | Path, layout: Layout | None = None) -> tuple[Goal, ...]:
