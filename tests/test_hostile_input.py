@@ -670,7 +670,7 @@ class TestWalkableFloor:
         assert nodes[2] > nodes[0] >= nodes[1]  # each speck kept is a loop of graph
         # serve takes the floor as graph does (here for half a second, reconnecting to a broker nobody runs)
         r_serve = run("serve", "--map", m, "--broker", "mqtt://127.0.0.1:1", "--quiet", "--duration", "0.5")
-        assert r_serve.returncode == 0, r_serve.stderr
+        assert r_serve.returncode == 2 and "--broker mqtt://127.0.0.1:1: never reached the broker" in r_serve.stderr
         assert "floor: cleared 5 obstacle specks under 0.01 m²" in r_serve.stdout
         assert_one_line_error(run("graph", "--map", m, "-o", tmp_path / "g.json", "--min-obstacle", "-1"), "--min-obstacle")
 

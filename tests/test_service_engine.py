@@ -527,3 +527,61 @@ def test_service_counts_poses_in_unmapped_space_as_their_own_reason():
     assert dict(eng.stats.rejected) == {"pose_in_unknown": 1, "pose_in_obstacle": 1} and "w1" not in eng.workers
     assert "pose_in_unknown" in REASONS
     assert "pose_in_unknown" in load_schema("stats")["properties"]["rejected"]["description"]
+
+
+def _walk(eng: Engine, wid: str, t0_us: int, n: int, *, dt_us: int = 200_000, x0: float = 1.5) -> list:
+    """n poses walking east along lab's top aisle from t0_us; the intentions they gave."""
+    out = []
+    for k in range(n):
+        o = eng.handle(f"aislemind/v1/default/workers/{wid}/pose", pose(t0_us + k * dt_us, x0 + 0.25 * k, 13.6))
+        if o is not None:
+            out.append(o.payload)
+    return out
+
+
+def test_one_far_future_timestamp_costs_one_pose_not_the_worker(lab1):
+    """A pose from the year 2100 between good ones: held, then dropped as time_jump when the
+    next pose is on the old clock; the worker's estimates equal those of the walk without it."""
+    grid, goals = lab1.scenario.floorplan.grid, lab1.goals
+    clean, glitch = Engine(grid, goals), Engine(grid, goals)
+    ref = _walk(clean, "w", DAY0, 20)
+    got = _walk(glitch, "w", DAY0, 10)
+    far = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
+    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
+    assert glitch.stats.ignored["held_time_jump"] == 1
+    got += _walk(glitch, "w", DAY0 + 10 * 200_000, 10, x0=1.5 + 2.5)
+    assert glitch.stats.rejected == {"time_jump": 1} and glitch.stats.errors == 0
+    assert [(a["state"], a["goals"], a["unknown"]) for a in got] == [(a["state"], a["goals"], a["unknown"]) for a in ref]
+
+
+def test_a_clock_that_jumps_for_good_is_followed_after_one_pose(lab1):
+    """A worker's clock that jumps an hour ahead and stays there: the first pose after the jump
+    is held, the second adopts the new clock (both estimated), nothing is rejected."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    _walk(eng, "w", DAY0, 10)
+    hour = 3600 * 1_000_000
+    assert eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + hour, 4.0, 13.6)) is None
+    out = eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + hour + 200_000, 4.25, 13.6))
+    assert eng.workers["w"].last_us == DAY0 + hour + 200_000
+    assert eng.stats.rejected == {} and eng.stats.ignored["held_time_jump"] == 1
+    assert out is None or out.payload["poseTimestamp"] == format_timestamp(DAY0 + hour + 200_000)
+    more = _walk(eng, "w", DAY0 + hour + 400_000, 5, x0=4.5)
+    assert more and eng.stats.rejected == {}
+
+
+def test_workers_beyond_max_workers_and_bad_ids_are_counted_not_kept(lab1):
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(max_workers=3))
+    for i in range(5):
+        eng.handle(f"aislemind/v1/default/workers/w{i}/pose", pose(DAY0, 1.5, 13.6))
+    assert sorted(eng.workers) == ["w0", "w1", "w2"] and eng.stats.rejected["too_many_workers"] == 2
+    eng.handle("aislemind/v1/default/workers/w0/pose", pose(DAY0 + 200_000, 1.75, 13.6))  # a known worker goes on
+    assert eng.workers["w0"].last_us == DAY0 + 200_000
+    for bad in ("x" * 201, "tab\there", "zw\u200bsp", " "):
+        eng.handle(f"aislemind/v1/default/workers/{bad}/pose", pose(DAY0, 1.5, 13.6))
+        eng.handle(f"aislemind/v1/default/goals/{bad}", json.dumps({"x": 4.0, "y": 13.7}).encode())
+    assert eng.stats.rejected["bad_id"] == 8 and eng.stats.errors == 0
+    assert set(eng.stats.rejected) <= set(REASONS)
+    eng.handle("aislemind/v1/default/workers/" + "y" * 200 + "/pose", pose(DAY0, 1.5, 13.6))
+    assert eng.stats.rejected["too_many_workers"] == 3  # a good id of 200 characters: only the cap refuses it
+    with pytest.raises(Exception, match="--max-workers"):
+        EngineConfig(max_workers=0)

@@ -802,6 +802,20 @@ def _broker_settings(url: str | None, username, client_id, keepalive, ca_file, i
     )
 
 
+@contextlib.contextmanager
+def _broker_reached(b: Any) -> Iterator[None]:
+    """A broker that cannot be reached (refused, unknown host, TLS, bad credentials) as one
+    line naming it, not aiomqtt's traceback."""
+    import aiomqtt
+
+    from ._errors import ParameterError
+
+    try:
+        yield
+    except aiomqtt.MqttError as exc:
+        raise ParameterError(f"--broker {b.url}: cannot reach the broker ({_line(exc)})") from None
+
+
 def _run_async(main_coro_factory) -> None:
     """Run ``main_coro_factory(stop)`` on a fresh loop; SIGINT / SIGTERM set ``stop``."""
     import asyncio
@@ -833,6 +847,7 @@ def serve(
     manufacturer: Annotated[list[str] | None, typer.Option(help="Read only this VDA 5050 manufacturer's robots (repeatable; default: every robot on the broker).")] = None,
     robot_stale: Annotated[float, typer.Option(help="Seconds an OFFLINE / CONNECTIONBROKEN robot stays an obstacle.")] = 10.0,
     worker_timeout: Annotated[float, typer.Option(help="Seconds without a pose before a worker is dropped.")] = 30.0,
+    max_workers: Annotated[int, typer.Option(help="Workers estimated at once; a new worker beyond is refused (counted).")] = 1000,
     shard: Annotated[str, typer.Option(help="I/N: estimate only the workers whose id hashes into share I of N.")] = "1/1",
     corridor_width: Annotated[float, typer.Option(help="Corridor width round the predicted path, metres.")] = 1.2,
     stats_interval: Annotated[float, typer.Option(help="Seconds between service/stats messages.")] = 5.0,
@@ -870,6 +885,7 @@ def serve(
             raise ParameterError(f"--duration must be positive (got {duration})")
         cfg = EngineConfig(
             site=site, map_id=map_id, robot_stale=robot_stale, worker_timeout=worker_timeout, shard=parse_shard(shard),
+            max_workers=max_workers,
             corridor_width=corridor_width, vda_prefixes=tuple(vda_prefix) if vda_prefix else DEFAULT_VDA_PREFIXES,
             manufacturers=tuple(manufacturer or ()),
         )
@@ -918,6 +934,10 @@ def serve(
                 if duration is not None:
                     asyncio.get_running_loop().call_later(duration, stop.set)
                 await _run_service(svc, http_settings, stop)
+                if svc.connections == 0:  # retried all along: say so, and not with success
+                    from ._errors import ParameterError
+
+                    raise ParameterError(f"--broker {b.url}: never reached the broker ({svc.reconnects} attempts)")
                 st = engine.stats
                 out.print(
                     f"serve: {sum(st.messages_in.values())} messages in, {st.intentions} intentions out, "
@@ -953,8 +973,11 @@ def publish(
 
         if not (np.isfinite(speed) and speed >= 0):
             raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
-        if not worker_id or any(ch in worker_id for ch in "/+#"):
-            raise ParameterError(f"--worker-id must be one topic level without / + # (got {worker_id!r})")
+        from .service import check_topic_level
+
+        check_topic_level("--site", site)
+        check_topic_level("--worker-id", worker_id)
+        check_topic_level("--manufacturer", manufacturer)
         settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         sc = load_scenario(scenario)
         result = run_sim(sc, rng=None if seed is None else np.random.default_rng(seed))
@@ -977,7 +1000,8 @@ def publish(
                     task.cancel()
                     out.print("publish: stopped", markup=False)
                     return
-                n = task.result()
+                with _broker_reached(b):
+                    n = task.result()
                 out.print(
                     f"publish {sc.name}: {n} messages ({len(result)} poses, {len(plan.robots)} robots) to {b.url}, "
                     f"site {site!r}", markup=False,
@@ -1006,6 +1030,12 @@ def live_demo(
 
         if not (np.isfinite(speed) and speed >= 0):
             raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
+        import logging
+
+        from .service import check_topic_level
+
+        logging.basicConfig(level=logging.WARNING, format="aislemind: %(message)s", stream=sys.stderr)
+        check_topic_level("--site", site)
         sc = load_scenario(scenario)
         result = run_sim(sc)
         plan = plan_messages(result, site=site, manufacturer=f"{site}-twin")
@@ -1023,7 +1053,8 @@ def live_demo(
                 b = await _broker_or_embedded(stack, settings, None, 30)
                 svc = Service(engine, b, stats_interval=2.0)
                 serve_task = asyncio.create_task(_run_service(svc, http_settings, stop))
-                watch = await stack.enter_async_context(make_client(b))
+                with _broker_reached(b):
+                    watch = await stack.enter_async_context(make_client(b))
                 await watch.subscribe(f"aislemind/v1/{site}/#")
                 truth = "-"
                 shown = -1.0
@@ -1046,6 +1077,9 @@ def live_demo(
                     if stop.is_set() or (pub_task is not None and pub_task.done()):
                         break
                 await asyncio.sleep(0.5)
+                if pub_task is not None and pub_task.done():
+                    with _broker_reached(b):
+                        pub_task.result()
                 if keep_open and http_settings is not None and not stop.is_set():
                     out.print("live-demo: run finished; the dashboard stays up (Ctrl-C to stop)", markup=False)
                     await stop.wait()

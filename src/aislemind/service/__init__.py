@@ -19,7 +19,7 @@ the names below from those modules load on first use.
 from typing import TYPE_CHECKING
 
 from ._engine import DEFAULT_VDA_PREFIXES, TOPIC_ROOT, Engine, EngineConfig, Outgoing, parse_shard, shard_of
-from ._messages import MAX_PAYLOAD, REASONS, Rejected, format_timestamp, parse_timestamp
+from ._messages import MAX_PAYLOAD, REASONS, Rejected, check_topic_level, format_timestamp, parse_timestamp
 
 if TYPE_CHECKING:
     from ._broker import embedded_broker
@@ -43,6 +43,7 @@ __all__ = [
     "Recorder",
     "Rejected",
     "Service",
+    "check_topic_level",
     "compare_intentions",
     "embedded_broker",
     "format_timestamp",

@@ -29,8 +29,11 @@ from .._errors import GoalError, ParameterError
 from .._warnings import NarrowGapWarning
 from ._messages import (
     RESERVED_GOAL_IDS,
+    PoseMsg,
     Rejected,
+    check_topic_level,
     format_timestamp,
+    good_id,
     parse_connection,
     parse_goal,
     parse_pose,
@@ -106,10 +109,12 @@ class EngineConfig:
     corridor_width: float = 1.2
     vda_prefixes: tuple[str, ...] = DEFAULT_VDA_PREFIXES
     manufacturers: tuple[str, ...] = ()
+    max_workers: int = 1000
 
     def __post_init__(self) -> None:
-        if not self.site or any(ch in self.site for ch in "/+#"):
-            raise ParameterError(f"--site must be one topic level without / + # (got {self.site!r})")
+        check_topic_level("--site", self.site)
+        if isinstance(self.max_workers, bool) or not isinstance(self.max_workers, int) or self.max_workers < 1:
+            raise ParameterError(f"--max-workers must be a whole number >= 1 (got {self.max_workers!r})")
         for name in ("robot_stale", "worker_timeout", "corridor_width"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -118,8 +123,7 @@ class EngineConfig:
             if not p or any(ch in p for ch in "+#") or p.startswith(TOPIC_ROOT):
                 raise ParameterError(f"bad VDA 5050 prefix {p!r}")
         for m in self.manufacturers:
-            if not m or any(ch in m for ch in "/+#"):
-                raise ParameterError(f"--manufacturer must be one topic level without / + # (got {m!r})")
+            check_topic_level("--manufacturer", m)
 
     @property
     def base(self) -> str:
@@ -151,6 +155,7 @@ class _Worker:
     last_us: int  # timestamp of the last accepted pose
     header_id: int = 0
     memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
+    held: PoseMsg | None = None  # a pose far ahead of last_us, kept until the next pose says what it is
 
 
 # the estimator's skip reasons for a pose off the floor -> the stats' rejected reasons
@@ -408,12 +413,17 @@ class Engine:
         if not self.owns(wid):
             self.stats.ignored["other_shard"] += 1
             return None
-        msg = parse_pose(payload, self.config.map_id)
+        if not good_id(wid):
+            raise Rejected("bad_id")
+        parsed = parse_pose(payload, self.config.map_id)
         w = self.workers.get(wid)
-        if w is not None and msg.t_us <= w.last_us:
-            raise Rejected("time_going_back")
         now = self.clock()
+        if w is None and len(self.workers) >= self.config.max_workers:
+            raise Rejected("too_many_workers")
         self._apply_robots()
+        msg = parsed if w is None else self._clock_checked(w, parsed, now)
+        if msg is None:
+            return None
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:
@@ -442,6 +452,39 @@ class Engine:
         self.stats.engine_time.append(dt)
         self.stats.update_time.append(dt)
         return out
+
+    def _clock_checked(self, w: _Worker, msg: PoseMsg, now: float) -> PoseMsg | None:
+        """The pose to estimate next for worker ``w``, or None (held).
+
+        A pose more than ``worker_timeout`` after the worker's previous one, while the worker
+        is still alive, is a glitch of its clock or a new clock: it is held, and the next pose
+        decides (ignored ``held_time_jump``). One after it and no more than that again adopts
+        the new clock (the held pose is estimated first, then this one); any other drops the
+        held one (rejected ``time_jump``) and goes on on the old clock. So one bad timestamp
+        costs one pose, not the worker's estimates until it times out, and a real jump of the
+        clock costs nothing but a pose's delay.
+        """
+        jump = round(self.config.worker_timeout * 1e6)
+        held = w.held
+        if held is not None:
+            w.held = None
+            if held.t_us < msg.t_us <= held.t_us + jump:
+                self._estimate_pose(w, held, now)  # the new clock: the held pose first
+            else:
+                self.stats.rejected["time_jump"] += 1
+        if msg.t_us <= w.last_us:
+            raise Rejected("time_going_back")
+        if msg.t_us - w.last_us > jump:
+            w.held, w.seen = msg, now
+            self.stats.ignored["held_time_jump"] += 1
+            return None
+        return msg
+
+    def _estimate_pose(self, w: _Worker, msg: PoseMsg, now: float) -> Estimate | None:
+        """One pose of a known worker through its estimator, without an intention (a held pose)."""
+        e = w.est.update(self.seconds(msg.t_us), msg.x, msg.y, msg.theta)
+        w.seen, w.last_us = now, msg.t_us
+        return e
 
     def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
         path: list[tuple[float, float]] = []

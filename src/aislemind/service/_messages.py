@@ -22,12 +22,15 @@ except ImportError:  # pragma: no cover - orjson is a dependency
 __all__ = [
     "MAX_PAYLOAD",
     "REASONS",
+    "MAX_ID",
     "RESERVED_GOAL_IDS",
     "GoalMsg",
     "PoseMsg",
     "Rejected",
     "RobotMsg",
+    "check_topic_level",
     "format_timestamp",
+    "good_id",
     "parse_connection",
     "parse_goal",
     "parse_json",
@@ -53,8 +56,29 @@ REASONS = {
     "reserved_goal_id": "goal id 'unknown' or 'irrational'",
     "goal_not_on_floor": "goal off the map or inside an obstacle",
     "too_many_goals": "more live goals than the model holds",
+    "too_many_workers": "a new worker beyond --max-workers",
+    "bad_id": "worker or goal id in the topic not 1 to 200 printable characters",
+    "time_jump": "pose more than --worker-timeout ahead of the worker's previous pose, and the next pose not after it",
     "bad_topic": "topic not in the service's topic tree",
 }
+
+MAX_ID = 200
+"""Longest worker or goal id, characters (a goal file's limit too)."""
+
+
+def good_id(ident: str) -> bool:
+    """Whether a worker or goal id is 1 to :data:`MAX_ID` printable characters, not blank."""
+    return 0 < len(ident) <= MAX_ID and ident.isprintable() and bool(ident.strip())
+
+
+def check_topic_level(option: str, value: str) -> None:
+    """Refuse (one line, naming ``option``) a value that cannot be one MQTT topic level: empty,
+    with / + #, or with a character that is not printable (a broker drops a client whose topic
+    holds a control character, and the service would only reconnect for ever)."""
+    from .._errors import ParameterError
+
+    if not value or any(ch in value for ch in "/+#") or not value.isprintable():
+        raise ParameterError(f"{option} must be one topic level of printable characters without / + # (got {value!r})")
 
 RESERVED_GOAL_IDS = frozenset({"unknown", "irrational"})
 _OFFLINE = frozenset({"OFFLINE", "CONNECTIONBROKEN", "CONNECTION_BROKEN"})
@@ -226,6 +250,8 @@ def parse_goal(goal_id: str, payload: bytes, map_id: str | None = None) -> GoalM
         raise Rejected("reserved_goal_id")
     if not goal_id:
         raise Rejected("bad_topic")
+    if not good_id(goal_id):
+        raise Rejected("bad_id")
     if len(payload) == 0:
         return GoalMsg(goal_id, None, None)
     obj = _object(parse_json(payload))
