@@ -414,4 +414,13 @@ def test_service_cli_errors():
     assert_one_line_error(run("publish", "lab-1", "--speed", "-1", "--broker", "mqtt://127.0.0.1:1"), "--speed")
     assert_one_line_error(run("publish", "lab-1", "--start", "noon", "--broker", "mqtt://127.0.0.1:1"), "--start")
     assert_one_line_error(run("live-demo", "--speed", "-2"), "--speed")
+    # a broker nobody runs: one line, not aiomqtt's traceback; topic levels checked as serve checks them
+    assert_one_line_error(run("publish", "lab-1", "--speed", "0", "--broker", "mqtt://127.0.0.1:1"),
+                          r"--broker mqtt://127.0.0.1:1: cannot reach the broker \(\[Errno 111\] Connection refused\)")
+    demo = run("live-demo", "lab-1", "--http", "off", "--broker", "mqtt://127.0.0.1:1", timeout=120)
+    assert demo.returncode == 2 and "Traceback" not in demo.stderr
+    assert demo.stderr.strip().splitlines()[-1].startswith("aislemind: error: --broker mqtt://127.0.0.1:1: cannot reach the broker")
+    assert_one_line_error(run("publish", "lab-1", "--site", "#", "--broker", "mqtt://127.0.0.1:1"), "--site must be one topic level")
+    assert_one_line_error(run("publish", "lab-1", "--site", "a/b", "--broker", "mqtt://127.0.0.1:1"), "--site must be one topic level")
+    assert_one_line_error(run("serve", "--map", "lab", "--site", "a\tb", "--broker", "mqtt://127.0.0.1:1"), "printable characters")
 

@@ -1053,38 +1053,40 @@ def live_demo(
                 b = await _broker_or_embedded(stack, settings, None, 30)
                 svc = Service(engine, b, stats_interval=2.0)
                 serve_task = asyncio.create_task(_run_service(svc, http_settings, stop))
-                with _broker_reached(b):
-                    watch = await stack.enter_async_context(make_client(b))
-                await watch.subscribe(f"aislemind/v1/{site}/#")
-                truth = "-"
-                shown = -1.0
-                pub_task = None
-                async for m in watch.messages:
-                    topic = m.topic.value
-                    doc = json_.loads(m.payload) if m.payload else {}
-                    if topic.endswith("/service") and doc.get("state") == "ONLINE" and pub_task is None:
-                        pub_task = asyncio.create_task(publish_run(plan, b, speed=speed))
-                    elif topic.endswith("/truth"):
-                        truth = doc["truth"]
-                    elif topic.endswith("/intention"):
-                        pt = doc["poseTimestamp"]
-                        sec = parse_timestamp(pt) / 1e6
-                        if shown < 0 or abs(sec - shown) >= 1.0:
-                            shown = sec
-                            p = max([*doc["goals"].values(), doc["unknown"], doc["irrational"]])
-                            out.print(f"{pt}  truth {truth:10s} estimate {doc['state']:10s} p={p:.2f}  "
-                                      f"path {len(doc['predictedPath'])} points", markup=False)
-                    if stop.is_set() or (pub_task is not None and pub_task.done()):
-                        break
-                await asyncio.sleep(0.5)
-                if pub_task is not None and pub_task.done():
+                try:
                     with _broker_reached(b):
-                        pub_task.result()
-                if keep_open and http_settings is not None and not stop.is_set():
-                    out.print("live-demo: run finished; the dashboard stays up (Ctrl-C to stop)", markup=False)
-                    await stop.wait()
-                stop.set()
-                await serve_task
+                        watch = await stack.enter_async_context(make_client(b))
+                    await watch.subscribe(f"aislemind/v1/{site}/#")
+                    truth = "-"
+                    shown = -1.0
+                    pub_task = None
+                    async for m in watch.messages:
+                        topic = m.topic.value
+                        doc = json_.loads(m.payload) if m.payload else {}
+                        if topic.endswith("/service") and doc.get("state") == "ONLINE" and pub_task is None:
+                            pub_task = asyncio.create_task(publish_run(plan, b, speed=speed))
+                        elif topic.endswith("/truth"):
+                            truth = doc["truth"]
+                        elif topic.endswith("/intention"):
+                            pt = doc["poseTimestamp"]
+                            sec = parse_timestamp(pt) / 1e6
+                            if shown < 0 or abs(sec - shown) >= 1.0:
+                                shown = sec
+                                p = max([*doc["goals"].values(), doc["unknown"], doc["irrational"]])
+                                out.print(f"{pt}  truth {truth:10s} estimate {doc['state']:10s} p={p:.2f}  "
+                                          f"path {len(doc['predictedPath'])} points", markup=False)
+                        if stop.is_set() or (pub_task is not None and pub_task.done()):
+                            break
+                    await asyncio.sleep(0.5)
+                    if pub_task is not None and pub_task.done():
+                        with _broker_reached(b):
+                            pub_task.result()
+                    if keep_open and http_settings is not None and not stop.is_set():
+                        out.print("live-demo: run finished; the dashboard stays up (Ctrl-C to stop)", markup=False)
+                        await stop.wait()
+                finally:  # the service stops with the run, also when the run failed (a cancelled
+                    stop.set()  # service would only reconnect: it takes a failed connect for a broken one)
+                    await serve_task
                 st = engine.stats
                 out.print(f"live-demo {sc.name}: {st.messages_in.get('pose', 0)} poses in, {st.intentions} intentions out", markup=False)
 

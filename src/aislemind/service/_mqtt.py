@@ -229,6 +229,9 @@ class Service:
                 self.connected.clear()
                 if stop.is_set():
                     break
+                me = asyncio.current_task()
+                if me is not None and me.cancelling():  # a cancel that reached us as a failed connect
+                    raise asyncio.CancelledError from exc
                 self.reconnects += 1
                 log.warning("broker %s: %s; reconnecting in %.1f s", self.broker.url, exc, backoff)
                 try:
