@@ -585,3 +585,28 @@ def test_workers_beyond_max_workers_and_bad_ids_are_counted_not_kept(lab1):
     assert eng.stats.rejected["too_many_workers"] == 3  # a good id of 200 characters: only the cap refuses it
     with pytest.raises(Exception, match="--max-workers"):
         EngineConfig(max_workers=0)
+
+
+def test_robots_off_the_map_and_beyond_max_robots_are_counted_not_kept(lab1):
+    """A robot nowhere near the floor blocks nothing (ignored, and a known one is dropped);
+    one just off the edge, within its radius, is kept; new robots beyond --max-robots are refused."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(max_robots=2))
+    x0, x1, y0, y1 = lab1.scenario.floorplan.grid.extent
+
+    def state(serial: str, x: float, y: float) -> None:
+        body = {"agvPosition": {"x": x, "y": y, "theta": 0.0, "mapId": "lab", "positionInitialized": True}}
+        eng.handle(f"uagv/v2/twin/{serial}/state", json.dumps(body).encode())
+
+    state("a", 12.0, 11.0)
+    state("b", x1 + 0.5, y0 + 1.0)  # half a metre off the east edge: its disc reaches the floor
+    assert sorted(eng.robots) == ["twin/a", "twin/b"]
+    state("c", 12.0, 5.0)
+    assert eng.stats.rejected["too_many_robots"] == 1 and "twin/c" not in eng.robots
+    for x, y in ((1e308, 0.0), (-1e6, 5.0), (x1 + 50.0, y1)):
+        state("a", x, y)
+    assert sorted(eng.robots) == ["twin/b"] and eng.stats.ignored["robot_off_map"] == 3
+    state("c", 12.0, 5.0)  # room again
+    assert sorted(eng.robots) == ["twin/b", "twin/c"]
+    eng.handle("uagv/v2/twin/" + "s" * 201 + "/state", b"{}")
+    assert eng.stats.rejected["bad_id"] == 1 and eng.stats.errors == 0
+    assert set(eng.stats.rejected) <= set(REASONS)

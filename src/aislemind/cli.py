@@ -848,6 +848,7 @@ def serve(
     robot_stale: Annotated[float, typer.Option(help="Seconds an OFFLINE / CONNECTIONBROKEN robot stays an obstacle.")] = 10.0,
     worker_timeout: Annotated[float, typer.Option(help="Seconds without a pose before a worker is dropped.")] = 30.0,
     max_workers: Annotated[int, typer.Option(help="Workers estimated at once; a new worker beyond is refused (counted).")] = 1000,
+    max_robots: Annotated[int, typer.Option(help="Robots kept at once; a new robot beyond is refused (counted).")] = 1000,
     shard: Annotated[str, typer.Option(help="I/N: estimate only the workers whose id hashes into share I of N.")] = "1/1",
     corridor_width: Annotated[float, typer.Option(help="Corridor width round the predicted path, metres.")] = 1.2,
     stats_interval: Annotated[float, typer.Option(help="Seconds between service/stats messages.")] = 5.0,
@@ -885,7 +886,7 @@ def serve(
             raise ParameterError(f"--duration must be positive (got {duration})")
         cfg = EngineConfig(
             site=site, map_id=map_id, robot_stale=robot_stale, worker_timeout=worker_timeout, shard=parse_shard(shard),
-            max_workers=max_workers,
+            max_workers=max_workers, max_robots=max_robots,
             corridor_width=corridor_width, vda_prefixes=tuple(vda_prefix) if vda_prefix else DEFAULT_VDA_PREFIXES,
             manufacturers=tuple(manufacturer or ()),
         )

@@ -110,11 +110,14 @@ class EngineConfig:
     vda_prefixes: tuple[str, ...] = DEFAULT_VDA_PREFIXES
     manufacturers: tuple[str, ...] = ()
     max_workers: int = 1000
+    max_robots: int = 1000
 
     def __post_init__(self) -> None:
         check_topic_level("--site", self.site)
-        if isinstance(self.max_workers, bool) or not isinstance(self.max_workers, int) or self.max_workers < 1:
-            raise ParameterError(f"--max-workers must be a whole number >= 1 (got {self.max_workers!r})")
+        for name in ("max_workers", "max_robots"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParameterError(f"--{name.replace('_', '-')} must be a whole number >= 1 (got {v!r})")
         for name in ("robot_stale", "worker_timeout", "corridor_width"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -366,13 +369,27 @@ class Engine:
             if r is not None:
                 r.offline_since = (r.offline_since or now) if state == "offline" else None
             return
+        if not all(good_id(part) for part in rid.split("/")):
+            raise Rejected("bad_id")
         msg = parse_robot_position(rid, payload, self.config.map_id)
         if msg.x is None:
             self.stats.ignored[msg.why or "no_position"] += 1
             return
         r = self.robots.get(rid)
         xy = (msg.x, msg.y)
+        rc = self.grid.world_to_continuous(np.array(xy, dtype=float))
+        reach = self.params.robot_radius / self.grid.resolution  # cells: a disc just off the edge still blocks
+        rows, cols = self.grid.shape
+        if not (-reach <= rc[0] <= rows + reach and -reach <= rc[1] <= cols + reach):
+            # nowhere near the floor (another map's frame, a glitch): it blocks nothing here
+            if r is not None:
+                del self.robots[rid]
+                self._robots_dirty = True
+            self.stats.ignored["robot_off_map"] += 1
+            return
         if r is None:
+            if len(self.robots) >= self.config.max_robots:
+                raise Rejected("too_many_robots")
             self.robots[rid] = _Robot(xy)  # type: ignore[arg-type]
             self._robots_dirty = True
         else:

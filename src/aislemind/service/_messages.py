@@ -57,7 +57,8 @@ REASONS = {
     "goal_not_on_floor": "goal off the map or inside an obstacle",
     "too_many_goals": "more live goals than the model holds",
     "too_many_workers": "a new worker beyond --max-workers",
-    "bad_id": "worker or goal id in the topic not 1 to 200 printable characters",
+    "too_many_robots": "a new robot beyond --max-robots",
+    "bad_id": "worker, goal or robot id in the topic not 1 to 200 printable characters",
     "time_jump": "pose more than --worker-timeout ahead of the worker's previous pose, and the next pose not after it",
     "bad_topic": "topic not in the service's topic tree",
 }
