@@ -540,17 +540,22 @@ def _walk(eng: Engine, wid: str, t0_us: int, n: int, *, dt_us: int = 200_000, x0
 
 
 def test_one_far_future_timestamp_costs_one_pose_not_the_worker(lab1):
-    """A pose from the year 2100 between good ones: held, then dropped as time_jump when the
-    next pose is on the old clock; the worker's estimates equal those of the walk without it."""
+    """A pose two hours ahead between good ones: held, then dropped as time_jump when the next
+    pose is on the old clock; one from the year 2100 is refused outright (a day ahead of the
+    service's clock), also as a worker's first pose; the worker's estimates equal those of the
+    walk without them."""
     grid, goals = lab1.scenario.floorplan.grid, lab1.goals
     clean, glitch = Engine(grid, goals), Engine(grid, goals)
     ref = _walk(clean, "w", DAY0, 20)
-    got = _walk(glitch, "w", DAY0, 10)
     far = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
     assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
+    assert glitch.stats.rejected == {"time_in_future": 1} and not glitch.workers
+    got = _walk(glitch, "w", DAY0, 10)
+    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 7200 * 1_000_000, 4.0, 13.6)) is None
     assert glitch.stats.ignored["held_time_jump"] == 1
+    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
     got += _walk(glitch, "w", DAY0 + 10 * 200_000, 10, x0=1.5 + 2.5)
-    assert glitch.stats.rejected == {"time_jump": 1} and glitch.stats.errors == 0
+    assert glitch.stats.rejected == {"time_jump": 1, "time_in_future": 2} and glitch.stats.errors == 0
     assert [(a["state"], a["goals"], a["unknown"]) for a in got] == [(a["state"], a["goals"], a["unknown"]) for a in ref]
 
 

@@ -161,6 +161,8 @@ class _Worker:
     held: PoseMsg | None = None  # a pose far ahead of last_us, kept until the next pose says what it is
 
 
+_FUTURE_US = 86_400 * 1_000_000  # a pose stamped more than a day ahead of the service's clock is refused
+
 # the estimator's skip reasons for a pose off the floor -> the stats' rejected reasons
 _OFF_FLOOR = {
     "pose outside the map": "pose_off_map",
@@ -433,6 +435,8 @@ class Engine:
         if not good_id(wid):
             raise Rejected("bad_id")
         parsed = parse_pose(payload, self.config.map_id)
+        if parsed.t_us > time.time_ns() // 1000 + _FUTURE_US:  # no clock is a day fast: a glitch
+            raise Rejected("time_in_future")
         w = self.workers.get(wid)
         now = self.clock()
         if w is None and len(self.workers) >= self.config.max_workers:
