@@ -615,3 +615,21 @@ def test_robots_off_the_map_and_beyond_max_robots_are_counted_not_kept(lab1):
     eng.handle("uagv/v2/twin/" + "s" * 201 + "/state", b"{}")
     assert eng.stats.rejected["bad_id"] == 1 and eng.stats.errors == 0
     assert set(eng.stats.rejected) <= set(REASONS)
+
+
+def test_what_the_estimator_notes_about_a_pose_is_counted(lab1):
+    """A 12 m jump in 0.1 s (taken as the new reference) and a pose a few cm inside a rack
+    (moved onto the floor) are counted in stats.ignored, once each."""
+    grid = lab1.scenario.floorplan.grid
+    eng = Engine(grid, lab1.goals)
+    _walk(eng, "w", DAY0, 5)
+    eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 1_100_000, 14.5, 13.6))
+    assert eng.stats.ignored["tracking_jump"] == 1
+    # an obstacle cell a cell away from free floor
+    occ = np.argwhere(~grid.free[1:-1, 1:-1] & grid.free[1:-1, 2:]) + 1
+    r, c = occ[len(occ) // 2]
+    x, y = grid.cell_to_world([r + 0.5, c + 0.5])
+    assert not grid.is_free([x, y])
+    eng.handle("aislemind/v1/default/workers/v/pose", pose(DAY0, float(x), float(y)))
+    assert eng.stats.ignored["pose_moved_to_floor"] == 1 and "v" in eng.workers
+    assert eng.stats.ignored["tracking_jump"] == 1 and eng.stats.errors == 0

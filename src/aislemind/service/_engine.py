@@ -159,6 +159,8 @@ class _Worker:
     header_id: int = 0
     memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
     held: PoseMsg | None = None  # a pose far ahead of last_us, kept until the next pose says what it is
+    noted: int = 0  # the estimator's report total already counted in the stats
+    noted_counts: dict[str, int] = field(default_factory=dict)  # and by reason
 
 
 _FUTURE_US = 86_400 * 1_000_000  # a pose stamped more than a day ahead of the service's clock is refused
@@ -168,6 +170,15 @@ _OFF_FLOOR = {
     "pose outside the map": "pose_off_map",
     "pose deep inside an obstacle": "pose_in_obstacle",
     "pose deep inside unmapped space": "pose_in_unknown",
+}
+
+
+# the estimator's notes on a pose it took (or skipped as untrackable) -> the stats' ignored keys
+_NOTED = {
+    "pose jump faster than max_speed (taken as the new reference)": "tracking_jump",
+    "pose with no Voronoi node in sight (skipped)": "no_node_in_sight",
+    "pose inside an obstacle (moved to the nearest free cell)": "pose_moved_to_floor",
+    "pose inside unmapped space (moved to the nearest free cell)": "pose_moved_to_floor",
 }
 
 
@@ -465,6 +476,7 @@ class Engine:
                 w.seen = now
                 raise Rejected(off)
         w.seen, w.last_us = now, msg.t_us
+        self._count_notes(w)
         if e is None:
             self.stats.engine_time.append(time.perf_counter() - t0)
             return None
@@ -505,7 +517,22 @@ class Engine:
         """One pose of a known worker through its estimator, without an intention (a held pose)."""
         e = w.est.update(self.seconds(msg.t_us), msg.x, msg.y, msg.theta)
         w.seen, w.last_us = now, msg.t_us
+        self._count_notes(w)
         return e
+
+    def _count_notes(self, w: _Worker) -> None:
+        """What the worker's estimator noted about its poses since the last call (a tracking
+        jump taken as the new reference, a pose moved onto the floor, one with no node in
+        sight), into ``stats.ignored``; off-floor skips are rejections, counted where raised."""
+        report = w.est.report
+        if report.total == w.noted:
+            return
+        w.noted = report.total
+        for reason, n in report.counts.items():
+            key = _NOTED.get(reason)
+            if key is not None and n > w.noted_counts.get(reason, 0):
+                self.stats.ignored[key] += n - w.noted_counts.get(reason, 0)
+        w.noted_counts.update(report.counts)
 
     def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
         path: list[tuple[float, float]] = []
