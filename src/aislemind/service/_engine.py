@@ -238,6 +238,7 @@ class Engine:
         self.grid = grid
         self.params = params or Params()
         self.config = config or EngineConfig()
+        self._jump_us = round(self.config.worker_timeout * 1e6)  # a pose this far past its worker's last is held
         self.clock = clock
         self.goals: dict[str, Goal] = {}
         for g in goals:
@@ -382,18 +383,16 @@ class Engine:
             if r is not None:
                 r.offline_since = (r.offline_since or now) if state == "offline" else None
             return
-        if not all(good_id(part) for part in rid.split("/")):
+        manufacturer, _, serial = rid.partition("/")
+        if not (good_id(manufacturer) and good_id(serial)):
             raise Rejected("bad_id")
         msg = parse_robot_position(rid, payload, self.config.map_id)
-        if msg.x is None:
+        if msg.x is None or msg.y is None:
             self.stats.ignored[msg.why or "no_position"] += 1
             return
         r = self.robots.get(rid)
         xy = (msg.x, msg.y)
-        rc = self.grid.world_to_continuous(np.array(xy, dtype=float))
-        reach = self.params.robot_radius / self.grid.resolution  # cells: a disc just off the edge still blocks
-        rows, cols = self.grid.shape
-        if not (-reach <= rc[0] <= rows + reach and -reach <= rc[1] <= cols + reach):
+        if not self._near_floor(msg.x, msg.y):
             # nowhere near the floor (another map's frame, a glitch): it blocks nothing here
             if r is not None:
                 del self.robots[rid]
@@ -403,13 +402,26 @@ class Engine:
         if r is None:
             if len(self.robots) >= self.config.max_robots:
                 raise Rejected("too_many_robots")
-            self.robots[rid] = _Robot(xy)  # type: ignore[arg-type]
+            self.robots[rid] = _Robot(xy)
             self._robots_dirty = True
         else:
             r.offline_since = None
             if r.xy != xy:
-                r.xy = xy  # type: ignore[assignment]
+                r.xy = xy
                 self._robots_dirty = True
+
+    def _near_floor(self, x: float, y: float) -> bool:
+        """Whether a robot disc at (x, y) can reach the map at all: the point in the map's own
+        frame (its origin's yaw undone) within a robot radius of the map's rectangle."""
+        g = self.grid
+        ox, oy, yaw = g.origin
+        dx, dy = x - ox, y - oy
+        if yaw:
+            c, s = math.cos(yaw), math.sin(yaw)
+            dx, dy = c * dx + s * dy, -s * dx + c * dy
+        rows, cols = g.shape
+        reach = self.params.robot_radius
+        return -reach <= dx <= cols * g.resolution + reach and -reach <= dy <= rows * g.resolution + reach
 
     def robot_positions(self) -> np.ndarray:
         """(k, 2) the robots now in force (first-seen order), metres."""
@@ -497,7 +509,7 @@ class Engine:
         costs one pose, not the worker's estimates until it times out, and a real jump of the
         clock costs nothing but a pose's delay.
         """
-        jump = round(self.config.worker_timeout * 1e6)
+        jump = self._jump_us
         held = w.held
         if held is not None:
             w.held = None
