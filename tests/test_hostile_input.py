@@ -1091,5 +1091,8 @@ class TestGoalFiles:
 
     def test_goals_a_step_apart_and_plain_lists_are_quiet(self, tmp_path):
         p = tmp_path / "g.yaml"
-        p.write_text("- {id: a, x: 1.0, y: 2.0}\n- {id: b, x: 1.2, y: 2.0}\n")
-        assert [g.id for g in load_goals(p)] == ["a", "b"]  # warnings are errors in this suite
+        p.write_text("- {id: a, x: 1.0, y: 2.0}\n- {id: b, x: 1.2, y: 2.0}\n- {id: c, x: 1.0, y: 2.1}\n")
+        assert [g.id for g in load_goals(p)] == ["a", "b", "c"]  # warnings are errors in this suite (0.1 m: not less)
+        # a goal that takes another's spot after it is removed is no clash
+        p.write_text("- {id: a, x: 1.0, y: 2.0, removed_at: 10}\n- {id: b, x: 1.0, y: 2.0, added_at: 10}\n")
+        assert [g.id for g in load_goals(p)] == ["a", "b"]

@@ -539,39 +539,55 @@ def _walk(eng: Engine, wid: str, t0_us: int, n: int, *, dt_us: int = 200_000, x0
     return out
 
 
-def test_one_far_future_timestamp_costs_one_pose_not_the_worker(lab1):
-    """A pose two hours ahead between good ones: held, then dropped as time_jump when the next
-    pose is on the old clock; one from the year 2100 is refused outright (a day ahead of the
-    service's clock), also as a worker's first pose; the worker's estimates equal those of the
-    walk without them."""
-    grid, goals = lab1.scenario.floorplan.grid, lab1.goals
-    clean, glitch = Engine(grid, goals), Engine(grid, goals)
-    ref = _walk(clean, "w", DAY0, 20)
+def test_one_timestamp_stamped_ahead_costs_two_poses_not_the_worker(lab1):
+    """A pose stamped two hours ahead between good ones is taken (it advances the clock); the
+    next two good poses are refused as going back, the third shows the clock was wrong and the
+    worker starts again from it (its belief afresh), so intentions resume at once. One from
+    the year 2100 is refused outright (a day ahead of the service's clock), also as a first pose."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
     far = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
-    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
-    assert glitch.stats.rejected == {"time_in_future": 1} and not glitch.workers
-    got = _walk(glitch, "w", DAY0, 10)
-    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 7200 * 1_000_000, 4.0, 13.6)) is None
-    assert glitch.stats.ignored["held_time_jump"] == 1
-    assert glitch.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
-    got += _walk(glitch, "w", DAY0 + 10 * 200_000, 10, x0=1.5 + 2.5)
-    assert glitch.stats.rejected == {"time_jump": 1, "time_in_future": 2} and glitch.stats.errors == 0
-    assert [(a["state"], a["goals"], a["unknown"]) for a in got] == [(a["state"], a["goals"], a["unknown"]) for a in ref]
+    assert eng.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
+    assert eng.stats.rejected == {"time_in_future": 1} and not eng.workers
+    _walk(eng, "w", DAY0, 10)
+    eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 7200 * 1_000_000, 4.0, 13.6))
+    after = _walk(eng, "w", DAY0 + 10 * 200_000, 10, x0=1.5 + 2.5)
+    assert eng.stats.rejected == {"time_in_future": 1, "time_going_back": 2}
+    assert eng.stats.ignored["worker_clock_reset"] == 1 and eng.stats.errors == 0
+    assert eng.workers["w"].last_us == DAY0 + 19 * 200_000
+    assert after and after[0]["poseTimestamp"] >= format_timestamp(DAY0 + 12 * 200_000)
 
 
-def test_a_clock_that_jumps_for_good_is_followed_after_one_pose(lab1):
-    """A worker's clock that jumps an hour ahead and stays there: the first pose after the jump
-    is held, the second adopts the new clock (both estimated), nothing is rejected."""
+def test_a_pose_a_moment_ahead_or_a_repeat_does_not_reset_the_worker(lab1):
+    """Poses less than 2 s behind the last (a repeat, a pose stamped a second ahead) are refused
+    and heal as the clock goes on: no reset, the belief kept."""
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
     _walk(eng, "w", DAY0, 10)
+    est = eng.workers["w"].est
+    eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 3_000_000, 4.0, 13.6))  # 1.2 s ahead
+    for k in range(5):  # the clock catches up: refused until past it
+        eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 2_000_000 + k * 200_000, 4.25 + 0.25 * k, 13.6))
+    assert eng.stats.rejected == {"time_going_back": 5} and "worker_clock_reset" not in eng.stats.ignored
+    assert eng.workers["w"].est is est
+
+
+def test_a_clock_that_jumps_ahead_for_good_gives_the_offline_estimates(lab1):
+    """A worker whose poses pause for an hour (or whose clock jumps an hour): nothing refused,
+    and the intentions equal the estimator's on the same poses."""
+    grid, goals = lab1.scenario.floorplan.grid, lab1.goals
+    eng = Engine(grid, goals)
+    ref_est = eng.template.spawn()
     hour = 3600 * 1_000_000
-    assert eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + hour, 4.0, 13.6)) is None
-    out = eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + hour + 200_000, 4.25, 13.6))
-    assert eng.workers["w"].last_us == DAY0 + hour + 200_000
-    assert eng.stats.rejected == {} and eng.stats.ignored["held_time_jump"] == 1
-    assert out is None or out.payload["poseTimestamp"] == format_timestamp(DAY0 + hour + 200_000)
-    more = _walk(eng, "w", DAY0 + hour + 400_000, 5, x0=4.5)
-    assert more and eng.stats.rejected == {}
+    stamps = [DAY0 + k * 200_000 for k in range(10)] + [DAY0 + hour + k * 200_000 for k in range(10)]
+    got, ref = [], []
+    for k, ts in enumerate(stamps):
+        x = 1.5 + 0.25 * k
+        o = eng.handle("aislemind/v1/default/workers/w/pose", pose(ts, x, 13.6))
+        if o is not None:
+            got.append((o.payload["state"], o.payload["unknown"]))
+        e = ref_est.update((ts - DAY0) / 1e6, x, 13.6)
+        if e is not None:
+            ref.append((e.state, float(e.p_unknown)))
+    assert eng.stats.rejected == {} and got == ref and len(got) > 10
 
 
 def test_workers_beyond_max_workers_and_bad_ids_are_counted_not_kept(lab1):
@@ -594,7 +610,7 @@ def test_workers_beyond_max_workers_and_bad_ids_are_counted_not_kept(lab1):
 
 def test_robots_off_the_map_and_beyond_max_robots_are_counted_not_kept(lab1):
     """A robot nowhere near the floor blocks nothing (ignored, and a known one is dropped);
-    one just off the edge, within its radius, is kept; new robots beyond --max-robots are refused."""
+    one just off the edge, within its radius and the worker width its sight lines keep, is kept; new robots beyond --max-robots are refused."""
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(max_robots=2))
     x0, x1, y0, y1 = lab1.scenario.floorplan.grid.extent
 
@@ -603,7 +619,7 @@ def test_robots_off_the_map_and_beyond_max_robots_are_counted_not_kept(lab1):
         eng.handle(f"uagv/v2/twin/{serial}/state", json.dumps(body).encode())
 
     state("a", 12.0, 11.0)
-    state("b", x1 + 0.5, y0 + 1.0)  # half a metre off the east edge: its disc reaches the floor
+    state("b", x1 + 1.5, y0 + 1.0)  # 1.5 m off the east edge: the sight lines round it (radius + worker width) reach the floor
     assert sorted(eng.robots) == ["twin/a", "twin/b"]
     state("c", 12.0, 5.0)
     assert eng.stats.rejected["too_many_robots"] == 1 and "twin/c" not in eng.robots

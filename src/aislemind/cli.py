@@ -938,7 +938,8 @@ def serve(
                 if svc.connections == 0:  # retried all along: say so, and not with success
                     from ._errors import ParameterError
 
-                    raise ParameterError(f"--broker {b.url}: never reached the broker ({svc.reconnects} attempts)")
+                    n = svc.attempts
+                    raise ParameterError(f"--broker {b.url}: never reached the broker ({n} attempt{'s' if n != 1 else ''})")
                 st = engine.stats
                 out.print(
                     f"serve: {sum(st.messages_in.values())} messages in, {st.intentions} intentions out, "
@@ -974,11 +975,13 @@ def publish(
 
         if not (np.isfinite(speed) and speed >= 0):
             raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
-        from .service import check_topic_level
+        from .service import MAX_ID, check_topic_level, good_id
 
         check_topic_level("--site", site)
-        check_topic_level("--worker-id", worker_id)
-        check_topic_level("--manufacturer", manufacturer)
+        for option, value in (("--worker-id", worker_id), ("--manufacturer", manufacturer)):
+            check_topic_level(option, value)
+            if not good_id(value):  # the service refuses such an id as bad_id: every message lost
+                raise ParameterError(f"{option} must be 1 to {MAX_ID} printable characters, not blank (got {_line(repr(value))})")
         settings = _broker_settings(broker, username, client_id, keepalive, ca_file, tls_insecure)
         sc = load_scenario(scenario)
         result = run_sim(sc, rng=None if seed is None else np.random.default_rng(seed))

@@ -165,12 +165,22 @@ def goals_from_data(data: object, where: str, layout: Layout | None = None) -> t
 
 
 def _warn_same_place(goals: list[Goal], where: str) -> None:
-    """One warning naming the first pair of goals less than ``_SAME_PLACE`` apart (and how many more)."""
+    """One warning naming the first pair of goals less than ``_SAME_PLACE`` apart and active at
+    the same time (a goal replacing another on its spot is no clash), and how many more."""
     if len(goals) < 2:
         return
     from scipy.spatial import cKDTree
 
-    pairs = sorted(cKDTree([(g.x, g.y) for g in goals]).query_pairs(_SAME_PLACE))
+    def together(a: Goal, b: Goal) -> bool:  # active at some moment both
+        start = max(-math.inf if a.added_at is None else a.added_at, -math.inf if b.added_at is None else b.added_at)
+        end = min(math.inf if a.removed_at is None else a.removed_at, math.inf if b.removed_at is None else b.removed_at)
+        return start < end
+
+    near = cKDTree([(g.x, g.y) for g in goals]).query_pairs(_SAME_PLACE)
+    pairs = sorted(
+        (i, j) for i, j in near
+        if math.hypot(goals[i].x - goals[j].x, goals[i].y - goals[j].y) < _SAME_PLACE and together(goals[i], goals[j])
+    )
     if pairs:
         i, j = pairs[0]
         a, b = goals[i], goals[j]

@@ -19,7 +19,16 @@ the names below from those modules load on first use.
 from typing import TYPE_CHECKING
 
 from ._engine import DEFAULT_VDA_PREFIXES, TOPIC_ROOT, Engine, EngineConfig, Outgoing, parse_shard, shard_of
-from ._messages import MAX_PAYLOAD, REASONS, Rejected, check_topic_level, format_timestamp, parse_timestamp
+from ._messages import (
+    MAX_ID,
+    MAX_PAYLOAD,
+    REASONS,
+    Rejected,
+    check_topic_level,
+    format_timestamp,
+    good_id,
+    parse_timestamp,
+)
 
 if TYPE_CHECKING:
     from ._broker import embedded_broker
@@ -32,6 +41,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_VDA_PREFIXES",
+    "MAX_ID",
     "MAX_PAYLOAD",
     "REASONS",
     "TOPIC_ROOT",
@@ -47,6 +57,7 @@ __all__ = [
     "compare_intentions",
     "embedded_broker",
     "format_timestamp",
+    "good_id",
     "listen",
     "make_client",
     "open_recording",

@@ -29,7 +29,6 @@ from .._errors import GoalError, ParameterError
 from .._warnings import NarrowGapWarning
 from ._messages import (
     RESERVED_GOAL_IDS,
-    PoseMsg,
     Rejected,
     check_topic_level,
     format_timestamp,
@@ -158,12 +157,13 @@ class _Worker:
     last_us: int  # timestamp of the last accepted pose
     header_id: int = 0
     memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
-    held: PoseMsg | None = None  # a pose far ahead of last_us, kept until the next pose says what it is
+    behind: list[int] = field(default_factory=list)  # timestamps of the poses refused in a row as far behind last_us
     noted: int = 0  # the estimator's report total already counted in the stats
     noted_counts: dict[str, int] = field(default_factory=dict)  # and by reason
 
 
 _FUTURE_US = 86_400 * 1_000_000  # a pose stamped more than a day ahead of the service's clock is refused
+_BEHIND_US = 2_000_000  # poses this far behind their worker's last, three in a row: the last was wrong
 
 # the estimator's skip reasons for a pose off the floor -> the stats' rejected reasons
 _OFF_FLOOR = {
@@ -238,7 +238,6 @@ class Engine:
         self.grid = grid
         self.params = params or Params()
         self.config = config or EngineConfig()
-        self._jump_us = round(self.config.worker_timeout * 1e6)  # a pose this far past its worker's last is held
         self.clock = clock
         self.goals: dict[str, Goal] = {}
         for g in goals:
@@ -411,8 +410,8 @@ class Engine:
                 self._robots_dirty = True
 
     def _near_floor(self, x: float, y: float) -> bool:
-        """Whether a robot disc at (x, y) can reach the map at all: the point in the map's own
-        frame (its origin's yaw undone) within a robot radius of the map's rectangle."""
+        """Whether a robot at (x, y) can matter to the map at all: the point in the map's own
+        frame (its origin's yaw undone) within the robots' reach of the map's rectangle."""
         g = self.grid
         ox, oy, yaw = g.origin
         dx, dy = x - ox, y - oy
@@ -420,7 +419,10 @@ class Engine:
             c, s = math.cos(yaw), math.sin(yaw)
             dx, dy = c * dx + s * dy, -s * dx + c * dy
         rows, cols = g.shape
-        reach = self.params.robot_radius
+        # the estimator's robots reach past their disc: sight lines keep robot_radius + worker
+        # width (or the wide berth) from them; a cell more, to be safe
+        p = self.params
+        reach = p.robot_radius + max(p.worker_width or 0.0, p.wide_berth or 0.0) + g.resolution
         return -reach <= dx <= cols * g.resolution + reach and -reach <= dy <= rows * g.resolution + reach
 
     def robot_positions(self) -> np.ndarray:
@@ -465,9 +467,13 @@ class Engine:
         if w is None and len(self.workers) >= self.config.max_workers:
             raise Rejected("too_many_workers")
         self._apply_robots()
-        msg = parsed if w is None else self._clock_checked(w, parsed, now)
-        if msg is None:
-            return None
+        if w is not None and parsed.t_us <= w.last_us:
+            if not self._clock_was_wrong(w, parsed.t_us):
+                raise Rejected("time_going_back")
+            del self.workers[wid]  # its last poses were stamped ahead of its clock: start again from this one
+            self.stats.ignored["worker_clock_reset"] += 1
+            w = None
+        msg = parsed
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:
@@ -488,6 +494,7 @@ class Engine:
                 w.seen = now
                 raise Rejected(off)
         w.seen, w.last_us = now, msg.t_us
+        w.behind.clear()
         self._count_notes(w)
         if e is None:
             self.stats.engine_time.append(time.perf_counter() - t0)
@@ -498,39 +505,20 @@ class Engine:
         self.stats.update_time.append(dt)
         return out
 
-    def _clock_checked(self, w: _Worker, msg: PoseMsg, now: float) -> PoseMsg | None:
-        """The pose to estimate next for worker ``w``, or None (held).
-
-        A pose more than ``worker_timeout`` after the worker's previous one, while the worker
-        is still alive, is a glitch of its clock or a new clock: it is held, and the next pose
-        decides (ignored ``held_time_jump``). One after it and no more than that again adopts
-        the new clock (the held pose is estimated first, then this one); any other drops the
-        held one (rejected ``time_jump``) and goes on on the old clock. So one bad timestamp
-        costs one pose, not the worker's estimates until it times out, and a real jump of the
-        clock costs nothing but a pose's delay.
-        """
-        jump = self._jump_us
-        held = w.held
-        if held is not None:
-            w.held = None
-            if held.t_us < msg.t_us <= held.t_us + jump:
-                self._estimate_pose(w, held, now)  # the new clock: the held pose first
-            else:
-                self.stats.rejected["time_jump"] += 1
-        if msg.t_us <= w.last_us:
-            raise Rejected("time_going_back")
-        if msg.t_us - w.last_us > jump:
-            w.held, w.seen = msg, now
-            self.stats.ignored["held_time_jump"] += 1
-            return None
-        return msg
-
-    def _estimate_pose(self, w: _Worker, msg: PoseMsg, now: float) -> Estimate | None:
-        """One pose of a known worker through its estimator, without an intention (a held pose)."""
-        e = w.est.update(self.seconds(msg.t_us), msg.x, msg.y, msg.theta)
-        w.seen, w.last_us = now, msg.t_us
-        self._count_notes(w)
-        return e
+    def _clock_was_wrong(self, w: _Worker, t_us: int) -> bool:
+        """Whether a pose refused as not after its worker's last shows that the last was stamped
+        ahead of the worker's clock (a glitch, a device whose clock was set back): the third
+        such pose in a row, each after the one before and each more than ``_BEHIND_US`` behind
+        the last accepted pose. A pose stamped a moment ahead heals itself as the clock catches
+        up (it costs those moments); without this, one stamped minutes ahead refused the
+        worker's every pose until ``worker_timeout`` dropped it."""
+        if t_us >= w.last_us - _BEHIND_US:  # a repeat or a moment behind: heals as the clock goes on
+            w.behind.clear()
+            return False
+        if w.behind and t_us <= w.behind[-1]:
+            w.behind.clear()  # not one clock going on: this pose starts the run afresh
+        w.behind.append(t_us)
+        return len(w.behind) >= 3
 
     def _count_notes(self, w: _Worker) -> None:
         """What the worker's estimator noted about its poses since the last call (a tracking

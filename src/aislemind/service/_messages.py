@@ -59,7 +59,6 @@ REASONS = {
     "too_many_workers": "a new worker beyond --max-workers",
     "too_many_robots": "a new robot beyond --max-robots",
     "bad_id": "worker, goal or robot id in the topic not 1 to 200 printable characters",
-    "time_jump": "pose more than --worker-timeout ahead of the worker's previous pose, and the next pose not after it",
     "time_in_future": "pose stamped more than a day ahead of the service's clock",
     "bad_topic": "topic not in the service's topic tree",
 }

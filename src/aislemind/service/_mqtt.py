@@ -190,6 +190,7 @@ class Service:
         self.max_backoff = max_backoff
         self.reconnects = 0
         self.connections = 0
+        self.attempts = 0  # connects tried, the first included
         self.connected = asyncio.Event()
         self._rebuild: asyncio.Task | None = None
 
@@ -213,6 +214,7 @@ class Service:
         backoff = 0.1
         while not stop.is_set():
             try:
+                self.attempts += 1
                 client = service_client(self.broker, will=(self.health_topic, _dump({"state": "CONNECTIONBROKEN"})))
                 async with client:
                     self.connections += 1
