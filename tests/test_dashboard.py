@@ -739,3 +739,35 @@ def test_check_goal_refuses_what_the_service_would_refuse(lab1):
     with pytest.raises(TooManyGoals, match="at most"):
         dash.check_goal("one-more", 13.8, 13.5)
     assert dash.check_goal("g0", 14.0, 13.5) == (14.0, 13.5)  # moving one is fine
+
+
+def test_the_token_is_checked_before_a_body_is_read_and_bodies_are_bounded(broker, lab1):
+    """Without the token a request body is never read (401, not its size's worth of memory nor
+    its JSON checked); a body over 64 KiB is refused unread (413), one that does not say its
+    length too (411); a coordinate that is true or a string is no coordinate (422)."""
+    import socket
+    from urllib.parse import urlparse
+
+    site, token = unique("dash-guard-"), "tok-" + unique()
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port, token=token)
+    try:
+        goal = dt.url + "api/goals/zz"
+        assert_one_line_error(*http("PUT", goal, raw=b'{"x":1')[::2], 401, "token")  # not 422: no token, no parsing
+        u = urlparse(dt.url)
+        with socket.create_connection((u.hostname, u.port), timeout=10) as s:  # 400 MB announced, 16 bytes sent
+            s.sendall(b"PUT /api/goals/zz HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                      b"Content-Length: 400000000\r\n\r\n{\"x\": 1, \"y\": 2}")
+            head = s.recv(4096).decode()
+        assert head.startswith("HTTP/1.1 401")
+        assert_one_line_error(*http("PUT", goal, raw=b" " * 70_000, token=token)[::2], 413, "request body over 65536 bytes")
+        for bad in ({"x": True, "y": False}, {"x": "7.2", "y": 4.4}):
+            assert_one_line_error(*http("PUT", goal, body=bad, token=token)[::2], 422, "x: Input should be a valid number")
+        with socket.create_connection((u.hostname, u.port), timeout=10) as s:
+            s.sendall(b"PUT /api/goals/zz HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + token.encode()
+                      + b"\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n10\r\n{\"x\": 4, \"y\": 1}\r\n0\r\n\r\n")
+            head = s.recv(4096).decode()
+        assert head.startswith("HTTP/1.1 411")
+        assert "zz" not in eng.wanted
+    finally:
+        dt.stop()

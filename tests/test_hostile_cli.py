@@ -157,3 +157,28 @@ def test_a_preset_named_twice_differently_is_refused(tmp_path):
     assert run(*base).returncode == 0  # the file's preset over the default
 
 
+
+
+def test_service_log_lines_are_one_line_each_whoever_logs():
+    """serve's log format: a client's line break cannot forge a line, a traceback is its last
+    line and where it was raised, a huge message is cut to 1000 characters."""
+    import logging
+
+    from aislemind.cli import _OneLine
+
+    fmt = _OneLine()
+    rec = logging.LogRecord("foxglove", logging.WARNING, __file__, 1, "bad op %r", ("x\naislemind: FAKE\r\nsecond",), None)
+    line = fmt.format(rec)
+    assert "\n" not in line and "\r" not in line and line.startswith("aislemind: bad op ")
+    try:
+        b"\xff".decode()
+    except UnicodeDecodeError:
+        import sys
+
+        rec = logging.LogRecord("uvicorn.error", logging.ERROR, __file__, 1, "Invalid UTF-8\nnext", (), sys.exc_info())
+    line = fmt.format(rec)
+    assert "\n" not in line and "Traceback" not in line
+    assert line.startswith("aislemind: Invalid UTF-8 | next | UnicodeDecodeError: 'utf-8' codec can't decode byte 0xff")
+    assert "at test_hostile_cli.py:" in line
+    rec = logging.LogRecord("foxglove", logging.WARNING, __file__, 1, "B" * 1_000_000, (), None)
+    assert len(fmt.format(rec)) <= 1000

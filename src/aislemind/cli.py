@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import logging
 import os
 import sys
 import warnings
@@ -768,6 +769,40 @@ def _http_settings(http: str | None, token: str | None, fps: float, *, optional:
     return listen(parse_http(http, token, fps), any_port=optional)
 
 
+class _OneLine(logging.Formatter):
+    """The service's log lines: ``aislemind: MESSAGE`` on one line each, whoever logs (a line
+    break in a message, e.g. from a client's bytes, cannot forge a line of its own; a
+    traceback is its last line and where it was raised), at most 1000 characters."""
+
+    def __init__(self) -> None:
+        super().__init__("aislemind: %(message)s")
+
+    def formatException(self, ei) -> str:  # noqa: N802 - logging's name
+        import traceback
+
+        exc = ei[1]
+        tb = traceback.extract_tb(ei[2])
+        where = f" at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno}" if tb else ""
+        return f"{type(exc).__name__}: {exc}{where}"
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = super().format(record).replace("\r", "\\r").replace("\n", " | ")
+        return _line(text)
+
+
+def _log_to_stderr(level: int) -> None:
+    """Log lines as :class:`_OneLine` to stderr, once (serve, live-demo)."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_OneLine())
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    for name in ("uvicorn", "uvicorn.error", "websockets"):  # theirs go through ours, not their own
+        lg = logging.getLogger(name)
+        lg.handlers[:] = []
+        lg.propagate = True
+
+
 async def _run_service(svc: Any, http_settings: Any, stop: Any) -> None:
     """``svc.run(stop)``, with the dashboard beside it on the same loop when ``http_settings`` is given."""
     if http_settings is None:
@@ -881,7 +916,7 @@ def serve(
         from .maps import load_map
         from .service import DEFAULT_VDA_PREFIXES, Engine, EngineConfig, parse_shard
 
-        logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="aislemind: %(message)s", stream=sys.stderr)
+        _log_to_stderr(logging.WARNING if quiet else logging.INFO)
         if duration is not None and not duration > 0:
             raise ParameterError(f"--duration must be positive (got {duration})")
         cfg = EngineConfig(
@@ -1038,7 +1073,7 @@ def live_demo(
 
         from .service import check_topic_level
 
-        logging.basicConfig(level=logging.WARNING, format="aislemind: %(message)s", stream=sys.stderr)
+        _log_to_stderr(logging.WARNING)
         check_topic_level("--site", site)
         sc = load_scenario(scenario)
         result = run_sim(sc)

@@ -428,7 +428,7 @@ class Dashboard:
         eng = self.engine
 
         class GoalBody(BaseModel):
-            model_config = ConfigDict(extra="forbid")
+            model_config = ConfigDict(extra="forbid", strict=True)  # true or "7.2" is no coordinate
             x: float
             y: float
 
@@ -598,6 +598,7 @@ class Dashboard:
                     await sender
 
         self._registry = self._make_registry()
+        app.add_middleware(_Guard, authorized=self._authorized)
         return app
 
     def goal_topic(self, goal_id: str) -> str:
@@ -742,7 +743,11 @@ class Dashboard:
         self.bind()
         config = uvicorn.Config(
             self.app, log_level="warning", lifespan="off", ws="websockets-sansio", ws_max_size=64 * 1024,
+            log_config=None,  # its records go to the process's handlers (serve's: a line each), not its own
             access_log=False, timeout_graceful_shutdown=2,
+            # connections at once (dashboards are a handful; each holds a file descriptor, and
+            # thousands of idle ones ran the process out of them): beyond, a 503 and closed
+            limit_concurrency=256,
         )
         self._server = server = _Server(config)
         assert self._sock is not None  # bound just above
@@ -765,6 +770,43 @@ class Dashboard:
 
 class TooManyGoals(GoalError):
     """A goal beyond the number the model holds (answered 409)."""
+
+
+MAX_BODY = 64 * 1024
+"""Largest request body read, bytes (a goal is a few dozen)."""
+
+
+class _Guard:
+    """Pure ASGI, before every route: on ``/api`` and ``/metrics`` the token is checked before
+    the body is read (a 401, not a body of any size read first, nor its JSON checked for a
+    caller without the token); a body must say its length (411) and be at most
+    :data:`MAX_BODY` bytes (413)."""
+
+    def __init__(self, app: Any, authorized: Any) -> None:
+        self.app, self.authorized = app, authorized
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        from starlette.datastructures import Headers, QueryParams
+        from starlette.responses import JSONResponse
+
+        headers = Headers(scope=scope)
+        refuse = None
+        path = scope["path"]
+        if (path.startswith("/api/") or path == "/metrics") and not self.authorized(headers, QueryParams(scope["query_string"])):
+            refuse = (401, "missing or wrong token (Authorization: Bearer TOKEN or ?token=TOKEN)")
+        elif "chunked" in headers.get("transfer-encoding", "").lower():
+            refuse = (411, "a request body must give its Content-Length")
+        else:
+            length = headers.get("content-length")
+            if length is not None and (not length.isdigit() or int(length) > MAX_BODY):
+                refuse = (413, f"request body over {MAX_BODY} bytes")
+        if refuse is not None:
+            await JSONResponse({"error": refuse[1]}, status_code=refuse[0])(scope, receive, send)
+            return
+        await self.app(scope, receive, send)
 
 
 class _Unavailable(Exception):
