@@ -182,3 +182,25 @@ def test_service_log_lines_are_one_line_each_whoever_logs():
     assert "at test_hostile_cli.py:" in line
     rec = logging.LogRecord("foxglove", logging.WARNING, __file__, 1, "B" * 1_000_000, (), None)
     assert len(fmt.format(rec)) <= 1000
+
+
+def test_a_flood_of_one_log_line_is_cut_to_a_burst_and_a_count(monkeypatch):
+    """The same line logged 10 000 times in a burst: 5 pass, and the next of its kind after the
+    window says how many were left out; another kind of line is not held back."""
+    import logging
+
+    from aislemind import cli
+
+    clock = [0.0]
+    monkeypatch.setattr("time.monotonic", lambda: clock[0])
+    f = cli._NoFlood(burst=5, window=10.0)
+
+    def rec(msg, *args):
+        return logging.LogRecord("asyncio", logging.ERROR, __file__, 1, msg, args, None)
+
+    passed = [f.filter(rec("socket.accept() out of system resource: %s", i)) for i in range(10_000)]
+    assert sum(passed) == 5 and passed[:5] == [True] * 5
+    assert f.filter(rec("another kind"))
+    clock[0] = 10.5
+    r = rec("socket.accept() out of system resource: %s", 1)
+    assert f.filter(r) and r.getMessage() == "socket.accept() out of system resource: 1 (and 9995 more like it left out in 10 s)"

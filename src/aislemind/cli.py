@@ -790,10 +790,43 @@ class _OneLine(logging.Formatter):
         return _line(text)
 
 
+class _NoFlood(logging.Filter):
+    """At most ``burst`` lines per ``window`` seconds of one kind (logger and message template),
+    then one line saying how many more were left out: a client repeating a bad request, or a
+    loop failing on every turn, cannot fill the disk."""
+
+    def __init__(self, burst: int = 5, window: float = 10.0, kinds: int = 1000) -> None:
+        super().__init__()
+        self.burst, self.window, self.kinds = burst, window, kinds
+        self._seen: dict[tuple[str, object], list[float]] = {}  # kind -> [window start, lines in it, left out]
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        import time as time_
+
+        now = time_.monotonic()
+        key = (record.name, record.msg if isinstance(record.msg, str) else type(record.msg).__name__)
+        st = self._seen.get(key)
+        if st is None or now - st[0] >= self.window:
+            left_out = 0 if st is None else int(st[2])
+            if len(self._seen) >= self.kinds:
+                self._seen.clear()  # bounded: the oldest kinds forgotten together
+            self._seen[key] = [now, 1, 0]
+            if left_out:
+                record.msg = f"{record.getMessage()} (and {left_out} more like it left out in {self.window:g} s)"
+                record.args = ()
+            return True
+        st[1] += 1
+        if st[1] <= self.burst:
+            return True
+        st[2] += 1
+        return False
+
+
 def _log_to_stderr(level: int) -> None:
-    """Log lines as :class:`_OneLine` to stderr, once (serve, live-demo)."""
+    """Log lines as :class:`_OneLine` to stderr, rate-limited by :class:`_NoFlood`, once (serve, live-demo)."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_OneLine())
+    handler.addFilter(_NoFlood())
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level)
