@@ -1,8 +1,9 @@
-"""Where the default names a wrong goal in the second halves of THÖR's walks.
+"""Where the default names a wrong goal in the second halves of THÖR's walks, and at 50 %.
 
 Training data (THÖR exp-1, 43 goal-to-goal walks). For each walk, the time after half of it
 that the most likely state is a goal other than the walk's own, summed by start -> goal ->
-the goal named; with ``--walk SOURCE`` one walk's estimates, update by update.
+the goal named; the walks whose largest goal probability at half the walk is another goal,
+by start -> goal -> the goal named; with ``--walk SOURCE`` one walk's estimates, update by update.
 
 Usage::
 
@@ -32,10 +33,15 @@ def main(argv: list[str] | None = None) -> int:
     graph = graph_for(params.node_spacing)
     shares = collections.Counter()
     wrong: collections.Counter[tuple[str | None, str, str]] = collections.Counter()
+    at_half: collections.Counter[tuple[str | None, str, str]] = collections.Counter()  # walks wrong at 50 %
     for leg in legs:
         est = Estimator(graph, params)
         out = [e for e in (est.update(float(t), float(x), float(y), float(th)) for t, x, y, th in leg.poses) if e is not None]
         mid = leg.t0 + 0.5 * (leg.t1 - leg.t0)
+        held = [e for e in out if e.t <= mid]  # the estimate in force at half the walk
+        named = held[-1].goal_ids[int(held[-1].p_goals.argmax())] if held else "none"
+        if named != leg.label:
+            at_half[(leg.start, leg.label, named)] += 1
         for i, e in enumerate(out):
             a = max(e.t, mid)
             b = min(out[i + 1].t if i + 1 < len(out) else leg.t1, leg.t1)
@@ -57,6 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---:|")
     for (s, g, n), v in wrong.most_common():
         print(f"| {s} | {g} | {n} | {v:.1f} |")
+    print(f"\nwalks whose largest goal probability at 50 % is not their goal: {sum(at_half.values())} of {len(legs)}")
+    print("| start | goal | named | walks |")
+    print("|---|---|---|---:|")
+    for (s, g, n), v in sorted(at_half.items(), key=lambda kv: (kv[0][1], -kv[1], str(kv[0]))):
+        print(f"| {s} | {g} | {n} | {v} |")
     return 0
 
 

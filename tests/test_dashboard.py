@@ -771,3 +771,31 @@ def test_the_token_is_checked_before_a_body_is_read_and_bodies_are_bounded(broke
         assert "zz" not in eng.wanted
     finally:
         dt.stop()
+
+
+def test_at_most_256_connections_are_served_at_once(broker, lab1):
+    """Connections beyond 256 (idle ones included) get a 503; once they close, the dashboard answers."""
+    import socket
+    from urllib.parse import urlparse
+
+    site = unique("dash-limit-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port)
+    idle: list[socket.socket] = []
+    try:
+        u = urlparse(dt.url)
+        assert http("GET", dt.url + "healthz")[0] == 200
+        idle = [socket.create_connection((u.hostname, u.port), timeout=10) for _ in range(256)]
+        time.sleep(0.5)  # the server has taken them all
+        assert http("GET", dt.url + "healthz")[0] == 503
+        for s in idle:
+            s.close()
+        idle = []
+        end = time.monotonic() + 10
+        while http("GET", dt.url + "healthz")[0] != 200:
+            assert time.monotonic() < end, "the dashboard did not come back"
+            time.sleep(0.1)
+    finally:
+        for s in idle:
+            s.close()
+        dt.stop()

@@ -29,6 +29,7 @@ T = TypeVar("T")
 
 __all__ = [
     "DEFAULT_MAX_CELLS",
+    "MAX_ID",
     "MAX_YAML_BYTES",
     "MAX_YAML_NODES",
     "Coordinate",
@@ -37,6 +38,7 @@ __all__ = [
     "check_map_size",
     "check_number",
     "cut",
+    "good_id",
     "max_cells",
     "one_line",
     "parse_decimal",
@@ -49,6 +51,15 @@ __all__ = [
 
 # -- messages ---------------------------------------------------------------------------
 _CUT = 60
+
+MAX_ID = 200
+"""Longest goal, worker or robot id, characters."""
+
+
+def good_id(ident: str) -> bool:
+    """Whether an id (a goal's, a worker's, a robot's) is 1 to :data:`MAX_ID` printable
+    characters, not blank: one rule for goals files, the service's topics and ``publish``."""
+    return 0 < len(ident) <= MAX_ID and ident.isprintable() and bool(ident.strip())
 
 
 def cut(value: object, limit: int = _CUT) -> str:

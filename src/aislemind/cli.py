@@ -12,6 +12,7 @@ import json
 import logging
 import os
 import sys
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -801,9 +802,7 @@ class _NoFlood(logging.Filter):
         self._seen: dict[tuple[str, object], list[float]] = {}  # kind -> [window start, lines in it, left out]
 
     def filter(self, record: logging.LogRecord) -> bool:
-        import time as time_
-
-        now = time_.monotonic()
+        now = time.monotonic()
         key = (record.name, record.msg if isinstance(record.msg, str) else type(record.msg).__name__)
         st = self._seen.get(key)
         if st is None or now - st[0] >= self.window:
@@ -827,13 +826,9 @@ def _log_to_stderr(level: int) -> None:
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_OneLine())
     handler.addFilter(_NoFlood())
-    root = logging.getLogger()
+    root = logging.getLogger()  # uvicorn's and the Foxglove bridge's loggers propagate here
     root.handlers[:] = [handler]
     root.setLevel(level)
-    for name in ("uvicorn", "uvicorn.error", "websockets"):  # theirs go through ours, not their own
-        lg = logging.getLogger(name)
-        lg.handlers[:] = []
-        lg.propagate = True
 
 
 async def _run_service(svc: Any, http_settings: Any, stop: Any) -> None:

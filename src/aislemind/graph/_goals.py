@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .._errors import GoalError
-from .._validation import Real, cut, read_yaml, real_number, validate
+from .._validation import MAX_ID, Real, cut, good_id, read_yaml, real_number, validate
 from .._warnings import AislemindWarning
 
 if TYPE_CHECKING:
@@ -21,7 +21,6 @@ __all__ = ["Goal", "RESERVED_IDS", "load_goals", "goals_from_data"]
 
 RESERVED_IDS = frozenset({"unknown", "irrational"})
 """Names of the estimator's own states: a goal of that name would clash in every output."""
-_MAX_ID = 200
 _MAX_COORD = 1e9  # metres, as for maps: beyond, float64 metres lose a map's resolution
 
 
@@ -55,8 +54,8 @@ class Goal:
         gid = self.id
         if not isinstance(gid, str):
             raise GoalError(f"goal id must be a string (got {type(gid).__name__} {cut(gid)})")
-        if not gid.strip() or len(gid) > _MAX_ID or not gid.isprintable():
-            raise GoalError(f"goal id must be 1 to {_MAX_ID} printable characters (got {cut(gid)})")
+        if not good_id(gid):
+            raise GoalError(f"goal id must be 1 to {MAX_ID} printable characters (got {cut(gid)})")
         if gid in RESERVED_IDS:
             raise GoalError(f"goal id {gid!r} is reserved for the estimator's own state; rename the goal")
         for name in ("x", "y", "added_at", "removed_at"):

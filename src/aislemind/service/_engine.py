@@ -46,7 +46,6 @@ log = logging.getLogger("aislemind.service")
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
     from ..graph import Goal
-    from ..io import SkipReport
     from ..maps import OccupancyGrid
 
 __all__ = ["Engine", "EngineConfig", "Outgoing", "parse_shard", "shard_of"]
@@ -158,8 +157,17 @@ class _Worker:
     header_id: int = 0
     memo: PathMemo = field(default_factory=PathMemo)  # the last predicted path's cell chain
     behind: list[int] = field(default_factory=list)  # timestamps of the poses refused in a row as far behind last_us
-    noted: int = 0  # the estimator's report total already counted in the stats
-    noted_counts: dict[str, int] = field(default_factory=dict)  # and by reason
+    counted: dict[str, int] = field(default_factory=dict)  # the estimator's report counts already taken, by reason
+    counted_total: int = 0  # and their sum (an update that noted nothing is told by it alone)
+
+    def news(self) -> dict[str, int]:
+        """What the estimator's report counted since the last call, by reason (then taken)."""
+        report = self.est.report
+        if report.total == self.counted_total:
+            return {}
+        new = {r: n - self.counted.get(r, 0) for r, n in report.counts.items() if n > self.counted.get(r, 0)}
+        self.counted, self.counted_total = dict(report.counts), report.total
+        return new
 
 
 _FUTURE_US = 86_400 * 1_000_000  # a pose stamped more than a day ahead of the service's clock is refused
@@ -182,11 +190,11 @@ _NOTED = {
 }
 
 
-def _off_floor(report: SkipReport, before: dict[str, int]) -> str | None:
-    """The rejected reason of a pose the estimator just skipped as off the floor (its
-    ``report`` counts one more than ``before``), else None."""
+def _off_floor(news: dict[str, int]) -> str | None:
+    """The rejected reason of a pose the estimator just skipped as off the floor (``news``:
+    what its report counted for it, :meth:`_Worker.news`), else None."""
     for reason, key in _OFF_FLOOR.items():
-        if report.counts[reason] > before.get(reason, 0):
+        if reason in news:
             return key
     return None
 
@@ -239,6 +247,11 @@ class Engine:
         self.params = params or Params()
         self.config = config or EngineConfig()
         self.clock = clock
+        # how far off the map a robot still matters (its disc, and the sight lines that keep the
+        # worker width or the wide berth from it, a cell more to be safe), and the map's size
+        p = self.params
+        reach = p.robot_radius + max(p.worker_width or 0.0, p.wide_berth or 0.0) + grid.resolution
+        self._robot_reach = (reach, grid.shape[1] * grid.resolution, grid.shape[0] * grid.resolution)
         self.goals: dict[str, Goal] = {}
         for g in goals:
             self._check_goal_id(g.id)
@@ -418,12 +431,8 @@ class Engine:
         if yaw:
             c, s = math.cos(yaw), math.sin(yaw)
             dx, dy = c * dx + s * dy, -s * dx + c * dy
-        rows, cols = g.shape
-        # the estimator's robots reach past their disc: sight lines keep robot_radius + worker
-        # width (or the wide berth) from them; a cell more, to be safe
-        p = self.params
-        reach = p.robot_radius + max(p.worker_width or 0.0, p.wide_berth or 0.0) + g.resolution
-        return -reach <= dx <= cols * g.resolution + reach and -reach <= dy <= rows * g.resolution + reach
+        reach, width, height = self._robot_reach
+        return -reach <= dx <= width + reach and -reach <= dy <= height + reach
 
     def robot_positions(self) -> np.ndarray:
         """(k, 2) the robots now in force (first-seen order), metres."""
@@ -481,21 +490,25 @@ class Engine:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 e = est.update(t, msg.x, msg.y, msg.theta)
-            off = _off_floor(est.report, {})
+            w = _Worker(est, now, msg.t_us)
+            news = w.news()
+            off = _off_floor(news)
             if off is not None:  # no worker is made of a pose nobody can stand at
                 raise Rejected(off)
-            w = _Worker(est, now, msg.t_us)
             self.workers[wid] = w
         else:
-            before = {r: w.est.report.counts[r] for r in _OFF_FLOOR}
             e = w.est.update(t, msg.x, msg.y, msg.theta)
-            off = _off_floor(w.est.report, before)
+            news = w.news()
+            off = _off_floor(news)
             if off is not None:  # skipped by the estimator, which keeps its last pose
                 w.seen = now
                 raise Rejected(off)
         w.seen, w.last_us = now, msg.t_us
         w.behind.clear()
-        self._count_notes(w)
+        for reason, n in news.items():  # what the estimator noted about the pose it took
+            key = _NOTED.get(reason)
+            if key is not None:
+                self.stats.ignored[key] += n
         if e is None:
             self.stats.engine_time.append(time.perf_counter() - t0)
             return None
@@ -519,20 +532,6 @@ class Engine:
             w.behind.clear()  # not one clock going on: this pose starts the run afresh
         w.behind.append(t_us)
         return len(w.behind) >= 3
-
-    def _count_notes(self, w: _Worker) -> None:
-        """What the worker's estimator noted about its poses since the last call (a tracking
-        jump taken as the new reference, a pose moved onto the floor, one with no node in
-        sight), into ``stats.ignored``; off-floor skips are rejections, counted where raised."""
-        report = w.est.report
-        if report.total == w.noted:
-            return
-        w.noted = report.total
-        for reason, n in report.counts.items():
-            key = _NOTED.get(reason)
-            if key is not None and n > w.noted_counts.get(reason, 0):
-                self.stats.ignored[key] += n - w.noted_counts.get(reason, 0)
-        w.noted_counts.update(report.counts)
 
     def _intention(self, wid: str, w: _Worker, e: Estimate, t_us: int) -> Outgoing:
         path: list[tuple[float, float]] = []

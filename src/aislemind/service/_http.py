@@ -417,7 +417,7 @@ class Dashboard:
         return given is not None and hmac.compare_digest(given.encode(), token.encode())
 
     def _build_app(self):
-        from fastapi import Depends, FastAPI, Request, WebSocket
+        from fastapi import FastAPI, WebSocket
         from fastapi.exceptions import RequestValidationError
         from fastapi.responses import JSONResponse, Response
         from pydantic import BaseModel, ConfigDict
@@ -469,10 +469,6 @@ class Dashboard:
             log.exception("dashboard: internal error")
             return error(500, "internal error")
 
-        def auth(request: Request) -> None:
-            if not self._authorized(request.headers, request.query_params):
-                raise ApiError(401, "missing or wrong token (Authorization: Bearer TOKEN or ?token=TOKEN)")
-
         static = resources.files("aislemind.service") / "static"
 
         def asset(name: str, media: str) -> Response:
@@ -509,51 +505,51 @@ class Dashboard:
             }
             return JSONResponse(body, status_code=200 if mqtt_ok else 503)
 
-        @app.get("/metrics", dependencies=[Depends(auth)])
+        @app.get("/metrics")
         async def metrics():
             from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
             return Response(generate_latest(self._registry), media_type=CONTENT_TYPE_LATEST)
 
-        @app.get("/api/map", dependencies=[Depends(auth)])
+        @app.get("/api/map")
         async def api_map():
             version = self.graph_version()
             if self._map is None or self._map["version"] != version:
                 self._map = map_info(eng, version)
             return self._map
 
-        @app.get("/api/map.png", dependencies=[Depends(auth)])
+        @app.get("/api/map.png")
         async def api_map_png():
             if self._png is None:
                 self._png = map_png(eng)
             return Response(self._png, media_type="image/png")
 
-        @app.get("/api/workers", dependencies=[Depends(auth)])
+        @app.get("/api/workers")
         async def api_workers():
             return [worker_view(eng, wid) for wid in eng.workers]
 
-        @app.get("/api/workers/{worker_id}", dependencies=[Depends(auth)])
+        @app.get("/api/workers/{worker_id}")
         async def api_worker(worker_id: str):
             if worker_id not in eng.workers:
                 raise ApiError(404, f"no worker {worker_id!r}")
             return worker_view(eng, worker_id)
 
-        @app.get("/api/robots", dependencies=[Depends(auth)])
+        @app.get("/api/robots")
         async def api_robots():
             return robots_view(eng)
 
-        @app.get("/api/goals", dependencies=[Depends(auth)])
+        @app.get("/api/goals")
         async def api_goals():
             return goals_view(eng)
 
-        @app.get("/api/goals/{goal_id}", dependencies=[Depends(auth)])
+        @app.get("/api/goals/{goal_id}")
         async def api_goal(goal_id: str):
             for g in goals_view(eng):
                 if g["id"] == goal_id:
                     return g
             raise ApiError(404, f"no goal {goal_id!r}")
 
-        @app.put("/api/goals/{goal_id}", dependencies=[Depends(auth)], status_code=202)
+        @app.put("/api/goals/{goal_id}", status_code=202)
         async def put_goal(goal_id: str, body: GoalBody):
             try:
                 x, y = self.check_goal(goal_id, body.x, body.y)
@@ -566,7 +562,7 @@ class Dashboard:
             await self._wait(lambda: (g := eng.wanted.get(goal_id)) is not None and (g.x, g.y) == (x, y))
             return {"id": goal_id, "x": x, "y": y, "topic": self.goal_topic(goal_id)}
 
-        @app.delete("/api/goals/{goal_id}", dependencies=[Depends(auth)], status_code=202)
+        @app.delete("/api/goals/{goal_id}", status_code=202)
         async def delete_goal(goal_id: str):
             if goal_id not in eng.wanted:
                 raise ApiError(404, f"no goal {goal_id!r}")
@@ -772,13 +768,15 @@ class TooManyGoals(GoalError):
     """A goal beyond the number the model holds (answered 409)."""
 
 
+NO_TOKEN = "missing or wrong token (Authorization: Bearer TOKEN or ?token=TOKEN)"
+
 MAX_BODY = 64 * 1024
 """Largest request body read, bytes (a goal is a few dozen)."""
 
 
 class _Guard:
-    """Pure ASGI, before every route: on ``/api`` and ``/metrics`` the token is checked before
-    the body is read (a 401, not a body of any size read first, nor its JSON checked for a
+    """Pure ASGI, before every route: on ``/api`` and ``/metrics`` (the routes that need the
+    token; the WebSocket checks its own) the token is checked, before the body is read (a 401, not a body of any size read first, nor its JSON checked for a
     caller without the token); a body must say its length (411) and be at most
     :data:`MAX_BODY` bytes (413)."""
 
@@ -796,7 +794,7 @@ class _Guard:
         refuse = None
         path = scope["path"]
         if (path.startswith("/api/") or path == "/metrics") and not self.authorized(headers, QueryParams(scope["query_string"])):
-            refuse = (401, "missing or wrong token (Authorization: Bearer TOKEN or ?token=TOKEN)")
+            refuse = (401, NO_TOKEN)
         elif "chunked" in headers.get("transfer-encoding", "").lower():
             refuse = (411, "a request body must give its Content-Length")
         else:

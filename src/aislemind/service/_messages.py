@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from types import ModuleType
 
+from .._errors import ParameterError
+from .._validation import MAX_ID, good_id
+
 _orjson: ModuleType | None
 try:  # a fast JSON parser (Apache-2.0 OR MIT); the standard library's when it is missing
     import orjson as _orjson
@@ -63,21 +66,10 @@ REASONS = {
     "bad_topic": "topic not in the service's topic tree",
 }
 
-MAX_ID = 200
-"""Longest worker or goal id, characters (a goal file's limit too)."""
-
-
-def good_id(ident: str) -> bool:
-    """Whether a worker or goal id is 1 to :data:`MAX_ID` printable characters, not blank."""
-    return 0 < len(ident) <= MAX_ID and ident.isprintable() and bool(ident.strip())
-
-
 def check_topic_level(option: str, value: str) -> None:
     """Refuse (one line, naming ``option``) a value that cannot be one MQTT topic level: empty,
     with / + #, or with a character that is not printable (a broker drops a client whose topic
     holds a control character, and the service would only reconnect for ever)."""
-    from .._errors import ParameterError
-
     if not value or any(ch in value for ch in "/+#") or not value.isprintable():
         raise ParameterError(f"{option} must be one topic level of printable characters without / + # (got {value!r})")
 
