@@ -47,6 +47,7 @@ from aislemind.evaluation import evaluate_legs, evaluate_suite, suite_legs, thor
 from aislemind.evaluation._report import change_kinds
 
 SEARCH = {
+    "persistence": [0.0, 1.0, 2.0, 4.0],
     "concentration": [2.0, 4.0, 8.0],
     "evidence_length": [0.25, 0.5, 1.0, 2.0],
     "distraction": [0.05, 0.2, 0.4],

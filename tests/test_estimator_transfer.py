@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import aislemind as am
-from _worlds import assert_same_estimates, run, walk
+from _worlds import FORK_GOALS, assert_same_estimates, fork_layout, run, walk
 from aislemind.estimation import Estimator, Params
 from aislemind.graph import Goal, PathDistances
 from aislemind.maps import Layout
@@ -240,3 +240,52 @@ def test_walking_the_long_way_round_a_robot_never_counts_as_faster_than_walking(
     early = calls[: int(0.8 * len(calls))]
     assert early.count("R108") < 0.2 * len(early)
     assert calls[-1] == "R17"
+
+
+def _arc_room():
+    """An empty 20 m room; the worker leaves (2, 10) heading east, at B (18, 10), and curves
+    south to A (12, 3) (a quadratic Bézier: east at the start, south at the end)."""
+    layout = Layout(name="room", resolution=RES, outline=[(0, 0), (20, 0), (20, 20), (0, 20)])
+    goals = (Goal("A", 12.0, 3.0), Goal("B", 18.0, 10.0), Goal("C", 2.0, 18.0), Goal("D", 18.0, 18.0))
+    s = np.linspace(0.0, 1.0, 60)[:, None]
+    p0, p1, p2 = np.array([2.0, 10.0]), np.array([12.0, 10.0]), np.array([12.0, 3.0])
+    return layout, goals, (1 - s) ** 2 * p0 + 2 * s * (1 - s) * p1 + s**2 * p2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_walker_who_keeps_its_direction_is_not_called_for_the_goal_it_started_towards(seed):
+    """With ``persistence`` the walker turns towards its goal over a few moves: the direction it
+    left in (straight at B) weighs less, so B, which it never heads for after the start, is
+    given less while it curves towards A (without persistence B reaches about 0.5 before the
+    halfway point; measured 0.13-0.16 with κ_p = 2), and A is the goal named at the end either way."""
+    layout, goals, arc = _arc_room()
+    poses = walk(arc, noise=0.02, seed=seed)
+    most_b, end = {}, {}
+    for kp in (0.0, 2.0):
+        p = Params.preset("default").replace(persistence=kp)
+        out = run(Estimator(_graph(layout, goals, p), p), poses)
+        half = [e for e in out if e.t <= 0.6 * out[-1].t]
+        most_b[kp] = max(e.probabilities["B"] for e in half)
+        end[kp] = out[-1].best_goal
+    assert most_b[2.0] < 0.5 * most_b[0.0]
+    assert end == {0.0: "A", 2.0: "A"}
+
+
+def test_persistence_keeps_a_walk_up_to_a_robot_that_closes_the_only_way_rational():
+    """A goal robots close off can be walked towards only its usual way, and a move towards it
+    is then no evidence for it: no more likely than the wandering walker's move. With
+    ``persistence`` the wanderer keeps its direction too, so walking straight up the corridor
+    would favour it over the closed goal if "no evidence" still meant a random walker's
+    likelihood (it read irrational 0.57 at 2 m from the robot); it means the wanderer's."""
+    p = Params.preset("default").replace(persistence=2.0)
+    g = _graph(fork_layout(), FORK_GOALS, p)
+    out = run(Estimator(g, p), walk([(3, 10), (11, 10), (11, 13.5)]), robots=np.array([[11.0, 15.5]]))
+    assert len(out) > 20 and all(e.state != "irrational" for e in out)
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan")])
+def test_persistence_must_be_a_non_negative_number(bad):
+    from aislemind import ParameterError
+
+    with pytest.raises(ParameterError, match="persistence"):
+        Params.preset("default").replace(persistence=bad)

@@ -254,7 +254,9 @@ def test_rational_loglik_equals_brute_force():
     """The von Mises walker's log-likelihood ratio per goal, against the definition: the real
     move's weight exp(−β d) over the mean weight of the alternatives (rows and slots 1..), the
     ones that cannot reach the goal weighing 0; a goal no alternative reaches carries no
-    evidence; a real move that cannot reach a goal some alternative reaches is marked cut."""
+    evidence; a real move that cannot reach a goal some alternative reaches is marked cut.
+    With persistence κ_p each position's weight is multiplied by exp(κ_p cos τ), τ its turn
+    from the last move (``turn`` holds cos τ per position, row 0 the real move's)."""
     rng = np.random.default_rng(12)
     seen = {"formula": 0, "none": 0, "cut": 0}
     for _ in range(300):
@@ -265,11 +267,14 @@ def test_rational_loglik_equals_brute_force():
             d_all[:, :, 0] = np.inf  # robots close every way to goal 0 round here
         ok = rng.random((P, H)) < 0.9
         beta = float(rng.uniform(0.5, 20.0))
-        out, defined, cut = est_jit.rational_loglik(d_all, ok, beta)
+        turn = np.cos(rng.uniform(-np.pi, np.pi, P))
+        kp = 0.0 if rng.random() < 0.3 else float(rng.uniform(0.1, 8.0))
+        out, defined, cut = est_jit.rational_loglik(d_all, ok, beta, turn, kp)
         if not ok[0, 0]:
             assert not defined.any() and not cut.any() and not out.any()
             continue
         alt = d_all[1:, 1:][ok[1:, 1:]].reshape(-1, g)
+        alt_turn = np.broadcast_to(turn[1:, None], (P - 1, H - 1))[ok[1:, 1:]]
         for j in range(g):
             reach = np.isfinite(alt[:, j])
             if not reach.any():  # no alternative reaches j: no evidence, also where the real pose is cut off
@@ -279,7 +284,8 @@ def test_rational_loglik_equals_brute_force():
                 assert defined[j] and cut[j]
                 seen["cut"] += 1
             else:
-                ref = np.log(np.exp(-beta * d_all[0, 0, j]) / np.mean(np.where(reach, np.exp(-beta * np.where(reach, alt[:, j], 0.0)), 0.0)))
+                weight = np.where(reach, np.exp(-beta * np.where(reach, alt[:, j], 0.0) + kp * alt_turn), 0.0)
+                ref = np.log(np.exp(-beta * d_all[0, 0, j] + kp * turn[0]) / np.mean(weight))
                 assert defined[j] and not cut[j]
                 assert_allclose(out[j], ref, rtol=1e-9, atol=1e-9)
                 seen["formula"] += 1

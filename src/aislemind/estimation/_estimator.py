@@ -248,6 +248,9 @@ class Estimator:
         # per goal, where the cautious worker's way round the robots differs from the other:
         # log-odds of the cautious way given the walk so far, and when (t, updates) it was last updated
         self._route: dict[str, tuple[float, float, int]] = {}
+        self._turn = np.ones(0)
+        self._wander = 0.0  # the wandering walker's log-likelihood ratio of the last move (before ε)
+        self._move_dir: float | None = None  # direction of the last validated move, radians
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
@@ -720,14 +723,17 @@ class Estimator:
         cols: NDArray[np.intp],
         r: float,
         d_wide: NDArray[np.float64] | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.bool_], float]:
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.bool_], float, float]:
         """Per direction sample, the log-likelihood ratio (g,) of the move's direction under each
         goal against a random direction (see ``Params.emission``); the same on the cautious
         worker's way round the robots where ``d_wide`` (its distances, as ``d_all``) is given,
         else None; which goals the worker is arriving at (within ``arrival_radius`` walking
-        metres and not walking away); and how many direction samples the move is worth
-        (metres walked / evidence_length)."""
+        metres and not walking away); how many direction samples the move is worth
+        (metres walked / evidence_length); and the wandering walker's ratio per direction
+        sample (0 without ``persistence``: a random direction)."""
         p = self.params
+        self._turn, self._wander = self._turns(xy, l_prev, r, d_all.shape[0])
+        wander = float(self._robust(self._wander))
         loglik = self._direction_loglik(d_all, ok, r, xy, l_prev, cols)
         wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, xy, l_prev, cols)
         if p.distance == "field":
@@ -746,7 +752,41 @@ class Estimator:
         with np.errstate(invalid="ignore"):
             # within reach and not walking away (a tracked person standing sways by a few cm)
             arriving = (here <= p.arrival_radius) & (here <= before + _SWAY)
-        return loglik, wide, arriving, r / p.evidence_length
+        return loglik, wide, arriving, r / p.evidence_length, wander
+
+    def _turns(self, xy: NDArray[np.float64], l_prev: NDArray[np.float64], r: float, n_pos: int) -> tuple[NDArray[np.float64], float]:
+        """The cosine (P,) of the turn from the last move's direction to the real move (row 0)
+        and to each alternative (the free points of the circle round ``l_prev``, as the
+        distances' rows), all 1 where the walker keeps no direction (``persistence`` 0, the
+        first move, or none measured); and the wandering walker's log-likelihood ratio of
+        the real move's direction per direction sample: a walker who keeps its direction
+        (von Mises of concentration ``persistence``) against a random one, robust to
+        ``distraction`` as the goals' are (0 without persistence: the random walker)."""
+        p = self.params
+        prev = self._move_dir
+        if r > 1e-9:
+            self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
+        ones = np.ones(n_pos)
+        if p.persistence <= 0 or prev is None or r <= 1e-9:
+            return ones, 0.0
+        grid = self.graph.grid
+        keep = _jit.free_points(grid.world_to_continuous(l_prev + r * self._circle), grid.free)
+        if int(keep.sum()) != n_pos - 1:  # (not the alternatives the distances were measured on)
+            return ones, 0.0
+        turn = np.empty(n_pos)
+        assert self._move_dir is not None
+        turn[0] = math.cos(self._move_dir - prev)
+        turn[1:] = np.cos(np.arctan2(self._circle[keep, 1], self._circle[keep, 0]) - prev)
+        if n_pos < 2:
+            return ones, 0.0
+        kp = p.persistence
+        return turn, kp * (turn[0] - 1.0) - float(np.log(np.mean(np.exp(kp * (turn[1:] - 1.0)))))
+
+    def _robust(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Log-likelihood ratios made robust to steps aimed elsewhere: ``log((1 − ε) e^x + ε)``."""
+        eps = self.params.distraction
+        x = np.asarray(x, dtype=np.float64)
+        return np.logaddexp(math.log1p(-eps) + x, math.log(eps)) if eps > 0 else x
 
     def _direction_loglik(
         self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float,
@@ -759,9 +799,12 @@ class Estimator:
         A goal that no move round here reaches (robots close every way to it for now) can be
         walked towards only the usual way, up to the robots, to wait there or for them to move
         on: a move away from it on that way (the walking distance without robots) speaks
-        against it as on open floor, and a move towards it is no evidence for it (ratio 1: the
-        worker cannot get there that way now), ``min(x, 0)`` of the von Mises walker's ratio
-        without robots. Counting every move as the worst, as before 18 Dec, made a worker
+        against it as on open floor, and a move towards it is no evidence for it (the worker
+        cannot get there that way now): ``min(x, w)`` of the von Mises walker's ratio without
+        robots, ``w`` the wandering walker's ratio for the move (0, a ratio of 1, when the
+        wanderer keeps no direction, ``persistence`` 0; else a walk straight up to the robots
+        would favour the wanderer, who keeps its direction, over the closed goal). Where no
+        alternative reaches a goal at all the ratio is ``w`` too. Counting every move as the worst, as before 18 Dec, made a worker
         walking up to the robot in the only corridor to the goal irrational; a ratio of 1 for
         every move made the closed goal explain any walk, a random walk included, and the
         full ratio without robots left the robot no effect on it at all. With the walking
@@ -772,12 +815,11 @@ class Estimator:
         if r <= 1e-9:
             return np.zeros(len(cols))
         loglik, defined = self._von_mises(d_all, ok, r)
+        loglik = np.where(defined, loglik, self._wander)  # no evidence: as likely as the wanderer's move
         closed = ~defined & ~np.isfinite(d_all[0, 0]) & bool(ok[0, 0])
         if closed.any():  # (distances other than the fields: no way without robots to read, the worst move)
             loglik[closed] = self._closed_loglik(d_all, ok, r, xy, l_prev, cols[closed]) if p.distance == "field" else -2.0 * p.concentration
-        if p.distraction > 0:
-            loglik = np.logaddexp(math.log1p(-p.distraction) + loglik, math.log(p.distraction))
-        return loglik
+        return self._robust(loglik)
 
     def _closed_loglik(
         self, d_all: NDArray[np.float64], ok: NDArray[np.bool_], r: float,
@@ -794,14 +836,16 @@ class Estimator:
             return np.full(len(cols), -2.0 * self.params.concentration)
         walk = field_sample(self._fields, cols, self.graph.grid.world_to_continuous(positions))  # (P, k)
         d_free = np.ascontiguousarray(np.broadcast_to(walk[:, None, :], (len(positions), d_all.shape[1], len(cols))))
-        return np.minimum(self._von_mises(d_free, ok, r)[0], 0.0)
+        x, defined = self._von_mises(d_free, ok, r)
+        return np.minimum(np.where(defined, x, self._wander), self._wander)
 
     def _von_mises(self, d: NDArray[np.float64], ok: NDArray[np.bool_], r: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """The von Mises walker's log-likelihood ratio per goal (:func:`_jit.rational_loglik` on
         the distances ``d`` (P, H, k) of a move of ``r`` metres), 0 where undefined and the worst
         move where the real pose is cut off while an alternative is not; and which are defined."""
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
-        x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r)
+        turn = self._turn if len(self._turn) == d.shape[0] else np.ones(d.shape[0])
+        x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r, turn, self.params.persistence)
         x = np.where(defined, x, 0.0)
         return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor
 
@@ -849,14 +893,14 @@ class Estimator:
         """HMM step with the rational walker's emission (see ``Params.emission``)."""
         p = self.params
         hmm = self._ensure_hmm(None)
-        sample, wide, arriving, scale = self._evidence
+        sample, wide, arriving, scale, wander = self._evidence
         g = len(sample)
         if wide is not None:
             sample = self._mix_routes(t, hmm.goal_ids, sample, wide, scale)
         log_b = np.empty(g + 2)
         log_b[:g] = sample
         log_b[g] = _unknown_loglik(sample)
-        log_b[g + 1] = 0.0
+        log_b[g + 1] = wander
         log_b *= scale  # direction samples in this move: metres walked / evidence_length
         log_b[:g] += np.where(arriving, p.arrival_rate * dt, 0.0)
         b = np.exp(log_b - log_b.max())

@@ -323,7 +323,7 @@ def free_points(rc, free):
 
 
 @njit(cache=True, nogil=True)
-def rational_loglik(d_all, ok, beta):
+def rational_loglik(d_all, ok, beta, turn, persistence):
     """(g,) log-likelihood ratio of the real move under each goal against a random move.
 
     A walker heading for goal j picks among the alternative moves (rows 1.. of
@@ -338,6 +338,12 @@ def rational_loglik(d_all, ok, beta):
     caller decides what such a move says, see ``Estimator._direction_loglik``), and
     ``cut`` where the real pose cannot reach j while some alternative can (it stepped
     where the goal is cut off: the caller gives it a worst-case ratio).
+
+    A walker keeps its direction too: with ``persistence`` κ_p > 0 a move ``a`` is chosen
+    ``∝ exp(−β D_aj + κ_p turn_a)``, ``turn`` (P,) the cosine of each position's direction
+    from the last move's (row 0: the real move's): the product of the pull towards j and the
+    pull straight on, a von Mises round a direction between the two (a walker turning
+    towards its goal over a few steps, not at once).
     """
     n_pos, n_head, n_goals = d_all.shape
     out = np.zeros(n_goals)
@@ -361,15 +367,23 @@ def rational_loglik(d_all, ok, beta):
             defined[j] = True
             cut[j] = True
             continue
+        # the largest exponent first (the log-sum-exp shift): lo alone when the walker keeps no direction
+        top = -np.inf
+        for p in range(1, n_pos):
+            for h in range(1, n_head):
+                if ok[p, h]:
+                    v = d_all[p, h, j]
+                    if v < np.inf:
+                        top = max(top, -beta * (v - lo) + persistence * (turn[p] - 1.0))
         s = 0.0
         for p in range(1, n_pos):
             for h in range(1, n_head):
                 if ok[p, h]:
                     v = d_all[p, h, j]
                     if v < np.inf:
-                        s += math.exp(-beta * (v - lo))
+                        s += math.exp(-beta * (v - lo) + persistence * (turn[p] - 1.0) - top)
         defined[j] = True
-        out[j] = -beta * (d_all[0, 0, j] - lo) - math.log(s / count)
+        out[j] = -beta * (d_all[0, 0, j] - lo) + persistence * (turn[0] - 1.0) - top - math.log(s / count)
     return out, defined, cut
 
 

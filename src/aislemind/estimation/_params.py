@@ -82,6 +82,16 @@ class Params:
         ε of the 'rational' emission, in [0, 1): the share of steps of a goal-directed
         walker that are not aimed at its goal (they count as a random step), so no single
         step can speak strongly against a goal.
+    persistence : float
+        κ_p of the 'rational' emission: how strongly a walker keeps its direction from one
+        move to the next. A goal-directed walker picks a move ``∝ exp(κ p_j + κ_p cos τ)``,
+        τ the turn from its last move, so it turns towards its goal over a few moves rather
+        than at once (a von Mises round a direction between the two), and the wandering
+        walker of *irrational* keeps its direction in the same way; 0 (the default): the
+        walker's direction depends on its goal alone, and the wanderer's is random. Per
+        update move (at least ``min_step`` while walking). κ_p = 2 scores best on the training
+        objective and is not the default: a random walk in a ring of aisles between two goals
+        reads *unknown* instead of *irrational* (``benchmarks/eval/selection.md``, 25 Dec).
     evidence_length : float
         Metres walked per independent direction sample in the 'rational' emission: a
         walk of this length in the best direction gives ``κ − log I0(κ)`` nats.
@@ -193,6 +203,7 @@ class Params:
     emission: Emission = "rational"
     concentration: float = 2.0
     evidence_length: float = 0.25
+    persistence: float = 0.0
     distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 3.0
@@ -240,6 +251,7 @@ class Params:
         need(self.distance in _DISTANCES, f"'distance' must be one of {', '.join(_DISTANCES)} (got {self.distance!r})")
         need(self.emission in ("paper", "rational"), f"'emission' must be 'paper' or 'rational' (got {self.emission!r})")
         need(self.concentration > 0, f"'concentration' must be positive (got {self.concentration})")
+        need(self.persistence >= 0, f"'persistence' must be >= 0 (got {self.persistence})")
         need(0 <= self.distraction < 1, f"'distraction' must be in [0, 1) (got {self.distraction})")
         need(self.evidence_length > 0, f"'evidence_length' must be positive metres (got {self.evidence_length})")
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")
