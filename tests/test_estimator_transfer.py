@@ -101,8 +101,14 @@ def test_two_goals_in_line_are_told_apart_by_where_the_worker_stops(stop_at):
     assert wrong not in _states(out, 0.0, (end - 6.0) / 1.4) or stop_at == "far"
 
 
-def test_walking_away_from_every_goal_in_the_open_is_irrational():
+@pytest.mark.parametrize("persistence", [None, 2.0])
+def test_walking_away_from_every_goal_in_the_open_is_irrational(persistence):
+    """Also with ``persistence``: the wanderer keeps its direction as the goal-directed walker
+    does, so a walk straight away from every goal is the wanderer's (a random-direction
+    wanderer would only tie with goals behind the walker, each move as likely under both)."""
     p = Params.preset("default")
+    if persistence is not None:
+        p = p.replace(persistence=persistence)
     goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0))
     g = _graph(open_room(), goals, p)
     out = run(Estimator(g, p), walk([(14.0, 10.0), (2.0, 10.0)], noise=0.02))
@@ -289,3 +295,22 @@ def test_persistence_must_be_a_non_negative_number(bad):
 
     with pytest.raises(ParameterError, match="persistence"):
         Params.preset("default").replace(persistence=bad)
+
+
+def test_the_turns_are_those_of_the_moves_the_distances_are_measured_on():
+    """``persistence``'s turns, row by row: the real move's, then each alternative's on the
+    free points of the circle in the order the distances take them (``_alternatives``)."""
+    p = Params.preset("default").replace(persistence=2.0)
+    g = _graph(wide_aisle(), (Goal("E", 38.0, 3.0),), p)
+    est = Estimator(g, p)
+    est._move_dir = 0.3
+    l_prev, xy = np.array([5.0, 0.15]), np.array([5.2, 0.25])  # near the wall: some alternatives are off the floor
+    r = float(np.hypot(*(xy - l_prev)))
+    alts = est._alternatives(l_prev, r)
+    assert 1 < len(alts) < p.n_positions
+    turn, wander = est._turns(xy, l_prev, r, len(alts) + 1)
+    dirs = np.arctan2(*(np.vstack([xy, alts]) - l_prev).T[::-1])
+    np.testing.assert_allclose(turn, np.cos(dirs - 0.3), atol=1e-12)
+    ref = 2.0 * turn[0] - np.log(np.mean(np.exp(2.0 * turn[1:])))
+    assert wander == pytest.approx(ref, abs=1e-12)
+    assert est._move_dir == pytest.approx(dirs[0])

@@ -504,6 +504,7 @@ class Estimator:
         if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")
             self._ref = (t, xy, th_ref, cell)
+            self._move_dir = None  # the direction before the jump says nothing of the next move
             return None
         result = self._validate(xy, theta_f, l_prev)
         if result is None:
@@ -733,7 +734,7 @@ class Estimator:
         sample (0 without ``persistence``: a random direction)."""
         p = self.params
         self._turn, self._wander = self._turns(xy, l_prev, r, d_all.shape[0])
-        wander = float(self._robust(self._wander))
+        wander = float(self._robust(self._wander)) if self._wander != 0.0 else 0.0  # (0 exactly: a random walker)
         loglik = self._direction_loglik(d_all, ok, r, xy, l_prev, cols)
         wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, xy, l_prev, cols)
         if p.distance == "field":
@@ -780,7 +781,8 @@ class Estimator:
         if n_pos < 2:
             return ones, 0.0
         kp = p.persistence
-        return turn, kp * (turn[0] - 1.0) - float(np.log(np.mean(np.exp(kp * (turn[1:] - 1.0)))))
+        top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
+        return turn, kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
 
     def _robust(self, x: ArrayLike) -> NDArray[np.float64]:
         """Log-likelihood ratios made robust to steps aimed elsewhere: ``log((1 − ε) e^x + ε)``."""
