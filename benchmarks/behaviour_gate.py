@@ -34,7 +34,12 @@ from pathlib import Path
 import numpy as np
 from select_default import objective, wander_share, write_report
 
-TESTS = ("tests/test_estimator_behaviour.py", "tests/test_walking_detour.py", "tests/test_estimator_properties.py")
+TESTS = (
+    "tests/test_estimator_behaviour.py",
+    "tests/test_estimator_transfer.py",
+    "tests/test_walking_detour.py",
+    "tests/test_estimator_properties.py",
+)
 
 
 def run_tests(over: dict, tests=TESTS) -> tuple[bool, str]:
