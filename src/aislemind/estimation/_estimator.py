@@ -31,7 +31,7 @@ _ROUTE_CAP = 8.0  # nats: the most one way round the robots can lead the other (
 # what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
 # robots' cuts, _dist, _dist_wide and _robot_box, which every estimator sharing them then sees)
 _SHARED = frozenset(
-    {"params", "_circle", "_headings", "graph", "_dist", "_dist_wide", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
+    {"params", "_circle", "_no_turn", "_headings", "graph", "_dist", "_dist_wide", "_robot_box", "_goal_col", "_goal_xy", "_node_rc",
      "_node_buckets", "_fields", "_node_field", "_field_views", "_field_cache", "_scheduled"}
 )
 
@@ -118,6 +118,7 @@ class Estimator:
         p = self.params
         ang = 2.0 * np.pi * np.arange(p.n_positions) / p.n_positions
         self._circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # alternatives: unit circle around l'
+        self._no_turn = np.ones(p.n_positions + 1)  # the turns of a walker who keeps no direction: any row count
         # slot 0 takes the real heading; the alternatives' headings follow
         self._headings = np.concatenate([[0.0], -np.pi + 2.0 * np.pi * np.arange(p.n_headings) / p.n_headings])
         self._set_graph(graph)
@@ -733,7 +734,8 @@ class Estimator:
         (metres walked / evidence_length); and the wandering walker's ratio per direction
         sample (0 without ``persistence``: a random direction)."""
         p = self.params
-        self._turn, self._wander = self._turns(xy, l_prev, r, d_all.shape[0])
+        if p.persistence > 0:
+            self._turn, self._wander = self._turns(xy, l_prev, r, d_all.shape[0])
         wander = float(self._robust(self._wander)) if self._wander != 0.0 else 0.0  # (0 exactly: a random walker)
         loglik = self._direction_loglik(d_all, ok, r, xy, l_prev, cols)
         wide = None if d_wide is None else self._direction_loglik(d_wide, ok, r, xy, l_prev, cols)
@@ -761,8 +763,8 @@ class Estimator:
         distances' rows), all 1 where the walker keeps no direction (``persistence`` 0, the
         first move, or none measured); and the wandering walker's log-likelihood ratio of
         the real move's direction per direction sample: a walker who keeps its direction
-        (von Mises of concentration ``persistence``) against a random one, robust to
-        ``distraction`` as the goals' are (0 without persistence: the random walker)."""
+        (von Mises of concentration ``persistence``) against a random one, before
+        ``distraction`` (0 without persistence: the random walker)."""
         p = self.params
         prev = self._move_dir
         if r > 1e-9:
@@ -817,7 +819,8 @@ class Estimator:
         if r <= 1e-9:
             return np.zeros(len(cols))
         loglik, defined = self._von_mises(d_all, ok, r)
-        loglik = np.where(defined, loglik, self._wander)  # no evidence: as likely as the wanderer's move
+        if self._wander != 0.0:
+            loglik = np.where(defined, loglik, self._wander)  # no evidence: as likely as the wanderer's move (else 0 already)
         closed = ~defined & ~np.isfinite(d_all[0, 0]) & bool(ok[0, 0])
         if closed.any():  # (distances other than the fields: no way without robots to read, the worst move)
             loglik[closed] = self._closed_loglik(d_all, ok, r, xy, l_prev, cols[closed]) if p.distance == "field" else -2.0 * p.concentration
@@ -846,7 +849,7 @@ class Estimator:
         the distances ``d`` (P, H, k) of a move of ``r`` metres), 0 where undefined and the worst
         move where the real pose is cut off while an alternative is not; and which are defined."""
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
-        turn = self._turn if len(self._turn) == d.shape[0] else np.ones(d.shape[0])
+        turn = self._turn if len(self._turn) == d.shape[0] else self._no_turn
         x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r, turn, self.params.persistence)
         x = np.where(defined, x, 0.0)
         return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor

@@ -340,7 +340,7 @@ def rational_loglik(d_all, ok, beta, turn, persistence):
     where the goal is cut off: the caller gives it a worst-case ratio).
 
     A walker keeps its direction too: with ``persistence`` κ_p > 0 a move ``a`` is chosen
-    ``∝ exp(−β D_aj + κ_p turn_a)``, ``turn`` (P,) the cosine of each position's direction
+    ``∝ exp(−β D_aj + κ_p turn_a)``, ``turn`` (at least P,) the cosine of each position's direction
     from the last move's (row 0: the real move's): the product of the pull towards j and the
     pull straight on, a von Mises round a direction between the two (a walker turning
     towards its goal over a few steps, not at once).
