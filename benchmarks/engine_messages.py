@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import json
 import statistics
-import subprocess
 import sys
 import time
+
+import _checkouts
 
 
 def _one(src: str) -> str:
@@ -41,17 +42,7 @@ def _one(src: str) -> str:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) == 2 and argv[0] == "--one":
-        print(_one(argv[1]))
-        return 0
-    if not argv:
-        print(__doc__)
-        return 2
-    print("| src | messages | median ms per pass | µs per message |\n|---|---:|---:|---:|")
-    for src in argv:
-        out = subprocess.run([sys.executable, __file__, "--one", src], capture_output=True, text=True, check=True)
-        print(out.stdout.strip())
-    return 0
+    return _checkouts.main(__file__, __doc__ or "", "| src | messages | median ms per pass | µs per message |\n|---|---:|---:|---:|", _one, argv)
 
 
 if __name__ == "__main__":

@@ -15,10 +15,11 @@ Usage (against an older commit in a git worktree)::
 from __future__ import annotations
 
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+import _checkouts
 
 HERE = Path(__file__).resolve().parent
 
@@ -53,17 +54,7 @@ def _one(src: str) -> str:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) == 2 and argv[0] == "--one":
-        print(_one(argv[1]))
-        return 0
-    if not argv:
-        print(__doc__)
-        return 2
-    print("| src | package imported | median ms per update call | per walk |\n|---|---|---:|---|")
-    for src in argv:
-        out = subprocess.run([sys.executable, __file__, "--one", src], capture_output=True, text=True, check=True)
-        print(out.stdout.strip())
-    return 0
+    return _checkouts.main(__file__, __doc__ or "", "| src | package imported | median ms per update call | per walk |\n|---|---|---:|---|", _one, argv)
 
 
 if __name__ == "__main__":

@@ -262,8 +262,9 @@ def _arc_room():
 def test_a_walker_who_keeps_its_direction_is_not_called_for_the_goal_it_started_towards(seed):
     """With ``persistence`` the walker turns towards its goal over a few moves: the direction it
     left in (straight at B) weighs less, so B, which it never heads for after the start, is
-    given less while it curves towards A (without persistence B reaches about 0.5 before the
-    halfway point; measured 0.13-0.16 with κ_p = 2), and A is the goal named at the end either way."""
+    given less while it curves towards A (without persistence B reaches about 0.5 in the first
+    60 % of the walk, 0.46-0.52 in these three walks; 0.09-0.16 with κ_p = 2), and A is the goal
+    named at the end either way."""
     layout, goals, arc = _arc_room()
     poses = walk(arc, noise=0.02, seed=seed)
     most_b, end = {}, {}

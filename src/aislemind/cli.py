@@ -1097,8 +1097,6 @@ def live_demo(
 
         if not (np.isfinite(speed) and speed >= 0):
             raise ParameterError(f"--speed must be a number >= 0 (got {speed})")
-        import logging
-
         from .service import check_topic_level
 
         _log_to_stderr(logging.WARNING)

@@ -760,29 +760,22 @@ class Estimator:
     def _turns(self, xy: NDArray[np.float64], l_prev: NDArray[np.float64], r: float, n_pos: int) -> tuple[NDArray[np.float64], float]:
         """The cosine (P,) of the turn from the last move's direction to the real move (row 0)
         and to each alternative (the free points of the circle round ``l_prev``, as the
-        distances' rows), all 1 where the walker keeps no direction (``persistence`` 0, the
-        first move, or none measured); and the wandering walker's log-likelihood ratio of
-        the real move's direction per direction sample: a walker who keeps its direction
-        (von Mises of concentration ``persistence``) against a random one, before
-        ``distraction`` (0 without persistence: the random walker)."""
-        p = self.params
+        distances' rows), all 1 where no last direction is known (the first move, after a
+        tracking jump, or no move); and the wandering walker's log-likelihood ratio of the
+        real move's direction per direction sample: a walker who keeps its direction (von
+        Mises of concentration ``persistence``) against a random one, before ``distraction``.
+        Called only with ``persistence`` > 0."""
         prev = self._move_dir
-        if r > 1e-9:
-            self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
-        ones = np.ones(n_pos)
-        if p.persistence <= 0 or prev is None or r <= 1e-9:
-            return ones, 0.0
-        grid = self.graph.grid
-        keep = _jit.free_points(grid.world_to_continuous(l_prev + r * self._circle), grid.free)
-        if int(keep.sum()) != n_pos - 1:  # (not the alternatives the distances were measured on)
-            return ones, 0.0
+        if r <= 1e-9:
+            return self._no_turn, 0.0
+        here = self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
+        keep = _jit.free_points(self.graph.grid.world_to_continuous(l_prev + r * self._circle), self.graph.grid.free)
+        if prev is None or n_pos < 2 or int(keep.sum()) != n_pos - 1:  # (the last: not the distances' alternatives)
+            return self._no_turn, 0.0
         turn = np.empty(n_pos)
-        assert self._move_dir is not None
-        turn[0] = math.cos(self._move_dir - prev)
+        turn[0] = math.cos(here - prev)
         turn[1:] = np.cos(np.arctan2(self._circle[keep, 1], self._circle[keep, 0]) - prev)
-        if n_pos < 2:
-            return ones, 0.0
-        kp = p.persistence
+        kp = self.params.persistence
         top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
         return turn, kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
 
@@ -819,8 +812,6 @@ class Estimator:
         if r <= 1e-9:
             return np.zeros(len(cols))
         loglik, defined = self._von_mises(d_all, ok, r)
-        if self._wander != 0.0:
-            loglik = np.where(defined, loglik, self._wander)  # no evidence: as likely as the wanderer's move (else 0 already)
         closed = ~defined & ~np.isfinite(d_all[0, 0]) & bool(ok[0, 0])
         if closed.any():  # (distances other than the fields: no way without robots to read, the worst move)
             loglik[closed] = self._closed_loglik(d_all, ok, r, xy, l_prev, cols[closed]) if p.distance == "field" else -2.0 * p.concentration
@@ -841,17 +832,18 @@ class Estimator:
             return np.full(len(cols), -2.0 * self.params.concentration)
         walk = field_sample(self._fields, cols, self.graph.grid.world_to_continuous(positions))  # (P, k)
         d_free = np.ascontiguousarray(np.broadcast_to(walk[:, None, :], (len(positions), d_all.shape[1], len(cols))))
-        x, defined = self._von_mises(d_free, ok, r)
-        return np.minimum(np.where(defined, x, self._wander), self._wander)
+        return np.minimum(self._von_mises(d_free, ok, r)[0], self._wander)
 
     def _von_mises(self, d: NDArray[np.float64], ok: NDArray[np.bool_], r: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """The von Mises walker's log-likelihood ratio per goal (:func:`_jit.rational_loglik` on
-        the distances ``d`` (P, H, k) of a move of ``r`` metres), 0 where undefined and the worst
-        move where the real pose is cut off while an alternative is not; and which are defined."""
+        the distances ``d`` (P, H, k) of a move of ``r`` metres), the wandering walker's ratio
+        where undefined (no evidence: the move as likely under the goal as under the wanderer;
+        0 without persistence) and the worst move where the real pose is cut off while an
+        alternative is not; and which are defined."""
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
         turn = self._turn if len(self._turn) == d.shape[0] else self._no_turn
         x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r, turn, self.params.persistence)
-        x = np.where(defined, x, 0.0)
+        x = np.where(defined, x, self._wander)
         return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor
 
     # -- HMM: emission and the goal / unknown / irrational step ----------------------------

@@ -367,14 +367,16 @@ def rational_loglik(d_all, ok, beta, turn, persistence):
             defined[j] = True
             cut[j] = True
             continue
-        # the largest exponent first (the log-sum-exp shift): lo alone when the walker keeps no direction
-        top = -np.inf
-        for p in range(1, n_pos):
-            for h in range(1, n_head):
-                if ok[p, h]:
-                    v = d_all[p, h, j]
-                    if v < np.inf:
-                        top = max(top, -beta * (v - lo) + persistence * (turn[p] - 1.0))
+        # the largest exponent first (the log-sum-exp shift); 0, at lo, when the walker keeps no direction
+        top = 0.0
+        if persistence != 0.0:
+            top = -np.inf
+            for p in range(1, n_pos):
+                for h in range(1, n_head):
+                    if ok[p, h]:
+                        v = d_all[p, h, j]
+                        if v < np.inf:
+                            top = max(top, -beta * (v - lo) + persistence * (turn[p] - 1.0))
         s = 0.0
         for p in range(1, n_pos):
             for h in range(1, n_head):

@@ -468,21 +468,20 @@ class Engine:
             return None
         if not good_id(wid):
             raise Rejected("bad_id")
-        parsed = parse_pose(payload, self.config.map_id)
-        if parsed.t_us > time.time_ns() // 1000 + _FUTURE_US:  # no clock is a day fast: a glitch
+        msg = parse_pose(payload, self.config.map_id)
+        if msg.t_us > time.time_ns() // 1000 + _FUTURE_US:  # no clock is a day fast: a glitch
             raise Rejected("time_in_future")
         w = self.workers.get(wid)
         now = self.clock()
         if w is None and len(self.workers) >= self.config.max_workers:
             raise Rejected("too_many_workers")
         self._apply_robots()
-        if w is not None and parsed.t_us <= w.last_us:
-            if not self._clock_was_wrong(w, parsed.t_us):
+        if w is not None and msg.t_us <= w.last_us:
+            if not self._clock_was_wrong(w, msg.t_us):
                 raise Rejected("time_going_back")
             del self.workers[wid]  # its last poses were stamped ahead of its clock: start again from this one
             self.stats.ignored["worker_clock_reset"] += 1
             w = None
-        msg = parsed
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:

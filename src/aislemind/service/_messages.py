@@ -61,7 +61,7 @@ REASONS = {
     "too_many_goals": "more live goals than the model holds",
     "too_many_workers": "a new worker beyond --max-workers",
     "too_many_robots": "a new robot beyond --max-robots",
-    "bad_id": "worker, goal or robot id in the topic not 1 to 200 printable characters",
+    "bad_id": f"worker, goal or robot id in the topic not 1 to {MAX_ID} printable characters",
     "time_in_future": "pose stamped more than a day ahead of the service's clock",
     "bad_topic": "topic not in the service's topic tree",
 }
