@@ -65,9 +65,9 @@ def lab1():
 class DashThread(ServiceThread):
     """A service and its dashboard on their own event loop in a thread (port picked by the OS)."""
 
-    def __init__(self, engine: Engine, host: str, port: int, token: str | None = None, fps: float = 5.0) -> None:
+    def __init__(self, engine: Engine, host: str, port: int, token: str | None = None, fps: float = 5.0, **settings) -> None:
         self.engine = engine
-        self.settings = HttpSettings("127.0.0.1", 0, token, fps)
+        self.settings = HttpSettings("127.0.0.1", 0, token, fps, **settings)
         self.url: str | None = None
         self.dash = None
         self._ready = threading.Event()
@@ -798,4 +798,152 @@ def test_at_most_256_connections_are_served_at_once(broker, lab1):
     finally:
         for s in idle:
             s.close()
+        dt.stop()
+
+
+def _closed_by_server(s: socket.socket, within: float) -> bool:
+    """Whether the server closes ``s`` (EOF or reset) within ``within`` seconds (what it sends is read and dropped)."""
+    s.settimeout(0.1)
+    end = time.monotonic() + within
+    while time.monotonic() < end:
+        try:
+            if s.recv(65536) == b"":
+                return True
+        except TimeoutError:
+            continue
+        except ConnectionError:
+            return True
+    return False
+
+
+def test_half_sent_requests_are_closed_and_cannot_lock_the_dashboard_out(broker, lab1):
+    """A connection that never finishes its request (headers cut short, or trickled a byte at a
+    time, or a second request on a kept-alive connection cut short) is closed after
+    ``request_timeout``; beyond ``max_connections`` a new one gets a one-line 503 at once; once
+    the half-sent ones are gone, pages are served again. A request that is slow but whole in
+    time, and a WebSocket open for longer than the timeout, are not cut."""
+    from urllib.parse import urlparse
+
+    from websockets.sync.client import connect
+
+    site = unique("dash-slow-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port, request_timeout=1.5, max_connections=8)
+    u = urlparse(dt.url)
+    socks: list[socket.socket] = []
+    try:
+        with connect(dt.url.replace("http://", "ws://") + "ws", open_timeout=5) as page:
+            # a request sent in two parts, 0.5 s apart: whole in time, served
+            with socket.create_connection((u.hostname, u.port), timeout=10) as s:
+                s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+                time.sleep(0.5)
+                s.sendall(b"Connection: close\r\n\r\n")
+                assert s.recv(4096).startswith(b"HTTP/1.1 200")
+            with socket.create_connection((u.hostname, u.port), timeout=10) as trickle:  # a byte every 0.2 s
+                t0, cut = time.monotonic(), False
+                for ch in b"GET /healthz HTTP/1.1\r\nHost: xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx":
+                    try:
+                        trickle.sendall(bytes([ch]))
+                    except OSError:
+                        cut = True
+                        break
+                    time.sleep(0.2)
+                assert cut or _closed_by_server(trickle, 1.0), "a trickled request was not cut off"
+                assert time.monotonic() - t0 < 5.0
+            opened = time.monotonic()
+            for _ in range(5):  # headers never finished
+                socks.append(socket.create_connection((u.hostname, u.port), timeout=10))
+                socks[-1].sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+            socks.append(socket.create_connection((u.hostname, u.port), timeout=10))  # nothing sent at all
+            kept = socket.create_connection((u.hostname, u.port), timeout=10)  # one whole request, then half of the next
+            socks.append(kept)
+            kept.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+            assert kept.recv(4096).startswith(b"HTTP/1.1 200")
+            kept.sendall(b"GET /healthz HTTP/1.1\r\n")
+            # 7 held + the page's WebSocket = 8: the next connection is refused at once, in one line
+            with socket.create_connection((u.hostname, u.port), timeout=10) as s:
+                s.settimeout(5)
+                reply = s.recv(4096)
+            head, _, body = reply.partition(b"\r\n\r\n")
+            assert head.startswith(b"HTTP/1.1 503"), reply
+            assert_one_line_error(503, body, 503, "too many connections (at most 8 at once)")
+            for s in socks:
+                assert _closed_by_server(s, 3.0), "a half-sent request's connection was kept"
+            assert time.monotonic() - opened < 6.0
+            assert http("GET", dt.url + "healthz")[0] == 200
+            # the WebSocket, open all along (longer than the timeout), still gets frames
+            assert json.loads(page.recv(timeout=5))["type"] == "frame"
+        assert dt.dash.requests_timed_out >= 8
+        assert dt.dash.connections_refused >= 1
+        status, _, text = http("GET", dt.url + "metrics")
+        assert status == 200
+        assert 'aislemind_dashboard_connections_closed_total{reason="request_timeout"}' in text.decode()
+    finally:
+        for s in socks:
+            s.close()
+        dt.stop()
+
+
+def test_head_is_answered_as_get_without_a_body(broker, lab1):
+    """HEAD works wherever GET does (monitoring probes use it): the GET's status and headers, no body."""
+    from urllib.parse import urlparse
+
+    site = unique("dash-head-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port)
+    try:
+        for path in ("healthz", "api/workers", "", "api/map.png"):
+            g_status, g_headers, g_body = http("GET", dt.url + path)
+            h_status, h_headers, h_body = http("HEAD", dt.url + path)
+            assert (h_status, h_body) == (g_status, b""), path
+            assert h_headers.get("content-type") == g_headers.get("content-type"), path
+            assert int(h_headers["content-length"]) == len(g_body), path
+        assert http("HEAD", dt.url + "nothing-here")[0] == 404
+        u = urlparse(dt.url)
+        with socket.create_connection((u.hostname, u.port), timeout=10) as s:  # the connection stays usable after it
+            s.sendall(b"HEAD /healthz HTTP/1.1\r\nHost: x\r\n\r\nGET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            data = b""
+            while chunk := s.recv(65536):
+                data += chunk
+        assert data.count(b"HTTP/1.1 200") == 2 and data.rstrip().endswith(b"}")
+    finally:
+        dt.stop()
+
+
+def test_a_websocket_that_pings_and_never_reads_is_cut_off(broker, lab1):
+    """Pings from a client that reads nothing: the pongs would pile up in the service's memory
+    (uvicorn writes each without looking); past 1 MiB unsent the connection is aborted, counted,
+    and the dashboard serves on."""
+    import resource
+
+    site = unique("dash-ping-")
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
+    dt = DashThread(eng, broker.host, broker.port)
+    s = socket.socket()
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
+        s.connect(("127.0.0.1", dt.dash.settings.port))
+        s.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+        s.settimeout(10)
+        assert s.recv(12) == b"HTTP/1.1 101"  # the handshake answered (and the socket not read after)
+        ping = bytes([0x89, 0x80 | 125, 0, 0, 0, 0]) + b"p" * 125  # masked with a zero key: the payload as is
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        sent = 0
+        s.settimeout(10)
+        try:
+            for _ in range(400):  # up to 52 MB of pings; the server cuts the connection well before
+                s.sendall(ping * 1000)
+                sent += 1000
+        except OSError:
+            pass
+        end = time.monotonic() + 10
+        while dt.dash.websockets_aborted == 0:
+            assert time.monotonic() < end, f"not cut off after {sent} pings"
+            time.sleep(0.05)
+        grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+        assert grown_mb < 64, grown_mb  # (the test's process: the service runs in a thread of it)
+        assert http("GET", dt.url + "healthz")[0] == 200
+    finally:
+        s.close()
         dt.stop()

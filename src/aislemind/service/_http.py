@@ -70,6 +70,12 @@ class HttpSettings:
         Bearer token required on the API, ``/metrics`` and the WebSocket.
     fps : float
         Live frames per second sent to each page.
+    request_timeout : float
+        Seconds a connection has to send a whole request (headers and body), from when it
+        opens or its last response was sent; slower, it is closed.
+    max_connections : int
+        Connections open at once (WebSockets included); a new one beyond them is answered
+        503 and closed at once.
     sock : socket.socket or None
         A listening socket already bound to ``host:port`` (see :func:`listen`).
     """
@@ -78,6 +84,8 @@ class HttpSettings:
     port: int = 8080
     token: str | None = None
     fps: float = 5.0
+    request_timeout: float = 10.0
+    max_connections: int = 256
     sock: socket.socket | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -328,6 +336,9 @@ class Dashboard:
         self.frames_sent = 0
         self.frames_dropped = 0
         self.frame_seconds = 0.0
+        self.connections_refused = 0  # beyond max_connections: 503 at once
+        self.requests_timed_out = 0  # no whole request within request_timeout: closed
+        self.websockets_aborted = 0  # a WebSocket that would not read the pongs it asked for
         self._graph_version = 0
         self._template: Estimator | None = None
         self._png: bytes | None = None
@@ -683,6 +694,12 @@ class Dashboard:
                                           value=dash.frames_dropped)
                 yield CounterMetricFamily("aislemind_dashboard_frame_build_seconds", "Time spent building live frames",
                                           value=dash.frame_seconds)
+                c = CounterMetricFamily("aislemind_dashboard_connections_closed", "HTTP connections the dashboard closed, by reason",
+                                        labels=["reason"])
+                c.add_metric(["too_many"], dash.connections_refused)
+                c.add_metric(["request_timeout"], dash.requests_timed_out)
+                c.add_metric(["websocket_not_reading"], dash.websockets_aborted)
+                yield c
 
         reg = CollectorRegistry(auto_describe=False)
         reg.register(_Collector())
@@ -737,13 +754,16 @@ class Dashboard:
                 yield
 
         self.bind()
+        http, ws = _protocols(self)
         config = uvicorn.Config(
-            self.app, log_level="warning", lifespan="off", ws="websockets-sansio", ws_max_size=64 * 1024,
+            self.app, log_level="warning", lifespan="off", http=http, ws=ws, ws_max_size=64 * 1024,
             log_config=None,  # its records go to the process's handlers (serve's: a line each), not its own
             access_log=False, timeout_graceful_shutdown=2,
             # connections at once (dashboards are a handful; each holds a file descriptor, and
             # thousands of idle ones ran the process out of them): beyond, a 503 and closed
-            limit_concurrency=256,
+            # (``_protocols``: at once, not when a request has come; uvicorn's own 503 comes at
+            # this many *including* the one asking, so one more keeps it out of the way)
+            limit_concurrency=self.settings.max_connections + 1,
         )
         self._server = server = _Server(config)
         assert self._sock is not None  # bound just above
@@ -764,6 +784,111 @@ class Dashboard:
             raise serving.exception()  # type: ignore[misc]
 
 
+_WS_WRITE_LIMIT = 1 << 20
+"""Bytes a WebSocket's unsent output may hold when its client pings (the pongs of a client
+that pings and never reads would otherwise pile up in memory)."""
+
+
+def _protocols(dash: "Dashboard") -> tuple[type, type]:
+    """uvicorn's h11 HTTP and websockets (sans-I/O) protocols, bounded for ``dash``.
+
+    uvicorn closes an idle connection only after a response (its keep-alive timer, which
+    every byte received resets): a connection that sends a request a byte at a time, or
+    never, kept its file descriptor for ever, and 256 of them locked every page out (its
+    concurrency limit answers 503 only once a request has arrived whole). Here a request
+    must arrive whole within ``request_timeout`` seconds of the connection opening or of its
+    last response, and a connection beyond ``max_connections`` is answered 503 at once and
+    closed. A WebSocket client that pings while its unsent output exceeds
+    :data:`_WS_WRITE_LIMIT` (it does not read) is cut off: uvicorn writes each pong
+    without looking at the buffer. Each is counted (``/metrics``) and logged once a minute
+    at most.
+    """
+    import h11
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+    from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+
+    settings = dash.settings
+    body = json.dumps({"error": f"too many connections (at most {settings.max_connections} at once)"}).encode()
+    too_many = (b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nconnection: close\r\n"
+                b"content-length: " + str(len(body)).encode() + b"\r\n\r\n" + body)
+    waiting = (h11.IDLE, h11.SEND_BODY)  # the client's request not yet whole
+    said: dict[str, float] = {}
+
+    def note(what: str, text: str) -> None:
+        now = time.monotonic()
+        if now - said.get(what, -math.inf) >= 60.0:
+            said[what] = now
+            log.warning("dashboard: %s (counted in /metrics; said at most once a minute)", text)
+
+    class Http(H11Protocol):
+        _timer: asyncio.TimerHandle | None = None
+        _done = False  # refused, or upgraded to a WebSocket: no deadline any more
+
+        def connection_made(self, transport) -> None:
+            super().connection_made(transport)
+            if len(self.connections) > settings.max_connections:
+                self._done = True
+                dash.connections_refused += 1
+                note("too_many", f"a connection beyond {settings.max_connections} open ones was refused (503)")
+                transport.write(too_many)
+                transport.close()
+                return
+            self._arm()
+
+        def _arm(self) -> None:
+            if self._timer is None and not self._done:
+                self._timer = self.loop.call_later(settings.request_timeout, self._expired)
+
+        def _disarm(self) -> None:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+
+        def _expired(self) -> None:
+            self._timer = None
+            if not self.transport.is_closing():
+                dash.requests_timed_out += 1
+                note("timeout", f"a connection that sent no whole request in {settings.request_timeout:g} s was closed")
+                self.transport.close()
+
+        def _follow(self) -> None:
+            if self._done:
+                return
+            if self.conn.their_state in waiting:
+                self._arm()
+            else:
+                self._disarm()
+
+        def data_received(self, data: bytes) -> None:
+            super().data_received(data)
+            self._follow()
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            self._follow()
+
+        def handle_websocket_upgrade(self, event) -> None:
+            self._done = True
+            self._disarm()
+            super().handle_websocket_upgrade(event)
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            self._done = True
+            self._disarm()
+            super().connection_lost(exc)
+
+    class WebSocket(WebSocketsSansIOProtocol):
+        def handle_ping(self) -> None:
+            if self.transport.get_write_buffer_size() > _WS_WRITE_LIMIT:
+                dash.websockets_aborted += 1
+                note("ws", "a WebSocket that pinged without reading its replies was cut off")
+                self.transport.abort()
+                return
+            super().handle_ping()
+
+    return Http, WebSocket
+
+
 class TooManyGoals(GoalError):
     """A goal beyond the number the model holds (answered 409)."""
 
@@ -775,7 +900,8 @@ MAX_BODY = 64 * 1024
 
 
 class _Guard:
-    """Pure ASGI, before every route: on ``/api`` and ``/metrics`` (the routes that need the
+    """Pure ASGI, before every route: a HEAD request is answered as its GET (FastAPI's routes
+    take GET only; uvicorn leaves the body out); on ``/api`` and ``/metrics`` (the routes that need the
     token; the WebSocket checks its own) the token is checked, before the body is read (a 401, not a body of any size read first, nor its JSON checked for a
     caller without the token); a body must say its length (411) and be at most
     :data:`MAX_BODY` bytes (413)."""
@@ -790,6 +916,8 @@ class _Guard:
         from starlette.datastructures import Headers, QueryParams
         from starlette.responses import JSONResponse
 
+        if scope["method"] == "HEAD":  # as GET, the body left out (uvicorn's own scope still says HEAD: it sends none)
+            scope = {**scope, "method": "GET"}
         headers = Headers(scope=scope)
         refuse = None
         path = scope["path"]
