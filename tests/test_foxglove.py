@@ -242,3 +242,31 @@ def test_foxglove_replay_paced(lab1, tmp_path):
     # the client joined during the replay: what it saw is the tail of the replay, message for message
     assert [(a["poseTimestamp"], a["goals"]) for a in seen] == [(a["poseTimestamp"], a["goals"]) for a in replayed[-len(seen):]]
     assert json.loads(got[2][-1])["workers"][0]["state"] == replayed[-1]["state"]
+
+
+def test_a_crowd_subscribing_at_once_gets_the_map_once_each_not_once_per_client(lab1):
+    """40 clients subscribe to /map together. Each send of a static channel reaches every client
+    subscribed, so answering each subscription with a send gave every client up to 40 maps (N²
+    in all: 500 clients took the service to 10 GB). Now a burst is answered once, and once more
+    for the late ones: every client has the map, and none has more than 3."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    bridge = FoxgloveBridge(eng, port=0)
+    n = 40
+
+    async def one():
+        ws, chans = await advertised(bridge.url)
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": chans["/map"]["id"]}]}))
+        return ws
+
+    async def main():
+        with bridge:
+            clients = await asyncio.gather(*[one() for _ in range(n)])
+            got = await asyncio.gather(*[collect(ws, 3.0) for ws in clients])
+            for ws in clients:
+                await ws.close()
+            return [len(g.get(3, [])) for g in got], got[0][3][-1]
+
+    counts, last = asyncio.run(main())
+    assert last == bridge._static["/map"][1].encode()
+    assert min(counts) >= 1, counts
+    assert max(counts) <= 3, counts

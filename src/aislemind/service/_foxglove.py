@@ -20,8 +20,9 @@ topic                   schema              what
 ``/aislemind/goals``    JSON                ``{"goals": [{"id", "x", "y"}]}``
 ======================  ==================  =============================================
 
-The static channels (map, graph, goals) are sent again to every client that subscribes to
-them (Foxglove's server does not latch); the moving ones at most ``rate`` times a second,
+The static channels (map, graph, goals) are sent again when a client subscribes to them
+(Foxglove's server does not latch; the send reaches every client subscribed, so a burst of
+subscriptions is answered by one send a second at most); the moving ones at most ``rate`` times a second,
 and only while a client listens. Nothing is queued without bound: the server drops the
 oldest messages for a slow client (``message_backlog_size``).
 """
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -47,6 +49,9 @@ __all__ = ["DEFAULT_PORT", "FoxgloveBridge", "parse_host_port"]
 log = logging.getLogger("aislemind.service")
 
 DEFAULT_PORT = 8765
+_STATIC_GAP = 1.0
+"""Seconds between two sends of a static channel asked for by clients subscribing (each send
+goes to every client subscribed to it: a crowd of N connecting at once got N maps each)."""
 # goal colours (RGB 0..1); unknown grey, irrational red
 _PALETTE = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58, 0.4, 0.74), (0.55, 0.34, 0.29),
             (0.89, 0.47, 0.76), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
@@ -133,6 +138,10 @@ class FoxgloveBridge:
         self.workers_json = foxglove.Channel("/aislemind/workers", schema=_WORKERS_SCHEMA, context=self.ctx)
         self.goals_json = foxglove.Channel("/aislemind/goals", schema=_GOALS_SCHEMA, context=self.ctx)
         self._static: dict[str, tuple[Any, object]] = {}  # topic: (its channel, of one of three classes; message)
+        self._static_lock = threading.Lock()  # subscriptions come on the server's thread
+        self._static_sent: dict[str, float] = {}  # topic: when a subscription last had it sent (monotonic s)
+        self._static_timers: dict[str, threading.Timer] = {}  # topic: its trailing send, due
+        self._closed = False
         self._build_static()
         try:
             self.server = foxglove.start_server(name=f"aislemind {engine.config.site}", host=host, port=port,
@@ -149,6 +158,11 @@ class FoxgloveBridge:
         return self
 
     def close(self) -> None:
+        with self._static_lock:
+            self._closed = True
+            for t in self._static_timers.values():
+                t.cancel()
+            self._static_timers.clear()
         if self._trailing is not None:
             self._trailing.cancel()
         if self in self.engine.taps:
@@ -248,6 +262,35 @@ class FoxgloveBridge:
         for t, (ch, msg) in list(self._static.items()):
             if topic is None or t == topic:
                 ch.log(msg)
+
+    def _static_wanted(self, topic: str) -> None:
+        """A client subscribed to the static channel ``topic``: send it again (the server does
+        not latch), at once if it was not sent for a subscription within :data:`_STATIC_GAP`,
+        else once when that has passed, for all who subscribed meanwhile. (The SDK cannot
+        send to one client: a client's id is not its sink's.)"""
+        with self._static_lock:
+            if self._closed or topic in self._static_timers:
+                return
+            wait = self._static_sent.get(topic, -math.inf) + _STATIC_GAP - time.monotonic()
+            if wait > 0:
+                timer = threading.Timer(wait, self._static_due, (topic,))
+                timer.daemon = True
+                self._static_timers[topic] = timer
+                timer.start()
+                return
+            self._static_sent[topic] = time.monotonic()
+        self._send_static(topic)
+
+    def _static_due(self, topic: str) -> None:
+        with self._static_lock:
+            self._static_timers.pop(topic, None)
+            if self._closed:
+                return
+            self._static_sent[topic] = time.monotonic()
+        try:
+            self._send_static(topic)
+        except Exception:  # noqa: BLE001 - a timer thread must not raise
+            log.exception("foxglove: sending %s", topic)
 
     # -- moving: robots, workers -------------------------------------------------------
     def _maybe_publish(self, force: bool = False) -> None:
@@ -376,7 +419,7 @@ class _ListenerMixin:
     def on_subscribe(self, client, channel) -> None:
         try:
             if channel.topic in self.bridge._static:
-                self.bridge._send_static(channel.topic)
+                self.bridge._static_wanted(channel.topic)
             else:
                 self.bridge._dirty = True
         except Exception:  # noqa: BLE001 - a callback from the server's thread must not raise
