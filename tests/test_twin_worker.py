@@ -142,8 +142,9 @@ def test_replans_when_a_robot_cuts_the_way(lab):
     tr = simulate_worker(graph, [{"go": "R117"}], start=places["R32"], robots=track, rng=np.random.default_rng(1))
     replans = [t for t, e in tr.events if e.startswith("replanned to R117")]
     assert replans and 3.0 < replans[0] < 10.0
-    i = int(np.searchsorted(tr.t, replans[0]))
-    # it turned round: heading west some seconds after replanning, and ends at the goal
+    # it turned round: heading west some seconds after replanning, and ends at the goal (a
+    # first replan may bend the way round the robot before it has entered the aisle)
+    i = int(np.searchsorted(tr.t, max(r for r in replans if r < 10.0)))
     assert tr.xy[i + 30, 0] < tr.xy[i, 0] - 1.0
     g = graph.goals[graph.goal_ids.index("R117")]
     assert math.dist(tr.xy[-1], (g.x, g.y)) < 0.5
@@ -283,3 +284,26 @@ def test_read_trajectory_csv_errors(tmp_path, text, match):
     f.write_text(text)
     with pytest.raises(InputError, match=match):
         read_trajectory_csv(f)
+
+
+def test_walks_round_a_robot_in_open_floor_instead_of_turning_back():
+    """A robot parked in the middle of a room 8 m wide leaves 3 m beside it: the worker bends
+    its way round the disc (never into it, at most 2 m off the straight line) and arrives, as
+    a person would. Under the paper's rule the robot cut the room's only Voronoi edge and the
+    worker stood, with no way left."""
+    from aislemind.maps import OccupancyGrid
+
+    res = 0.1
+    free = np.zeros((82, 242), bool)
+    free[1:-1, 1:-1] = True
+    grid = OccupancyGrid(free=free, resolution=res, origin=(-res, -res, 0.0), source="room 24 x 8 m")
+    graph = build_graph(grid, [Goal("W", 2.0, 4.0), Goal("E", 22.0, 4.0)])
+    robot = (12.0, 4.0)
+    track = parked_track([robot], ["r"], duration=60.0, rate=10.0)
+    tr = simulate_worker(graph, [{"go": "E"}], start=(2.0, 4.0), robots=track, rng=np.random.default_rng(3))
+    assert any(e.startswith("arrived at E") for _, e in tr.events), tr.events
+    assert math.dist(tr.xy[-1], (22.0, 4.0)) < 0.5
+    assert np.hypot(*(tr.xy - robot).T).min() > 1.0  # never through the robot's disc
+    assert np.abs(tr.xy[:, 1] - 4.0).max() < 2.0  # round it, not a detour
+    walked = float(np.hypot(*np.diff(tr.xy, axis=0).T).sum())
+    assert walked < 20.0 + 2.0

@@ -245,15 +245,24 @@ def _wrap(a: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
     )
 
 
+PASS_WIDTH = 0.6
+"""Free width beside a robot's disc, metres, through which a simulated worker walks round it
+(narrower: the way is cut); the estimator's default ``worker_width``."""
+
+
 class _Nav:
     """Graph queries for one simulated worker (all state local to it)."""
 
     def __init__(self, graph: VoronoiGraph, robot_radius: float) -> None:
         self.g = graph
         self.radius = robot_radius
-        # the simulated body follows the polylines (swerving a little), so it cannot pass a
-        # robot that stands on its route: any edge the disc meets is cut (the paper's rule)
-        self.dist = PathDistances(graph, robot_radius=robot_radius, worker_width=None)
+        # a robot cuts a way only where the free width it leaves beside its disc is narrower
+        # than a person (the estimator's default rule); elsewhere the route is bent round the
+        # disc (``round_robots``). Until 25 Dec (third session) every edge the disc met was cut
+        # (the paper's rule): a worker met a robot in a 5 m wide staging area by a detour of
+        # 7 m and more, which a person walking round it would not make.
+        self.dist = PathDistances(graph, robot_radius=robot_radius, worker_width=PASS_WIDTH)
+        self.strict = PathDistances(graph, robot_radius=robot_radius, worker_width=None)  # updated when needed
         self.col = {gid: j for j, gid in enumerate(graph.goal_ids)}
         self.nb: list[list[tuple[int, int]]] = [[] for _ in range(graph.n_nodes)]
         for e, (u, v) in enumerate(graph.edge_nodes):
@@ -274,6 +283,40 @@ class _Nav:
     def set_robots(self, robots: NDArray[np.float64]) -> bool:
         self.robots = robots
         return self.dist.update(robots)
+
+    def round_robots(self, poly: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """``poly`` bent round the robots it passes: its points nearer a robot than
+        ``radius + PASS_WIDTH / 2`` moved out onto that circle, on the side of the robot
+        the route passes (the other if there is no room), each on the perpendicular of the
+        route's chord through the disc; None where neither side leaves a person room (half
+        of ``PASS_WIDTH`` from walls)."""
+        if len(self.robots) == 0 or len(poly) == 0:
+            return poly
+        out = np.array(poly, dtype=float)
+        rs = self.radius + PASS_WIDTH / 2
+        grid = self.g.grid
+        for c in self.robots:
+            d = out - c
+            near = np.flatnonzero(np.hypot(*d.T) < rs)
+            if len(near) == 0:
+                continue
+            a, b = out[max(near[0] - 1, 0)], out[min(near[-1] + 1, len(out) - 1)]
+            chord = b - a
+            n = math.hypot(*chord)
+            tan = chord / n if n > 1e-9 else np.array([1.0, 0.0])
+            nrm = np.array([-tan[1], tan[0]])
+            u = np.clip(d[near] @ tan, -rs, rs)
+            side = float(np.sign(np.mean(d[near] @ nrm))) or 1.0
+            for sgn in (side, -side):
+                moved = c + u[:, None] * tan + sgn * np.sqrt(rs**2 - u**2)[:, None] * nrm
+                rc = np.floor(grid.world_to_continuous(moved)).astype(np.intp)
+                inside = (rc[:, 0] >= 0) & (rc[:, 0] < grid.shape[0]) & (rc[:, 1] >= 0) & (rc[:, 1] < grid.shape[1])
+                if inside.all() and (grid.clearance[rc[:, 0], rc[:, 1]] >= PASS_WIDTH / 2).all():
+                    out[near] = moved
+                    break
+            else:
+                return None
+        return _dedupe(out)
 
     def cut(self, poly: NDArray[np.float64]) -> bool:
         """Whether any robot disc meets the polyline (checked at its vertices)."""
@@ -310,33 +353,40 @@ class _Nav:
 
     def plan(self, p: NDArray[np.float64], target: str) -> NDArray[np.float64] | None:
         """Shortest route polyline from p to the goal ``target`` avoiding robots, or None."""
-        D = self.dist.matrix[:, self.col[target]]
-        best, best_cost = None, math.inf
-        for sub, node in self.entries(p):
-            if not np.isfinite(D[node]) or self.cut(sub):
-                continue
-            cost = _length(sub) + D[node]
-            if cost < best_cost:
-                best, best_cost = (sub, node), cost
-        if best is None:
-            return None
-        sub, node = best
-        parts = [sub]
+        route = self._plan(self.dist, p, target)
+        if route is None and len(self.robots):
+            # no way bends round the robots where the widths left beside them said it would
+            # (a disc against a corner): the paper's rule, every edge a disc meets cut
+            self.strict.update(self.robots)
+            route = self._plan(self.strict, p, target)
+        return route
+
+    def _plan(self, dist: PathDistances, p: NDArray[np.float64], target: str) -> NDArray[np.float64] | None:
+        D = dist.matrix[:, self.col[target]]
+        ways = sorted(
+            ((_length(sub) + D[node], k, sub, node) for k, (sub, node) in enumerate(self.entries(p)) if np.isfinite(D[node])),
+            key=lambda w: w[:2],
+        )
         goal = int(self.g.goal_nodes[self.col[target]])
-        blocked = self.dist.blocked
-        for _ in range(self.g.n_nodes):
-            if node == goal:
-                break
-            step = min(
-                ((self.g.edge_length[e] + D[w], w, e) for w, e in self.nb[node] if not blocked[e]),
-                default=None,
-            )
-            if step is None or not np.isfinite(step[0]):
-                return None
-            _, w, e = step
-            parts.append(self.oriented(e, node)[1:])
-            node = w
-        return _dedupe(np.vstack(parts))
+        blocked = dist.blocked
+        for _, _, sub, node in ways:  # the shortest way onto the graph that can be bent round the robots
+            parts = [sub]
+            for _ in range(self.g.n_nodes):
+                if node == goal:
+                    break
+                step = min(
+                    ((self.g.edge_length[e] + D[w], w, e) for w, e in self.nb[node] if not blocked[e]),
+                    default=None,
+                )
+                if step is None or not np.isfinite(step[0]):
+                    return None
+                _, w, e = step
+                parts.append(self.oriented(e, node)[1:])
+                node = w
+            route = self.round_robots(_dedupe(np.vstack(parts)))
+            if route is not None:
+                return route
+        return None
 
     def distance_from(self, p: NDArray[np.float64], cols: Sequence[int]) -> NDArray[np.float64]:
         """Path distance from p (via its best entry) to the goals ``cols``, metres."""
@@ -651,6 +701,9 @@ class _Walker:
             tan = route.tangent(s_c)
             normal = np.array([-tan[1], tan[0]])
             room = max(0.0, float(_clearance(self.g, carrot)) - 0.45)
+            if len(self.nav.robots):  # nor towards a robot the route bends round
+                gap = float(np.min(np.hypot(*(self.nav.robots - carrot).T))) - self.nav.radius - 0.25
+                room = min(room, max(0.0, gap))
             # fade the swerve out near the end so that the worker reaches the target
             fade = min(1.0, (route.length - s_c) / 1.5)
             carrot = carrot + normal * float(np.clip(lateral, -room, room)) * fade
