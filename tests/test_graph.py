@@ -316,6 +316,22 @@ def test_goal_sees_no_voronoi_point():
         build_graph(grid, [Goal("pocket", 11.5, 12.75)], prune_mode="dead-ends")
 
 
+def test_goal_ids_are_read_as_written(tmp_path):
+    """YAML 1.1 makes a plain off / yes false and true, 007 the number 7 and 1:30 the number 90:
+    a goal id is a name, read as the text written (a quoted one too); an empty id is refused."""
+    path = tmp_path / "goals.yaml"
+    path.write_text(
+        "goals:\n  - {id: off, x: 1, y: 1}\n  - {id: yes, x: 2, y: 1}\n  - {id: 007, x: 3, y: 1}\n"
+        "  - {id: 1:30, x: 4, y: 1}\n  - {id: 2.50, x: 5, y: 1}\n  - {id: 'No', x: 6, y: 1}\n"
+    )
+    goals = load_goals(path)
+    assert [g.id for g in goals] == ["off", "yes", "007", "1:30", "2.50", "No"]
+    assert [g.x for g in goals] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]  # the coordinates stay numbers
+    path.write_text("goals:\n  - {id: ~, x: 1, y: 1}\n")
+    with pytest.raises(GoalError, match=r"goals\.0\.id"):
+        load_goals(path)
+
+
 def test_goals_by_layout_node(tmp_path):
     layout = generate_warehouse(2, 2, resolution=RES)
     path = tmp_path / "goals.yaml"

@@ -128,12 +128,15 @@ MAX_YAML_NODES = 1_000_000
 _MAX_YAML_DEPTH = 200
 
 
-def read_yaml(path: str | Path, error: type[AislemindError]) -> Any:
+def read_yaml(path: str | Path, error: type[AislemindError], *, names: Sequence[str] = ()) -> Any:
     """Parse a YAML file, raising ``error`` with a one-line message on failure.
 
     Refused in one line: a file larger than :data:`MAX_YAML_BYTES`, a document that
     expands to more than :data:`MAX_YAML_NODES` values through anchors and aliases
     ("billion laughs"), nesting deeper than 200 levels, and recursive aliases.
+
+    ``names``: keys whose unquoted values are names, read as written (YAML 1.1 makes
+    ``off`` false, ``007`` the number 7 and ``1:30`` the number 90).
     """
     path = Path(path)
     try:
@@ -149,12 +152,35 @@ def read_yaml(path: str | Path, error: type[AislemindError]) -> Any:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    return load_yaml_text(text, str(path), error)
+    return load_yaml_text(text, str(path), error, names=names)
 
 
-def load_yaml_text(text: str, where: str, error: type[AislemindError]) -> Any:
-    """:func:`yaml.safe_load` with the limits of :func:`read_yaml`."""
-    loader = yaml.SafeLoader(text)
+class _NamesLoader(yaml.SafeLoader):
+    """A safe loader that reads the plain scalar values of some keys (``names``) as the text written."""
+
+    names: frozenset[str] = frozenset()
+
+    def construct_mapping(self, node, deep=False):
+        out = super().construct_mapping(node, deep=deep)
+        for k, v in node.value:
+            if (
+                isinstance(k, yaml.ScalarNode) and k.value in self.names and isinstance(v, yaml.ScalarNode)
+                and v.style is None and v.tag in _NAME_TAGS and isinstance(out.get(k.value), (bool, int, float))
+            ):
+                out[k.value] = v.value
+        return out
+
+
+_NAME_TAGS = frozenset(f"tag:yaml.org,2002:{t}" for t in ("bool", "int", "float"))
+
+
+def load_yaml_text(text: str, where: str, error: type[AislemindError], *, names: Sequence[str] = ()) -> Any:
+    """:func:`yaml.safe_load` with the limits of :func:`read_yaml` (``names``: see there)."""
+    if names:
+        loader: yaml.SafeLoader = _NamesLoader(text)
+        loader.names = frozenset(names)
+    else:
+        loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
