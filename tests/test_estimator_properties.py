@@ -184,7 +184,8 @@ def test_a_long_pause_does_not_break_the_estimator():
     est = Estimator(GRAPHS["default"], Params())
     for k in range(10):
         est.update(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0)
-    e = est.update(30.0, 4.6, 10.0, 0.0)  # 29 s later, a little further on
+    assert est.update(30.0, 4.6, 10.0, 0.0) is None  # 29 s later, a little further on: a new reference
+    e = est.update(30.2, 4.9, 10.0, 0.0)
     assert e is not None
     _check(e)
 
@@ -329,3 +330,25 @@ def test_unknown_emits_the_even_mixture_of_the_two_best_goals():
             ratios = sorted(np.exp(s).tolist() + ([1.0] if g == 1 else []))
             want = 1.0 if g == 0 else (ratios[-1] + ratios[-2]) / 2
             assert math.exp(_unknown_loglik(s)) == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_a_tracking_gap_is_no_move(preset):
+    """A worker lost for 60 s and found 8 m on (0.13 m/s: no jump) did not walk a straight
+    8 m: the pose becomes the new reference, counted, and the belief is as it was before the
+    gap; the first move after it counts again."""
+    est = Estimator(GRAPHS[preset], Params.preset(preset))
+    ref = Estimator(GRAPHS[preset], Params.preset(preset))
+    last = None
+    for k in range(15):
+        last = est.update(0.2 * k, 3.0 + 0.28 * k, 10.0, 0.0)
+        ref.update(0.2 * k, 3.0 + 0.28 * k, 10.0, 0.0)
+    assert last is not None
+    assert est.update(62.8, 11.0, 14.0, math.pi / 2) is None
+    assert est.report.counts["pose after a tracking gap longer than max_gap (taken as the new reference)"] == 1
+    nxt = est.update(63.0, 11.0, 14.3, math.pi / 2)
+    assert nxt is not None
+    _check(nxt)
+    # a pose within max_gap is still a move: the reference estimator validates it
+    assert ref.update(4.0, 8.3, 10.0, 0.0) is not None
+    assert "pose after a tracking gap longer than max_gap (taken as the new reference)" not in ref.report.counts

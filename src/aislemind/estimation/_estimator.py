@@ -497,6 +497,11 @@ class Estimator:
             self._ref = (t, xy, th_ref, cell)
             return None
         t_ref, l_prev, th_prev, cell_prev = self._ref
+        if p.max_gap is not None and t_prev is not None and t - t_prev > p.max_gap:
+            self.report.add("pose after a tracking gap longer than max_gap (taken as the new reference)")
+            self._ref = (t, xy, th_ref, cell)
+            self._move_dir = None  # nor does the direction before the gap
+            return None
         due = p.max_interval is not None and t - t_ref >= p.max_interval
         stepped = cell != cell_prev if p.min_step is None else math.hypot(xy[0] - l_prev[0], xy[1] - l_prev[1]) >= p.min_step
         turned = not math.isnan(th_prev) and abs(_wrap(theta_f - th_prev)) > p.trigger_turn

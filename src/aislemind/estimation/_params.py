@@ -195,6 +195,12 @@ class Params:
     max_speed : float
         A pose that implies a faster move since the last update, m/s, is a tracking
         jump: it becomes the new reference without validating the move.
+    max_gap : float or None
+        A pose more than this many seconds after the one before (the tracker lost the
+        worker meanwhile) becomes the new reference without validating the move: the way
+        walked in between is not known, and taken as one straight move it counted as
+        metres of evidence (a 60 s gap and 8 m later: 0.13 m/s, no jump). The belief is
+        kept as it was. None: no limit.
     """
 
     name: str = "default"
@@ -233,6 +239,7 @@ class Params:
     max_candidates: int = 24
     pose_tolerance: float = 0.5
     max_speed: float = 4.0
+    max_gap: float | None = 5.0
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str) -> None:
@@ -286,6 +293,7 @@ class Params:
         need(0 <= self.emission_floor < 0.01, f"'emission_floor' must be in [0, 0.01) (got {self.emission_floor})")
         need(self.max_candidates >= 1, f"'max_candidates' must be at least 1 (got {self.max_candidates})")
         need(self.max_speed > 0, f"'max_speed' must be positive m/s (got {self.max_speed})")
+        need(self.max_gap is None or self.max_gap > 0, f"'max_gap' must be positive seconds or null (got {self.max_gap})")
         need(self.pose_tolerance >= 0, f"'pose_tolerance' must be >= 0 metres (got {self.pose_tolerance})")
 
     # -- derived ---------------------------------------------------------------

@@ -184,6 +184,7 @@ _OFF_FLOOR = {
 # the estimator's notes on a pose it took (or skipped as untrackable) -> the stats' ignored keys
 _NOTED = {
     "pose jump faster than max_speed (taken as the new reference)": "tracking_jump",
+    "pose after a tracking gap longer than max_gap (taken as the new reference)": "tracking_gap",
     "pose with no Voronoi node in sight (skipped)": "no_node_in_sight",
     "pose inside an obstacle (moved to the nearest free cell)": "pose_moved_to_floor",
     "pose inside unmapped space (moved to the nearest free cell)": "pose_moved_to_floor",
