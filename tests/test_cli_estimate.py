@@ -110,3 +110,30 @@ def test_node_spacing_option_is_the_parameters_node_spacing(tmp_path):
     assert run("graph", "--map", "example", "-o", tmp_path / "g.json").returncode == 0
     r = run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", poses, "--node-spacing", "1", "-o", tmp_path / "d.csv")
     assert_one_line_error(r, "--graph holds its nodes: give --node-spacing or --graph, not both")
+
+
+def test_yaw_is_read_as_theta_and_unread_columns_are_warned_about(tmp_path):
+    """ROS's ``yaw`` is the heading (radians), read as ``theta``; a heading under another name
+    (``heading``, ``theta_deg``) is not dropped without a word: a warning names it."""
+    import warnings
+
+    from aislemind.io import read_poses
+
+    rows = "0,1.0,2.0,0.5\n0.1,1.1,2.0,0.6\n"
+    (tmp_path / "yaw.csv").write_text("t,x,y,yaw\n" + rows)
+    (tmp_path / "theta.csv").write_text("t,x,y,theta\n" + rows)
+    a, _ = read_poses(tmp_path / "yaw.csv")
+    b, _ = read_poses(tmp_path / "theta.csv")
+    assert a.has_theta and list(a.rows()) == list(b.rows())
+    (tmp_path / "heading.csv").write_text("t,x,y,heading,speed\n0,1.0,2.0,0.5,1.2\n")
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        c, _ = read_poses(tmp_path / "heading.csv")
+    msgs = [str(m.message) for m in w]
+    assert len(msgs) == 1 and "columns 'heading', 'speed' not read" in msgs[0] and "'theta' or 'yaw'" in msgs[0], msgs
+    assert not c.has_theta
+    (tmp_path / "both.csv").write_text("t,x,y,theta,yaw\n0,1,2,0.5,0.5\n")
+    from aislemind import InputError
+
+    with pytest.raises(InputError, match="columns .theta. and .yaw. both give the heading"):
+        read_poses(tmp_path / "both.csv")

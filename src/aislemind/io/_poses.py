@@ -53,7 +53,10 @@ class Poses:
 
 
 def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
-    """Read a poses CSV with header ``t,x,y[,theta]`` (seconds, metres, radians).
+    """Read a poses CSV with header ``t,x,y[,theta]`` (seconds, metres, radians; ``yaw``,
+    ROS's name, is read as ``theta``). Columns in any order; a column it does not read
+    is warned about (:class:`AislemindWarning`): a heading under another name would
+    otherwise be dropped without a word.
 
     UTF-8, with or without a byte order mark. Values must be plain decimal numbers
     (``12``, ``-0.5``, ``1e3``; ``nan`` and ``inf`` too): rows that cannot be parsed
@@ -89,16 +92,29 @@ def read_poses(path: str | Path) -> tuple[Poses, SkipReport]:
             raise InputError(
                 f"{path}: missing column {', '.join(repr(m) for m in missing)} (header is {cut(','.join(header), 120)})"
             )
-        twice = [c for c in ("t", "x", "y", "theta") if names.count(c) > 1]
+        twice = [c for c in ("t", "x", "y", "theta", "yaw") if names.count(c) > 1]
         if twice:
             raise InputError(f"{path}: column {twice[0]!r} appears {names.count(twice[0])} times in the header: which one is meant?")
+        if "theta" in names and "yaw" in names:
+            raise InputError(f"{path}: columns 'theta' and 'yaw' both give the heading: which one is meant?")
         it, ix, iy = names.index("t"), names.index("x"), names.index("y")
-        ith = names.index("theta") if "theta" in names else None
+        heading = "theta" if "theta" in names else "yaw" if "yaw" in names else None  # yaw: ROS's name, radians
+        ith = None if heading is None else names.index(heading)
         people = [h for h, n in zip(header, names) if n in _PERSON_COLUMNS]
         if people:
             warnings.warn(
                 f"{path}: column {people[0].strip()!r} is not read: a poses file is one person's walk, so rows of "
                 f"several people would read as one person jumping between them (split the file by {people[0].strip()!r})",
+                AislemindWarning,
+                stacklevel=2,
+            )
+        unread = [h.strip() for h, n in zip(header, names) if n not in ("t", "x", "y", heading) and n not in _PERSON_COLUMNS]
+        if unread:
+            more = f" and {len(unread) - 3} more" if len(unread) > 3 else ""
+            hint = " (the heading is read from 'theta' or 'yaw', radians; without either it is the direction of motion)"
+            warnings.warn(
+                f"{path}: {'columns' if len(unread) > 1 else 'column'} {', '.join(cut(u, 40) for u in unread[:3])}{more} "
+                f"not read{hint if heading is None else ''}",
                 AislemindWarning,
                 stacklevel=2,
             )
