@@ -1009,8 +1009,9 @@ class TestGraphReuse:
     def test_estimate_with_a_graph_file_equals_estimate_from_the_map(self, tmp_path):
         p = tmp_path / "p.csv"
         p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{1.5 + 0.14 * k:.3f}\n" for k in range(60)))
-        # estimate's own graph: node spacing 1 m (the default parameters'), spurs pruned
-        assert run("graph", "--map", "example", "-o", tmp_path / "g.json", "--node-spacing", "1.0").returncode == 0
+        # graph builds estimate's own graph by default: node spacing 1 m (the default
+        # parameters'), spurs pruned (until 25 Dec graph's default held no extra nodes)
+        assert run("graph", "--map", "example", "-o", tmp_path / "g.json").returncode == 0
         a = run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", p, "-o", tmp_path / "a.csv")
         b = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "b.csv")
         assert a.returncode == b.returncode == 0, a.stderr + b.stderr

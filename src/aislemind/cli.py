@@ -169,7 +169,10 @@ def graph(
     at: Annotated[float, typer.Option(help="Time in the robots file to take positions from, seconds.")] = 0.0,
     png: Annotated[Path | None, typer.Option(help="Also write a picture of the graph.")] = None,
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
-    node_spacing: Annotated[float | None, typer.Option(help="Insert a node at least every this many metres.")] = None,
+    node_spacing: Annotated[
+        float | None,
+        typer.Option(help="Insert a node at least every this many metres (default: 1 m, the default parameters', as estimate builds it)."),
+    ] = None,
     prune: PruneOpt = "spurs",
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
     worker_width: Annotated[float, typer.Option(help="Robots cut only where they leave less free width beside them, metres.")] = 0.6,
@@ -182,6 +185,7 @@ def graph(
     """Build the Voronoi graph of a floorplan with path distances to the goals."""
     with _user_errors():
         from ._validation import check_number, prepare_output, write_text
+        from .estimation import PRESETS
         from .graph import PathDistances, build_graph, load_goals
         from .io import RobotStream, graph_to_json
         from .maps import load_map
@@ -204,7 +208,11 @@ def graph(
         goal_list = load_goals(goals_path, fp.layout) if goals_path else ()
         with _goals_named(goals):
             grid = _walkable(fp.grid, goal_list, min_width, min_area, min_obstacle)
-            g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=node_spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
+            # the default parameters' spacing unless told: a graph reused by estimate --graph then
+            # gives the estimates estimate builds its own graph for (it held no extra nodes until
+            # 25 Dec, and its estimates with robots differed in 146 of 238 rows of lab-1)
+            spacing = PRESETS["default"].node_spacing if node_spacing is None else node_spacing
+            g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
         if robots is not None:
@@ -282,6 +290,16 @@ def estimate(
             if graph_file is not None:
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
             prm = prm.replace(node_spacing=node_spacing)
+        elif graph_file is not None and params is not None and prm.node_spacing != base.node_spacing:
+            import warnings
+
+            from ._warnings import AislemindWarning
+
+            warnings.warn(
+                f"{params}: node_spacing {prm.node_spacing} is not used: --graph {graph_file.name} holds its nodes as built "
+                "(build it with aislemind graph --node-spacing)",
+                AislemindWarning, stacklevel=1,
+            )
         _check_prune(prune)
         prepare_output(output, *_input_files(map, resolve_goals(goals, map or ""), params, poses, robots, bag, graph_file), what="estimates")
         track: RobotTrack | RobotStream | None
