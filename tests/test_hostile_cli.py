@@ -123,6 +123,27 @@ def test_robots_on_another_clock_are_warned_about(tmp_path):
     assert proc.returncode == 0 and "before its first frame" not in proc.stderr
 
 
+def test_robot_times_in_milliseconds_and_a_robot_named_twice_are_warned_about(tmp_path):
+    """Robot times in ms beside poses in s: every pose fell in the first frame and the robots
+    stood still for the whole walk, unsaid. A line naming one robot twice is counted (both
+    positions kept). Robots moving at 10 Hz in seconds give no such warning."""
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n" + "".join(f"{0.2 * k:.1f},15.0,{12.0 + 0.1 * k:.2f}\n" for k in range(40)))
+    r = tmp_path / "r.jsonl"
+    frame = '{{"t": {t}, "robots": [{{"id": "a", "x": 20.0, "y": {y}}}]}}\n'
+    r.write_text("".join(frame.format(t=1000 * 0.1 * k, y=10.0 + 0.05 * k) for k in range(100)))
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert ("r.jsonl: the robots' second frame (t = 100 s) comes long after the last pose (t = 7.8 s): the robots "
+            "stood at their first positions throughout (are its times in seconds?)") in proc.stderr
+    r.write_text("".join(frame.format(t=round(0.1 * k, 1), y=10.0 + 0.05 * k) for k in range(100)))
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "second frame" not in proc.stderr, proc.stderr
+    r.write_text('{"t": 0, "robots": [{"id": "a", "x": 20.0, "y": 10.0}, {"id": "a", "x": 25.0, "y": 10.0}]}\n')
+    proc = run("estimate", "--map", "example", "--poses", p, "--robots", r, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "line naming a robot id twice (both positions kept)" in proc.stderr, proc.stderr
+
+
 @pytest.mark.parametrize(
     ("text", "line", "key"),
     [("goals:\n  - {id: a, x: 15.0, y: 16.5}\ngoals:\n  - {id: b, x: 28.0, y: 10.0}\n", 3, "goals"),

@@ -382,6 +382,17 @@ def estimate(
                     f"estimated without robots{clock}",
                     markup=False,
                 )
+            span = float(np.nanmax(pose_data.t) - np.nanmin(pose_data.t)) if len(pose_data) else 0.0
+            second = track.next_time if isinstance(track, RobotStream) and frame <= 0 else None
+            if second is not None and span >= 5.0 and second - float(np.nanmin(pose_data.t)) > 10.0 * span:
+                # every pose in the first frame, the next one far beyond: robots that never moved
+                # while the worker walked, as robot times in milliseconds make them
+                err.print(
+                    f"aislemind: warning: {robots.name if robots is not None else 'the robots topic'}: the robots' "
+                    f"second frame (t = {second:g} s) comes long after the last pose (t = {float(np.nanmax(pose_data.t)):g} s): "
+                    "the robots stood at their first positions throughout (are its times in seconds?)",
+                    markup=False,
+                )
             for rep in (*reports, est.report):
                 if rep:
                     err.print(f"aislemind: warning: {rep.summary()}", markup=False)

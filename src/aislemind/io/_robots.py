@@ -200,6 +200,8 @@ def _parsed(path: Path, report: SkipReport) -> Iterator[tuple[float, tuple[int, 
                 continue
             pts.append((x, y))
             names.append(str(r.get("id", f"robot{k}")))
+        if len(set(names)) < len(names):  # two positions for one robot: both kept (each may be where it is)
+            report.add("line naming a robot id twice (both positions kept)", lineno)
         frame = np.array(pts, dtype=float).reshape(-1, 2)
         frame.setflags(write=False)
         yield t, (lineno, frame, tuple(names))
