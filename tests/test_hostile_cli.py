@@ -225,3 +225,33 @@ def test_a_flood_of_one_log_line_is_cut_to_a_burst_and_a_count(monkeypatch):
     clock[0] = 10.5
     r = rec("socket.accept() out of system resource: %s", 1)
     assert f.filter(r) and r.getMessage() == "socket.accept() out of system resource: 1 (and 9995 more like it left out in 10 s)"
+
+
+def test_options_that_do_nothing_and_empty_input_are_said(tmp_path):
+    """--at without --robots, an --at long after the robots' last frame, and a poses file with
+    a header and no rows each get a warning; a summary speaks of warnings only when there are."""
+    g = tmp_path / "g.json"
+    proc = run("graph", "--map", "example", "--at", "5", "-o", g)
+    assert proc.returncode == 0 and "--at 5 is not used: it picks a time in --robots, and none was given" in proc.stderr
+    r = tmp_path / "r.jsonl"
+    r.write_text('{"t": 0, "robots": [{"id": "a", "x": 20.0, "y": 10.0}]}\n{"t": 1, "robots": []}\n')
+    proc = run("graph", "--map", "example", "--robots", r, "--at", "1e6", "-o", g)
+    assert proc.returncode == 0
+    assert "r.jsonl: --at 1e+06 s is long after its last frame (t = 1 s): the robots of that frame are taken" in proc.stderr
+    assert "long after" not in run("graph", "--map", "example", "--robots", r, "--at", "30", "-o", g).stderr
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n")
+    proc = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "p.csv: no poses (the file has a header and no rows that could be read)" in proc.stderr
+    p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{2 + 0.14 * k:.3f}\n" for k in range(40)))
+    proc = run("estimate", "--map", "example", "--poses", p, "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "warning" not in proc.stderr and "see the warnings" not in proc.stdout, proc.stdout
+
+
+def test_a_missing_map_image_says_where_it_was_looked_for(tmp_path):
+    (tmp_path / "m").mkdir()
+    y = tmp_path / "m" / "map.yaml"
+    y.write_text("image: nothere.png\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    proc = run("graph", "--map", y, "-o", tmp_path / "g.json")
+    assert_one_line_error(proc, re.escape(f"field 'image': file {tmp_path / 'm' / 'nothere.png'} not found (a relative image is read "
+                                          f"from the YAML file's folder, {(tmp_path / 'm').resolve()})"))

@@ -215,6 +215,8 @@ def graph(
             g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
+        if robots is None and at != 0.0:
+            err.print(f"aislemind: warning: --at {at:g} is not used: it picks a time in --robots, and none was given", markup=False)
         if robots is not None:
             with RobotStream(robots) as track:  # read up to --at only
                 robot_xy = track.at(at)
@@ -222,6 +224,12 @@ def graph(
                     first = track.next_time
                     why = f"before its first frame (t = {first:g} s)" if first is not None else "a file without a frame"
                     err.print(f"aislemind: warning: {robots.name}: --at {at:g} s is {why}: no robots", markup=False)
+                elif track.next_time is None and track.frame_time is not None and at > track.frame_time + 60.0:
+                    err.print(
+                        f"aislemind: warning: {robots.name}: --at {at:g} s is long after its last frame "
+                        f"(t = {track.frame_time:g} s): the robots of that frame are taken",
+                        markup=False,
+                    )
             if track.report:
                 err.print(f"aislemind: warning: {track.report.summary()}", markup=False)
             dist.update(robot_xy)
@@ -320,6 +328,8 @@ def estimate(
             raise MapError("no floorplan: give --map (or --map-topic with --bag)")
         if poses is not None:  # read before the graph is built: a bad file is refused at once
             pose_data, pose_report = read_poses(poses)
+            if len(pose_data) == 0:
+                err.print(f"aislemind: warning: {poses}: no poses (the file has a header and no rows that could be read)", markup=False)
             sets, reports = {poses.name: pose_data}, [pose_report]
             if robots is not None:
                 track = RobotStream(robots)  # read in step with the poses: bounded memory
@@ -405,7 +415,7 @@ def estimate(
             not_read = f", {unread} row{'s' if unread != 1 else ''} of the file not read" if unread else ""
             out.print(
                 f"estimate: {who}{len(pose_data)} poses: {writer.count} updates, {quiet} below the trigger "
-                f"({trigger}), {skipped} skipped or re-referenced{not_read} (see the warnings) -> {dest}",
+                f"({trigger}), {skipped} skipped or re-referenced{not_read}{' (see the warnings)' if skipped or unread else ''} -> {dest}",
                 markup=False,
             )
 

@@ -109,6 +109,11 @@ class RobotStream:
         return self._index
 
     @property
+    def frame_time(self) -> float | None:
+        """Time of the frame in force, seconds (None before the first)."""
+        return None if self._current is None else self._current[0]
+
+    @property
     def next_time(self) -> float | None:
         """Time of the next frame not yet in force, seconds (the first one before any query
         reaches it); None when the file has no more."""

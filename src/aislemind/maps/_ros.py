@@ -183,7 +183,8 @@ def load_ros_map(path: str | Path, doc: dict[str, Any] | None = None, *, max_cel
     except MapError:
         raise
     except FileNotFoundError:
-        raise MapError(f"{path}: field 'image': file {image_path} not found") from None
+        where = "" if Path(image_name).is_absolute() else f" (a relative image is read from the YAML file's folder, {path.parent.resolve()})"
+        raise MapError(f"{path}: field 'image': file {image_path} not found{where}") from None
     except Image.DecompressionBombError as exc:
         # Pillow refuses before we see the size (beyond twice its own limit): say it our way
         m = re.search(r"\((\d+) pixels\)", str(exc))
