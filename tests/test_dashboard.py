@@ -713,7 +713,7 @@ def test_live_demo_starts_the_dashboard_and_prints_its_url():
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0
         last = out.strip().splitlines()[-1]
-        assert last.startswith("live-demo lab-1: 569 poses in, ")
+        assert last.startswith("live-demo lab-1: 564 poses in, ")
         assert int(last.split(", ")[1].split()[0]) == w["headerId"]  # the page's worker had every intention
     finally:
         if proc.poll() is None:
@@ -897,7 +897,8 @@ def test_head_is_answered_as_get_without_a_body(broker, lab1):
             h_status, h_headers, h_body = http("HEAD", dt.url + path)
             assert (h_status, h_body) == (g_status, b""), path
             assert h_headers.get("content-type") == g_headers.get("content-type"), path
-            assert int(h_headers["content-length"]) == len(g_body), path
+            if path != "healthz":  # (its uptime changes length between the two requests)
+                assert int(h_headers["content-length"]) == len(g_body), path
         assert http("HEAD", dt.url + "nothing-here")[0] == 404
         u = urlparse(dt.url)
         with socket.create_connection((u.hostname, u.port), timeout=10) as s:  # the connection stays usable after it
@@ -910,12 +911,16 @@ def test_head_is_answered_as_get_without_a_body(broker, lab1):
         dt.stop()
 
 
+def _rss_mb() -> float:
+    """This process's resident memory now, MB (not the peak: earlier tests may have set that)."""
+    with open("/proc/self/status") as fh:
+        return int(fh.read().split("VmRSS:")[1].split()[0]) / 1024
+
+
 def test_a_websocket_that_pings_and_never_reads_is_cut_off(broker, lab1):
     """Pings from a client that reads nothing: the pongs would pile up in the service's memory
     (uvicorn writes each without looking); past 1 MiB unsent the connection is aborted, counted,
     and the dashboard serves on."""
-    import resource
-
     site = unique("dash-ping-")
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
     dt = DashThread(eng, broker.host, broker.port)
@@ -928,7 +933,7 @@ def test_a_websocket_that_pings_and_never_reads_is_cut_off(broker, lab1):
         s.settimeout(10)
         assert s.recv(12) == b"HTTP/1.1 101"  # the handshake answered (and the socket not read after)
         ping = bytes([0x89, 0x80 | 125, 0, 0, 0, 0]) + b"p" * 125  # masked with a zero key: the payload as is
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        before = _rss_mb()
         sent = 0
         s.settimeout(10)
         try:
@@ -941,8 +946,8 @@ def test_a_websocket_that_pings_and_never_reads_is_cut_off(broker, lab1):
         while dt.dash.websockets_aborted == 0:
             assert time.monotonic() < end, f"not cut off after {sent} pings"
             time.sleep(0.05)
-        grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-        assert grown_mb < 64, grown_mb  # (the test's process: the service runs in a thread of it)
+        grown_mb = _rss_mb() - before
+        assert grown_mb < 64, grown_mb  # (the test's process, now: the service runs in a thread of it)
         assert http("GET", dt.url + "healthz")[0] == 200
     finally:
         s.close()

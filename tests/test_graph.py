@@ -327,6 +327,8 @@ def test_goal_ids_are_read_as_written(tmp_path):
     goals = load_goals(path)
     assert [g.id for g in goals] == ["off", "yes", "007", "1:30", "2.50", "No"]
     assert [g.x for g in goals] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]  # the coordinates stay numbers
+    path.write_text("goals:\n  - &b {id: off, x: 1, y: 1}\n  - {<<: *b, id: 007, y: 2}\n  - {id: 2024-01-05, x: 2, y: 1}\n")
+    assert [g.id for g in load_goals(path)] == ["off", "007", "2024-01-05"]  # the id given last wins, as written
     path.write_text("goals:\n  - {id: ~, x: 1, y: 1}\n")
     with pytest.raises(GoalError, match=r"goals\.0\.id"):
         load_goals(path)

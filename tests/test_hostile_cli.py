@@ -5,6 +5,7 @@ hostile-input tests on separate workers."""
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -255,3 +256,22 @@ def test_a_missing_map_image_says_where_it_was_looked_for(tmp_path):
     proc = run("graph", "--map", y, "-o", tmp_path / "g.json")
     assert_one_line_error(proc, re.escape(f"field 'image': file {tmp_path / 'm' / 'nothere.png'} not found (a relative image is read "
                                           f"from the YAML file's folder, {(tmp_path / 'm').resolve()})"))
+
+
+def test_a_graph_built_with_another_node_spacing_is_warned_about(tmp_path):
+    """graph writes the node spacing it used; estimate --graph with parameters that build their
+    graph otherwise (the paper's preset: no extra nodes) says so. graph --node-spacing 0 builds
+    the paper's graph, which estimate --preset paper takes without a word."""
+    p = tmp_path / "p.csv"
+    p.write_text("t,x,y\n" + "".join(f"{0.1 * k:.1f},1.5,{2 + 0.14 * k:.3f}\n" for k in range(40)))
+    assert run("graph", "--map", "example", "-o", tmp_path / "g.json").returncode == 0
+    assert json.loads((tmp_path / "g.json").read_text())["node_spacing"] == 1.0
+    proc = run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", p, "--preset", "paper", "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0
+    assert "g.json was built with node spacing 1 m, the parameters (paper) have none: its nodes are used as built" in proc.stderr
+    assert "node spacing" not in run("estimate", "--map", "example", "--graph", tmp_path / "g.json", "--poses", p,
+                                     "-o", tmp_path / "e.csv").stderr
+    assert run("graph", "--map", "example", "--node-spacing", "0", "-o", tmp_path / "g0.json").returncode == 0
+    assert json.loads((tmp_path / "g0.json").read_text())["node_spacing"] is None
+    proc = run("estimate", "--map", "example", "--graph", tmp_path / "g0.json", "--poses", p, "--preset", "paper", "-o", tmp_path / "e.csv")
+    assert proc.returncode == 0 and "node spacing" not in proc.stderr, proc.stderr

@@ -258,7 +258,7 @@ def test_graph_command_blocked_flags_follow_the_rule(tmp_path):
         docs[name] = [e["blocked"] for e in json.loads((tmp_path / f"{name}.json").read_text())["edges"]]
     fp = am.load_map("example", resolution=0.1)
     goals = am.load_goals(builtin_goals("example"), fp.layout)
-    g = am.build_graph(fp.grid, goals)
+    g = am.build_graph(fp.grid, goals, node_spacing=1.0)  # graph's default, estimate's graph
     xy = np.array([[r["x"], r["y"]] for r in robots])
     for name, width in (("default", 0.6), ("wide", 1.5), ("zero", 0.0)):
         assert_array_equal(docs[name], am.PathDistances(g, worker_width=width).blocked_by(xy))

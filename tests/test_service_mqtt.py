@@ -386,7 +386,7 @@ def test_service_live_demo_runs_on_the_embedded_broker():
     assert proc.returncode == 0, proc.stderr
     assert "embedded MQTT broker" in proc.stderr
     last = proc.stdout.strip().splitlines()[-1]
-    assert last.startswith("live-demo lab-1: 569 poses in, ")
+    assert last.startswith("live-demo lab-1: 564 poses in, ")
     assert int(last.split(", ")[1].split()[0]) > 150  # intentions out (~220 on lab-1 since min_step)
 
 

@@ -307,3 +307,10 @@ def test_walks_round_a_robot_in_open_floor_instead_of_turning_back():
     assert np.abs(tr.xy[:, 1] - 4.0).max() < 2.0  # round it, not a detour
     walked = float(np.hypot(*np.diff(tr.xy, axis=0).T).sum())
     assert walked < 20.0 + 2.0
+    # two robots side by side: round both as one, never into either disc (bent round each in
+    # turn, the way round the first ran into the second)
+    pair = [(11.0, 4.4), (12.4, 3.6)]
+    tr = simulate_worker(graph, [{"go": "E"}], start=(2.0, 4.0), robots=parked_track(pair, ["a", "b"], duration=60.0, rate=10.0),
+                         rng=np.random.default_rng(3))
+    assert any(e.startswith("arrived at E") for _, e in tr.events), tr.events
+    assert min(np.hypot(*(tr.xy - r).T).min() for r in pair) > 1.0

@@ -161,17 +161,15 @@ class _NamesLoader(yaml.SafeLoader):
     names: frozenset[str] = frozenset()
 
     def construct_mapping(self, node, deep=False):
-        out = super().construct_mapping(node, deep=deep)
-        for k, v in node.value:
-            if (
-                isinstance(k, yaml.ScalarNode) and k.value in self.names and isinstance(v, yaml.ScalarNode)
-                and v.style is None and v.tag in _NAME_TAGS and isinstance(out.get(k.value), (bool, int, float))
-            ):
-                out[k.value] = v.value
+        out = super().construct_mapping(node, deep=deep)  # (merge keys flattened into node.value)
+        last = {k.value: v for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value in self.names}
+        for key, v in last.items():  # the value that won (the last one given for the key)
+            if isinstance(v, yaml.ScalarNode) and v.style is None and v.tag in _NAME_TAGS and not isinstance(out.get(key), str):
+                out[key] = v.value
         return out
 
 
-_NAME_TAGS = frozenset(f"tag:yaml.org,2002:{t}" for t in ("bool", "int", "float"))
+_NAME_TAGS = frozenset(f"tag:yaml.org,2002:{t}" for t in ("bool", "int", "float", "timestamp"))
 
 
 def load_yaml_text(text: str, where: str, error: type[AislemindError], *, names: Sequence[str] = ()) -> Any:

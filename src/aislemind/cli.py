@@ -171,7 +171,7 @@ def graph(
     resolution: Annotated[float | None, typer.Option(help="Cell size for vector layouts, metres.")] = None,
     node_spacing: Annotated[
         float | None,
-        typer.Option(help="Insert a node at least every this many metres (default: 1 m, the default parameters', as estimate builds it)."),
+        typer.Option(help="Insert a node at least every this many metres (default: 1 m, the default parameters', as estimate builds it; 0: none, the paper's)."),
     ] = None,
     prune: PruneOpt = "spurs",
     robot_radius: Annotated[float, typer.Option(help="Robot disc radius, metres.")] = 1.0,
@@ -195,8 +195,8 @@ def graph(
         v: float | None
         for name, v in (("--goal-tolerance", goal_tolerance), ("--robot-radius", robot_radius), ("--worker-width", worker_width)):
             check_number(name, v, lo=0, error=ParameterError)
-        for name, v in (("--node-spacing", node_spacing), ("--resolution", resolution)):
-            check_number(name, v, lo=0, lo_open=True, error=ParameterError)
+        check_number("--node-spacing", node_spacing, lo=0, error=ParameterError)
+        check_number("--resolution", resolution, lo=0, lo_open=True, error=ParameterError)
         reads = _input_files(map, resolve_goals(goals, map), robots)
         prepare_output(output, *reads, what="graph")
         if png is not None:
@@ -211,7 +211,7 @@ def graph(
             # the default parameters' spacing unless told: a graph reused by estimate --graph then
             # gives the estimates estimate builds its own graph for (it held no extra nodes until
             # 25 Dec, and its estimates with robots differed in 146 of 238 rows of lab-1)
-            spacing = PRESETS["default"].node_spacing if node_spacing is None else node_spacing
+            spacing = PRESETS["default"].node_spacing if node_spacing is None else (node_spacing or None)
             g = build_graph(grid, goal_list, prune_mode=prune, node_spacing=spacing, goal_tolerance=goal_tolerance)  # type: ignore[arg-type]
         dist = PathDistances(g, robot_radius=robot_radius, worker_width=worker_width)
         robot_xy = None
@@ -233,7 +233,7 @@ def graph(
             if track.report:
                 err.print(f"aislemind: warning: {track.report.summary()}", markup=False)
             dist.update(robot_xy)
-        write_text(output, json.dumps(graph_to_json(g, dist)), "graph")
+        write_text(output, json.dumps(graph_to_json(g, dist, node_spacing=spacing)), "graph")
         n_blocked = int(dist.blocked.sum())
         out.print(
             f"graph: {g.n_nodes} nodes, {g.n_edges} edges, {g.cycle_rank()} independent cycles, "
@@ -298,16 +298,7 @@ def estimate(
             if graph_file is not None:
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
             prm = prm.replace(node_spacing=node_spacing)
-        elif graph_file is not None and params is not None and prm.node_spacing != base.node_spacing:
-            import warnings
 
-            from ._warnings import AislemindWarning
-
-            warnings.warn(
-                f"{params}: node_spacing {prm.node_spacing} is not used: --graph {graph_file.name} holds its nodes as built "
-                "(build it with aislemind graph --node-spacing)",
-                AislemindWarning, stacklevel=1,
-            )
         _check_prune(prune)
         prepare_output(output, *_input_files(map, resolve_goals(goals, map or ""), params, poses, robots, bag, graph_file), what="estimates")
         track: RobotTrack | RobotStream | None
@@ -341,6 +332,17 @@ def estimate(
             if goals is not None:
                 raise ParameterError("--graph holds its goals: give --goals or --graph, not both")
             graph_doc = read_graph_doc(graph_file)
+            built = graph_doc.get("node_spacing", "unknown")
+            if built != "unknown" and built != prm.node_spacing:
+                def _m(v: object) -> str:
+                    return "none" if v is None else f"{v:g} m" if isinstance(v, (int, float)) else repr(v)
+
+                err.print(
+                    f"aislemind: warning: {graph_file.name} was built with node spacing {_m(built)}, the parameters "
+                    f"({prm.name}) have {_m(prm.node_spacing)}: its nodes are used as built, so the estimates differ from "
+                    "a graph built here (aislemind graph --node-spacing)",
+                    markup=False,
+                )
             goal_list = graph_goals(graph_doc, str(graph_file))
             floor = _walkable(fp.grid if fp is not None else grid, goal_list, min_width, min_area, min_obstacle)  # as graph built it
             g = graph_from_json(graph_doc, floor, str(graph_file))
@@ -393,7 +395,7 @@ def estimate(
                     markup=False,
                 )
             span = float(np.nanmax(pose_data.t) - np.nanmin(pose_data.t)) if len(pose_data) else 0.0
-            second = track.next_time if isinstance(track, RobotStream) and frame <= 0 else None
+            second = track.next_time if isinstance(track, RobotStream) and frame == 0 else None
             if second is not None and span >= 5.0 and second - float(np.nanmin(pose_data.t)) > 10.0 * span:
                 # every pose in the first frame, the next one far beyond: robots that never moved
                 # while the worker walked, as robot times in milliseconds make them

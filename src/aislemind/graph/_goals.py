@@ -194,4 +194,4 @@ def _warn_same_place(goals: list[Goal], where: str) -> None:
 def load_goals(path: str | Path, layout: Layout | None = None) -> tuple[Goal, ...]:
     """Read goals from YAML: ``goals: [{id, x, y} | {id, node}, ...]`` with optional
     ``added_at`` / ``removed_at`` in seconds."""
-    return goals_from_data(read_yaml(path, GoalError, names=("id", "node")), str(path), layout)
+    return goals_from_data(read_yaml(path, GoalError, names=("id",)), str(path), layout)

@@ -30,7 +30,7 @@ def grid_fingerprint(grid: Any) -> dict[str, Any]:
     }
 
 
-def graph_to_json(graph: VoronoiGraph, distances: PathDistances) -> dict[str, Any]:
+def graph_to_json(graph: VoronoiGraph, distances: PathDistances, *, node_spacing: float | None | str = "unknown") -> dict[str, Any]:
     """``{"nodes": [{id, x, y, kind}], "edges": [{u, v, length, clearance, blocked, polyline}],
     "goal_distances": {goal_id: {node_id: metres or null}}, ...}`` (node ids as JSON keys are
     strings).
@@ -39,12 +39,16 @@ def graph_to_json(graph: VoronoiGraph, distances: PathDistances) -> dict[str, An
     update cut, by that object's rule (its ``robot_radius`` and ``worker_width``).
     ``format``, ``map`` (the floor's fingerprint), ``goals`` (as placed) and ``exact``
     (full-precision node positions, edge lengths and clearances) let
-    :func:`graph_from_json` rebuild the very graph on the same map.
+    :func:`graph_from_json` rebuild the very graph on the same map. ``node_spacing``, the
+    metres the graph was built with (None: no extra nodes), is written when given, so that a
+    reader can tell a graph built otherwise than it would build its own.
     """
     m = distances.matrix
+    spacing = {} if node_spacing == "unknown" else {"node_spacing": node_spacing}
     return {
         "format": FORMAT,
         "map": grid_fingerprint(graph.grid),
+        **spacing,
         "nodes": [
             {"id": nid, "x": round(float(x), 4), "y": round(float(y), 4), "kind": kind}
             for nid, (x, y), kind in zip(graph.node_ids, graph.node_xy, graph.node_kind)

@@ -339,6 +339,7 @@ class Dashboard:
         self.connections_refused = 0  # beyond max_connections: 503 at once
         self.requests_timed_out = 0  # no whole request within request_timeout: closed
         self.websockets_aborted = 0  # a WebSocket that would not read the pongs it asked for
+        self.frame_bytes = 0  # size of the last live frame (one may be in a socket's output)
         self._graph_version = 0
         self._template: Estimator | None = None
         self._png: bytes | None = None
@@ -414,6 +415,7 @@ class Dashboard:
         text = dump(rest)[:-1] + ',"workers":[' + ",".join(parts) + "]}"
         self.frame_seconds += time.perf_counter() - t0
         self.frames_built += 1
+        self.frame_bytes = len(text)
         return text
 
     # -- the app ---------------------------------------------------------------------
@@ -785,8 +787,8 @@ class Dashboard:
 
 
 _WS_WRITE_LIMIT = 1 << 20
-"""Bytes a WebSocket's unsent output may hold when its client pings (the pongs of a client
-that pings and never reads would otherwise pile up in memory)."""
+"""Bytes a WebSocket's unsent output may hold, beyond two live frames, when its client pings
+(the pongs of a client that pings and never reads would otherwise pile up in memory)."""
 
 
 def _protocols(dash: "Dashboard") -> tuple[type, type]:
@@ -799,7 +801,7 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
     must arrive whole within ``request_timeout`` seconds of the connection opening or of its
     last response, and a connection beyond ``max_connections`` is answered 503 at once and
     closed. A WebSocket client that pings while its unsent output exceeds
-    :data:`_WS_WRITE_LIMIT` (it does not read) is cut off: uvicorn writes each pong
+    :data:`_WS_WRITE_LIMIT` beyond two live frames (it does not read) is cut off: uvicorn writes each pong
     without looking at the buffer. Each is counted (``/metrics``) and logged once a minute
     at most.
     """
@@ -879,7 +881,8 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
 
     class WebSocket(WebSocketsSansIOProtocol):
         def handle_ping(self) -> None:
-            if self.transport.get_write_buffer_size() > _WS_WRITE_LIMIT:
+            # beyond a live frame or two in flight (a slow reader's; the limit is for pongs)
+            if self.transport.get_write_buffer_size() > _WS_WRITE_LIMIT + 2 * dash.frame_bytes:
                 dash.websockets_aborted += 1
                 note("ws", "a WebSocket that pinged without reading its replies was cut off")
                 self.transport.abort()

@@ -242,7 +242,7 @@ def load_scenario(source: str | Path) -> Scenario:
                 f"{source}: no such scenario file, and not a built-in scenario (built-in: {', '.join(names) or 'none'})"
             )
     where = str(path)
-    doc = read_yaml(path, InputError, names=("id", "node"))
+    doc = read_yaml(path, InputError)
     spec = validate(_ScenarioIn, doc, where, InputError)
     base = path.parent
 
@@ -277,7 +277,7 @@ def load_scenario(source: str | Path) -> Scenario:
                 "goals",
                 "missing: give a goals file, a built-in goal set or a list (the warehouse has no built-in goals)",
             )
-        goals = goals_from_data(read_yaml(gpath, InputError, names=("id", "node")), str(gpath), layout)
+        goals = goals_from_data(read_yaml(gpath, InputError), str(gpath), layout)
     else:
         try:
             goals = goals_from_data(spec.goals, f"{where}: field 'goals'", layout)

@@ -288,16 +288,35 @@ class _Nav:
         """``poly`` bent round the robots it passes: its points nearer a robot than
         ``radius + PASS_WIDTH / 2`` moved out onto that circle, on the side of the robot
         the route passes (the other if there is no room), each on the perpendicular of the
-        route's chord through the disc; None where neither side leaves a person room (half
-        of ``PASS_WIDTH`` from walls)."""
+        route's chord through the disc (its first and last points stay). Robots whose
+        circles overlap (parked side by side) are passed as one, round the circle that holds
+        their discs. None where neither side leaves a person room (half of ``PASS_WIDTH``
+        from walls), or where the way still meets a robot's disc."""
         if len(self.robots) == 0 or len(poly) == 0:
             return poly
-        out = np.array(poly, dtype=float)
         rs = self.radius + PASS_WIDTH / 2
+        circles = [(np.asarray(c, float), rs) for c in self.robots]
+        out = self._bend(np.array(poly, dtype=float), circles)
+        if out is None or self._meets(out):
+            # robots side by side: each group of overlapping circles as one circle round its discs
+            out = self._bend(np.array(poly, dtype=float), _grouped(self.robots, rs))
+            if out is None or self._meets(out):
+                return None
+        return _dedupe(out)
+
+    def _meets(self, poly: NDArray[np.float64]) -> bool:
+        """Whether a point of ``poly`` after its first lies in (or within 5 cm of) a robot's disc."""
+        inner = poly[1:]
+        return bool(len(inner)) and float(
+            np.min(np.hypot(*(inner[:, None, :] - self.robots[None, :, :]).transpose(2, 0, 1)))
+        ) < self.radius + 0.05
+
+    def _bend(self, out: NDArray[np.float64], circles) -> NDArray[np.float64] | None:
         grid = self.g.grid
-        for c in self.robots:
+        for c, rs in circles:
             d = out - c
             near = np.flatnonzero(np.hypot(*d.T) < rs)
+            near = near[(near > 0) & (near < len(out) - 1)]  # where the worker is and where it goes stay
             if len(near) == 0:
                 continue
             a, b = out[max(near[0] - 1, 0)], out[min(near[-1] + 1, len(out) - 1)]
@@ -316,7 +335,7 @@ class _Nav:
                     break
             else:
                 return None
-        return _dedupe(out)
+        return out
 
     def cut(self, poly: NDArray[np.float64]) -> bool:
         """Whether any robot disc meets the polyline (checked at its vertices)."""
@@ -394,6 +413,30 @@ class _Nav:
         for sub, node in self.entries(p):
             out = np.minimum(out, _length(sub) + self.dist.matrix[node, cols])
         return out
+
+
+def _grouped(robots: NDArray[np.float64], rs: float) -> list[tuple[NDArray[np.float64], float]]:
+    """Robots whose circles of radius ``rs`` overlap, joined: per group, the circle round the
+    middle of its robots that holds every one's circle (a lone robot keeps its own)."""
+    n = len(robots)
+    group = list(range(n))
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if math.dist(robots[i], robots[j]) < 2 * rs:
+                group[root(i)] = root(j)
+    out = []
+    for r in {root(i) for i in range(n)}:
+        members = robots[[i for i in range(n) if root(i) == r]]
+        mid = members.mean(axis=0)
+        out.append((mid, float(np.max(np.hypot(*(members - mid).T))) + rs))
+    return out
 
 
 def _length(poly: NDArray[np.float64]) -> float:
