@@ -63,7 +63,8 @@ def test_happy_path(tmp_path):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "g.json").read_text())
     # format, map, goals and exact: what estimate --graph needs to rebuild the very graph
-    assert set(doc) == {"format", "map", "nodes", "edges", "goals", "exact", "goal_distances"}
+    assert set(doc) == {"format", "map", "node_spacing", "nodes", "edges", "goals", "exact", "goal_distances"}
+    assert doc["node_spacing"] == 1.0  # the default parameters', as estimate builds its graph
     ids = [n["id"] for n in doc["nodes"]]
     assert all(set(n) == {"id", "x", "y", "kind"} for n in doc["nodes"])
     assert all(set(e) >= {"u", "v", "length", "blocked"} for e in doc["edges"])

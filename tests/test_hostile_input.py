@@ -473,7 +473,7 @@ class TestWrongResults:
         ("option", "value", "message"),
         [("--at", "nan", "--at must be finite"), ("--goal-tolerance", "nan", "--goal-tolerance must be finite"),
          ("--goal-tolerance", "-1", "--goal-tolerance must be >= 0"), ("--robot-radius", "inf", "--robot-radius must be finite"),
-         ("--node-spacing", "0", "--node-spacing must be > 0"), ("--resolution", "nan", "--resolution must be finite")],
+         ("--node-spacing", "-1", "--node-spacing must be >= 0"), ("--resolution", "nan", "--resolution must be finite")],
     )
     def test_graph_options_must_be_finite_and_in_range(self, tmp_path, option, value, message):
         r = run("graph", "--map", "example", "-o", tmp_path / "g.json", option, value)
