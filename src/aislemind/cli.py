@@ -298,7 +298,6 @@ def estimate(
             if graph_file is not None:
                 raise ParameterError("--graph holds its nodes: give --node-spacing or --graph, not both")
             prm = prm.replace(node_spacing=node_spacing)
-
         _check_prune(prune)
         prepare_output(output, *_input_files(map, resolve_goals(goals, map or ""), params, poses, robots, bag, graph_file), what="estimates")
         track: RobotTrack | RobotStream | None
