@@ -24,10 +24,10 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
+from select_default import write_report
 
 from aislemind.estimation import PRESETS, Estimator
 from aislemind.evaluation import evaluate_suite, heldout_legs, paired_bootstrap, suite_legs, verdict
@@ -37,26 +37,34 @@ from aislemind.twin._worker import _Nav
 FR = (0.25, 0.5, 0.75, 0.9)
 
 
+def route_tree(nav: _Nav, p: np.ndarray, gid: str) -> cKDTree | None:
+    """The twin's route from ``p`` to goal ``gid`` (its rule, ``_Nav.plan``), its segments
+    sampled 8 times each, as a tree for the distance of positions to it; None without a route."""
+    r = nav.plan(p, gid)
+    if r is None or len(r) < 2:
+        return None
+    s = np.linspace(0.0, 1.0, 8)[:, None, None]
+    return cKDTree((r[:-1][None] + s * (r[1:] - r[:-1])[None]).reshape(-1, 2))
+
+
+def world_nav(cache: dict[str, tuple], world: str) -> tuple:
+    """(graph, the twin's ``_Nav`` on it) of a suite world, kept in ``cache``."""
+    if world not in cache:
+        g = suite_graph(world, 1.0)
+        cache[world] = (g, _Nav(g, 1.0))
+    return cache[world]
+
+
 def observer_credit(legs, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Per leg and fraction: the observer's credit, and whether the true goal stayed consistent."""
     navs: dict[str, tuple] = {}
     credit = np.zeros((len(legs), len(FR)))
     kept = np.zeros((len(legs), len(FR)), bool)
     for i, leg in enumerate(legs):
-        world = str(leg.meta["world"])
-        if world not in navs:
-            g = suite_graph(world, 1.0)
-            navs[world] = (g, _Nav(g, 1.0))
-        g, nav = navs[world]
+        g, nav = world_nav(navs, str(leg.meta["world"]))
         poses = leg.poses
         t = poses[:, 0]
-        routes = {}
-        for gid in g.goal_ids:
-            r = nav.plan(poses[0, 1:3], gid)
-            if r is not None and len(r) >= 2:
-                s = np.linspace(0.0, 1.0, 8)[:, None, None]
-                dense = (r[:-1][None] + s * (r[1:] - r[:-1])[None]).reshape(-1, 2)
-                routes[gid] = cKDTree(dense)
+        routes = {gid: tree for gid in g.goal_ids if (tree := route_tree(nav, poses[0, 1:3], gid)) is not None}
         for j, f in enumerate(FR):
             k = min(int(np.searchsorted(t, t[0] + f * (t[-1] - t[0]))), len(poses) - 1)
             seen = poses[: k + 1, 1:3]
@@ -107,10 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         " (below 1 where the walker's own plan from its first pose differs from the route planned here).",
         "",
     ]
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(args.output, lines)
     return 0
 
 

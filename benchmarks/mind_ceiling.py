@@ -24,24 +24,14 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
+from ceiling import route_tree, world_nav
+from select_default import write_report
 
 from aislemind.estimation import PRESETS, Estimator
 from aislemind.evaluation import evaluate_suite, heldout_legs, suite_legs
 from aislemind.evaluation._report import change_kinds
-from aislemind.evaluation._suite import suite_graph
-from aislemind.twin._worker import _Nav
-
-
-def _route_tree(nav: _Nav, p: np.ndarray, gid: str):
-    r = nav.plan(p, gid)
-    if r is None or len(r) < 2:
-        return None
-    s = np.linspace(0.0, 1.0, 8)[:, None, None]
-    return cKDTree((r[:-1][None] + s * (r[1:] - r[:-1])[None]).reshape(-1, 2))
 
 
 def observer_delays(legs, tol: float) -> list[list[float]]:
@@ -49,11 +39,7 @@ def observer_delays(legs, tol: float) -> list[list[float]]:
     navs: dict[str, tuple] = {}
     out = []
     for leg in legs:
-        world = str(leg.meta["world"])
-        if world not in navs:
-            g = suite_graph(world, 1.0)
-            navs[world] = (g, _Nav(g, 1.0))
-        g, nav = navs[world]
+        g, nav = world_nav(navs, str(leg.meta["world"]))
         t, xy = leg.poses[:, 0], leg.poses[:, 1:3]
         truth = [(a, b) for a, b in leg.truth]
         changes = [(t1, b) for (t0, a), (t1, b) in zip(truth[:-1], truth[1:], strict=False) if a != b]
@@ -67,7 +53,7 @@ def observer_delays(legs, tol: float) -> list[list[float]]:
             if i0 >= len(t):
                 mine.append(np.inf)
                 continue
-            trees = {gid: tr for gid in g.goal_ids if (tr := _route_tree(nav, xy[i0], gid)) is not None}
+            trees = {gid: tr for gid in g.goal_ids if (tr := route_tree(nav, xy[i0], gid)) is not None}
             told = np.inf
             alive = set(trees)
             for i in range(i0, len(t)):
@@ -124,11 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{np.mean(m <= 2.0):.2f} | {np.mean(np.isinf(m)):.2f} | {np.mean(m < o):.2f} |"
         )
         print(lines[-1], file=sys.stderr)
-    lines.append("")
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(args.output, [*lines, ""])
     return 0
 
 

@@ -366,6 +366,17 @@ def test_api_workers_robots_goals_metrics(broker, lab1):
 
 
 @pytest.mark.serial  # measures rates and latency: run alone (see Makefile)
+def _unread_websocket(port: int) -> socket.socket:
+    """A raw socket with a small receive window (4 KiB), its ``/ws`` upgrade sent: a page that
+    does not read (the caller reads what it wants, and closes it)."""
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
+    s.connect(("127.0.0.1", port))
+    s.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+              b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    return s
+
+
 def test_slow_websocket_client_gets_dropped_frames_not_a_queue(broker, lab1):
     """200 workers at 2 Hz, 20 frames/s; one page reads every frame, one never reads. Once the
     kernel's socket buffers of the stalled one are full (a few MB), its frames are dropped: it
@@ -377,12 +388,8 @@ def test_slow_websocket_client_gets_dropped_frames_not_a_queue(broker, lab1):
     dt = DashThread(eng, broker.host, broker.port, fps=20.0)
     probe = Probe(broker.host, broker.port)
     ws_url = dt.url.replace("http://", "ws://") + "ws"
-    stalled = socket.socket()
+    stalled = _unread_websocket(dt.dash.settings.port)
     try:
-        stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
-        stalled.connect(("127.0.0.1", dt.dash.settings.port))
-        stalled.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                        b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
         crowd = Crowd(probe, site, lab1, 200, hz=2.0)
         crowd.run(3.0)  # warm up: 200 workers known
         got = []
@@ -924,18 +931,13 @@ def test_a_websocket_that_pings_and_never_reads_is_cut_off(broker, lab1):
     site = unique("dash-ping-")
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=site, manufacturers=(site,)))
     dt = DashThread(eng, broker.host, broker.port)
-    s = socket.socket()
+    s = _unread_websocket(dt.dash.settings.port)
     try:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
-        s.connect(("127.0.0.1", dt.dash.settings.port))
-        s.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                  b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
         s.settimeout(10)
         assert s.recv(12) == b"HTTP/1.1 101"  # the handshake answered (and the socket not read after)
         ping = bytes([0x89, 0x80 | 125, 0, 0, 0, 0]) + b"p" * 125  # masked with a zero key: the payload as is
         before = _rss_mb()
         sent = 0
-        s.settimeout(10)
         try:
             for _ in range(400):  # up to 52 MB of pings; the server cuts the connection well before
                 s.sendall(ping * 1000)

@@ -331,8 +331,8 @@ def estimate(
             if goals is not None:
                 raise ParameterError("--graph holds its goals: give --goals or --graph, not both")
             graph_doc = read_graph_doc(graph_file)
-            built = graph_doc.get("node_spacing", "unknown")
-            if built != "unknown" and built != prm.node_spacing:
+            built = graph_doc.get("node_spacing", prm.node_spacing)  # (a file that does not say: not compared)
+            if built != prm.node_spacing:
                 def _m(v: object) -> str:
                     return "none" if v is None else f"{v:g} m" if isinstance(v, (int, float)) else repr(v)
 

@@ -774,12 +774,12 @@ class Estimator:
         if r <= 1e-9:
             return self._no_turn, 0.0
         here = self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
-        keep = _jit.free_points(self.graph.grid.world_to_continuous(l_prev + r * self._circle), self.graph.grid.free)
-        if prev is None or n_pos < 2 or int(keep.sum()) != n_pos - 1:  # (the last: not the distances' alternatives)
+        alts = self._alternatives(l_prev, r)
+        if prev is None or n_pos < 2 or len(alts) != n_pos - 1:  # (the last: not the distances' alternatives)
             return self._no_turn, 0.0
         turn = np.empty(n_pos)
         turn[0] = math.cos(here - prev)
-        turn[1:] = np.cos(np.arctan2(self._circle[keep, 1], self._circle[keep, 0]) - prev)
+        turn[1:] = np.cos(np.arctan2(alts[:, 1] - l_prev[1], alts[:, 0] - l_prev[0]) - prev)
         kp = self.params.persistence
         top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
         return turn, kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))

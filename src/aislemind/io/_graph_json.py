@@ -30,7 +30,10 @@ def grid_fingerprint(grid: Any) -> dict[str, Any]:
     }
 
 
-def graph_to_json(graph: VoronoiGraph, distances: PathDistances, *, node_spacing: float | None | str = "unknown") -> dict[str, Any]:
+_UNSAID: Any = object()  # graph_to_json's node_spacing not given (None says: no extra nodes)
+
+
+def graph_to_json(graph: VoronoiGraph, distances: PathDistances, *, node_spacing: float | None = _UNSAID) -> dict[str, Any]:
     """``{"nodes": [{id, x, y, kind}], "edges": [{u, v, length, clearance, blocked, polyline}],
     "goal_distances": {goal_id: {node_id: metres or null}}, ...}`` (node ids as JSON keys are
     strings).
@@ -44,7 +47,7 @@ def graph_to_json(graph: VoronoiGraph, distances: PathDistances, *, node_spacing
     reader can tell a graph built otherwise than it would build its own.
     """
     m = distances.matrix
-    spacing = {} if node_spacing == "unknown" else {"node_spacing": node_spacing}
+    spacing = {} if node_spacing is _UNSAID else {"node_spacing": node_spacing}
     return {
         "format": FORMAT,
         "map": grid_fingerprint(graph.grid),

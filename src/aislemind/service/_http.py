@@ -802,8 +802,8 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
     last response, and a connection beyond ``max_connections`` is answered 503 at once and
     closed. A WebSocket client that pings while its unsent output exceeds
     :data:`_WS_WRITE_LIMIT` beyond two live frames (it does not read) is cut off: uvicorn writes each pong
-    without looking at the buffer. Each is counted (``/metrics``) and logged once a minute
-    at most.
+    without looking at the buffer. Each is counted (``/metrics``) and logged, a line of its
+    own kind (which the service's log filter, ``cli._NoFlood``, bounds as every line).
     """
     import h11
     from uvicorn.protocols.http.h11_impl import H11Protocol
@@ -814,13 +814,6 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
     too_many = (b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nconnection: close\r\n"
                 b"content-length: " + str(len(body)).encode() + b"\r\n\r\n" + body)
     waiting = (h11.IDLE, h11.SEND_BODY)  # the client's request not yet whole
-    said: dict[str, float] = {}
-
-    def note(what: str, text: str) -> None:
-        now = time.monotonic()
-        if now - said.get(what, -math.inf) >= 60.0:
-            said[what] = now
-            log.warning("dashboard: %s (counted in /metrics; said at most once a minute)", text)
 
     class Http(H11Protocol):
         _timer: asyncio.TimerHandle | None = None
@@ -831,7 +824,7 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
             if len(self.connections) > settings.max_connections:
                 self._done = True
                 dash.connections_refused += 1
-                note("too_many", f"a connection beyond {settings.max_connections} open ones was refused (503)")
+                log.warning("dashboard: a connection beyond %d open ones was refused (503)", settings.max_connections)
                 transport.write(too_many)
                 transport.close()
                 return
@@ -850,7 +843,7 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
             self._timer = None
             if not self.transport.is_closing():
                 dash.requests_timed_out += 1
-                note("timeout", f"a connection that sent no whole request in {settings.request_timeout:g} s was closed")
+                log.warning("dashboard: a connection that sent no whole request in %g s was closed", settings.request_timeout)
                 self.transport.close()
 
         def _follow(self) -> None:
@@ -884,7 +877,7 @@ def _protocols(dash: "Dashboard") -> tuple[type, type]:
             # beyond a live frame or two in flight (a slow reader's; the limit is for pongs)
             if self.transport.get_write_buffer_size() > _WS_WRITE_LIMIT + 2 * dash.frame_bytes:
                 dash.websockets_aborted += 1
-                note("ws", "a WebSocket that pinged without reading its replies was cut off")
+                log.warning("dashboard: a WebSocket that pinged without reading its replies was cut off")
                 self.transport.abort()
                 return
             super().handle_ping()

@@ -297,19 +297,12 @@ class _Nav:
         rs = self.radius + PASS_WIDTH / 2
         circles = [(np.asarray(c, float), rs) for c in self.robots]
         out = self._bend(np.array(poly, dtype=float), circles)
-        if out is None or self._meets(out):
+        if out is None or self.cut(out[1:], margin=0.05):
             # robots side by side: each group of overlapping circles as one circle round its discs
             out = self._bend(np.array(poly, dtype=float), _grouped(self.robots, rs))
-            if out is None or self._meets(out):
+            if out is None or self.cut(out[1:], margin=0.05):
                 return None
         return _dedupe(out)
-
-    def _meets(self, poly: NDArray[np.float64]) -> bool:
-        """Whether a point of ``poly`` after its first lies in (or within 5 cm of) a robot's disc."""
-        inner = poly[1:]
-        return bool(len(inner)) and float(
-            np.min(np.hypot(*(inner[:, None, :] - self.robots[None, :, :]).transpose(2, 0, 1)))
-        ) < self.radius + 0.05
 
     def _bend(self, out: NDArray[np.float64], circles) -> NDArray[np.float64] | None:
         grid = self.g.grid
@@ -337,12 +330,12 @@ class _Nav:
                 return None
         return out
 
-    def cut(self, poly: NDArray[np.float64]) -> bool:
-        """Whether any robot disc meets the polyline (checked at its vertices)."""
+    def cut(self, poly: NDArray[np.float64], margin: float = 0.0) -> bool:
+        """Whether any robot disc, grown by ``margin`` metres, meets the polyline (checked at its vertices)."""
         if len(self.robots) == 0 or len(poly) == 0:
             return False
         d = np.hypot(*(poly[:, None, :] - self.robots[None, :, :]).transpose(2, 0, 1))
-        return bool((d <= self.radius).any())
+        return bool((d <= self.radius + margin).any())
 
     def oriented(self, e: int, start: int) -> NDArray[np.float64]:
         poly = self.g.edge_polylines[e]
@@ -418,22 +411,13 @@ class _Nav:
 def _grouped(robots: NDArray[np.float64], rs: float) -> list[tuple[NDArray[np.float64], float]]:
     """Robots whose circles of radius ``rs`` overlap, joined: per group, the circle round the
     middle of its robots that holds every one's circle (a lone robot keeps its own)."""
-    n = len(robots)
-    group = list(range(n))
+    from scipy.sparse.csgraph import connected_components
 
-    def root(i: int) -> int:
-        while group[i] != i:
-            group[i] = group[group[i]]
-            i = group[i]
-        return i
-
-    for i in range(n):
-        for j in range(i + 1, n):
-            if math.dist(robots[i], robots[j]) < 2 * rs:
-                group[root(i)] = root(j)
+    near = np.hypot(*(robots[:, None, :] - robots[None, :, :]).transpose(2, 0, 1)) < 2 * rs
+    n, label = connected_components(near, directed=False)
     out = []
-    for r in {root(i) for i in range(n)}:
-        members = robots[[i for i in range(n) if root(i) == r]]
+    for k in range(n):
+        members = robots[label == k]
         mid = members.mean(axis=0)
         out.append((mid, float(np.max(np.hypot(*(members - mid).T))) + rs))
     return out
