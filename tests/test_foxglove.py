@@ -270,3 +270,47 @@ def test_a_crowd_subscribing_at_once_gets_the_map_once_each_not_once_per_client(
     assert last == bridge._static["/map"][1].encode()
     assert min(counts) >= 1, counts
     assert max(counts) <= 3, counts
+
+
+def test_a_subscription_answered_while_the_goals_change_never_leaves_the_old_goals_last(lab1):
+    """A subscription's send of /aislemind/goals runs on the server's (or a timer's) thread. It
+    took the goals in force, and when the goal set changed before it logged them, the old set
+    reached the clients after the new one: they showed stale goals until the next change. Now
+    the send and a new set's build and send are one after the other."""
+    import threading
+
+    from aislemind.graph import Goal
+
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    bridge = FoxgloveBridge(eng, port=0)
+
+    class Gate:
+        """A channel whose first message waits until released; records what it was given."""
+
+        def __init__(self) -> None:
+            self.sent: list[dict] = []
+            self.entered, self.release = threading.Event(), threading.Event()
+
+        def log(self, msg) -> None:
+            if not self.entered.is_set():
+                self.entered.set()
+                assert self.release.wait(10)
+            self.sent.append(msg)
+
+    with bridge:
+        gate = Gate()
+        bridge.goals_json = gate
+        bridge._build_static()  # the goals channel is the gate from now on
+        old = sorted(g["id"] for g in bridge._static["/aislemind/goals"][1]["goals"])
+        subscriber = threading.Thread(target=bridge._send_static, args=("/aislemind/goals",))
+        subscriber.start()
+        assert gate.entered.wait(10)  # it holds the old set, and has not logged it yet
+        moved = Goal("late", lab1.goals[0].x, lab1.goals[0].y)
+        eng.goals = {moved.id: moved}
+        changer = threading.Thread(target=bridge.on_goals, args=((moved,),))
+        changer.start()
+        changer.join(0.5)  # without the lock it logs the new set now, before the old one
+        gate.release.set()
+        subscriber.join(10)
+        changer.join(10)
+    assert [sorted(g["id"] for g in m["goals"]) for m in gate.sent] == [old, ["late"]]

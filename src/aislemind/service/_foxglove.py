@@ -139,6 +139,10 @@ class FoxgloveBridge:
         self.goals_json = foxglove.Channel("/aislemind/goals", schema=_GOALS_SCHEMA, context=self.ctx)
         self._static: dict[str, tuple[Any, object]] = {}  # topic: (its channel, of one of three classes; message)
         self._static_lock = threading.Lock()  # subscriptions come on the server's thread
+        # held while a static message set is chosen and sent, and while a new one is built
+        # and sent: a subscription's send on a timer thread that took the old goals cannot
+        # log them after the new ones (the client would keep the stale goals)
+        self._send_lock = threading.RLock()
         self._static_sent: dict[str, float] = {}  # topic: when a subscription last had it sent (monotonic s)
         self._static_timers: dict[str, threading.Timer] = {}  # topic: its trailing send, due
         self._closed = False
@@ -190,8 +194,9 @@ class FoxgloveBridge:
         self._maybe_publish()
 
     def on_goals(self, goals) -> None:
-        self._build_static()
-        self._send_static()
+        with self._send_lock:
+            self._build_static()
+            self._send_static()
         self._dirty = True
 
     def on_goals_refused(self) -> None:
@@ -259,9 +264,10 @@ class FoxgloveBridge:
         self._colors = {gl.id: _PALETTE[k % len(_PALETTE)] for k, gl in enumerate(goals)}
 
     def _send_static(self, topic: str | None = None) -> None:
-        for t, (ch, msg) in list(self._static.items()):
-            if topic is None or t == topic:
-                ch.log(msg)
+        with self._send_lock:
+            for t, (ch, msg) in list(self._static.items()):
+                if topic is None or t == topic:
+                    ch.log(msg)
 
     def _static_wanted(self, topic: str) -> None:
         """A client subscribed to the static channel ``topic``: send it again (the server does
