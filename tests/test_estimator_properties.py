@@ -1,6 +1,7 @@
 """Invariants of the estimator and its kernels, for any input."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -71,6 +72,64 @@ def test_standing_still_spinning_and_jumping(preset):
     assert est.report.counts["pose outside the map"] == 1
     assert est.report.counts["pose deep inside an obstacle"] == 1
     assert est.report.counts["pose jump faster than max_speed (taken as the new reference)"] >= 2
+
+
+def test_a_glitch_far_ahead_in_time_does_not_stop_the_estimate_for_good():
+    """One pose stamped far in the future (1e9 s) among poses at 10 Hz. It comes after a gap
+    longer than max_gap, so it only becomes the reference; the poses after it are more than
+    max_gap behind it, as after a restarted clock: the first of them is the new reference
+    and the walk goes on (every one of them was skipped as not advancing, and the estimator
+    gave nothing more, for good). The belief is kept: the walk ends as without the glitch."""
+    walk = [(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0) for k in range(60)]
+    clean = Estimator(GRAPHS["default"], Params())
+    ref = [e for e in (clean.update(*w) for w in walk) if e is not None]
+    glitched = list(walk)
+    glitched[10] = (1e9, *walk[10][1:])
+    est = Estimator(GRAPHS["default"], Params())
+    out = [e for e in (est.update(*w) for w in glitched) if e is not None]
+    c = est.report.counts
+    assert c["pose whose time went back by more than max_gap (the clock restarted: taken as the new reference)"] == 1
+    assert "pose whose time does not advance" not in c
+    assert len(out) >= len(ref) - 3
+    assert out[-1].state == ref[-1].state
+    assert out[-1].probabilities[ref[-1].state] == pytest.approx(ref[-1].probabilities[ref[-1].state], abs=0.05)
+
+
+def test_a_restarted_clock_brings_the_goals_in_force_at_the_new_time():
+    """Goals on a schedule follow the clock back: a goal removed at 5 s is active again once
+    the clock restarts at 0, and one added at 8 s is gone again."""
+    g = GRAPHS["default"]
+    first, second = g.goals[0], g.goals[1]
+    sched = am.build_graph(
+        g.grid, [am.Goal(first.id, first.x, first.y, removed_at=5.0), am.Goal(second.id, second.x, second.y, added_at=8.0)],
+        node_spacing=1.0,
+    )
+    est = Estimator(sched, Params())
+    for k in range(100):
+        est.update(0.1 * k, 3.0 + 0.1 * k, 10.0, 0.0)
+    assert est.active_goals == (second.id,)
+    est.update(0.5, 3.0, 10.0, 0.0)  # the clock starts again
+    assert est.active_goals == (first.id,)
+
+
+def test_a_worker_standing_still_stays_unknown_whatever_the_number_of_goals():
+    """A worker stands 60 s with 2 cm of tracker noise. The updates that come for the time
+    alone carry no evidence and hold the belief: stepping the chain on them let the online
+    Viterbi message drift to the state it leaves least often, and with five goals or more
+    (g β > α) that was a goal, the one the noise favoured (0.26 for g3, unknown 0.14, found
+    by a new user's trial). Now the walk ends as it began: unknown."""
+    fp = am.load_map("example")
+    goals = [am.Goal("north", 15, 16.5), am.Goal("south", 24, 1.5), am.Goal("g3", 28.5, 13), am.Goal("g4", 1.5, 16),
+             am.Goal("g5", 19.5, 18.5), am.Goal("g6", 28.5, 2.0)]
+    rng = np.random.default_rng(0)
+    poses = [(0.1 * k, 10.5 + rng.normal(0, 0.02), 9 + rng.normal(0, 0.02)) for k in range(600)]
+    for n in (2, 4, 5, 6):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", am.AislemindWarning)  # (six goals are warned about)
+            out = Estimator(am.build_graph(fp.grid, goals[:n], node_spacing=1.0)).run(poses)
+        assert len(out) > 100  # it updates (every max_interval), and holds
+        assert all(e.state == "unknown" for e in out), n
+        assert out[-1].p_unknown > 0.9
 
 
 def test_inputs_are_not_mutated():
@@ -352,3 +411,33 @@ def test_a_tracking_gap_is_no_move(preset):
     # a pose within max_gap is still a move: the reference estimator validates it
     assert ref.update(4.0, 8.3, 10.0, 0.0) is not None
     assert "pose after a tracking gap longer than max_gap (taken as the new reference)" not in ref.report.counts
+
+
+def test_robots_off_the_map_are_counted_not_silently_ignored():
+    """Robot positions in millimetres (or in another frame) lie far off the map: they cut
+    nothing, as before, and each is counted in the report (it said nothing, and the estimate
+    was the one without robots). A robot within a disc of the map's edge is not counted."""
+    est = Estimator(GRAPHS["default"], Params())
+    walk = [(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0) for k in range(20)]
+    est.run(walk, robots=[[10500.0, 9000.0], [11.0, 15.0]])
+    assert est.report.counts["robot position outside the map (no effect; metres in the map's frame?)"] == 1
+    edge = Estimator(GRAPHS["default"], Params())
+    edge.update_robots([[-0.5, 10.0]])  # half a metre off the edge: a disc of 1 m reaches in
+    assert not edge.report.counts
+
+
+def test_tracker_noise_at_walking_speed_is_no_jump_but_a_jump_is():
+    """20 cm of noise per axis at 10 Hz (a UWB tag) puts two poses 0.1 s apart up to 0.6 m
+    apart: against max_speed 4 m/s alone (0.5 m) one pose in six was taken for a tracking
+    jump (54 of 307 in a new user's walk). The jump test allows for pose_tolerance (0.5 m)
+    of localisation error; a jump of 3 m is still one."""
+    rng = np.random.default_rng(1)
+    walk = [(0.1 * k, 3.0 + 0.06 * k + rng.normal(0, 0.2), 10.0 + rng.normal(0, 0.2), None) for k in range(140)]
+    est = Estimator(GRAPHS["default"], Params())
+    for w in walk:
+        est.update(*w)
+    jumps = "pose jump faster than max_speed (taken as the new reference)"
+    n = est.report.counts.get(jumps, 0)
+    assert n <= 2
+    est.update(14.1, walk[-1][1] - 3.0, 10.0)
+    assert est.report.counts.get(jumps, 0) == n + 1

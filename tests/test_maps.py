@@ -306,3 +306,21 @@ def test_clearance_and_nearest_free_cell_equal_scipys_whole_map_transform(monkey
     pts, moved = grid.nearest_free(grid.cell_to_world(rc))
     assert_array_equal(grid.world_to_cell(pts), idx[:, rc[:, 0], rc[:, 1]].T)
     assert np.all(moved > 0)
+
+
+def test_a_rack_yaw_in_degrees_is_warned_about(tmp_path):
+    """yaw is read in radians; 90 (a quarter turn in degrees) turned the rack by 90 rad, about
+    27 degrees off, without a word. Beyond 2 pi it is said, once, naming the rack."""
+    import aislemind as am
+    from aislemind.maps import load_layout
+
+    f = tmp_path / "deg.yaml"
+    f.write_text(
+        "outline: [[0,0],[40,0],[40,25],[0,25]]\n"
+        "racks:\n  - {id: R1, x: 20, y: 10, width: 1, depth: 12, yaw: 90}\n  - {id: R2, x: 30, y: 10, width: 1, depth: 12, yaw: 180}\n"
+        "  - {id: R3, x: 10, y: 10, width: 1, depth: 12, yaw: 1.5708}\n"
+    )
+    with pytest.warns(am.AislemindWarning, match=r"rack R1's yaw 90 and 1 more looks like degrees"):
+        load_layout(f)
+    f.write_text("outline: [[0,0],[40,0],[40,25],[0,25]]\nracks:\n  - {id: R3, x: 10, y: 10, width: 1, depth: 12, yaw: -3.1}\n")
+    load_layout(f)  # radians: nothing said (warnings are errors in the tests)

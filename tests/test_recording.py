@@ -346,3 +346,27 @@ def test_recording_unwritable_paths_one_line(lab1, tmp_path):
         r = subprocess.run([str(EXE), "replay", str(rec.files[0]), "-o", str(out)], capture_output=True, text=True, timeout=60)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and text in lines[0], r.stderr
+
+
+def test_a_file_full_of_channels_is_followed_by_the_next(lab1, tmp_path, monkeypatch):
+    """MCAP numbers a file's channels with 16 bits: once a service had seen 65 536 topics (worker
+    ids come and go over a shift) the writer's struct.error stopped it. A file takes at most
+    MAX_CHANNELS (here 5) and the next one begins; every message is in the files, and they
+    replay as recorded."""
+    from aislemind.service import _record
+
+    monkeypatch.setattr(_record, "MAX_CHANNELS", 5)
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    base = tmp_path / "many.mcap"
+    n = 12
+    with Recorder(base, eng) as rec:
+        for i in range(n):
+            topic = f"aislemind/v1/default/workers/u{i}/pose"
+            eng.handle(topic, json.dumps({"timestamp": "2026-12-25T14:00:00Z", "x": 1.8, "y": 13.7}).encode())
+    assert rec.failed is None
+    assert len(rec.files) >= 3
+    assert all(len(mcap_channels(f)) <= 5 for f in rec.files)
+    seen = set().union(*(mcap_channels(f) for f in rec.files))
+    assert {f"aislemind/v1/default/workers/u{i}/pose" for i in range(n)} <= seen
+    res = replay(base)
+    assert res.engine.stats.messages_in == eng.stats.messages_in

@@ -374,8 +374,10 @@ def estimate(
                         early += k < 0
                         if k != frame:
                             frame, rob = k, track.at(t)
+                    if rob is not None:
+                        est.update_robots(rob)  # (what it counts is no pose skipped)
                     before = est.report.total
-                    e = est.update(t, x, y, th, rob)
+                    e = est.update(t, x, y, th)
                     if e is not None:
                         writer.write(e)
                     elif est.report.total == before:

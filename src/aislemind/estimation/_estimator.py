@@ -27,6 +27,9 @@ __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
+#: m/s: a worker moving slower than this between two updates is standing (an update that
+#: came for the time, ``max_interval``): at no goal, its move is the tracker's noise, no evidence
+STANDING_SPEED = 0.2
 _ROUTE_CAP = 8.0  # nats: the most one way round the robots can lead the other (so either can come back)
 # what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
 # robots' cuts, _dist, _dist_wide and _robot_box, which every estimator sharing them then sees)
@@ -401,9 +404,19 @@ class Estimator:
             self._hmm = IntentionHMM(start, self.params.inference, floor=self.params.emission_floor)
         return self._hmm
 
-    def _apply_schedule(self, t_prev: float | None, t: float) -> None:
-        """Goals whose added_at / removed_at fell in (t_prev, t] join or leave."""
+    def _apply_schedule(self, t_prev: float | None, t: float, restart: bool = False) -> None:
+        """Goals whose added_at / removed_at fell in (t_prev, t] join or leave; after the
+        clock went back (``restart``), the goals active at ``t`` are those in force."""
         hmm = self._ensure_hmm(t)
+        if restart:
+            for g in self.graph.goals:
+                if g.added_at is None and g.removed_at is None:
+                    continue  # (not scheduled: added or removed by hand, as it is)
+                if g.id in hmm.goal_ids and not g.active(t):
+                    self.remove_goal(g.id)
+                elif g.id not in hmm.goal_ids and g.active(t):
+                    self.add_goal(g.id)
+            return
         if t_prev is None:
             return
         for g in self.graph.goals:
@@ -421,7 +434,10 @@ class Estimator:
         Parameters
         ----------
         t : float
-            Time, seconds; must increase from call to call.
+            Time, seconds; must increase from call to call (a pose whose time does not is
+            skipped and counted in :attr:`report`; one more than ``max_gap`` behind the
+            last, as after a glitch far ahead or a restarted clock, is taken as the new
+            reference, the belief kept, so that the stream goes on).
         x, y : float
             Worker position, metres.
         theta : float, optional
@@ -442,9 +458,16 @@ class Estimator:
         if not (math.isfinite(t) and math.isfinite(x) and math.isfinite(y)) or (theta_f is not None and not math.isfinite(theta_f)):
             self.report.add("pose with a NaN or infinite value")
             return None
+        restart = False
         if self._last_t is not None and t <= self._last_t:
-            self.report.add("pose whose time does not advance")
-            return None
+            back = self._last_t - t
+            if back <= (p.max_gap if p.max_gap is not None else 5.0):
+                self.report.add("pose whose time does not advance")
+                return None
+            # far behind the last pose: the last was a glitch far ahead, or the clock restarted;
+            # skipping every pose until the clock passes it again would stop the estimate for good
+            self.report.add("pose whose time went back by more than max_gap (the clock restarted: taken as the new reference)")
+            restart = True
         if robots is not None:
             self.update_robots(robots)  # fleets often report unchanged positions: a no-op then
         grid = self.graph.grid
@@ -485,8 +508,10 @@ class Estimator:
         theta_f = _wrap(theta_f)
         t_prev = self._last_t
         self._last_t, self._last_xy, self._heading, self._heading_known = t, xy, theta_f, known
+        if restart:
+            self._ref, self._move_dir, t_prev = None, None, None  # the way walked in between is not known
         if self._scheduled:
-            self._apply_schedule(t_prev, t)
+            self._apply_schedule(t_prev, t, restart)
         else:
             self._ensure_hmm(t)
         # the reference keeps NaN for a heading nobody gave and no motion showed yet: the
@@ -507,7 +532,9 @@ class Estimator:
         turned = not math.isnan(th_prev) and abs(_wrap(theta_f - th_prev)) > p.trigger_turn
         if not stepped and not due and not turned:
             return None
-        if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution:
+        # (plus the localisation error a pose may have, pose_tolerance: 20 cm of tracker noise
+        # at 10 Hz made one pose in six a jump, and the walk round a door irrational)
+        if np.hypot(*(xy - l_prev)) > p.max_speed * (t - t_ref) + 2 * grid.resolution + p.pose_tolerance:
             self.report.add("pose jump faster than max_speed (taken as the new reference)")
             self._ref = (t, xy, th_ref, cell)
             self._move_dir = None  # the direction before the jump says nothing of the next move
@@ -780,9 +807,12 @@ class Estimator:
         turn = np.empty(n_pos)
         turn[0] = math.cos(here - prev)
         turn[1:] = np.cos(np.arctan2(alts[:, 1] - l_prev[1], alts[:, 0] - l_prev[0]) - prev)
-        kp = self.params.persistence
+        kp, rho = self.params.persistence, self.params.reorientation
         top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
-        return turn, kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
+        wander = kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
+        if rho > 0:  # a move in a new direction now and then: the random walker's ratio, 1
+            wander = float(np.logaddexp(math.log1p(-rho) + wander, math.log(rho))) if rho < 1 else 0.0
+        return turn, wander
 
     def _robust(self, x: ArrayLike) -> NDArray[np.float64]:
         """Log-likelihood ratios made robust to steps aimed elsewhere: ``log((1 − ε) e^x + ε)``."""
@@ -847,7 +877,12 @@ class Estimator:
         alternative is not; and which are defined."""
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
         turn = self._turn if len(self._turn) == d.shape[0] else self._no_turn
-        x, defined, cut = _jit.rational_loglik(d, ok, self.params.concentration / r, turn, self.params.persistence)
+        p = self.params
+        x, defined, cut = _jit.rational_loglik(d, ok, p.concentration / r, turn, p.persistence)
+        if p.persistence > 0 and p.reorientation > 0:  # some moves pick their direction anew
+            fresh = _jit.rational_loglik(d, ok, p.concentration / r, self._no_turn, 0.0)[0]
+            rho = p.reorientation
+            x = fresh if rho >= 1 else np.logaddexp(math.log1p(-rho) + x, math.log(rho) + fresh)
         x = np.where(defined, x, self._wander)
         return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor
 
@@ -856,7 +891,7 @@ class Estimator:
         p = self.params
         hmm = self._ensure_hmm(None)
         if p.emission == "rational":
-            return self._observe_rational(t, dt, v)
+            return self._observe_rational(t, dt, v, moved)
         a = p.smoothing(dt)
         ids = hmm.goal_ids
         filtered: dict[str, float] = {}  # this update's filtered v of every goal validated so far
@@ -891,11 +926,24 @@ class Estimator:
         self.updates += 1
         return self._estimate(t, vf)
 
-    def _observe_rational(self, t: float, dt: float, v: NDArray[np.float64]) -> Estimate:
-        """HMM step with the rational walker's emission (see ``Params.emission``)."""
+    def _observe_rational(self, t: float, dt: float, v: NDArray[np.float64], moved: float) -> Estimate:
+        """HMM step with the rational walker's emission (see ``Params.emission``).
+
+        An update of a worker standing (moving slower than :data:`STANDING_SPEED` since the
+        last, an update that came for the time, ``max_interval``) at no goal carries no
+        evidence and holds the belief as it is (the paper's trigger gives no update then).
+        Stepping the chain on such updates let the online Viterbi message drift, with no
+        evidence at all, to the state it leaves least often: with five goals or more a goal
+        (``g β > α``), the goal the tracker's noise favoured, so a worker standing still was
+        named heading there."""
         p = self.params
         hmm = self._ensure_hmm(None)
         sample, wide, arriving, scale, wander = self._evidence
+        if p.min_step is not None and moved < STANDING_SPEED * dt and not arriving.any():
+            self._move_dir = None  # and who stood walks on in any direction
+            hmm.hold()
+            self.updates += 1
+            return self._estimate(t, v)
         g = len(sample)
         if wide is not None:
             sample = self._mix_routes(t, hmm.goal_ids, sample, wide, scale)
@@ -1010,6 +1058,16 @@ class Estimator:
         :meth:`update` uses them. Path distances are recomputed only when they changed."""
         pts = as_robots(robots, self.report)  # InputError for a bad shape; NaN rows dropped and counted
         if not np.array_equal(pts, self._robots):
+            if len(pts):
+                # off the map by more than a disc: no effect on any way, and most likely another
+                # unit (millimetres) or frame; counted, as poses off the map are
+                grid = self.graph.grid
+                rc = grid.world_to_continuous(pts)
+                m = self.params.robot_radius / grid.resolution
+                rows, cols = grid.shape
+                off = (rc[:, 0] < -m) | (rc[:, 0] > rows + m) | (rc[:, 1] < -m) | (rc[:, 1] > cols + m)
+                for _ in range(int(off.sum())):
+                    self.report.add("robot position outside the map (no effect; metres in the map's frame?)")
             self._robots = pts
             self._cut(pts)
 

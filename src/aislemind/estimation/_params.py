@@ -92,6 +92,13 @@ class Params:
         update move (at least ``min_step`` while walking). κ_p = 2 scores best on the training
         objective and is not the default: a random walk in a ring of aisles between two goals
         reads *unknown* instead of *irrational* (``benchmarks/eval/selection.md``, 25 Dec).
+    reorientation : float
+        With ``persistence``: the share of moves in which a walker, goal-directed or
+        wandering alike, picks its direction anew, without regard to its last move (a
+        correlated random walk with reorientations): a move is the mixture
+        ``(1 − ρ) · persistent + ρ · memoryless``. 0: every move keeps the direction; a
+        wanderer then never turns back, and a turn back reads as heading for the goal
+        behind. No effect without ``persistence``.
     evidence_length : float
         Metres walked per independent direction sample in the 'rational' emission: a
         walk of this length in the best direction gives ``κ − log I0(κ)`` nats.
@@ -190,11 +197,13 @@ class Params:
     max_candidates : int
         Nodes considered for association: the nearest this many to the worker.
     pose_tolerance : float
-        A pose inside an obstacle is moved to the nearest free cell when that is at
-        most this far, metres; farther, the pose is skipped.
+        The localisation error a pose may have, metres: a pose inside an obstacle is
+        moved to the nearest free cell when that is at most this far (farther, the pose
+        is skipped), and a move is a jump (``max_speed``) only beyond this much more.
     max_speed : float
-        A pose that implies a faster move since the last update, m/s, is a tracking
-        jump: it becomes the new reference without validating the move.
+        A pose that implies a faster move since the last update, m/s, by more than
+        ``pose_tolerance`` (a tracker's noise) is a tracking jump: it becomes the new
+        reference without validating the move.
     max_gap : float or None
         A pose more than this many seconds after the one before (the tracker lost the
         worker meanwhile) becomes the new reference without validating the move: the way
@@ -210,6 +219,7 @@ class Params:
     concentration: float = 2.0
     evidence_length: float = 0.25
     persistence: float = 0.0
+    reorientation: float = 0.0
     distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 3.0
@@ -259,6 +269,7 @@ class Params:
         need(self.emission in ("paper", "rational"), f"'emission' must be 'paper' or 'rational' (got {self.emission!r})")
         need(self.concentration > 0, f"'concentration' must be positive (got {self.concentration})")
         need(self.persistence >= 0, f"'persistence' must be >= 0 (got {self.persistence})")
+        need(0 <= self.reorientation <= 1, f"'reorientation' must be in [0, 1] (got {self.reorientation})")
         need(0 <= self.distraction < 1, f"'distraction' must be in [0, 1) (got {self.distraction})")
         need(self.evidence_length > 0, f"'evidence_length' must be positive metres (got {self.evidence_length})")
         need(self.arrival_radius >= 0, f"'arrival_radius' must be >= 0 metres (got {self.arrival_radius})")

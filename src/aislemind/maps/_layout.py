@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import Literal
@@ -347,6 +348,16 @@ def load_layout(path: str | Path, doc: object | None = None) -> Layout:
         data = data["layout"]
     if isinstance(data, dict):
         data = {"name": path.stem, **data}
-    return validate(Layout, data, str(path), MapError)
+    layout = validate(Layout, data, str(path), MapError)
+    turned = [(r.id if r.id is not None else str(i + 1), r.yaw) for i, r in enumerate(layout.racks) if abs(r.yaw) > 2 * math.pi]
+    if turned:
+        name, yaw = turned[0]
+        more = f" and {len(turned) - 1} more" if len(turned) > 1 else ""
+        warnings.warn(
+            f"{path}: rack {name}'s yaw {yaw:g}{more} looks like degrees, but yaw is read in radians",
+            AislemindWarning,
+            stacklevel=2,
+        )
+    return layout
 
 

@@ -114,6 +114,12 @@ _TICK_SCHEMA = {
 }
 
 
+#: channels one file takes before the next is begun: MCAP numbers them with 16 bits, and a
+#: service that saw 65 536 topics (worker ids come and go over a shift, two topics each)
+#: stopped with the writer's struct.error
+MAX_CHANNELS = 60_000
+
+
 def require(module: str, what: str) -> None:
     """Raise a one-line :class:`ParameterError` when an optional package is missing."""
     import importlib.util
@@ -431,7 +437,8 @@ class Recorder:
         try:
             t = self.now_ns()
             need = len(data) + len(topic) + 64
-            if self._estimate() + need > self.max_bytes and self._file_messages:
+            full = topic not in self._channels and len(self._channels) >= MAX_CHANNELS
+            if (full or self._estimate() + need > self.max_bytes) and self._file_messages:
                 self._rotate()
             cid = self._channel(topic, schema)
             self._writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data, sequence=self.messages)
@@ -449,6 +456,9 @@ class Recorder:
                 self._pending += len(data) + 56  # the record and its message index entry
         except OSError as exc:  # a full disk must not stop the service: stop recording, say so
             self.failed = f"{exc.strerror or exc}"
+            log.error("recording stopped: %s: %s", self.files[-1] if self.files else self.path, self.failed)
+        except Exception as exc:  # noqa: BLE001 - nor may anything else the recorder meets
+            self.failed = f"{type(exc).__name__}: {exc}"
             log.error("recording stopped: %s: %s", self.files[-1] if self.files else self.path, self.failed)
 
     def _estimate(self) -> int:
