@@ -737,6 +737,9 @@ def test_check_goal_refuses_what_the_service_would_refuse(lab1):
     eng = Engine(lab1.scenario.floorplan.grid, lab1.goals, config=EngineConfig(site=unique("dash-test-")))
     dash = Dashboard(eng, BrokerSettings(), HttpSettings(port=0))
     assert dash.check_goal("dock", 13.8, 13.5) == (13.8, 13.5)
+    assert dash.check_goal("d" * 200, 13.8, 13.5) == (13.8, 13.5)  # the ids MQTT and goals files take (64 until 25 Dec)
+    with pytest.raises(GoalError, match="1-200 printable"):
+        dash.check_goal("d" * 201, 13.8, 13.5)
     for gid, x, y, msg in [("unknown", 13.8, 13.5, "reserved"), ("a/b", 13.8, 13.5, "goal id"), ("", 13.8, 13.5, "goal id"),
                            ("tab\there", 13.8, 13.5, "goal id"), ("dock", math.nan, 13.5, "finite"),
                            ("dock", 10.0, 8.8, "off the map or inside an obstacle"), ("dock", -50.0, 1.0, "off the map")]:
@@ -775,6 +778,15 @@ def test_the_token_is_checked_before_a_body_is_read_and_bodies_are_bounded(broke
                       + b"\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n10\r\n{\"x\": 4, \"y\": 1}\r\n0\r\n\r\n")
             head = s.recv(4096).decode()
         assert head.startswith("HTTP/1.1 411")
+        # curl -d sends a form: said so (415), not a riddle about dictionaries
+        req = urllib.request.Request(goal, data=b'{"x": 4, "y": 1}', method="PUT")
+        req.add_header("Content-Type", "application/x-www-form-urlencoded")
+        req.add_header("Authorization", f"Bearer {token}")
+        try:
+            urllib.request.urlopen(req, timeout=10)
+            raise AssertionError("a form body was taken")
+        except urllib.error.HTTPError as e:
+            assert_one_line_error(e.code, e.read(), 415, "send the body as JSON (Content-Type: application/json)")
         assert "zz" not in eng.wanted
     finally:
         dt.stop()

@@ -101,13 +101,16 @@ def test_two_goals_in_line_are_told_apart_by_where_the_worker_stops(stop_at):
     assert wrong not in _states(out, 0.0, (end - 6.0) / 1.4) or stop_at == "far"
 
 
-@pytest.mark.parametrize("persistence", [None, 2.0])
+@pytest.mark.parametrize("persistence", [None, 0.0, (2.0, 0.0)])
 def test_walking_away_from_every_goal_in_the_open_is_irrational(persistence):
-    """Also with ``persistence``: the wanderer keeps its direction as the goal-directed walker
-    does, so a walk straight away from every goal is the wanderer's (a random-direction
-    wanderer would only tie with goals behind the walker, each move as likely under both)."""
+    """With the default's ``persistence`` (and without it, and with every move keeping the
+    direction): the wanderer keeps its direction as the goal-directed walker does, so a walk
+    straight away from every goal is the wanderer's (a random-direction wanderer would only
+    tie with goals behind the walker, each move as likely under both)."""
     p = Params.preset("default")
-    if persistence is not None:
+    if isinstance(persistence, tuple):
+        p = p.replace(persistence=persistence[0], reorientation=persistence[1])
+    elif persistence is not None:
         p = p.replace(persistence=persistence)
     goals = (Goal("A", 18.0, 18.0), Goal("B", 18.0, 2.0))
     g = _graph(open_room(), goals, p)
@@ -263,19 +266,22 @@ def test_a_walker_who_keeps_its_direction_is_not_called_for_the_goal_it_started_
     """With ``persistence`` the walker turns towards its goal over a few moves: the direction it
     left in (straight at B) weighs less, so B, which it never heads for after the start, is
     given less while it curves towards A (without persistence B reaches about 0.5 in the first
-    60 % of the walk, 0.46-0.52 in these three walks; 0.09-0.16 with κ_p = 2), and A is the goal
+    60 % of the walk, 0.46-0.52 in these three walks; 0.09-0.16 with κ_p = 2 and every move keeping
+    the direction, 0.20-0.29 with the default's half of them picked anew), and A is the goal
     named at the end either way."""
     layout, goals, arc = _arc_room()
     poses = walk(arc, noise=0.02, seed=seed)
     most_b, end = {}, {}
-    for kp in (0.0, 2.0):
-        p = Params.preset("default").replace(persistence=kp)
+    for kp, rho in ((0.0, 0.0), (2.0, 0.0), (2.0, 0.5)):
+        p = Params.preset("default").replace(persistence=kp, reorientation=rho)
         out = run(Estimator(_graph(layout, goals, p), p), poses)
         half = [e for e in out if e.t <= 0.6 * out[-1].t]
-        most_b[kp] = max(e.probabilities["B"] for e in half)
-        end[kp] = out[-1].best_goal
-    assert most_b[2.0] < 0.5 * most_b[0.0]
-    assert end == {0.0: "A", 2.0: "A"}
+        most_b[kp, rho] = max(e.probabilities["B"] for e in half)
+        end[kp, rho] = out[-1].best_goal
+    # every move keeping the direction: 0.09-0.16; the default, half of them picked anew, 0.20-0.29
+    assert most_b[2.0, 0.0] < 0.5 * most_b[0.0, 0.0]
+    assert most_b[2.0, 0.0] < most_b[2.0, 0.5] < 0.65 * most_b[0.0, 0.0]
+    assert set(end.values()) == {"A"}
 
 
 def test_persistence_keeps_a_walk_up_to_a_robot_that_closes_the_only_way_rational():
@@ -284,7 +290,8 @@ def test_persistence_keeps_a_walk_up_to_a_robot_that_closes_the_only_way_rationa
     ``persistence`` the wanderer keeps its direction too, so walking straight up the corridor
     would favour it over the closed goal if "no evidence" still meant a random walker's
     likelihood (it read irrational 0.57 at 2 m from the robot); it means the wanderer's."""
-    p = Params.preset("default").replace(persistence=2.0)
+    p = Params.preset("default")
+    assert p.persistence == 2.0
     g = _graph(fork_layout(), FORK_GOALS, p)
     out = run(Estimator(g, p), walk([(3, 10), (11, 10), (11, 13.5)]), robots=np.array([[11.0, 15.5]]))
     assert len(out) > 20 and all(e.state != "irrational" for e in out)
@@ -301,7 +308,8 @@ def test_persistence_must_be_a_non_negative_number(bad):
 def test_the_turns_are_those_of_the_moves_the_distances_are_measured_on():
     """``persistence``'s turns, row by row: the real move's, then each alternative's on the
     free points of the circle in the order the distances take them (``_alternatives``)."""
-    p = Params.preset("default").replace(persistence=2.0)
+    p = Params.preset("default")
+    assert p.persistence == 2.0
     g = _graph(wide_aisle(), (Goal("E", 38.0, 3.0),), p)
     est = Estimator(g, p)
     est._move_dir = 0.3
@@ -313,5 +321,10 @@ def test_the_turns_are_those_of_the_moves_the_distances_are_measured_on():
     dirs = np.arctan2(*(np.vstack([xy, alts]) - l_prev).T[::-1])
     np.testing.assert_allclose(turn, np.cos(dirs - 0.3), atol=1e-12)
     ref = 2.0 * turn[0] - np.log(np.mean(np.exp(2.0 * turn[1:])))
-    assert wander == pytest.approx(ref, abs=1e-12)
+    rho = p.reorientation  # half the moves pick their direction anew: the random walker's ratio, 1
+    assert rho == 0.5
+    assert wander == pytest.approx(np.log((1 - rho) * np.exp(ref) + rho), abs=1e-12)
     assert est._move_dir == pytest.approx(dirs[0])
+    keep = Estimator(g, p.replace(reorientation=0.0))  # every move keeps the direction
+    keep._move_dir = 0.3
+    assert keep._turns(xy, l_prev, r, len(alts) + 1)[1] == pytest.approx(ref, abs=1e-12)

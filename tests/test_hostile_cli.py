@@ -226,6 +226,10 @@ def test_a_flood_of_one_log_line_is_cut_to_a_burst_and_a_count(monkeypatch):
     clock[0] = 10.5
     r = rec("socket.accept() out of system resource: %s", 1)
     assert f.filter(r) and r.getMessage() == "socket.accept() out of system resource: 1 (and 9995 more like it left out in 10 s)"
+    # a line formatted before it was logged (the embedded broker names each client's port):
+    # its numbers do not make it another kind (1 000 short connections gave 1 010 lines)
+    lines = [f.filter(rec(f"No data from (client @=127.0.0.1:{51000 + i}) : No data to decode")) for i in range(1000)]
+    assert sum(lines) == 5
 
 
 def test_options_that_do_nothing_and_empty_input_are_said(tmp_path):

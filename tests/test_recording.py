@@ -226,6 +226,12 @@ def test_recording_bad_files_one_line(lab1, tmp_path):
     }
     cases["garbage"][0].write_bytes(bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8)))
     cases["empty"][0].write_bytes(b"")
+    # bytes flipped inside the floorplan attachment (a zip): its CRC fails (was a traceback, exit 1)
+    at = data.index(b"free.npy") + 200
+    bad = bytearray(data)
+    bad[at : at + 64] = bytes(255 - b for b in bad[at : at + 64])
+    cases["floorplan"] = (tmp_path / "floorplan.mcap", "its floorplan cannot be read")
+    cases["floorplan"][0].write_bytes(bytes(bad))
     from mcap.writer import Writer
 
     with cases["foreign"][0].open("wb") as fh:
@@ -255,8 +261,14 @@ def test_recording_bad_files_one_line(lab1, tmp_path):
         assert "aislemind: warning:" in r.stderr and "Traceback" not in r.stderr
         with pytest.warns(UserWarning, match="ends early or is damaged"):
             part = replay(tmp_path / f"{name}.mcap")
+        assert part.truncated == [str(tmp_path / f"{name}.mcap")]
         assert 0 < len(part.intentions) < len(full.intentions)
         assert_same_intentions(part.intentions, full.intentions[: len(part.intentions)])
+        # a cut between a pose and its intention leaves one replayed intention unrecorded: the
+        # summary compares those recorded (it said "differing" for a file a kill -9 cut short)
+        extra = len(part.intentions) - len(part.recorded)
+        assert extra in (0, 1)
+        assert "equal to the recorded ones" in r.stdout and ("ends early" in r.stdout) == (extra == 1), r.stdout
     # cut exactly between two records (after a middle chunk and its message indexes): still
     # a recording that ends early
     at = mid.chunk_start_offset + mid.chunk_length + mid.message_index_length

@@ -129,6 +129,10 @@ MALFORMED = [
     ("non_finite", b'{"timestamp": "2026-12-15T00:00:01Z", "x": 1, "y": 2, "theta": -Infinity}'),
     ("bad_timestamp", b'{"timestamp": "yesterday", "x": 1, "y": 2}'),
     ("bad_timestamp", b'{"timestamp": "2026-12-15T00:00:01", "x": 1, "y": 2}'),
+    # year 1 (a zeroed clock): before 1970, no time an intention can carry (it was an internal
+    # error at every pose, or "1-01-01T00:00:01.000Z" published, no RFC 3339 time)
+    ("bad_timestamp", b'{"timestamp": "0001-01-01T00:00:01+01:00", "x": 1, "y": 2}'),
+    ("bad_timestamp", b'{"timestamp": "0001-01-01T00:00:01Z", "x": 1, "y": 2}'),
     ("oversized", json.dumps({"timestamp": "2026-12-15T00:00:01Z", "x": 1, "y": 2, "pad": "x" * MAX_PAYLOAD}).encode()),
     ("unknown_map_id", b'{"timestamp": "2099-12-15T00:00:01Z", "x": 1, "y": 2, "mapId": "other"}'),
     ("time_going_back", b'{"timestamp": "2000-01-01T00:00:00Z", "x": 1, "y": 2}'),
@@ -548,13 +552,17 @@ def test_one_timestamp_stamped_ahead_costs_two_poses_not_the_worker(lab1):
     far = 4_102_444_800_000_000  # 2100-01-01T00:00:00Z
     assert eng.handle("aislemind/v1/default/workers/w/pose", pose(far, 4.0, 13.6)) is None
     assert eng.stats.rejected == {"time_in_future": 1} and not eng.workers
-    _walk(eng, "w", DAY0, 10)
-    eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 7200 * 1_000_000, 4.0, 13.6))
+    before = _walk(eng, "w", DAY0, 10)
+    ahead = eng.handle("aislemind/v1/default/workers/w/pose", pose(DAY0 + 7200 * 1_000_000, 4.0, 13.6))
     after = _walk(eng, "w", DAY0 + 10 * 200_000, 10, x0=1.5 + 2.5)
     assert eng.stats.rejected == {"time_in_future": 1, "time_going_back": 2}
     assert eng.stats.ignored["worker_clock_reset"] == 1 and eng.stats.errors == 0
     assert eng.workers["w"].last_us == DAY0 + 19 * 200_000
     assert after and after[0]["poseTimestamp"] >= format_timestamp(DAY0 + 12 * 200_000)
+    # the worker's headerId goes on after the reset (it began at 1 again: a consumer that drops
+    # repeats by worker and headerId lost the intentions after it)
+    ids = [p["headerId"] for p in before + ([ahead.payload] if ahead is not None else []) + after]
+    assert ids == sorted(set(ids))
 
 
 def test_a_pose_a_moment_ahead_or_a_repeat_does_not_reset_the_worker(lab1):

@@ -137,10 +137,12 @@ def test_a_worker_walking_the_long_way_round_is_heading_for_the_goal_beyond():
     out = [(pose, e) for pose in poses if (e := est.update(*pose)) is not None]  # robots: the known one
     assert len(out) > 50 and all(e.state != "irrational" for _, e in out)
     # up the west aisle, walking away from the goal's way without the robot: the way round
-    # counts as progress (mean P(B) 0.44; with the detour measured along the Voronoi graph,
-    # 17 Dec, 0.21 and never the most likely state there)
-    west = [e.probabilities["B"] for (_, x, y, _), e in out if x < 2.0 and 2.0 <= y < 6.5]
-    assert west and np.mean(west) > 0.3
+    # counts as progress (mean P(B) 0.20, T 0.03: a walk straight up an aisle is partly the
+    # walker keeping its direction, ``persistence``; without it 0.44; with the detour
+    # measured along the Voronoi graph, 17 Dec, 0.21 and never the most likely state there)
+    west = [e.probabilities for (_, x, y, _), e in out if x < 2.0 and 2.0 <= y < 6.5]
+    assert west and np.mean([p["B"] for p in west]) > 0.15
+    assert all(p["B"] > 3 * p["T"] for p in west[len(west) // 4 :])
     past_top = [e for (_, x, y, _), e in out if (x > 14.0 and y > 6.0) or x > 18.0]
     assert past_top and all(e.state == "B" for e in past_top[len(past_top) // 3 :])
     # with a body (the default's 0.2 m), T's way keeps 0.2 m off the block's corner, so walking

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import logging
 import os
+import re
 import sys
 import time
 import warnings
@@ -833,6 +834,9 @@ class _OneLine(logging.Formatter):
         return _line(text)
 
 
+_DIGITS = re.compile(r"\d+")
+
+
 class _NoFlood(logging.Filter):
     """At most ``burst`` lines per ``window`` seconds of one kind (logger and message template),
     then one line saying how many more were left out: a client repeating a bad request, or a
@@ -845,7 +849,10 @@ class _NoFlood(logging.Filter):
 
     def filter(self, record: logging.LogRecord) -> bool:
         now = time.monotonic()
-        key = (record.name, record.msg if isinstance(record.msg, str) else type(record.msg).__name__)
+        msg = record.msg if isinstance(record.msg, str) else type(record.msg).__name__
+        if not record.args:  # a line formatted before logging (amqtt's name the client's port): its numbers vary
+            msg = _DIGITS.sub("#", msg)
+        key = (record.name, msg)
         st = self._seen.get(key)
         if st is None or now - st[0] >= self.window:
             left_out = 0 if st is None else int(st[2])
@@ -1251,9 +1258,17 @@ def replay(
                 b.close()
         if output is not None:
             write_text(output, "".join(json.dumps(p, separators=(",", ":")) + "\n" for p in res.intentions), "intentions")
-        diff = compare_intentions(res.intentions, res.recorded)
+        mine, extra = res.intentions, 0
+        if res.truncated and len(mine) > len(res.recorded):
+            # a file cut short (a killed service) can end between a pose and its intention:
+            # the poses after the last recorded intention give intentions nobody recorded
+            extra = len(mine) - len(res.recorded)
+            mine = mine[: len(res.recorded)]
+        diff = compare_intentions(mine, res.recorded)
         same = "equal to the recorded ones" if diff <= 1e-9 else (
             f"largest probability difference {diff:.3g} from the recorded ones" if np.isfinite(diff) else "differing from the recorded ones")
+        if extra:
+            same += f"; the last {extra} not recorded: the file ends early"
         out.print(
             f"replay: {len(rec.paths)} file(s), {res.messages} messages, {len(res.intentions)} intentions "
             f"({len(res.recorded)} recorded; {same})" + (f" -> {output}" if output is not None else ""), markup=False,

@@ -87,18 +87,19 @@ class Params:
         move to the next. A goal-directed walker picks a move ``∝ exp(κ p_j + κ_p cos τ)``,
         τ the turn from its last move, so it turns towards its goal over a few moves rather
         than at once (a von Mises round a direction between the two), and the wandering
-        walker of *irrational* keeps its direction in the same way; 0 (the default): the
-        walker's direction depends on its goal alone, and the wanderer's is random. Per
-        update move (at least ``min_step`` while walking). κ_p = 2 scores best on the training
-        objective and is not the default: a random walk in a ring of aisles between two goals
-        reads *unknown* instead of *irrational* (``benchmarks/eval/selection.md``, 25 Dec).
+        walker of *irrational* keeps its direction in the same way; 0: the walker's
+        direction depends on its goal alone, and the wanderer's is random. Per update move
+        (at least ``min_step`` while walking); a worker who stood still walks on in any
+        direction. Default 2, with ``reorientation`` 0.5 (``benchmarks/eval/selection.md``,
+        25 Dec, fourth session).
     reorientation : float
         With ``persistence``: the share of moves in which a walker, goal-directed or
         wandering alike, picks its direction anew, without regard to its last move (a
         correlated random walk with reorientations): a move is the mixture
         ``(1 − ρ) · persistent + ρ · memoryless``. 0: every move keeps the direction; a
         wanderer then never turns back, and a turn back reads as heading for the goal
-        behind. No effect without ``persistence``.
+        behind (a random walk in a ring of aisles read *unknown*, not *irrational*). No
+        effect without ``persistence``. Default 0.5.
     evidence_length : float
         Metres walked per independent direction sample in the 'rational' emission: a
         walk of this length in the best direction gives ``κ − log I0(κ)`` nats.
@@ -218,8 +219,8 @@ class Params:
     emission: Emission = "rational"
     concentration: float = 2.0
     evidence_length: float = 0.25
-    persistence: float = 0.0
-    reorientation: float = 0.0
+    persistence: float = 2.0
+    reorientation: float = 0.5
     distraction: float = 0.2
     arrival_radius: float = 1.0
     arrival_rate: float = 3.0
@@ -426,6 +427,8 @@ PRESETS: dict[str, Params] = {
         irrational_window=1.0,
         evidence_step=None,
         body_radius=0.0,  # not read by its distance; kept as it was, so recorded parameters stay the paper's
+        persistence=0.0,  # (nor these, by its emission)
+        reorientation=0.0,
     ),
 }
 PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-euclidean", distance="euclidean")
@@ -433,5 +436,5 @@ PRESETS["paper-euclidean"] = dataclasses.replace(PRESETS["paper"], name="paper-e
 # cutting every edge they touch), kept so that its figures can be reproduced.
 PRESETS["geodesic"] = Params(
     name="geodesic", distance="geodesic", emission="paper", worker_width=None, max_interval=None, min_step=None,
-    alpha=1.6, beta=0.2, gamma=0.3, delta=1.05, body_radius=0.0,
+    alpha=1.6, beta=0.2, gamma=0.3, delta=1.05, body_radius=0.0, persistence=0.0, reorientation=0.0,
 )

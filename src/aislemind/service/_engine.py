@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._errors import GoalError, ParameterError
+from .._validation import cut
 from .._warnings import NarrowGapWarning
 from ._messages import (
     RESERVED_GOAL_IDS,
@@ -482,7 +483,10 @@ class Engine:
                 raise Rejected("time_going_back")
             del self.workers[wid]  # its last poses were stamped ahead of its clock: start again from this one
             self.stats.ignored["worker_clock_reset"] += 1
+            header = w.header_id  # (its intentions' headerId goes on: consumers key on it)
             w = None
+        else:
+            header = 0
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:
@@ -491,6 +495,7 @@ class Engine:
                 warnings.simplefilter("ignore")
                 e = est.update(t, msg.x, msg.y, msg.theta)
             w = _Worker(est, now, msg.t_us)
+            w.header_id = header
             news = w.news()
             off = _off_floor(news)
             if off is not None:  # no worker is made of a pose nobody can stand at
@@ -616,8 +621,9 @@ class Engine:
                 self._on_robot(ident, kind, payload)
         except Rejected as exc:
             self.stats.rejected[exc.reason] += 1
-        except Exception:  # noqa: BLE001 - a bug must not stop the service; counted
+        except Exception as exc:  # noqa: BLE001 - a bug must not stop the service; counted, and said
             self.stats.errors += 1
+            log.error("%s message on %s failed (counted in errors): %s: %s", kind, cut(topic), type(exc).__name__, cut(str(exc)))
         return None
 
     def tick(self) -> None:

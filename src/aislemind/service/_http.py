@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._errors import GoalError, ParameterError
+from .._validation import MAX_ID, cut, good_id
 from ._messages import RESERVED_GOAL_IDS
 
 if TYPE_CHECKING:
@@ -53,7 +54,6 @@ __all__ = ["TOKEN_ENV", "Dashboard", "HttpSettings", "listen", "parse_http", "se
 log = logging.getLogger("aislemind.service")
 
 TOKEN_ENV = "AISLEMIND_HTTP_TOKEN"
-MAX_GOAL_ID = 64
 
 
 @dataclass(frozen=True)
@@ -444,6 +444,7 @@ class Dashboard:
             model_config = ConfigDict(extra="forbid", strict=True)  # true or "7.2" is no coordinate
             x: float
             y: float
+            mapId: str | None = None  # (as in the MQTT goal message)
 
         class ApiError(Exception):
             def __init__(self, status: int, message: str) -> None:
@@ -469,6 +470,10 @@ class Dashboard:
         @app.exception_handler(RequestValidationError)
         async def _validation_error(request, exc: RequestValidationError):
             errs = exc.errors()
+            ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+            if request.method in ("PUT", "POST") and ctype in ("application/x-www-form-urlencoded", "multipart/form-data"):
+                # (curl -d sends a form: its JSON read as form fields gave a riddle of a message)
+                return error(415, f"send the body as JSON (Content-Type: application/json), not {ctype}")
             if errs:
                 e = errs[0]
                 where = ".".join(str(p) for p in e.get("loc", ()) if p != "body") or "body"
@@ -564,6 +569,8 @@ class Dashboard:
 
         @app.put("/api/goals/{goal_id}", status_code=202)
         async def put_goal(goal_id: str, body: GoalBody):
+            if body.mapId is not None and eng.config.map_id is not None and body.mapId != eng.config.map_id:
+                raise ApiError(422, f"mapId {cut(body.mapId)} differs from the service's map {eng.config.map_id!r}")
             try:
                 x, y = self.check_goal(goal_id, body.x, body.y)
             except GoalError as exc:
@@ -617,8 +624,8 @@ class Dashboard:
         """A goal the service would take: a valid topic level, not reserved, finite, on the free
         floor, within the model's goal count. Raises :class:`GoalError` otherwise
         (:class:`TooManyGoals` for the count)."""
-        if not goal_id or len(goal_id) > MAX_GOAL_ID or any(ch in goal_id for ch in "/+#") or not goal_id.isprintable():
-            raise GoalError(f"goal id must be 1-{MAX_GOAL_ID} printable characters without / + # (got {goal_id!r})")
+        if not good_id(goal_id) or any(ch in goal_id for ch in "/+#"):  # (the rule of the MQTT topics and goals files)
+            raise GoalError(f"goal id must be 1-{MAX_ID} printable characters, not blank, without / + # (got {cut(goal_id)})")
         if goal_id in RESERVED_GOAL_IDS:
             raise GoalError(f"goal id {goal_id!r} is reserved (the states 'unknown' and 'irrational')")
         if not (math.isfinite(x) and math.isfinite(y)):

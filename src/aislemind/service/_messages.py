@@ -50,7 +50,7 @@ REASONS = {
     "not_json": "payload is not a UTF-8 JSON document",
     "wrong_type": "not a JSON object, a field missing or of the wrong type",
     "non_finite": "a NaN or infinite number",
-    "bad_timestamp": "timestamp not ISO 8601 UTC",
+    "bad_timestamp": "timestamp not ISO 8601 UTC, or before 1970",
     "unknown_map_id": "mapId differs from the service's --map-id",
     "time_going_back": "pose timestamp not after the worker's previous pose",
     "pose_off_map": "pose outside the map",
@@ -172,7 +172,10 @@ def parse_timestamp(s: object) -> int:
     if dt.tzinfo is None or "T" not in text.upper():
         raise Rejected("bad_timestamp")
     delta = dt - _EPOCH
-    return (delta.days * 86400 + delta.seconds) * 1_000_000 + delta.microseconds
+    us = (delta.days * 86400 + delta.seconds) * 1_000_000 + delta.microseconds
+    if us < 0:  # a clock before 1970 (year 1, a zeroed RTC): no time an intention can carry back
+        raise Rejected("bad_timestamp")
+    return us
 
 
 _SECONDS: dict[int, str] = {}  # whole seconds since 1970: their ISO 8601 text

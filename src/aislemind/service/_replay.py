@@ -57,7 +57,9 @@ class Recording:
 
         doc = json.loads(self.meta["params"])
         known = {f.name for f in fields(Params)}
-        return Params(**{k: v for k, v in doc.items() if k in known})
+        # parameters added since: off, as the code that recorded the file had them
+        older = {"persistence": 0.0, "reorientation": 0.0}
+        return Params(**{**older, **{k: v for k, v in doc.items() if k in known}})
 
     def config(self):
         from ._engine import EngineConfig
@@ -70,7 +72,10 @@ class Recording:
         return EngineConfig(**{k: v for k, v in doc.items() if k in known})
 
     def grid(self):
-        return grid_from_npz(self.floorplan, source=f"{self.paths[0].name}:floorplan.npz")
+        try:
+            return grid_from_npz(self.floorplan, source=f"{self.paths[0].name}:floorplan.npz")
+        except Exception as exc:  # noqa: BLE001 - zipfile, numpy and array errors alike: the file is damaged
+            raise InputError(f"{self.paths[0]}: recording damaged: its floorplan cannot be read ({type(exc).__name__}: {exc})") from None
 
     def goals(self):
         return goals_from_json(json.loads(self.meta.get("goals", "[]")))
@@ -83,13 +88,14 @@ class ReplayResult:
     intentions: list[dict] = field(default_factory=list)
     recorded: list[dict] = field(default_factory=list)
     messages: int = 0
-    truncated: list[str] = field(default_factory=list)
+    truncated: list[str] = field(default_factory=list)  # the files that end early (a killed service)
     engine: Engine | None = None
 
 
-def _records(path: Path) -> Iterator[Any]:
+def _records(path: Path, cut: list[str] | None = None) -> Iterator[Any]:
     """The data-section records of one MCAP file; a file that ends early (not closed) stops
-    with an :class:`AislemindWarning`, a file that is not MCAP raises :class:`InputError`."""
+    with an :class:`AislemindWarning` (and its name added to ``cut``), a file that is not MCAP
+    raises :class:`InputError`."""
     from mcap.records import DataEnd
     from mcap.stream_reader import StreamReader
 
@@ -111,6 +117,8 @@ def _records(path: Path) -> Iterator[Any]:
                 raise InputError(f"{path}: not an MCAP recording ({what})") from None
             warnings.warn(f"{path}: recording ends early or is damaged after {n} records ({what}); "
                           "replayed what came before", AislemindWarning, stacklevel=2)
+            if cut is not None:
+                cut.append(str(path))
             return
         # the records ran out cleanly between two of them, but a closed recording ends with
         # its DataEnd record: this one was cut short there (a killed recorder)
@@ -118,6 +126,8 @@ def _records(path: Path) -> Iterator[Any]:
             raise InputError(f"{path}: not an MCAP recording (no records)")
         warnings.warn(f"{path}: recording ends early or is damaged after {n} records (no data end); "
                       "replayed what came before", AislemindWarning, stacklevel=2)
+        if cut is not None:
+            cut.append(str(path))
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -194,7 +204,7 @@ def replay(path: str | Path, params: Params | None = None, progress=None, on_eng
     if origin:
         engine.origin_us = int(origin)
     result = ReplayResult(engine=engine)
-    stream = _messages(rec.paths)
+    stream = _messages(rec.paths, result.truncated)
     if progress is not None:
         stream = progress(stream)
     if on_engine is not None:
@@ -235,13 +245,14 @@ def replay(path: str | Path, params: Params | None = None, progress=None, on_eng
     return result
 
 
-def _messages(paths: list[Path]) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, log time ns, data) of every message of every file, in recording order."""
+def _messages(paths: list[Path], cut: list[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log time ns, data) of every message of every file, in recording order (the
+    names of files that end early added to ``cut``)."""
     from mcap.records import Channel, Message
 
     for p in paths:
         channels: dict[int, str] = {}
-        for rec in _records(p):
+        for rec in _records(p, cut):
             if isinstance(rec, Channel):
                 channels[rec.id] = rec.topic
             elif isinstance(rec, Message):
