@@ -657,3 +657,30 @@ def test_what_the_estimator_notes_about_a_pose_is_counted(lab1):
     eng.handle("aislemind/v1/default/workers/v/pose", pose(DAY0, float(x), float(y)))
     assert eng.stats.ignored["pose_moved_to_floor"] == 1 and "v" in eng.workers
     assert eng.stats.ignored["tracking_jump"] == 1 and eng.stats.errors == 0
+
+
+def test_goals_refused_for_want_of_room_come_in_as_goals_leave(lab1):
+    """More retained goals than the model holds: the ones beyond are refused (too_many_goals)
+    and wait, first come first served; as goals are removed the first waiting come in. An
+    instance that saw the set grow and shrink then holds what a fresh one holds given the goals
+    still retained (the refused ones were forgotten: the two held different sets)."""
+    eng = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    room = eng.params.max_goals - len(eng.wanted)
+    spots = [(1.5 + 0.25 * i, 13.6) for i in range(room + 6)]
+    assert all(bool(eng.grid.is_free(np.array(s))) for s in spots)
+    retained = {}
+    for i, (x, y) in enumerate(spots):
+        retained[f"G{i}"] = json.dumps({"x": x, "y": y}).encode()
+        eng.handle(f"aislemind/v1/default/goals/G{i}", retained[f"G{i}"])
+    assert eng.stats.rejected["too_many_goals"] == 6
+    assert list(eng.waiting) == [f"G{i}" for i in range(room, room + 6)]
+    for gid in ("G0", "G1", "G2", "G3"):
+        eng.handle(f"aislemind/v1/default/goals/{gid}", b"")
+        del retained[gid]
+    assert len(eng.wanted) == eng.params.max_goals and list(eng.waiting) == [f"G{room + 4}", f"G{room + 5}"]
+    fresh = Engine(lab1.scenario.floorplan.grid, lab1.goals)
+    for gid, payload in retained.items():
+        fresh.handle(f"aislemind/v1/default/goals/{gid}", payload)
+    assert set(fresh.wanted) == set(eng.wanted) and list(fresh.waiting) == list(eng.waiting)
+    eng.handle(f"aislemind/v1/default/goals/G{room + 5}", b"")  # a waiting goal removed: gone from the queue
+    assert list(eng.waiting) == [f"G{room + 4}"]

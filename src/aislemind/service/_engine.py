@@ -44,6 +44,9 @@ from ._path import warm as path_warm
 
 log = logging.getLogger("aislemind.service")
 
+#: goals refused for want of room kept to come in later (``Engine.waiting``)
+MAX_WAITING = 1000
+
 if TYPE_CHECKING:
     from ..estimation import Estimate, Estimator, Params
     from ..graph import Goal
@@ -271,6 +274,10 @@ class Engine:
         self._robots_arr = np.zeros((0, 2))
         self._robots_dirty = False
         self.wanted: dict[str, Goal] = dict(self.goals)  # the goal set asked for (applied by rebuild)
+        # goals refused for want of room (too_many_goals), first come first served: they come
+        # in as goals leave, so that an instance that saw the set grow and shrink holds what a
+        # fresh one given the same retained goals holds (at most MAX_WAITING, the oldest dropped)
+        self.waiting: dict[str, Goal] = {}
         self.origin_us: int | None = None
         self.stats = _Stats()
         self.started = clock()
@@ -375,18 +382,30 @@ class Engine:
 
         msg = parse_goal(gid, payload, self.config.map_id)
         if msg.removed:
-            self.wanted.pop(gid, None)
+            self.waiting.pop(gid, None)
+            if self.wanted.pop(gid, None) is not None:
+                while self.waiting and len(self.wanted) < self.params.max_goals:  # room: the first waiting comes in
+                    first = next(iter(self.waiting))
+                    self.wanted[first] = self.waiting.pop(first)
             return
         cur = self.wanted.get(gid)
         if cur is not None and (cur.x, cur.y) == (msg.x, msg.y):
             return
         xy = np.array([msg.x, msg.y])
         if not (bool(self.grid.contains(xy)) and bool(self.grid.is_free(xy))):
+            self.waiting.pop(gid, None)  # (its place in the queue was for the old position)
             raise Rejected("goal_not_on_floor")
-        if cur is None and len(self.wanted) >= self.params.max_goals:
-            raise Rejected("too_many_goals")
         assert msg.x is not None and msg.y is not None  # a goal not removed has both
-        self.wanted[gid] = Goal(gid, float(msg.x), float(msg.y))
+        goal = Goal(gid, float(msg.x), float(msg.y))
+        if cur is None and len(self.wanted) >= self.params.max_goals:
+            if gid in self.waiting:
+                self.waiting[gid] = goal  # moved while waiting: its place kept
+            else:
+                if len(self.waiting) >= MAX_WAITING:
+                    del self.waiting[next(iter(self.waiting))]
+                self.waiting[gid] = goal
+            raise Rejected("too_many_goals")
+        self.wanted[gid] = goal
 
     # -- robots ----------------------------------------------------------------------
     def _on_robot(self, rid: str, kind: str, payload: bytes) -> None:
