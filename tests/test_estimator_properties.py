@@ -441,3 +441,13 @@ def test_tracker_noise_at_walking_speed_is_no_jump_but_a_jump_is():
     assert n <= 2
     est.update(14.1, walk[-1][1] - 3.0, 10.0)
     assert est.report.counts.get(jumps, 0) == n + 1
+
+
+def test_an_unknown_parameter_is_named_by_the_constructor_too():
+    """``Params(foo=1)`` names the parameter and the known ones, as ``replace`` and a --params
+    file do (it was the dataclass's bare TypeError)."""
+    from aislemind import ParameterError
+
+    with pytest.raises(ParameterError, match=r"unknown parameter 'foo' \(known: name, sigma,"):
+        Params(foo=1)
+    assert Params(alpha=0.4).alpha == 0.4

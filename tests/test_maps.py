@@ -324,3 +324,16 @@ def test_a_rack_yaw_in_degrees_is_warned_about(tmp_path):
         load_layout(f)
     f.write_text("outline: [[0,0],[40,0],[40,25],[0,25]]\nracks:\n  - {id: R3, x: 10, y: 10, width: 1, depth: 12, yaw: -3.1}\n")
     load_layout(f)  # radians: nothing said (warnings are errors in the tests)
+
+
+def test_a_resolution_given_for_a_ros_map_is_said_not_to_be_used(tmp_path):
+    """A ROS map's cells are its image's pixels: --resolution (for vector layouts) did nothing
+    on one, without a word."""
+    import aislemind as am
+
+    Image.fromarray(np.full((40, 60), 254, np.uint8)).save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    with pytest.warns(am.AislemindWarning, match="a resolution of 0.5 m is not used"):
+        fp = am.load_map(tmp_path / "m.yaml", resolution=0.5)
+    assert fp.grid.resolution == 0.05
+    am.load_map(tmp_path / "m.yaml", resolution=0.05)  # its own: nothing to say (a render passes the run's)

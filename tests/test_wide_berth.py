@@ -110,9 +110,10 @@ def test_where_the_two_ways_agree_nothing_changes(graph):
         wide = am.PathDistances(g, robot_radius=1.0, worker_width=1.5)
         wide.update(robots)
         assert not wide.blocked.any()
-        # a point walker (body_radius 0): the reference below was taken before the default had a body
-        a = Estimator(g, Params(wide_berth=None, body_radius=0.0)).run(LONG_WAY, robots=robots)
-        b = Estimator(g, Params(wide_berth=1.5, body_radius=0.0)).run(LONG_WAY, robots=robots)
+        # a point walker (body_radius 0) keeping no direction (persistence 0): the reference below
+        # was taken before the default had a body and persistence
+        a = Estimator(g, Params(wide_berth=None, body_radius=0.0, persistence=0.0)).run(LONG_WAY, robots=robots)
+        b = Estimator(g, Params(wide_berth=1.5, body_radius=0.0, persistence=0.0)).run(LONG_WAY, robots=robots)
         assert len(a) == len(b)
         for x, y in zip(a, b):
             assert x.state == y.state

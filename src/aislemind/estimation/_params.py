@@ -348,6 +348,14 @@ class Params:
         return -math.expm1(-max(dt, 0.0) / self.lowpass)
 
     # -- construction ------------------------------------------------------------
+    def __new__(cls, *args: Any, **kwargs: Any) -> Params:
+        # ``Params(foo=1)``: the parameter named, as replace() and a --params file say it (the
+        # dataclass's own TypeError named no known key)
+        unknown = set(kwargs) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ParameterError(f"unknown parameter {sorted(unknown)[0]!r} (known: {', '.join(f.name for f in fields(cls))})")
+        return super().__new__(cls)
+
     def replace(self, **changes: Any) -> Params:
         """A copy with some fields changed (validated)."""
         unknown = set(changes) - {f.name for f in fields(self)}

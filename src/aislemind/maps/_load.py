@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from .._errors import MapError
 from .._validation import read_yaml
+from .._warnings import AislemindWarning
 from ._grid import OccupancyGrid
 from ._layout import Layout, load_layout, rasterize
 from ._ros import load_ros_map
@@ -59,7 +61,11 @@ def load_map(source: str | Path, *, resolution: float | None = None, max_cells: 
             raise MapError(f"{source}: no such map file, and not a built-in layout (built-in: {known})")
     doc = read_yaml(path, MapError)
     if isinstance(doc, dict) and "image" in doc:
-        return Floorplan(grid=load_ros_map(path, doc, max_cells=max_cells), path=path)
+        grid = load_ros_map(path, doc, max_cells=max_cells)
+        if resolution is not None and abs(resolution - grid.resolution) > 1e-9 * grid.resolution:
+            warnings.warn(f"{path}: a resolution of {resolution:g} m is not used: a ROS map's cells are its image's pixels "
+                          f"({grid.resolution:g} m)", AislemindWarning, stacklevel=2)
+        return Floorplan(grid=grid, path=path)
     if isinstance(doc, dict) and ("outline" in doc or "layout" in doc):
         layout = load_layout(path, doc)
         return Floorplan(grid=rasterize(layout, resolution, max_cells=max_cells), layout=layout, path=path)
