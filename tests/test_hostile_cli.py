@@ -279,3 +279,19 @@ def test_a_graph_built_with_another_node_spacing_is_warned_about(tmp_path):
     assert json.loads((tmp_path / "g0.json").read_text())["node_spacing"] is None
     proc = run("estimate", "--map", "example", "--graph", tmp_path / "g0.json", "--poses", p, "--preset", "paper", "-o", tmp_path / "e.csv")
     assert proc.returncode == 0 and "node spacing" not in proc.stderr, proc.stderr
+
+
+def test_resource_warnings_are_neither_shown_nor_kept(capsys):
+    """The embedded broker leaves sockets for the collector: each was a ResourceWarning held in
+    memory for as long as serve ran and printed at its end (5 535 lines after 3 000 short
+    connections, with --quiet). They are not kept; an aislemind warning still is, and shown."""
+    import warnings
+
+    from aislemind import AislemindWarning, cli
+
+    with cli._user_errors():
+        for _ in range(100):
+            warnings.warn("unclosed <socket.socket fd=9>", ResourceWarning, stacklevel=1)
+        warnings.warn("a real one", AislemindWarning, stacklevel=1)
+    err = capsys.readouterr().err
+    assert "ResourceWarning" not in err and err.count("aislemind: warning: a real one") == 1

@@ -45,6 +45,10 @@ def _user_errors() -> Iterator[None]:
     """One line for input errors and warnings; genuine bugs keep their traceback."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        # not kept at all: nothing a user can act on, and a long serve would hold every one
+        # (the embedded broker's unclosed sockets: 5 535 lines at a Ctrl-C after 3 000 connections)
+        for quiet in (ResourceWarning, DeprecationWarning, PendingDeprecationWarning):
+            warnings.filterwarnings("ignore", category=quiet)
         try:
             yield
         except AislemindError as exc:
