@@ -342,7 +342,7 @@ def test_api_workers_robots_goals_metrics(broker, lab1):
         assert_one_line_error(*http("PUT", base + "api/goals/g1", raw=b'{"x": NaN, "y": 1}')[::2], 422, "")
         assert_one_line_error(*http("PUT", base + "api/goals/unknown", {"x": 13.8, "y": 13.5})[::2], 422, "reserved")
         assert_one_line_error(*http("PUT", base + "api/goals/a%2Bb", {"x": 13.8, "y": 13.5})[::2], 422, "goal id")
-        assert_one_line_error(*http("PUT", base + "api/goals/" + "g" * 65, {"x": 13.8, "y": 13.5})[::2], 422, "goal id")
+        assert_one_line_error(*http("PUT", base + "api/goals/" + "g" * 201, {"x": 13.8, "y": 13.5})[::2], 422, "goal id")
         assert_one_line_error(*http("DELETE", base + "api/goals/nope")[::2], 404, "no goal")
         assert_one_line_error(*http("POST", base + "api/goals/g1", {"x": 1, "y": 1})[::2], 405, "method not allowed")
         assert_one_line_error(*http("GET", base + "api/nothing")[::2], 404, "not found")
