@@ -256,7 +256,8 @@ def test_rational_loglik_equals_brute_force():
     ones that cannot reach the goal weighing 0; a goal no alternative reaches carries no
     evidence; a real move that cannot reach a goal some alternative reaches is marked cut.
     With persistence κ_p each position's weight is multiplied by exp(κ_p cos τ), τ its turn
-    from the last move (``turn`` holds cos τ per position, row 0 the real move's)."""
+    from the last move (``turn`` holds cos τ per position, row 0 the real move's); with
+    reorientation ρ the ratio is that of the mixture (1 − ρ) · persistent + ρ · memoryless."""
     rng = np.random.default_rng(12)
     seen = {"formula": 0, "none": 0, "cut": 0}
     for _ in range(300):
@@ -269,7 +270,8 @@ def test_rational_loglik_equals_brute_force():
         beta = float(rng.uniform(0.5, 20.0))
         turn = np.cos(rng.uniform(-np.pi, np.pi, P))
         kp = 0.0 if rng.random() < 0.3 else float(rng.uniform(0.1, 8.0))
-        out, defined, cut = est_jit.rational_loglik(d_all, ok, beta, turn, kp)
+        rho = float(rng.choice([0.0, 1.0, rng.uniform(0.01, 0.99)]))
+        out, defined, cut = est_jit.rational_loglik(d_all, ok, beta, turn, kp, rho)
         if not ok[0, 0]:
             assert not defined.any() and not cut.any() and not out.any()
             continue
@@ -286,6 +288,10 @@ def test_rational_loglik_equals_brute_force():
             else:
                 weight = np.where(reach, np.exp(-beta * np.where(reach, alt[:, j], 0.0) + kp * alt_turn), 0.0)
                 ref = np.log(np.exp(-beta * d_all[0, 0, j] + kp * turn[0]) / np.mean(weight))
+                if kp > 0 and rho > 0:  # a share rho of the moves keeps no direction: the mixture
+                    w0 = np.where(reach, np.exp(-beta * np.where(reach, alt[:, j], 0.0)), 0.0)
+                    memoryless = np.exp(-beta * d_all[0, 0, j]) / np.mean(w0)
+                    ref = np.log((1 - rho) * np.exp(ref) + rho * memoryless)
                 assert defined[j] and not cut[j]
                 assert_allclose(out[j], ref, rtol=1e-9, atol=1e-9)
                 seen["formula"] += 1
@@ -350,3 +356,31 @@ def test_the_kernels_run_as_plain_python_with_the_jit_disabled():
     compiled, plain = estimates(), estimates(NUMBA_DISABLE_JIT="1")
     assert compiled.shape[0] > 10  # about one update per 0.2 m walked
     assert_allclose(plain, compiled, rtol=1e-9, atol=1e-12)
+
+
+def test_move_turns_equals_the_definition():
+    """``move_turns`` (the estimator's turns in one compiled call): row 0 the cosine of the real
+    move's turn from the last direction, then one row per alternative l' + r·circle[k] on a free
+    cell, in the circle's order; and the wanderer's ratio, a von Mises of concentration κ_p
+    against a random direction, mixed with the random one by the reorientation ρ."""
+    rng = np.random.default_rng(5)
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    for _ in range(200):
+        free = rng.random((40, 50)) < 0.8
+        res, ox, oy = 0.1, float(rng.uniform(-3, 3)), float(rng.uniform(-3, 3))
+        l_prev = np.array([ox + rng.uniform(0, 5), oy + rng.uniform(0, 4)])
+        r, here, prev = float(rng.uniform(0.05, 0.6)), float(rng.uniform(-np.pi, np.pi)), float(rng.uniform(-np.pi, np.pi))
+        kp, rho = float(rng.uniform(0.1, 6.0)), float(rng.choice([0.0, 1.0, rng.uniform(0.01, 0.99)]))
+        turn, wander = est_jit.move_turns(l_prev, here, prev, r, circle, oy, ox, res, free, kp, rho)
+        pts = l_prev + r * circle
+        rc = np.floor(np.stack([(pts[:, 1] - oy) / res, (pts[:, 0] - ox) / res], axis=1)).astype(int)
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < 40) & (rc[:, 1] >= 0) & (rc[:, 1] < 50)
+        keep = np.zeros(16, bool)
+        keep[inside] = free[rc[inside, 0], rc[inside, 1]]
+        assert_allclose(turn, np.concatenate([[np.cos(here - prev)], np.cos(ang[keep] - prev)]), atol=1e-12)
+        if keep.sum() == 0:
+            assert wander == 0.0
+            continue
+        w = np.exp(kp * turn[0]) / np.mean(np.exp(kp * turn[1:]))
+        assert wander == pytest.approx(np.log((1 - rho) * w + rho), abs=1e-9)

@@ -801,13 +801,24 @@ class Estimator:
         if r <= 1e-9:
             return self._no_turn, 0.0
         here = self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
+        if prev is None or n_pos < 2:
+            return self._no_turn, 0.0
+        p = self.params
+        grid = self.graph.grid
+        if grid.origin[2] == 0.0:  # the usual map: one compiled call (the same alternatives, in order)
+            ox, oy, _ = grid.origin
+            turn_c, wander_c = _jit.move_turns(l_prev, here, prev, r, self._circle, float(oy), float(ox), grid.resolution,
+                                               grid.free, p.persistence, p.reorientation)
+            if len(turn_c) != n_pos:  # (not the distances' alternatives)
+                return self._no_turn, 0.0
+            return turn_c, float(wander_c)
         alts = self._alternatives(l_prev, r)
-        if prev is None or n_pos < 2 or len(alts) != n_pos - 1:  # (the last: not the distances' alternatives)
+        if len(alts) != n_pos - 1:  # (not the distances' alternatives)
             return self._no_turn, 0.0
         turn = np.empty(n_pos)
         turn[0] = math.cos(here - prev)
         turn[1:] = np.cos(np.arctan2(alts[:, 1] - l_prev[1], alts[:, 0] - l_prev[0]) - prev)
-        kp, rho = self.params.persistence, self.params.reorientation
+        kp, rho = p.persistence, p.reorientation
         top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
         wander = kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
         if rho > 0:  # a move in a new direction now and then: the random walker's ratio, 1
@@ -878,11 +889,7 @@ class Estimator:
         # von Mises on the progress per metre: exp(κ p) with p = −ΔD / r, i.e. exp(−(κ/r) D)
         turn = self._turn if len(self._turn) == d.shape[0] else self._no_turn
         p = self.params
-        x, defined, cut = _jit.rational_loglik(d, ok, p.concentration / r, turn, p.persistence)
-        if p.persistence > 0 and p.reorientation > 0:  # some moves pick their direction anew
-            fresh = _jit.rational_loglik(d, ok, p.concentration / r, self._no_turn, 0.0)[0]
-            rho = p.reorientation
-            x = fresh if rho >= 1 else np.logaddexp(math.log1p(-rho) + x, math.log(rho) + fresh)
+        x, defined, cut = _jit.rational_loglik(d, ok, p.concentration / r, turn, p.persistence, p.reorientation)
         x = np.where(defined, x, self._wander)
         return np.where(cut, -2.0 * self.params.concentration, x), defined  # cut off here: below any move on open floor
 

@@ -323,7 +323,47 @@ def free_points(rc, free):
 
 
 @njit(cache=True, nogil=True)
-def rational_loglik(d_all, ok, beta, turn, persistence):
+def move_turns(l_prev, here, prev, r, circle, oy, ox, res, free, persistence, reorientation):
+    """``Estimator._turns`` on an unrotated grid in one call: the cosine of the turn from the
+    last move's direction ``prev`` to the real move's ``here`` (row 0) and to each alternative
+    ``l_prev + r * circle[k]`` on a free cell, in the circle's order (rows 1..); and the
+    wandering walker's log-likelihood ratio of the real move's direction (von Mises of
+    concentration ``persistence`` against a random direction, the two mixed as
+    ``(1 − reorientation) · persistent + reorientation · random``)."""
+    rows, cols = free.shape
+    n = circle.shape[0]
+    turn = np.empty(n + 1)
+    turn[0] = math.cos(here - prev)
+    cp, sp = math.cos(prev), math.sin(prev)
+    m = 1
+    for k in range(n):
+        rr = math.floor((l_prev[1] + r * circle[k, 1] - oy) / res)
+        cc = math.floor((l_prev[0] + r * circle[k, 0] - ox) / res)
+        if 0 <= rr < rows and 0 <= cc < cols and free[int(rr), int(cc)]:
+            turn[m] = circle[k, 0] * cp + circle[k, 1] * sp  # cos(angle_k - prev), circle[k] a unit vector
+            m += 1
+    turn = turn[:m]
+    if m < 2:
+        return turn, 0.0
+    top = turn[1]
+    for i in range(2, m):
+        top = max(top, turn[i])
+    s = 0.0
+    for i in range(1, m):
+        s += math.exp(persistence * (turn[i] - top))
+    wander = persistence * (turn[0] - top) - math.log(s / (m - 1))
+    if reorientation >= 1.0:
+        return turn, 0.0
+    if reorientation > 0.0:
+        a = math.log1p(-reorientation) + wander
+        b = math.log(reorientation)
+        hi = max(a, b)
+        wander = hi + math.log(math.exp(a - hi) + math.exp(b - hi))
+    return turn, wander
+
+
+@njit(cache=True, nogil=True)
+def rational_loglik(d_all, ok, beta, turn, persistence, reorientation):
     """(g,) log-likelihood ratio of the real move under each goal against a random move.
 
     A walker heading for goal j picks among the alternative moves (rows 1.. of
@@ -343,7 +383,10 @@ def rational_loglik(d_all, ok, beta, turn, persistence):
     ``∝ exp(−β D_aj + κ_p turn_a)``, ``turn`` (at least P,) the cosine of each position's direction
     from the last move's (row 0: the real move's): the product of the pull towards j and the
     pull straight on, a von Mises round a direction between the two (a walker turning
-    towards its goal over a few steps, not at once).
+    towards its goal over a few steps, not at once). With ``reorientation`` ρ > 0 a share ρ of
+    the moves picks its direction anew: the move's probability is the mixture
+    ``(1 − ρ) · persistent + ρ · memoryless`` (the latter ``∝ exp(−β D_aj)``), ρ = 1 the
+    memoryless walker alone.
     """
     n_pos, n_head, n_goals = d_all.shape
     out = np.zeros(n_goals)
@@ -378,14 +421,27 @@ def rational_loglik(d_all, ok, beta, turn, persistence):
                         if v < np.inf:
                             top = max(top, -beta * (v - lo) + persistence * (turn[p] - 1.0))
         s = 0.0
+        fresh = 0.0  # the memoryless walker's sum (its largest exponent is 0, at lo)
         for p in range(1, n_pos):
             for h in range(1, n_head):
                 if ok[p, h]:
                     v = d_all[p, h, j]
                     if v < np.inf:
                         s += math.exp(-beta * (v - lo) + persistence * (turn[p] - 1.0) - top)
+                        if reorientation > 0.0:
+                            fresh += math.exp(-beta * (v - lo))
         defined[j] = True
-        out[j] = -beta * (d_all[0, 0, j] - lo) + persistence * (turn[0] - 1.0) - top - math.log(s / count)
+        x = -beta * (d_all[0, 0, j] - lo) + persistence * (turn[0] - 1.0) - top - math.log(s / count)
+        if reorientation > 0.0 and persistence != 0.0:
+            xf = -beta * (d_all[0, 0, j] - lo) - math.log(fresh / count)
+            if reorientation >= 1.0:
+                x = xf
+            else:
+                a = math.log1p(-reorientation) + x
+                b = math.log(reorientation) + xf
+                hi = max(a, b)
+                x = hi + math.log(math.exp(a - hi) + math.exp(b - hi))
+        out[j] = x
     return out, defined, cut
 
 

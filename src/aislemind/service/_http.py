@@ -584,10 +584,10 @@ class Dashboard:
 
         @app.delete("/api/goals/{goal_id}", status_code=202)
         async def delete_goal(goal_id: str):
-            if goal_id not in eng.wanted:
+            if goal_id not in eng.wanted and goal_id not in eng.waiting:  # (one waiting for room is retained too)
                 raise ApiError(404, f"no goal {goal_id!r}")
             await self.publish_goal(goal_id, b"")
-            await self._wait(lambda: goal_id not in eng.wanted)
+            await self._wait(lambda: goal_id not in eng.wanted and goal_id not in eng.waiting)
             return {"id": goal_id, "removed": True, "topic": self.goal_topic(goal_id)}
 
         @app.websocket("/ws")
