@@ -77,9 +77,10 @@ def test_standing_still_spinning_and_jumping(preset):
 def test_a_glitch_far_ahead_in_time_does_not_stop_the_estimate_for_good():
     """One pose stamped far in the future (1e9 s) among poses at 10 Hz. It comes after a gap
     longer than max_gap, so it only becomes the reference; the poses after it are more than
-    max_gap behind it, as after a restarted clock: the first of them is the new reference
-    and the walk goes on (every one of them was skipped as not advancing, and the estimator
-    gave nothing more, for good). The belief is kept: the walk ends as without the glitch."""
+    max_gap behind it, as after a restarted clock: the third of them in a row is the new
+    reference and the walk goes on (every one of them was skipped as not advancing, and the
+    estimator gave nothing more, for good). The belief is kept: the walk ends as without the
+    glitch."""
     walk = [(0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0) for k in range(60)]
     clean = Estimator(GRAPHS["default"], Params())
     ref = [e for e in (clean.update(*w) for w in walk) if e is not None]
@@ -89,8 +90,8 @@ def test_a_glitch_far_ahead_in_time_does_not_stop_the_estimate_for_good():
     out = [e for e in (est.update(*w) for w in glitched) if e is not None]
     c = est.report.counts
     assert c["pose whose time went back by more than max_gap (the clock restarted: taken as the new reference)"] == 1
-    assert "pose whose time does not advance" not in c
-    assert len(out) >= len(ref) - 3
+    assert c["pose whose time does not advance"] == 2  # the two before the third
+    assert len(out) >= len(ref) - 4
     assert out[-1].state == ref[-1].state
     assert out[-1].probabilities[ref[-1].state] == pytest.approx(ref[-1].probabilities[ref[-1].state], abs=0.05)
 
@@ -108,8 +109,45 @@ def test_a_restarted_clock_brings_the_goals_in_force_at_the_new_time():
     for k in range(100):
         est.update(0.1 * k, 3.0 + 0.1 * k, 10.0, 0.0)
     assert est.active_goals == (second.id,)
-    est.update(0.5, 3.0, 10.0, 0.0)  # the clock starts again
+    for k in range(3):  # the clock starts again: the third pose in a row far behind shows it
+        est.update(0.5 + 0.1 * k, 3.0, 10.0, 0.0)
     assert est.active_goals == (first.id,)
+
+
+def test_one_late_pose_is_skipped_and_costs_nothing():
+    """A single message delivered 11 s late (a redelivery, a batch) is one pose far behind: it is
+    skipped, as any pose whose time does not advance, and the walk ends as without it (taken
+    for a restarted clock it reset the reference, and scheduled goals left and came back)."""
+    walk = [(0.1 * k, 3.0 + 0.08 * k, 10.0, 0.0) for k in range(140)]
+    clean = Estimator(GRAPHS["default"], Params())
+    ref = [e for e in (clean.update(*w) for w in walk) if e is not None]
+    assert len(ref) > 40
+    late = walk[:130] + [(walk[130][0] - 11.0, *walk[20][1:])] + walk[130:]
+    est = Estimator(GRAPHS["default"], Params())
+    out = [e for e in (est.update(*w) for w in late) if e is not None]
+    assert est.report.counts == {"pose whose time does not advance": 1}
+    assert [e.probabilities for e in out] == [e.probabilities for e in ref]
+
+
+def test_a_restart_that_swaps_many_goals_stays_within_the_goals_the_model_holds():
+    """After a restart the goals that leave go first, then those that join: four leaving and
+    four joining among five the model holds (beta 2 /s) raised GoalError when a join came first."""
+    g = GRAPHS["default"]
+    base = g.goals[0]
+    early = [am.Goal(f"early{i}", base.x, base.y + 0.2 * i, added_at=0.0, removed_at=100.0) for i in range(4)]
+    late = [am.Goal(f"late{i}", base.x + 0.2 * i, base.y, added_at=100.0) for i in range(4)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", am.AislemindWarning)  # (goals close together)
+        sched = am.build_graph(g.grid, [*early, *late], node_spacing=1.0)
+    p = Params(beta=2.0)
+    assert p.max_goals == 5
+    est = Estimator(sched, p)
+    for k in range(20):
+        est.update(150.0 + 0.1 * k, 3.0 + 0.14 * k, 10.0, 0.0)
+    assert set(est.active_goals) == {f"late{i}" for i in range(4)}
+    for k in range(3):
+        est.update(10.0 + 0.1 * k, 3.0, 10.0, 0.0)
+    assert set(est.active_goals) == {f"early{i}" for i in range(4)}
 
 
 def test_a_worker_standing_still_stays_unknown_whatever_the_number_of_goals():

@@ -30,6 +30,8 @@ _SWAY = 0.1  # metres: a move this much away from a goal still counts as standin
 #: m/s: a worker moving slower than this between two updates is standing (an update that
 #: came for the time, ``max_interval``): at no goal, its move is the tracker's noise, no evidence
 STANDING_SPEED = 0.2
+_RESTART_GAP = 5.0  # s: with max_gap None, how far behind the last pose a restarted clock is
+_RESTART_POSES = 3  # poses in a row that far behind, advancing, that show the clock restarted
 _ROUTE_CAP = 8.0  # nats: the most one way round the robots can lead the other (so either can come back)
 # what Estimator.spawn shares: parameters and the per-graph work (an update writes only the
 # robots' cuts, _dist, _dist_wide and _robot_box, which every estimator sharing them then sees)
@@ -255,6 +257,7 @@ class Estimator:
         self._turn = np.ones(0)
         self._wander = 0.0  # the wandering walker's log-likelihood ratio of the last move (before ε)
         self._move_dir: float | None = None  # direction of the last validated move, radians
+        self._behind: list[float] = []  # times of the poses in a row far behind the last (a restarted clock?)
         self.updates = 0
 
     # -- goals -----------------------------------------------------------------------
@@ -408,22 +411,20 @@ class Estimator:
         """Goals whose added_at / removed_at fell in (t_prev, t] join or leave; after the
         clock went back (``restart``), the goals active at ``t`` are those in force."""
         hmm = self._ensure_hmm(t)
-        if restart:
-            for g in self.graph.goals:
-                if g.added_at is None and g.removed_at is None:
-                    continue  # (not scheduled: added or removed by hand, as it is)
-                if g.id in hmm.goal_ids and not g.active(t):
-                    self.remove_goal(g.id)
-                elif g.id not in hmm.goal_ids and g.active(t):
-                    self.add_goal(g.id)
+        scheduled = [g for g in self.graph.goals if g.added_at is not None or g.removed_at is not None]
+        if restart:  # (not scheduled: added or removed by hand, as it is)
+            leave = [g for g in scheduled if g.id in hmm.goal_ids and not g.active(t)]
+            join = [g for g in scheduled if g.id not in hmm.goal_ids and g.active(t)]
+        elif t_prev is None:
             return
-        if t_prev is None:
-            return
-        for g in self.graph.goals:
-            if g.removed_at is not None and t_prev < g.removed_at <= t and g.id in hmm.goal_ids:
-                self.remove_goal(g.id)
-            elif g.added_at is not None and t_prev < g.added_at <= t and g.id not in hmm.goal_ids and g.active(t):
-                self.add_goal(g.id)
+        else:
+            leave = [g for g in scheduled if g.removed_at is not None and t_prev < g.removed_at <= t and g.id in hmm.goal_ids]
+            join = [g for g in scheduled if g.added_at is not None and t_prev < g.added_at <= t
+                    and g.id not in hmm.goal_ids and g.active(t)]
+        for g in leave:  # the goals that leave first: those that join may need their room
+            self.remove_goal(g.id)
+        for g in join:
+            self.add_goal(g.id)
 
     # -- the update ------------------------------------------------------------------
     def update(
@@ -435,9 +436,10 @@ class Estimator:
         ----------
         t : float
             Time, seconds; must increase from call to call (a pose whose time does not is
-            skipped and counted in :attr:`report`; one more than ``max_gap`` behind the
-            last, as after a glitch far ahead or a restarted clock, is taken as the new
-            reference, the belief kept, so that the stream goes on).
+            skipped and counted in :attr:`report`; the third in a row more than ``max_gap``
+            (5 s without one) behind the last, advancing, as after a glitch far ahead or a
+            restarted clock, is taken as the new reference, the belief kept, so that the
+            stream goes on).
         x, y : float
             Worker position, metres.
         theta : float, optional
@@ -461,13 +463,23 @@ class Estimator:
         restart = False
         if self._last_t is not None and t <= self._last_t:
             back = self._last_t - t
-            if back <= (p.max_gap if p.max_gap is not None else 5.0):
+            gap = p.max_gap if p.max_gap is not None else _RESTART_GAP
+            behind = self._behind
+            if back > gap and (not behind or t > behind[-1]):
+                behind.append(t)  # far behind the last pose and advancing: the clock restarted?
+            else:
+                behind.clear()
+            if len(behind) < _RESTART_POSES:  # (a single late message is skipped, as it was)
                 self.report.add("pose whose time does not advance")
                 return None
-            # far behind the last pose: the last was a glitch far ahead, or the clock restarted;
-            # skipping every pose until the clock passes it again would stop the estimate for good
+            # three in a row far behind the last pose, advancing: the last was a glitch far ahead,
+            # or the clock restarted; skipping every pose until the clock passes it again would
+            # stop the estimate for good
+            behind.clear()
             self.report.add("pose whose time went back by more than max_gap (the clock restarted: taken as the new reference)")
             restart = True
+        else:
+            self._behind.clear()
         if robots is not None:
             self.update_robots(robots)  # fleets often report unchanged positions: a no-op then
         grid = self.graph.grid
@@ -510,6 +522,9 @@ class Estimator:
         self._last_t, self._last_xy, self._heading, self._heading_known = t, xy, theta_f, known
         if restart:
             self._ref, self._move_dir, t_prev = None, None, None  # the way walked in between is not known
+            self._heading_from = xy
+            self._window.clear()  # (the paper emission's window holds times of the old clock)
+            self._route.clear()
         if self._scheduled:
             self._apply_schedule(t_prev, t, restart)
         else:
@@ -936,9 +951,10 @@ class Estimator:
     def _observe_rational(self, t: float, dt: float, v: NDArray[np.float64], moved: float) -> Estimate:
         """HMM step with the rational walker's emission (see ``Params.emission``).
 
-        An update of a worker standing (moving slower than :data:`STANDING_SPEED` since the
-        last, an update that came for the time, ``max_interval``) at no goal carries no
-        evidence and holds the belief as it is (the paper's trigger gives no update then).
+        An update of a worker standing or shuffling (slower than :data:`STANDING_SPEED` since
+        the last update: mostly one that came for the time, ``max_interval``, or a turn on the
+        spot) at no goal carries no evidence and holds the belief as it is (the paper's
+        trigger gives no update then); a walk that slow gives none.
         Stepping the chain on such updates let the online Viterbi message drift, with no
         evidence at all, to the state it leaves least often: with five goals or more a goal
         (``g β > α``), the goal the tracker's noise favoured, so a worker standing still was

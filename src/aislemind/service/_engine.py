@@ -500,12 +500,12 @@ class Engine:
         if w is not None and msg.t_us <= w.last_us:
             if not self._clock_was_wrong(w, msg.t_us):
                 raise Rejected("time_going_back")
-            del self.workers[wid]  # its last poses were stamped ahead of its clock: start again from this one
+            old: _Worker | None = self.workers.pop(wid)  # its last poses were stamped ahead of its clock: start again from this one
             self.stats.ignored["worker_clock_reset"] += 1
             header = w.header_id  # (its intentions' headerId goes on: consumers key on it)
             w = None
         else:
-            header = 0
+            old, header = None, 0
         t = self.seconds(msg.t_us)
         t0 = time.perf_counter()
         if w is None:
@@ -518,6 +518,8 @@ class Engine:
             news = w.news()
             off = _off_floor(news)
             if off is not None:  # no worker is made of a pose nobody can stand at
+                if old is not None:  # (nor is the one whose clock was wrong lost for it: its headerId goes on)
+                    self.workers[wid] = old
                 raise Rejected(off)
             self.workers[wid] = w
         else:
