@@ -372,9 +372,10 @@ def test_move_turns_equals_the_definition():
         l_prev = np.array([ox + rng.uniform(0, 5), oy + rng.uniform(0, 4)])
         r, here, prev = float(rng.uniform(0.05, 0.6)), float(rng.uniform(-np.pi, np.pi)), float(rng.uniform(-np.pi, np.pi))
         kp, rho = float(rng.uniform(0.1, 6.0)), float(rng.choice([0.0, 1.0, rng.uniform(0.01, 0.99)]))
-        turn, wander = est_jit.move_turns(l_prev, here, prev, r, circle, oy, ox, res, free, kp, rho)
         pts = l_prev + r * circle
-        rc = np.floor(np.stack([(pts[:, 1] - oy) / res, (pts[:, 0] - ox) / res], axis=1)).astype(int)
+        cells = np.stack([(pts[:, 1] - oy) / res, (pts[:, 0] - ox) / res], axis=1)
+        turn, wander = est_jit.move_turns(cells, circle, here, prev, free, kp, rho)
+        rc = np.floor(cells).astype(int)
         inside = (rc[:, 0] >= 0) & (rc[:, 0] < 40) & (rc[:, 1] >= 0) & (rc[:, 1] < 50)
         keep = np.zeros(16, bool)
         keep[inside] = free[rc[inside, 0], rc[inside, 1]]

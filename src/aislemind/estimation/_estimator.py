@@ -27,8 +27,8 @@ __all__ = ["Estimator"]
 
 _WARN_GOALS = 5  # the paper found more goals rarely useful
 _SWAY = 0.1  # metres: a move this much away from a goal still counts as standing at it
-#: m/s: a worker moving slower than this between two updates is standing (an update that
-#: came for the time, ``max_interval``): at no goal, its move is the tracker's noise, no evidence
+#: m/s: a worker moving slower than this between two updates is standing or shuffling (mostly
+#: an update that came for the time, ``max_interval``): at no goal, no evidence (the belief holds)
 STANDING_SPEED = 0.2
 _RESTART_GAP = 5.0  # s: with max_gap None, how far behind the last pose a restarted clock is
 _RESTART_POSES = 3  # poses in a row that far behind, advancing, that show the clock restarted
@@ -818,27 +818,13 @@ class Estimator:
         here = self._move_dir = math.atan2(xy[1] - l_prev[1], xy[0] - l_prev[0])
         if prev is None or n_pos < 2:
             return self._no_turn, 0.0
-        p = self.params
-        grid = self.graph.grid
-        if grid.origin[2] == 0.0:  # the usual map: one compiled call (the same alternatives, in order)
-            ox, oy, _ = grid.origin
-            turn_c, wander_c = _jit.move_turns(l_prev, here, prev, r, self._circle, float(oy), float(ox), grid.resolution,
-                                               grid.free, p.persistence, p.reorientation)
-            if len(turn_c) != n_pos:  # (not the distances' alternatives)
-                return self._no_turn, 0.0
-            return turn_c, float(wander_c)
-        alts = self._alternatives(l_prev, r)
-        if len(alts) != n_pos - 1:  # (not the distances' alternatives)
+        p, grid = self.params, self.graph.grid
+        # the alternatives of _alternatives, as the distances' rows (rc: the grid's own cells, any rotation)
+        rc = grid.world_to_continuous(l_prev + r * self._circle)
+        turn, wander = _jit.move_turns(rc, self._circle, here, prev, grid.free, p.persistence, p.reorientation)
+        if len(turn) != n_pos:  # (not the distances' alternatives)
             return self._no_turn, 0.0
-        turn = np.empty(n_pos)
-        turn[0] = math.cos(here - prev)
-        turn[1:] = np.cos(np.arctan2(alts[:, 1] - l_prev[1], alts[:, 0] - l_prev[0]) - prev)
-        kp, rho = p.persistence, p.reorientation
-        top = float(turn[1:].max())  # (shifted: no underflow for a large κ_p)
-        wander = kp * (turn[0] - top) - float(np.log(np.mean(np.exp(kp * (turn[1:] - top)))))
-        if rho > 0:  # a move in a new direction now and then: the random walker's ratio, 1
-            wander = float(np.logaddexp(math.log1p(-rho) + wander, math.log(rho))) if rho < 1 else 0.0
-        return turn, wander
+        return turn, float(wander)
 
     def _robust(self, x: ArrayLike) -> NDArray[np.float64]:
         """Log-likelihood ratios made robust to steps aimed elsewhere: ``log((1 − ε) e^x + ε)``."""

@@ -323,23 +323,35 @@ def free_points(rc, free):
 
 
 @njit(cache=True, nogil=True)
-def move_turns(l_prev, here, prev, r, circle, oy, ox, res, free, persistence, reorientation):
-    """``Estimator._turns`` on an unrotated grid in one call: the cosine of the turn from the
-    last move's direction ``prev`` to the real move's ``here`` (row 0) and to each alternative
-    ``l_prev + r * circle[k]`` on a free cell, in the circle's order (rows 1..); and the
-    wandering walker's log-likelihood ratio of the real move's direction (von Mises of
-    concentration ``persistence`` against a random direction, the two mixed as
-    ``(1 − reorientation) · persistent + reorientation · random``)."""
-    rows, cols = free.shape
+def log_mix(x, y, rho):
+    """``log((1 − rho) e^x + rho e^y)``: a share ``rho`` of moves by the walker whose
+    log-likelihood is ``y``, the rest by the one of ``x`` (``rho`` in [0, 1])."""
+    if rho <= 0.0:
+        return x
+    if rho >= 1.0:
+        return y
+    a = math.log1p(-rho) + x
+    b = math.log(rho) + y
+    hi = max(a, b)
+    return hi + math.log(math.exp(a - hi) + math.exp(b - hi))
+
+
+@njit(cache=True, nogil=True)
+def move_turns(rc, circle, here, prev, free, persistence, reorientation):
+    """``Estimator._turns`` in one call: the cosine of the turn from the last move's direction
+    ``prev`` to the real move's ``here`` (row 0) and to each alternative whose continuous cell
+    ``rc[k]`` ((n, 2), the point ``l' + r · circle[k]``) is free, in the circle's order (rows
+    1..: the alternatives of :func:`free_points`); and the wandering walker's log-likelihood
+    ratio of the real move's direction (von Mises of concentration ``persistence`` against a
+    random direction, mixed with the random one by ``reorientation``, :func:`log_mix`)."""
+    keep = free_points(rc, free)
     n = circle.shape[0]
     turn = np.empty(n + 1)
     turn[0] = math.cos(here - prev)
     cp, sp = math.cos(prev), math.sin(prev)
     m = 1
     for k in range(n):
-        rr = math.floor((l_prev[1] + r * circle[k, 1] - oy) / res)
-        cc = math.floor((l_prev[0] + r * circle[k, 0] - ox) / res)
-        if 0 <= rr < rows and 0 <= cc < cols and free[int(rr), int(cc)]:
+        if keep[k]:
             turn[m] = circle[k, 0] * cp + circle[k, 1] * sp  # cos(angle_k - prev), circle[k] a unit vector
             m += 1
     turn = turn[:m]
@@ -351,15 +363,7 @@ def move_turns(l_prev, here, prev, r, circle, oy, ox, res, free, persistence, re
     s = 0.0
     for i in range(1, m):
         s += math.exp(persistence * (turn[i] - top))
-    wander = persistence * (turn[0] - top) - math.log(s / (m - 1))
-    if reorientation >= 1.0:
-        return turn, 0.0
-    if reorientation > 0.0:
-        a = math.log1p(-reorientation) + wander
-        b = math.log(reorientation)
-        hi = max(a, b)
-        wander = hi + math.log(math.exp(a - hi) + math.exp(b - hi))
-    return turn, wander
+    return turn, log_mix(persistence * (turn[0] - top) - math.log(s / (m - 1)), 0.0, reorientation)
 
 
 @njit(cache=True, nogil=True)
@@ -389,6 +393,7 @@ def rational_loglik(d_all, ok, beta, turn, persistence, reorientation):
     memoryless walker alone.
     """
     n_pos, n_head, n_goals = d_all.shape
+    mixed = reorientation > 0.0 and persistence != 0.0  # (without persistence both walkers are one)
     out = np.zeros(n_goals)
     defined = np.zeros(n_goals, dtype=np.bool_)
     cut = np.zeros(n_goals, dtype=np.bool_)
@@ -428,19 +433,12 @@ def rational_loglik(d_all, ok, beta, turn, persistence, reorientation):
                     v = d_all[p, h, j]
                     if v < np.inf:
                         s += math.exp(-beta * (v - lo) + persistence * (turn[p] - 1.0) - top)
-                        if reorientation > 0.0:
+                        if mixed:
                             fresh += math.exp(-beta * (v - lo))
         defined[j] = True
         x = -beta * (d_all[0, 0, j] - lo) + persistence * (turn[0] - 1.0) - top - math.log(s / count)
-        if reorientation > 0.0 and persistence != 0.0:
-            xf = -beta * (d_all[0, 0, j] - lo) - math.log(fresh / count)
-            if reorientation >= 1.0:
-                x = xf
-            else:
-                a = math.log1p(-reorientation) + x
-                b = math.log(reorientation) + xf
-                hi = max(a, b)
-                x = hi + math.log(math.exp(a - hi) + math.exp(b - hi))
+        if mixed:
+            x = log_mix(x, -beta * (d_all[0, 0, j] - lo) - math.log(fresh / count), reorientation)
         out[j] = x
     return out, defined, cut
 

@@ -357,10 +357,7 @@ class Params:
         return super().__new__(cls)
 
     def replace(self, **changes: Any) -> Params:
-        """A copy with some fields changed (validated)."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ParameterError(f"unknown parameter {sorted(unknown)[0]!r} (known: {', '.join(f.name for f in fields(self))})")
+        """A copy with some fields changed (validated; an unknown name is refused by ``__new__``)."""
         return dataclasses.replace(self, **changes)
 
     @classmethod

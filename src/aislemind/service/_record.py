@@ -454,11 +454,8 @@ class Recorder:
                 self._chunks += 1
             else:
                 self._pending += len(data) + 56  # the record and its message index entry
-        except OSError as exc:  # a full disk must not stop the service: stop recording, say so
-            self.failed = f"{exc.strerror or exc}"
-            log.error("recording stopped: %s: %s", self.files[-1] if self.files else self.path, self.failed)
-        except Exception as exc:  # noqa: BLE001 - nor may anything else the recorder meets
-            self.failed = f"{type(exc).__name__}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - a full disk, or anything else the recorder meets, must not stop the service
+            self.failed = f"{exc.strerror or exc}" if isinstance(exc, OSError) else f"{type(exc).__name__}: {exc}"
             log.error("recording stopped: %s: %s", self.files[-1] if self.files else self.path, self.failed)
 
     def _estimate(self) -> int:
